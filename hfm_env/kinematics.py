@@ -1,0 +1,249 @@
+"""Kinematics of the button point, in numpy (batched) and casadi.
+
+With the DH table of the paper (Table 2) and ``r = l2 cos q2 + l3 cos(q2 + q3)``,
+the button point in the base frame is::
+
+    p = (r cos q1,  r sin q1,  l1 - l2 sin q2 - l3 sin(q2 + q3))
+
+One formula, written once over a math namespace (:func:`_fk`), serves numpy and
+casadi; the lengths come from :class:`hfm_env.model.HFMParams`, i.e. from the
+MJCF. Tests check it against MuJoCo's ``site_xpos`` and ``mj_jacSite``.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hfm_env._validate import as_vectors, check_within, positive_scalar
+from hfm_env.model import HFMParams, default_params
+
+_NP = SimpleNamespace(sin=np.sin, cos=np.cos)
+_CA = SimpleNamespace(sin=ca.sin, cos=ca.cos)
+
+
+def _fk(q1: Any, q2: Any, q3: Any, l1: float, l2: float, l3: float, xp: SimpleNamespace) -> tuple[Any, Any, Any]:
+    r = l2 * xp.cos(q2) + l3 * xp.cos(q2 + q3)
+    h = l2 * xp.sin(q2) + l3 * xp.sin(q2 + q3)
+    return r * xp.cos(q1), r * xp.sin(q1), l1 - h
+
+
+def _jac(q1: Any, q2: Any, q3: Any, l2: float, l3: float, xp: SimpleNamespace) -> list[list[Any]]:
+    c1, s1 = xp.cos(q1), xp.sin(q1)
+    r = l2 * xp.cos(q2) + l3 * xp.cos(q2 + q3)
+    dr2 = -l2 * xp.sin(q2) - l3 * xp.sin(q2 + q3)
+    dr3 = -l3 * xp.sin(q2 + q3)
+    dh2 = l2 * xp.cos(q2) + l3 * xp.cos(q2 + q3)
+    dh3 = l3 * xp.cos(q2 + q3)
+    zero = 0.0 * q1
+    return [
+        [-r * s1, dr2 * c1, dr3 * c1],
+        [r * c1, dr2 * s1, dr3 * s1],
+        [zero, -dh2, -dh3],
+    ]
+
+
+def forward_kinematics(q: Any, params: HFMParams | None = None) -> np.ndarray:
+    """Position of the button point in the base frame.
+
+    Parameters
+    ----------
+    q : array_like
+        Joint angles (rad), shape (3,) or (N, 3). Any finite angle is accepted.
+    params : HFMParams, optional
+        Robot parameters; default :func:`hfm_env.model.default_params`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Button position (m), shape (3,) or (N, 3).
+    """
+    p = params or default_params()
+    q = as_vectors(q, "q")
+    x, y, z = _fk(q[..., 0], q[..., 1], q[..., 2], p.l1, p.l2, p.l3, _NP)
+    return np.stack([x, y, z], axis=-1)
+
+
+def jacobian(q: Any, params: HFMParams | None = None) -> np.ndarray:
+    """Linear Jacobian ``dp/dq`` of the button point.
+
+    Parameters
+    ----------
+    q : array_like
+        Joint angles (rad), shape (3,) or (N, 3).
+    params : HFMParams, optional
+        Robot parameters; default :func:`hfm_env.model.default_params`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Jacobian (m/rad), shape (3, 3) or (N, 3, 3); ``J[..., i, j] = dp_i / dq_j``.
+    """
+    p = params or default_params()
+    q = as_vectors(q, "q")
+    rows = _jac(q[..., 0], q[..., 1], q[..., 2], p.l2, p.l3, _NP)
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def tip_velocity(q: Any, qd: Any, params: HFMParams | None = None) -> np.ndarray:
+    """Linear velocity ``v = J(q) qdot`` of the button point (Eq. 22).
+
+    Parameters
+    ----------
+    q : array_like
+        Joint angles (rad), shape (3,) or (N, 3).
+    qd : array_like
+        Joint speeds (rad/s), same shape as ``q``.
+    params : HFMParams, optional
+        Robot parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        Velocity (m/s), same shape as ``q``.
+    """
+    qd = as_vectors(qd, "qd")
+    jac = jacobian(q, params)
+    if jac.shape[:-1] != qd.shape:
+        raise ValueError(f"q and qd must have the same shape; got {jac.shape[:-1]} and {qd.shape}")
+    return np.einsum("...ij,...j->...i", jac, qd)
+
+
+def forward_kinematics_casadi(q: ca.SX | ca.MX, params: HFMParams | None = None) -> ca.SX | ca.MX:
+    """Symbolic button position (m) for a casadi 3-vector of joint angles (rad).
+
+    Parameters
+    ----------
+    q : casadi.SX or casadi.MX
+        Joint angles, shape (3, 1), rad.
+    params : HFMParams, optional
+        Robot parameters.
+
+    Returns
+    -------
+    casadi.SX or casadi.MX
+        Shape (3, 1), m.
+    """
+    p = params or default_params()
+    return ca.vertcat(*_fk(q[0], q[1], q[2], p.l1, p.l2, p.l3, _CA))
+
+
+def jacobian_casadi(q: ca.SX | ca.MX, params: HFMParams | None = None) -> ca.SX | ca.MX:
+    """Symbolic linear Jacobian (m/rad), shape (3, 3), for casadi joint angles (rad)."""
+    p = params or default_params()
+    return ca.vertcat(*[ca.horzcat(*row) for row in _jac(q[0], q[1], q[2], p.l2, p.l3, _CA)])
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 0.0, q_ref: Any = None) -> np.ndarray:
+    """Analytic inverse kinematics of the button point.
+
+    The HFM has at most two closed-form solutions for a point (the waist facing
+    the point, or turned away with the arm reaching back over the waist axis); the
+    elbow range ``q3 <= 0`` leaves one elbow branch. The solution inside the joint
+    limits (shrunk by ``margin``) is returned; where both are (only on the
+    plane of the waist limits, q1 = +-90 deg), the one farther from the limits,
+    or the one closer to ``q_ref`` when given.
+
+    Parameters
+    ----------
+    p : array_like
+        Button positions in the base frame (m), shape (3,) or (N, 3).
+    params : HFMParams, optional
+        Robot parameters.
+    margin : float
+        Required distance from every joint limit (rad), >= 0.
+    q_ref : array_like, optional
+        Reference joint angles (rad), shape (3,) or like ``p``: picks among two
+        valid solutions the one nearest to it (e.g. the current configuration).
+
+    Returns
+    -------
+    numpy.ndarray
+        Joint angles (rad), shape (3,) or (N, 3).
+
+    Raises
+    ------
+    ValueError
+        If a point is out of reach, or reachable only outside the joint limits
+        (shrunk by ``margin``); the message names the point.
+    """
+    prm = params or default_params()
+    pts = as_vectors(p, "p")
+    if margin != 0.0:
+        margin = positive_scalar(margin, "margin", "rad")
+    batch = np.atleast_2d(pts)
+    ref = None if q_ref is None else np.broadcast_to(as_vectors(q_ref, "q_ref"), batch.shape)
+    x, y, z = batch[:, 0], batch[:, 1], batch[:, 2]
+    rho = np.hypot(x, y)
+    h = prm.l1 - z
+    lo, hi = prm.q_min + margin, prm.q_max - margin
+    cands, reach, slack = [], [], []
+    for sign in (1.0, -1.0):  # waist facing the point, or turned away (r < 0)
+        r = sign * rho
+        # on the waist axis q1 is free: take 0
+        q1 = np.where(rho > 1e-12, np.arctan2(sign * y, sign * x), 0.0)
+        c3 = (r**2 + h**2 - prm.l2**2 - prm.l3**2) / (2.0 * prm.l2 * prm.l3)
+        q3 = -np.arccos(np.clip(c3, -1.0, 1.0))  # elbow branch q3 <= 0
+        q2 = np.arctan2(h, r) - np.arctan2(prm.l3 * np.sin(q3), prm.l2 + prm.l3 * np.cos(q3))
+        q = np.stack([_wrap(q1), _wrap(q2), q3], axis=-1)
+        cands.append(q)
+        reach.append(np.abs(c3) <= 1.0 + 1e-12)
+        slack.append(np.where(reach[-1], np.min(np.minimum(q - lo, hi - q), axis=-1), -np.inf))
+    cand, slack_a = np.stack(cands), np.stack(slack)  # (2, N, 3), (2, N)
+    valid = slack_a >= -1e-12
+    score = slack_a if ref is None else -np.linalg.norm(cand - ref, axis=-1)
+    pick = np.argmax(np.where(valid, score, -np.inf), axis=0)
+    best = cand[pick, np.arange(len(batch))]
+    bad = ~valid.any(axis=0)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        where = f"p[{i}]" if pts.ndim == 2 else "p"
+        point = np.array2string(batch[i], precision=6, separator=", ")
+        if not (reach[0][i] or reach[1][i]):
+            dist = float(np.hypot(rho[i], h[i]))
+            raise ValueError(
+                f"{where} = {point} m is out of reach: distance {dist:.6g} m from the shoulder, "
+                f"allowed [{abs(prm.l2 - prm.l3):.6g}, {prm.l2 + prm.l3:.6g}] m"
+            )
+        lims = ", ".join(f"[{a:.6g}, {b:.6g}]" for a, b in zip(lo, hi, strict=True))
+        raise ValueError(
+            f"{where} = {point} m is reachable only outside the joint limits ({lims}) rad "
+            f"(best solution misses them by {-slack_a[:, i].max():.3g} rad)"
+        )
+    best = np.clip(best, prm.q_min, prm.q_max)
+    return best if pts.ndim == 2 else best[0]
+
+
+def check_configuration(q: Any, params: HFMParams | None = None, name: str = "q") -> np.ndarray:
+    """Validate joint angles against the joint range.
+
+    Parameters
+    ----------
+    q : array_like
+        Joint angles (rad), shape (3,) or (N, 3).
+    params : HFMParams, optional
+        Robot parameters.
+    name : str
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``q`` as a float array.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, non-finite, or outside ``[q_min, q_max]``.
+    """
+    prm = params or default_params()
+    arr = as_vectors(q, name)
+    check_within(arr, prm.q_min, prm.q_max, name, "rad")
+    return arr

@@ -1,0 +1,43 @@
+"""Shared fixtures: the shipped model, its parameters and dynamics, seeded states."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hfm_env import default_params, load_model
+from hfm_env.dynamics import dynamics
+
+
+@pytest.fixture(scope="session")
+def params():
+    return default_params()
+
+
+@pytest.fixture(scope="session")
+def dyn(params):
+    return dynamics(params)
+
+
+@pytest.fixture()
+def mj():
+    """A fresh MuJoCo model and data of the scene, with constraints (contacts, limits) off."""
+    model = load_model()
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    return model, mujoco.MjData(model)
+
+
+@pytest.fixture()
+def rng():
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture()
+def random_states(params, rng):
+    """1,000 random states: angles in the joint range, speeds and accelerations beyond the limits."""
+    n = 1000
+    q = rng.uniform(params.q_min, params.q_max, (n, 3))
+    qd = rng.uniform(-1.5, 1.5, (n, 3)) * params.qd_max
+    qdd = rng.uniform(-1.5, 1.5, (n, 3)) * params.qdd_max
+    return q, qd, qdd

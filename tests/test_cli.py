@@ -1,0 +1,75 @@
+"""The ``hfm`` command line: info, sample, workspace."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from training.cli import main
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("info", "sample", "workspace"):
+        assert cmd in out
+
+
+def test_info_json_fields(capsys, params):
+    assert main(["info", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["joints"] == ["waist", "shoulder", "elbow"]
+    assert info["dh"] == {"l1": 0.4, "l2": 0.3, "l3": 0.4}
+    assert set(info["limits"]) == {"q_min", "q_max", "qd_max", "qdd_max", "tau_max"}
+    assert info["limits"]["tau_max"] == [180.0] * 3
+    assert info["v_max_ee"] == pytest.approx(1.866, abs=1e-3)
+    assert info["masses"]["panel"] > 0
+    corners = np.array(info["panel"])
+    assert corners.shape == (4, 3)
+    np.testing.assert_allclose(np.linalg.norm(corners[1] - corners[0]), 0.6)
+    np.testing.assert_allclose(np.linalg.norm(corners[2] - corners[1]), 0.5)
+    # the path is absolute and opens in MuJoCo (what `python -m mujoco.viewer --mjcf=` does)
+    assert mujoco.MjModel.from_xml_path(info["mjcf"]).njnt == 3
+    assert mujoco.MjModel.from_xml_path(info["scene"]).nsite == 2
+
+
+def test_info_text(capsys):
+    assert main(["info"]) == 0
+    assert "v_max_ee" in capsys.readouterr().out
+
+
+def test_sample_json_is_seeded_and_valid(capsys, params):
+    assert main(["sample", "--region", "SC", "--n", "5", "--seed", "4", "--json"]) == 0
+    q = np.array(json.loads(capsys.readouterr().out))
+    assert q.shape == (5, 3)
+    assert np.all((q >= params.q_min) & (q <= params.q_max))
+    assert main(["sample", "--region", "SC", "--n", "5", "--seed", "4", "--json"]) == 0
+    np.testing.assert_array_equal(q, np.array(json.loads(capsys.readouterr().out)))
+
+
+def test_sample_bad_n_is_a_clean_error(capsys):
+    assert main(["sample", "--region", "SE", "--n", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "n must be an integer in [1, inf); got 0" in err
+    assert "Traceback" not in err
+
+
+def test_workspace_writes_the_figure(tmp_path, capsys):
+    out = tmp_path / "ws.png"
+    assert main(["workspace", "--out", str(out), "--n", "5000"]) == 0
+    assert out.stat().st_size > 10_000
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_console_script_runs():
+    res = subprocess.run(
+        [sys.executable, "-m", "training", "info", "--json"], capture_output=True, text=True, check=True
+    )
+    assert json.loads(res.stdout)["dh"]["l2"] == 0.3
