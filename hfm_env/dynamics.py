@@ -2,7 +2,8 @@
 
 Inverse dynamics is the recursive Newton-Euler algorithm (RNEA) over the serial
 chain of :attr:`hfm_env.model.HFMParams.links`, i.e. over the masses, centres of
-mass, inertia tensors and frames of the compiled MJCF. It is written once,
+mass, inertia tensors, drive armatures (reflected rotor inertias, on the diagonal
+of M) and frames of the compiled MJCF. It is written once,
 symbolically; :class:`Dynamics` wraps it in casadi Functions that evaluate
 numerically (batched over columns) and that the NLP embeds. Tests check it
 against MuJoCo's ``mj_inverse``.
@@ -86,7 +87,7 @@ def rnea(q: Sym, qd: Sym, qdd: Sym, params: HFMParams | None = None, gravity: bo
             pos_next, f_child, n_child = ca.DM.zeros(3), ca.DM.zeros(3), ca.DM.zeros(3)
         f_i = force + f_child
         n_i = torque + n_child + ca.cross(com, force) + ca.cross(pos_next, f_child)
-        tau[i] = ca.dot(n_i, ca.DM(link.axis))
+        tau[i] = ca.dot(n_i, ca.DM(link.axis)) + link.armature * qdd[i]
         f_next, n_next = f_i, n_i
     return ca.vertcat(*tau)
 

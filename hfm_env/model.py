@@ -77,6 +77,9 @@ class LinkInertia:
         (3,) centre of mass in this link's frame (m).
     inertia : numpy.ndarray
         (3, 3) inertia tensor about the centre of mass, in this link's frame (kg m^2).
+    armature : float
+        Reflected rotor inertia of the joint's drive (kg m^2), MJCF ``armature``:
+        adds ``armature * qdd`` to the joint torque.
     """
 
     body: str
@@ -87,6 +90,7 @@ class LinkInertia:
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    armature: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -369,6 +373,9 @@ def _links(model: mujoco.MjModel) -> tuple[LinkInertia, ...]:
         j = model.body_jntadr[b]
         if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
             raise ValueError(f"joint {model.joint(j).name!r} must be a hinge")
+        dof = model.jnt_dofadr[j]
+        if model.dof_damping[dof] != 0 or model.dof_frictionloss[dof] != 0:
+            raise ValueError(f"joint {model.joint(j).name!r}: damping and frictionloss must be 0 (not in the dynamics)")
         if np.linalg.norm(model.jnt_pos[j]) > _DH_TOL:
             raise ValueError(f"joint {model.joint(j).name!r} must sit at its body's origin (pos 0 0 0)")
         if model.body_weldid[model.body_parentid[b]] != prev_body:
@@ -399,6 +406,7 @@ def _links(model: mujoco.MjModel) -> tuple[LinkInertia, ...]:
                 mass=mass,
                 com=_frozen(com),
                 inertia=_frozen(inertia),
+                armature=float(model.dof_armature[model.jnt_dofadr[j]]),
             )
         )
         prev_body = b

@@ -7,13 +7,19 @@ import mujoco
 import numpy as np
 import pytest
 
-from hfm_env.dynamics import inverse_dynamics, rnea
+from hfm_env import HFMParams
+from hfm_env.dynamics import Dynamics, inverse_dynamics, rnea
 
 
-def test_torques_equal_mj_inverse(mj, dyn, random_states):
+@pytest.mark.parametrize("armature", ["as shipped", "off"])
+def test_torques_equal_mj_inverse(mj, dyn, random_states, armature):
     model, data = mj
-    model.dof_armature[:] = 0.0
-    model.dof_damping[:] = 0.0
+    if armature == "off":
+        model.dof_armature[:] = 0.0
+        dyn = Dynamics(HFMParams.from_model(model))
+        assert all(link.armature == 0.0 for link in dyn.params.links)
+    else:
+        assert np.all(model.dof_armature > 0)  # the calibrated model has drive inertia
     q, qd, qdd = random_states
     tau = dyn.inverse_dynamics(q, qd, qdd)
     for i in range(len(q)):

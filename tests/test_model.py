@@ -67,10 +67,10 @@ def _edited_copy(tmp_path: pathlib.Path, old: str, new: str) -> pathlib.Path:
 
 
 def test_one_place_edit_of_an_inertia_reaches_the_parameters(tmp_path):
-    scene = _edited_copy(tmp_path, 'mass="4" diaginertia', 'mass="5.5" diaginertia')
+    scene = _edited_copy(tmp_path, 'mass="4.6" diaginertia', 'mass="5.5" diaginertia')
     prm = HFMParams.from_mjcf(scene)
     assert prm.body_masses["forearm"] == 5.5
-    assert prm.links[2].mass == pytest.approx(5.5 + 3.0)
+    assert prm.links[2].mass == pytest.approx(5.5 + 3.4)
     assert prm.digest != HFMParams.from_mjcf(SCENE_XML).digest
 
 

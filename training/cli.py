@@ -8,11 +8,12 @@ from typing import Any
 
 from hfm_env import __version__
 from hfm_env import cli as env_cli
+from planners import cli as planner_cli
 
 
 def info() -> dict[str, Any]:
     """All fields of ``hfm info --json``: the robot's, then the upper layers'."""
-    return env_cli.robot_info()
+    return {**env_cli.robot_info(), **planner_cli.planner_info()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"hfm {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     env_cli.register(sub, info_fn=info)
+    planner_cli.register(sub)
     return parser
 
 

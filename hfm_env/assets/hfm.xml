@@ -17,6 +17,9 @@
   Speed and acceleration limits have no native MJCF field; they are stored as
   <custom> numerics ("hfm/qd_max", "hfm/qdd_max", rad/s and rad/s^2).
   Torque limit: actuator ctrlrange times gear (Nm).
+
+  Inertial parameters (masses, inertias, drive armature) were calibrated against the
+  paper's Table 5; see README.md beside this file.
 -->
 <mujoco model="hfm">
   <compiler angle="radian" autolimits="true"/>
@@ -25,7 +28,7 @@
 
   <default>
     <default class="hfm">
-      <joint type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>
+      <joint type="hinge" axis="0 0 1" damping="0" armature="3.4" frictionloss="0"/>
       <motor ctrlrange="-180 180" gear="1"/>
       <site group="4"/>
       <default class="visual">
@@ -54,25 +57,25 @@
       <!-- Pedestal: the DH base frame O0 is on top of it, 0.5 m above the floor. -->
       <geom class="visual" type="cylinder" size="0.09 0.25" pos="0 0 -0.25" rgba="0.3 0.3 0.3 1"/>
       <body name="waist_link">
-        <inertial pos="0 0 0.2" mass="8" diaginertia="0.12 0.12 0.04"/>
+        <inertial pos="0 0 0.2" mass="9.2" diaginertia="0.137 0.137 0.046"/>
         <joint name="waist" range="-1.5707963267948966 1.5707963267948966"/>
         <geom class="visual" type="cylinder" size="0.07 0.2" pos="0 0 0.2" rgba="0.85 0.85 0.85 1"/>
         <geom class="collision" type="cylinder" size="0.07 0.2" pos="0 0 0.2"/>
         <body name="upper_arm" pos="0 0 0.4" quat="0.7071067811865476 -0.7071067811865476 0 0">
-          <inertial pos="0.15 0 0" mass="7" diaginertia="0.00875 0.0569 0.0569"/>
+          <inertial pos="0.15 0 0" mass="8" diaginertia="0.01 0.0651 0.0651"/>
           <joint name="shoulder" range="-0.7853981633974483 0.7853981633974483"/>
           <geom class="visual" type="cylinder" size="0.075 0.06" rgba="0.2 0.4 0.8 1"/>
           <geom class="visual" fromto="0 0 0 0.3 0 0" size="0.05" rgba="0.85 0.85 0.85 1"/>
           <geom class="collision" fromto="0 0 0 0.3 0 0" size="0.05"/>
           <body name="forearm" pos="0.3 0 0">
-            <inertial pos="0.2 0 0" mass="4" diaginertia="0.0032 0.0549 0.0549"/>
+            <inertial pos="0.2 0 0" mass="4.6" diaginertia="0.00366 0.0629 0.0629"/>
             <joint name="elbow" range="-2.356194490192345 0"/>
             <geom class="visual" type="cylinder" size="0.06 0.05" rgba="0.2 0.4 0.8 1"/>
             <geom class="visual" fromto="0 0 0 0.4 0 0" size="0.04" rgba="0.85 0.85 0.85 1"/>
             <geom class="collision" fromto="0 0 0 0.4 0 0" size="0.04"/>
             <!-- Fixed wrist (joints 4-6 locked) carrying the button panel: a rigid payload. -->
             <body name="panel" pos="0.4 0 0">
-              <inertial pos="0 0 0" mass="3" diaginertia="0.02 0.02 0.02"/>
+              <inertial pos="0 0 0" mass="3.4" diaginertia="0.0229 0.0229 0.0229"/>
               <geom class="visual" type="sphere" size="0.05" rgba="0.2 0.4 0.8 1"/>
               <geom class="visual" type="box" size="0.01 0.08 0.06" pos="0.05 0 0" rgba="0.1 0.1 0.1 1"/>
               <geom class="collision" type="box" size="0.06 0.08 0.06"/>

@@ -1,0 +1,166 @@
+"""Command-line sub-commands of the planner layer: ``solve``, ``table5``, ``curves``.
+
+:func:`register` adds them to the ``hfm`` parser built in :mod:`training.cli`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from planners import problem as pdefs
+
+
+def planner_info() -> dict[str, Any]:
+    """The planner's fields of ``hfm info --json``: ``a_s`` (rad/s^2), ``Ts``, ``t_max`` (s), ``alpha``, ``beta``."""
+    cfg = pdefs.PlannerConfig()
+    return {"a_s": cfg.a_s, "Ts": cfg.t_s, "t_max": pdefs.T_MAX, "alpha": pdefs.ALPHA, "beta": pdefs.BETA}
+
+
+def _vec(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}") from exc
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}")
+    return vals
+
+
+def _request(fields: dict[str, Any]) -> pdefs.Problem:
+    unknown = set(fields) - {"q0", "qc", "qd0", "beta", "t_max", "alpha"}
+    if unknown:
+        raise ValueError(f"unknown request keys {sorted(unknown)}; allowed: q0, qc, qd0, beta, t_max, alpha")
+    for key in ("q0", "qc"):
+        if key not in fields:
+            raise ValueError(f"request needs {key!r} (3 joint angles, rad)")
+    return pdefs.Problem.make(
+        fields["q0"],
+        fields["qc"],
+        qd0=fields.get("qd0"),
+        beta=fields.get("beta", pdefs.BETA),
+        alpha=fields.get("alpha", pdefs.ALPHA),
+        t_max=fields.get("t_max", pdefs.T_MAX),
+    )
+
+
+def _invalid(reason: str, fields: dict[str, Any] | None = None) -> dict[str, Any]:
+    out = {k: (fields or {}).get(k) for k in ("q0", "qd0", "qc", "beta", "alpha", "t_max")}
+    out.update({"feasible": False, "status": f"invalid: {reason}"})
+    return out
+
+
+def _summary(res: Any) -> str:
+    from planners.optimal import violation_summary
+
+    lines = [f"status     {res.status.value}{': ' + res.reason if res.reason else ''}"]
+    if res.trajectory is not None:
+        lines += [
+            f"tf         {res.tf:.4f} s",
+            f"P          {res.power:.4f}",
+            f"F          {res.cost:.4f}  (alpha {res.problem.alpha:g}, beta {res.problem.beta:g})",
+            "C          " + ", ".join(f"{v:.6g}" for v in res.params),
+            f"violations {violation_summary(res.violations)}  (<= 0: satisfied)",
+        ]
+    lines.append(f"method     {res.method}, {res.iterations} SQP iterations, {res.timing_ms.get('total', 0):.2f} ms")
+    return "\n".join(lines)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from planners.optimal import default_planner
+
+    if args.batch:
+        return _solve_batch(args)
+    if args.q0 is None or args.qc is None:
+        raise ValueError("--q0 and --qc are required (or --batch FILE)")
+    fields = {"q0": args.q0, "qc": args.qc, "qd0": args.qd0, "beta": args.beta, "t_max": args.t_max}
+    try:
+        pb = _request({k: v for k, v in fields.items() if v is not None})
+    except ValueError as exc:
+        if args.json:
+            print(json.dumps(_invalid(str(exc), fields)))
+            return 2
+        raise
+    res = default_planner().solve(pb, starts=args.starts)
+    if args.json:
+        print(json.dumps(res.to_json()))
+    else:
+        print(_summary(res))
+    if not res.feasible:
+        if not args.json:
+            print(f"hfm solve: infeasible: {res.reason}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _solve_batch(args: argparse.Namespace) -> int:
+    from planners.optimal import default_planner
+
+    planner = default_planner()
+    with open(args.batch) as fh:
+        lines = fh.read().splitlines()
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            fields = json.loads(line)
+            if not isinstance(fields, dict):
+                raise ValueError("each line must be a JSON object")
+        except (json.JSONDecodeError, ValueError) as exc:
+            print(json.dumps(_invalid(f"line {n}: {exc}")))
+            continue
+        try:
+            pb = _request(fields)
+        except (ValueError, TypeError) as exc:
+            print(json.dumps(_invalid(f"line {n}: {exc}", fields)))
+            continue
+        print(json.dumps(planner.solve(pb, starts=args.starts).to_json()), flush=True)
+    return 0
+
+
+def _cmd_table5(args: argparse.Namespace) -> int:
+    from planners.table5 import print_table5
+
+    print_table5(starts=args.starts)
+    return 0
+
+
+def _cmd_curves(args: argparse.Namespace) -> int:
+    from planners.curves import plot_curves
+    from planners.optimal import default_planner
+
+    pb = _request({"q0": args.q0, "qc": args.qc, "beta": args.beta, "t_max": args.t_max})
+    res = default_planner().solve(pb)
+    if not res.feasible:
+        raise ValueError(f"no feasible trajectory: {res.reason}")
+    out = plot_curves({"NLP (global)": res}, args.out)
+    print(f"wrote {out}: tf {res.tf:.4f} s, P {res.power:.4f}, F {res.cost:.4f}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``solve``, ``table5`` and ``curves`` to the ``hfm`` sub-parsers."""
+    p = sub.add_parser("solve", help="optimal verified trajectory for one request (or a batch file)")
+    p.add_argument("--q0", type=_vec, help="initial joint angles a,b,c (rad)")
+    p.add_argument("--qc", type=_vec, help="objective joint angles a,b,c (rad)")
+    p.add_argument("--qd0", type=_vec, help="initial joint speeds a,b,c (rad/s, default 0)")
+    p.add_argument("--beta", type=float, help=f"time/power weight in [0, 1] (default {pdefs.BETA})")
+    p.add_argument("--t-max", dest="t_max", type=float, help=f"bound on tf = tc - Ts (s, default {pdefs.T_MAX})")
+    p.add_argument("--starts", type=int, default=None, help="multi-start size (default: the global setting; 1: single)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--batch", metavar="FILE", help="one JSON request per line; one JSON result per line")
+    p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("table5", help="reproduce the paper's Table 5 (tf and P against beta)")
+    p.add_argument("--starts", type=int, default=None, help="multi-start size")
+    p.set_defaults(func=_cmd_table5)
+
+    p = sub.add_parser("curves", help="Fig. 10: joint speed, acceleration, torque and tip speed against time")
+    p.add_argument("--q0", type=_vec, required=True, help="initial joint angles a,b,c (rad)")
+    p.add_argument("--qc", type=_vec, required=True, help="objective joint angles a,b,c (rad)")
+    p.add_argument("--beta", type=float, default=pdefs.BETA, help="time/power weight")
+    p.add_argument("--t-max", dest="t_max", type=float, default=pdefs.T_MAX, help="bound on tf (s)")
+    p.add_argument("--out", required=True, help="image file, e.g. curves.png")
+    p.set_defaults(func=_cmd_curves)

@@ -1,0 +1,297 @@
+"""The paper's NLP, Eq. (7)-(23), in casadi, solved by SQP (``sqpmethod`` + qpOASES).
+
+Reads like Section 4.3 of the paper::
+
+    minimise   F = w * ( beta * alpha * tf + (1 - beta) * P )              (8)
+               P = sqrt( int_0^tf sum_i (qd_i tau_i)^2 dt )                 (9)
+    over       z = (c2_i tf^2, c3_i tf^3 for each joint i, tf)              (scaled C)
+    subject to tau = M(q) qdd + C(q, qd) qd + G(q)                          (10)
+               q(0) = q0, qd(0) = qd0, q(tf) = qc, qd(tf) = 0          (11-14, by construction)
+               q_min <= q(t) <= q_max                                       (15)
+               |qd(t)| <= qd_max, |qdd(t)| <= qdd_max, |tau(t)| <= tau_max  (16-18)
+               tf <= t_max = tc - Ts                                        (19)
+               |qdd(tf)| <= a_s                                             (20)
+               |J(q) qd| <= Vs                                              (21-23)
+
+``w`` is 1 for the full problem and 0 for the paper's feasibility-only
+refinement (Eq. 27): one compiled solver serves both. Path constraints are
+imposed on a uniform grid of ``n_grid`` normalised times with bounds tightened
+by ``margin``; P uses ``n_quad`` Gauss-Legendre nodes. One SX function of a
+single time point (trajectory, RNEA, Jacobian) is mapped over all nodes; the
+NLP's functions (objective, constraints, their Jacobian and the exact Lagrangian
+Hessian) are generated as C from the flat SX graph and compiled once per machine
+(:mod:`planners.codegen`); without a compiler the same SX graph runs in casadi's
+virtual machine.
+
+The NLP parameter vector ``p`` holds the request and the limits' normalisers,
+so changing a request or a bound never recompiles.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hfm_env.dynamics import rnea
+from hfm_env.kinematics import jacobian_casadi
+from hfm_env.model import HFMParams, default_params
+from planners import codegen
+from planners.problem import PlannerConfig, Problem
+from planners.trajectory import Quintic, TrajectoryFamily
+
+#: rows of the per-point function
+ROWS = {"q": slice(0, 3), "qd": slice(3, 6), "qdd": slice(6, 9), "tau": slice(9, 12), "v2": 12, "pow": 13}
+N_ROWS = 14
+N_CON_ROWS = 13  # rows that are constrained (all but the power)
+N_PARAM = 22
+#: joint-range tightening per unit of relative margin (rad): margin 0.01 -> 0.005 rad
+Q_MARGIN_PER_UNIT = 0.5
+
+_SQP_OPTIONS: dict[str, Any] = {
+    "qpsol": "qpoases",
+    "qpsol_options": {"printLevel": "none", "error_on_fail": False},
+    "convexify_strategy": "eigen-clip",
+    "max_iter": 60,
+    "print_header": False,
+    "print_iteration": False,
+    "print_status": False,
+    "print_time": False,
+    "error_on_fail": False,
+}
+
+
+@dataclass
+class RawSolution:
+    """What one SQP run returns (scaled variables; not yet verified).
+
+    Attributes
+    ----------
+    z : numpy.ndarray
+        Scaled decision vector.
+    f : float
+        Objective value at ``z`` (NLP quadrature).
+    lam_g, lam_x : numpy.ndarray
+        Multipliers of the constraints and the variable bounds (for warm starts).
+    success : bool
+        The SQP reported convergence.
+    status : str
+        The SQP's return status.
+    iterations : int
+        SQP iterations.
+    t_ms : float
+        Wall time of the solve (ms).
+    """
+
+    z: np.ndarray
+    f: float
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    t_ms: float
+
+
+class TrajectoryNLP:
+    """The parametric NLP and its SQP solver for one robot model and configuration.
+
+    Parameters
+    ----------
+    params : HFMParams, optional
+        Robot model; default the shipped one.
+    config : PlannerConfig, optional
+        NLP settings.
+    family : TrajectoryFamily, optional
+        Trajectory parameterization; default :class:`planners.trajectory.Quintic`.
+    compile : bool, optional
+        Generate and compile C (cached on disk). ``None`` (default): compile when a
+        compiler exists. ``False``: casadi's virtual machine.
+    """
+
+    def __init__(
+        self,
+        params: HFMParams | None = None,
+        config: PlannerConfig | None = None,
+        family: TrajectoryFamily | None = None,
+        compile: bool | None = None,
+    ) -> None:
+        self.params = params or default_params()
+        self.config = config or PlannerConfig()
+        self.family = family or Quintic(self.params.n_joints)
+        cfg = self.config
+        self.s_grid = np.linspace(0.0, 1.0, cfg.n_grid)
+        x, w = np.polynomial.legendre.leggauss(cfg.n_quad)
+        self.s_quad, self.w_quad = 0.5 * (x + 1.0), 0.5 * w
+        self.point_fn = self._point_function()
+        self.compiled = False
+        self.solver = self._make_solver(compile)
+
+    # ----------------------------------------------------------------- model ---
+    def _point_function(self) -> ca.Function:
+        """(z, p, s) -> the 14 rows of ROWS at normalised time s."""
+        nv = self.family.n_vars
+        z, p, s = ca.SX.sym("z", nv), ca.SX.sym("p", N_PARAM), ca.SX.sym("s")
+        q0, qd0, qc = p[0:3], p[3:6], p[6:9]
+        qd_max, qdd_max, tau_max, v_max = p[12:15], p[15:18], p[18:21], p[21]
+        q, qd, qdd = self.family.symbolic(z, q0, qd0, qc, s)
+        tau = rnea(q, qd, qdd, self.params)
+        v = jacobian_casadi(q, self.params) @ qd
+        rows = ca.vertcat(q, qd / qd_max, qdd / qdd_max, tau / tau_max, ca.sumsqr(v) / v_max**2, ca.sumsqr(qd * tau))
+        return ca.Function("hfm_point", [z, p, s], [rows], ["z", "p", "s"], ["rows"])
+
+    def _nlp(self, sym: type) -> dict[str, Any]:
+        """NLP dict; ``sym`` = ca.MX (mapped point function) or ca.SX (flat)."""
+        nv, ng = self.family.n_vars, self.config.n_grid
+        z, p = sym.sym("z", nv), sym.sym("p", N_PARAM)
+        nodes = np.concatenate([self.s_grid, self.s_quad])
+        if sym is ca.MX:
+            rows = self.point_fn.map(len(nodes))(z, p, ca.DM(nodes).T)
+        else:
+            rows = ca.horzcat(*[self.point_fn(z, p, float(s)) for s in nodes])
+        g = ca.vec(rows[:N_CON_ROWS, :ng])
+        tf = z[nv - 1]
+        power = ca.sqrt(tf * ca.mtimes(rows[ROWS["pow"], ng:], ca.DM(self.w_quad)) + 1e-12)
+        alpha, beta, w = p[9], p[10], p[11]
+        f = w * (beta * alpha * tf + (1 - beta) * power)
+        return {"x": z, "p": p, "f": f, "g": g}
+
+    def _make_solver(self, compile: bool | None) -> ca.Function:
+        if compile is not False:
+            key = codegen.cache_key(
+                model=self.params.digest,
+                family=self.family.name,
+                n_grid=self.config.n_grid,
+                n_quad=self.config.n_quad,
+                solver="sqpmethod",
+                form="sx-flat",
+            )
+            # The flat SX form gives the fastest code (exact Hessian 3x faster than the mapped
+            # MX form) at the price of a ~25 s compile, paid once per machine.
+            lib = codegen.compile_cached("hfm_nlp", key, lambda path: _generate(self._nlp(ca.SX), path), flags="-O1")
+            if lib is not None:
+                self.compiled = True
+                with codegen.quiet_stdout():
+                    return ca.nlpsol("hfm_nlp", "sqpmethod", str(lib), _SQP_OPTIONS)
+        with codegen.quiet_stdout():
+            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(ca.SX), _SQP_OPTIONS)
+
+    # -------------------------------------------------------------- numbers ---
+    def param_vector(self, problem: Problem, objective: bool = True) -> np.ndarray:
+        """NLP parameter vector of a request (``objective=False``: feasibility only)."""
+        prm = self.params
+        return np.concatenate(
+            [
+                problem.q0,
+                problem.qd0,
+                problem.qc,
+                [problem.alpha, problem.beta, 1.0 if objective else 0.0],
+                prm.qd_max,
+                prm.qdd_max,
+                prm.tau_max,
+                [prm.v_max_ee],
+            ]
+        )
+
+    def bounds(self, problem: Problem, margin: float | None = None) -> dict[str, np.ndarray]:
+        """Variable and constraint bounds (tightened by ``margin``, default the config's)."""
+        cfg, prm = self.config, self.params
+        m = cfg.margin if margin is None else margin
+        ng = cfg.n_grid
+        lbg = np.full((N_CON_ROWS, ng), -np.inf)
+        ubg = np.full((N_CON_ROWS, ng), np.inf)
+        inner = slice(1, ng - 1)  # q, qd and v are fixed at both ends
+        m_q = Q_MARGIN_PER_UNIT * m  # rad: q overshoots between samples by up to qdd h^2 / 8
+        lbg[ROWS["q"], inner] = prm.q_min[:, None] + m_q
+        ubg[ROWS["q"], inner] = prm.q_max[:, None] - m_q
+        lbg[ROWS["qd"], inner], ubg[ROWS["qd"], inner] = -(1 - m), 1 - m
+        lbg[6:12, :], ubg[6:12, :] = -(1 - m), 1 - m
+        ubg[ROWS["v2"], inner] = (1 - m) ** 2
+        a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / prm.qdd_max)
+        lbg[ROWS["qdd"], -1], ubg[ROWS["qdd"], -1] = -a_end, a_end
+        nv = self.family.n_vars
+        lbx = np.full(nv, -np.inf)
+        ubx = np.full(nv, np.inf)
+        lbx[-1], ubx[-1] = min(cfg.tf_min, problem.t_max), problem.t_max
+        return {"lbx": lbx, "ubx": ubx, "lbg": lbg.ravel(order="F"), "ubg": ubg.ravel(order="F")}
+
+    def solve(
+        self,
+        problem: Problem,
+        z0: np.ndarray,
+        objective: bool = True,
+        lam_g0: np.ndarray | None = None,
+        lam_x0: np.ndarray | None = None,
+        margin: float | None = None,
+        t_max: float | None = None,
+    ) -> RawSolution:
+        """One SQP run from ``z0`` (scaled variables).
+
+        Parameters
+        ----------
+        problem : Problem
+            The request.
+        z0 : numpy.ndarray
+            Initial guess.
+        objective : bool
+            Minimise F (True) or only restore feasibility (False, Eq. 27).
+        lam_g0, lam_x0 : numpy.ndarray, optional
+            Initial multipliers (warm start).
+        margin : float, optional
+            Bound tightening; default the config's.
+        t_max : float, optional
+            Override of the tf bound (s), used by the lexicographic tie-break.
+
+        Returns
+        -------
+        RawSolution
+        """
+        b = self.bounds(problem, margin)
+        if t_max is not None:
+            b["ubx"][-1] = t_max
+        z0 = np.array(z0, dtype=float)
+        z0[-1] = np.clip(z0[-1], b["lbx"][-1], b["ubx"][-1])
+        args: dict[str, Any] = {"x0": z0, "p": self.param_vector(problem, objective), **b}
+        if lam_g0 is not None:
+            args["lam_g0"] = lam_g0
+        if lam_x0 is not None:
+            args["lam_x0"] = lam_x0
+        t0 = time.perf_counter()
+        with codegen.quiet_stdout():
+            res = self.solver(**args)
+        t_ms = 1e3 * (time.perf_counter() - t0)
+        st = self.solver.stats()
+        return RawSolution(
+            z=np.asarray(res["x"]).ravel(),
+            f=float(res["f"]),
+            lam_g=np.asarray(res["lam_g"]).ravel(),
+            lam_x=np.asarray(res["lam_x"]).ravel(),
+            success=bool(st.get("success", False)),
+            status=str(st.get("return_status", "unknown")),
+            iterations=int(st.get("iter_count", -1)),
+            t_ms=t_ms,
+        )
+
+    def grid_values(self, problem: Problem, z: np.ndarray) -> np.ndarray:
+        """The 14 per-point rows at the grid and quadrature nodes, shape (14, n_grid + n_quad)."""
+        nodes = np.concatenate([self.s_grid, self.s_quad])
+        return np.asarray(self.point_fn(z, self.param_vector(problem), nodes[None, :]))
+
+    def objective(self, problem: Problem, z: np.ndarray) -> tuple[float, float]:
+        """(F, P) at ``z`` with the NLP's own quadrature."""
+        rows = self.grid_values(problem, z)
+        tf = float(z[-1])
+        power = float(np.sqrt(tf * rows[ROWS["pow"], self.config.n_grid :] @ self.w_quad))
+        return problem.beta * problem.alpha * tf + (1 - problem.beta) * power, power
+
+
+def _generate(nlp: dict[str, Any], path: pathlib.Path) -> None:
+    """Write the C of every function the SQP needs (f, g, their derivatives, exact Hessian)."""
+    with codegen.quiet_stdout():
+        proto = ca.nlpsol("hfm_nlp_proto", "sqpmethod", nlp, _SQP_OPTIONS)
+    with codegen.in_folder(path.parent):  # casadi writes generated files into the working directory
+        proto.generate_dependencies(path.name)

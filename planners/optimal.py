@@ -1,0 +1,385 @@
+"""The optimal trajectory planner: global multi-start solve, refinement, verification.
+
+Every trajectory this module returns has passed :class:`planners.verify.Verifier`
+in continuous time; anything else comes back with ``feasible = False`` and a
+reason. Typical use::
+
+    planner = OptimalPlanner()
+    res = planner.solve(Problem.make(q0, qc, beta=0.5))          # global optimum
+    res2 = planner.refine(problem, guess_params, mode="feasibility")  # the paper's Eq. 27
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hfm_env.model import HFMParams, default_params
+from planners.nlp import RawSolution, TrajectoryNLP
+from planners.problem import PlannerConfig, Problem
+from planners.trajectory import PolynomialTrajectory
+from planners.verify import LIMIT_KEYS, Verification, Verifier
+
+#: multi-start size chosen by measurement (see ``hfm bench nlp``, "starts" table)
+DEFAULT_STARTS = 4
+#: bound tightenings tried in turn when a solution fails verification
+MARGIN_STEPS = (1.0, 2.0, 4.0)
+
+
+class Status(str, enum.Enum):
+    """Outcome of a planning call."""
+
+    OPTIMAL = "optimal"  #: converged optimum (global multi-start or warm refine), verified
+    FEASIBLE = "feasible"  #: verified feasible trajectory (feasibility-only refinement)
+    INFEASIBLE = "infeasible"  #: no verified trajectory was found
+    INVALID = "invalid"  #: the request itself was rejected
+
+
+@dataclass
+class PlanResult:
+    """A planning outcome.
+
+    Attributes
+    ----------
+    status : Status
+        See :class:`Status`.
+    feasible : bool
+        True only for a trajectory that passed continuous-time verification.
+    problem : Problem or None
+        The request (None if it could not be parsed).
+    trajectory : PolynomialTrajectory or None
+        The trajectory (also set when infeasible, for inspection; never use it then).
+    params : numpy.ndarray or None
+        The paper's C = (c2_1, c3_1, c2_2, c3_2, c2_3, c3_3, tf) (SI).
+    tf : float
+        Motion time (s).
+    power : float
+        P of Eq. (9) by dense quadrature.
+    cost : float
+        F of Eq. (8) with the dense P.
+    violations : dict[str, float]
+        Worst amount over each limit (<= 0 when satisfied).
+    timing_ms : dict[str, float]
+        ``total`` and its parts, measured in this process.
+    method : str
+        How the result was obtained.
+    reason : str
+        Why it is infeasible or invalid (empty otherwise).
+    z, lam_g, lam_x : numpy.ndarray or None
+        Scaled solution and multipliers, for warm starts.
+    iterations : int
+        SQP iterations summed over every run.
+    """
+
+    status: Status
+    feasible: bool
+    problem: Problem | None = None
+    trajectory: PolynomialTrajectory | None = None
+    params: np.ndarray | None = None
+    tf: float = float("nan")
+    power: float = float("nan")
+    cost: float = float("nan")
+    violations: dict[str, float] = field(default_factory=dict)
+    timing_ms: dict[str, float] = field(default_factory=dict)
+    method: str = ""
+    reason: str = ""
+    z: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+    lam_x: np.ndarray | None = None
+    iterations: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object of ``hfm solve --json``."""
+        pb = self.problem.as_dict() if self.problem is not None else {}
+        coeffs = self.trajectory.coeffs[0].tolist() if self.trajectory is not None else None
+        return {
+            **{k: pb.get(k) for k in ("q0", "qd0", "qc", "beta", "alpha", "t_max")},
+            "tf": _num(self.tf),
+            "power": _num(self.power),
+            "cost": _num(self.cost),
+            "params": None if self.params is None else self.params.tolist(),
+            "coeffs": coeffs,
+            "feasible": self.feasible,
+            "violations": {k: _num(v) for k, v in self.violations.items()},
+            "status": self.status.value if not self.reason else f"{self.status.value}: {self.reason}",
+            "timing_ms": {k: round(v, 4) for k, v in self.timing_ms.items()},
+            "method": self.method,
+            "iterations": self.iterations,
+        }
+
+
+def _num(x: float) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+class OptimalPlanner:
+    """Global, verified solutions of the HFM trajectory NLP.
+
+    Parameters
+    ----------
+    params : HFMParams, optional
+        Robot model; default the shipped one.
+    config : PlannerConfig, optional
+        NLP settings (a_s, Ts, grid, margin).
+    compile : bool, optional
+        Compile generated C (cached on disk); ``None``: when a compiler exists.
+    n_starts : int
+        Default number of starts of :meth:`solve`.
+    """
+
+    def __init__(
+        self,
+        params: HFMParams | None = None,
+        config: PlannerConfig | None = None,
+        compile: bool | None = None,
+        n_starts: int = DEFAULT_STARTS,
+    ) -> None:
+        self.params = params or default_params()
+        self.config = config or PlannerConfig()
+        self.nlp = TrajectoryNLP(self.params, self.config, compile=compile)
+        self.verifier = Verifier(self.params, self.config, compile=compile)
+        self.family = self.nlp.family
+        self.n_starts = n_starts
+
+    # ------------------------------------------------------------ starts ---
+    def time_estimate(self, problem: Problem) -> float:
+        """Rough lower bound on tf from the speed and acceleration limits (s)."""
+        d = np.abs(problem.qc - problem.q0)
+        prm = self.params
+        t_speed = 1.875 * d / prm.qd_max  # peak speed of the minimum-jerk profile
+        t_acc = np.sqrt(5.7735 * d / prm.qdd_max)  # its peak acceleration
+        return float(np.clip(np.max(np.maximum(t_speed, t_acc)), self.config.tf_min, problem.t_max))
+
+    def start_guesses(self, problem: Problem, n: int) -> np.ndarray:
+        """``n`` deterministic initial guesses (scaled), most promising first.
+
+        Durations spread between the estimate of :meth:`time_estimate` and t_max,
+        each with the minimum-jerk and the cubic shape; the first duration leans
+        towards t_max when beta is small (power matters) and towards the
+        estimate when beta is large (time matters).
+        """
+        t_lo, t_hi = self.time_estimate(problem), problem.t_max
+        fracs = [1.0 - problem.beta, problem.beta, 0.5, 1.0, 0.0, 0.25, 0.75]
+        seen: list[float] = []
+        for f in fracs:
+            if all(abs(f - s) > 1e-9 for s in seen):
+                seen.append(f)
+        tfs = [t_lo + f * (t_hi - t_lo) for f in seen]
+        guesses = self.family.guesses(problem.q0, problem.qd0, problem.qc, tfs)
+        # interleave: shape 0 of duration 0, shape 0 of duration 1, shape 1 of duration 0, ...
+        order = [2 * i for i in range(len(tfs))] + [2 * i + 1 for i in range(len(tfs))]
+        out = guesses[order[: max(n, 1)]]
+        if n > len(out):  # beyond the deterministic set: seeded perturbations
+            rng = np.random.default_rng(12345)
+            extra = [out[i % len(out)] * (1 + 0.5 * rng.standard_normal(out.shape[1])) for i in range(n - len(out))]
+            for e in extra:
+                e[-1] = float(np.clip(abs(e[-1]), self.config.tf_min, problem.t_max))
+            out = np.vstack([out, extra])
+        return out
+
+    # ----------------------------------------------------------- results ---
+    def _result(
+        self,
+        problem: Problem,
+        raw: RawSolution,
+        ver: Verification,
+        status: Status,
+        method: str,
+        timing: dict[str, float],
+        iterations: int,
+    ) -> PlanResult:
+        traj = self.family.trajectory(raw.z, problem.q0, problem.qd0, problem.qc)
+        tf = traj.tf
+        cost = problem.beta * problem.alpha * tf + (1 - problem.beta) * ver.power
+        feasible = ver.feasible
+        reason = ""
+        if not feasible:
+            status = Status.INFEASIBLE
+            broken = ver.failed() or ["boundary conditions"]
+            reason = f"no verified trajectory (best candidate violates {', '.join(broken)})"
+        return PlanResult(
+            status=status,
+            feasible=feasible,
+            problem=problem,
+            trajectory=traj,
+            params=self.family.to_params(raw.z),
+            tf=tf,
+            power=ver.power,
+            cost=cost,
+            violations=ver.violations,
+            timing_ms=timing,
+            method=method,
+            reason=reason,
+            z=raw.z,
+            lam_g=raw.lam_g,
+            lam_x=raw.lam_x,
+            iterations=iterations,
+        )
+
+    def verify(self, problem: Problem, z: np.ndarray) -> Verification:
+        """Continuous-time verification of a scaled decision vector."""
+        return self.verifier.check(self.family.trajectory(z, problem.q0, problem.qd0, problem.qc), problem)
+
+    # -------------------------------------------------------------- solve ---
+    def solve(self, problem: Problem, starts: int | None = None) -> PlanResult:
+        """Global optimum by deterministic multi-start, verified.
+
+        Parameters
+        ----------
+        problem : Problem
+            The request.
+        starts : int, optional
+            Number of starts (default :attr:`n_starts`; 1 = a single cold start).
+
+        Returns
+        -------
+        PlanResult
+            ``OPTIMAL`` and feasible, or ``INFEASIBLE`` with a reason.
+        """
+        t0 = time.perf_counter()
+        n = self.n_starts if starts is None else int(starts)
+        if n < 1:
+            raise ValueError(f"starts must be an integer in [1, inf); got {starts!r}")
+        t_nlp = t_ver = 0.0
+        iters = 0
+        best: tuple[RawSolution, Verification] | None = None
+        fallback: tuple[RawSolution, Verification] | None = None
+        for scale in MARGIN_STEPS:
+            margin = min(self.config.margin * scale, 0.2)
+            runs = [self.nlp.solve(problem, z0, margin=margin) for z0 in self.start_guesses(problem, n)]
+            t_nlp += sum(r.t_ms for r in runs)
+            iters += sum(r.iterations for r in runs)
+            for raw in sorted((r for r in runs if r.success), key=lambda r: r.f):
+                tv = time.perf_counter()
+                ver = self.verify(problem, raw.z)
+                t_ver += 1e3 * (time.perf_counter() - tv)
+                if ver.feasible:
+                    best = (raw, ver)
+                    break
+                if fallback is None:
+                    fallback = (raw, ver)
+            if best is not None or not any(r.success for r in runs):
+                break
+        method = f"multi-start x{n}" if n > 1 else "single start"
+        if best is None:
+            timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
+            if fallback is not None:
+                return self._result(problem, *fallback, Status.INFEASIBLE, method, timing, iters)
+            statuses = sorted({r.status for r in runs})
+            return PlanResult(
+                status=Status.INFEASIBLE,
+                feasible=False,
+                problem=problem,
+                method=method,
+                reason=f"the NLP has no feasible point from {n} start(s) (solver: {', '.join(statuses)}); "
+                f"is t_max = {problem.t_max:g} s long enough?",
+                timing_ms=timing,
+                iterations=iters,
+            )
+        raw, ver = best
+        if problem.beta == 1.0:  # lexicographic: among minimum-time trajectories, least P
+            raw2, ver2, dt = self._least_power_at_min_time(problem, raw)
+            t_nlp += raw2.t_ms if raw2 is not None else 0.0
+            t_ver += dt
+            if raw2 is not None:
+                iters += raw2.iterations
+                raw, ver = raw2, ver2
+                method += " + least-P tie-break"
+        timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
+        return self._result(problem, raw, ver, Status.OPTIMAL, method, timing, iters)
+
+    def _least_power_at_min_time(
+        self, problem: Problem, raw: RawSolution
+    ) -> tuple[RawSolution | None, Verification | None, float]:
+        """Second stage of the beta = 1 tie-break: minimise P with tf <= tf* (1 + 1e-6)."""
+        tf_star = float(raw.z[-1])
+        p0 = problem.replace(beta=0.0)
+        raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + 1e-6)))
+        if not raw2.success:
+            return None, None, 0.0
+        tv = time.perf_counter()
+        ver2 = self.verify(problem, raw2.z)
+        dt = 1e3 * (time.perf_counter() - tv)
+        if not ver2.feasible or raw2.z[-1] > tf_star * (1 + 1e-6):
+            return None, None, dt
+        return raw2, ver2, dt
+
+    def refine(
+        self,
+        problem: Problem,
+        guess: Any,
+        mode: str = "feasibility",
+        lam_g: np.ndarray | None = None,
+        lam_x: np.ndarray | None = None,
+    ) -> PlanResult:
+        """Refine a predicted parameter vector by one local solve, verified.
+
+        Parameters
+        ----------
+        problem : Problem
+            The request.
+        guess : array_like
+            Initial guess: the paper's C (7 numbers, SI), e.g. a regression's prediction.
+        mode : {"feasibility", "warm"}
+            ``"feasibility"``: the paper's Eq. (27), objective removed (result
+            ``FEASIBLE``); ``"warm"``: the full objective from the guess (result
+            ``OPTIMAL``, a local optimum).
+        lam_g, lam_x : numpy.ndarray, optional
+            Previous multipliers (e.g. of the neighbouring database entry).
+
+        Returns
+        -------
+        PlanResult
+        """
+        if mode not in ("feasibility", "warm"):
+            raise ValueError(f"mode must be one of ['feasibility', 'warm']; got {mode!r}")
+        guess = np.asarray(guess, dtype=float)
+        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)):
+            raise ValueError(f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}")
+        if not 0 < guess[-1]:
+            raise ValueError(f"guess tf = {guess[-1]!r} s must be in (0, inf)")
+        t0 = time.perf_counter()
+        z0 = self.family.from_params(guess)
+        objective = mode == "warm"
+        t_nlp = t_ver = 0.0
+        iters = 0
+        last = None
+        for scale in MARGIN_STEPS:
+            margin = min(self.config.margin * scale, 0.2)
+            raw = self.nlp.solve(problem, z0, objective=objective, lam_g0=lam_g, lam_x0=lam_x, margin=margin)
+            t_nlp += raw.t_ms
+            iters += raw.iterations
+            tv = time.perf_counter()
+            ver = self.verify(problem, raw.z)
+            t_ver += 1e3 * (time.perf_counter() - tv)
+            last = (raw, ver)
+            if ver.feasible or not raw.success:
+                break
+            z0, lam_g, lam_x = raw.z, None, None
+        raw, ver = last
+        status = Status.OPTIMAL if objective else Status.FEASIBLE
+        timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
+        res = self._result(problem, raw, ver, status, f"refine ({mode})", timing, iters)
+        if not raw.success and res.feasible:
+            res.method += f" [solver: {raw.status}]"
+        return res
+
+
+def violation_summary(violations: dict[str, float]) -> str:
+    """One line: each limit with its worst excess (<= 0 is satisfied)."""
+    return ", ".join(f"{k} {violations.get(k, float('nan')):+.3g}" for k in LIMIT_KEYS)
+
+
+_DEFAULT: dict[int, OptimalPlanner] = {}
+
+
+def default_planner() -> OptimalPlanner:
+    """A shared planner of the shipped model and default settings (built once per process)."""
+    prm = default_params()
+    if id(prm) not in _DEFAULT:
+        _DEFAULT[id(prm)] = OptimalPlanner(prm)
+    return _DEFAULT[id(prm)]

@@ -1,0 +1,215 @@
+"""A planning request and the planner's settings, validated once at the boundary.
+
+Units: angles rad, speeds rad/s, accelerations rad/s^2, times s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hfm_env._validate import as_vectors
+from hfm_env.kinematics import check_configuration, tip_velocity
+from hfm_env.model import HFMParams, default_params
+
+#: weight making the time term comparable to the power term (paper: alpha = 10)
+ALPHA = 10.0
+#: default time/power weight (paper's default; Table 5 calls it mu)
+BETA = 0.5
+#: Ts of Eq. (19): the arm stands still at least this long before the predicted contact (s)
+T_S = 0.1
+#: a_s of Eq. (20): bound on |qdd(tf)| when reaching the contact configuration (rad/s^2).
+#: 5.6 rad/s^2 (321 deg/s^2, 37 % of qdd_max) is the smallest value with which the
+#: Table 5 case reaches the paper's minimum motion time of 1.33 s (see ``hfm table5``).
+A_S = 5.6
+#: default motion-time bound t_max = tc - Ts, the one of the paper's Table 5 (s)
+T_MAX = 2.0
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the NLP that are not part of a request.
+
+    Attributes
+    ----------
+    a_s : float
+        Bound on every |qdd_i(tf)| (rad/s^2), Eq. (20).
+    t_s : float
+        Safety margin Ts between arrival and contact (s), Eq. (19); the
+        command line derives ``t_max = tc - t_s`` from a contact time.
+    n_grid : int
+        Points of the uniform grid on which path constraints are imposed
+        (ends included).
+    n_quad : int
+        Gauss-Legendre nodes of the power quadrature P.
+    margin : float
+        Relative tightening of the sampled speed, acceleration, torque and tip
+        speed bounds, so that the continuous-time maxima between grid points still
+        satisfy the true limits (checked by :mod:`planners.verify`).
+    tf_min : float
+        Lower bound of tf in the NLP (s).
+    """
+
+    a_s: float = A_S
+    t_s: float = T_S
+    n_grid: int = 21
+    n_quad: int = 10
+    margin: float = 0.01
+    tf_min: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name, lo in (("a_s", 0.0), ("t_s", 0.0)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= lo):
+                raise ValueError(f"{name} must be in [{lo}, inf); got {v!r}")
+        if not (0.0 <= self.margin < 0.5):
+            raise ValueError(f"margin must be in [0, 0.5); got {self.margin!r}")
+        if self.n_grid < 3 or self.n_quad < 2:
+            raise ValueError(f"n_grid must be >= 3 and n_quad >= 2; got {self.n_grid}, {self.n_quad}")
+
+    def replace(self, **changes: Any) -> PlannerConfig:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One trajectory request x = (q0, qc), with the initial speed and the weights.
+
+    Build it with :meth:`make`, which validates every field.
+
+    Attributes
+    ----------
+    q0 : numpy.ndarray
+        Initial joint angles (rad), inside the joint range.
+    qd0 : numpy.ndarray
+        Initial joint speeds (rad/s), inside the speed limits (re-planning starts
+        from the current, moving state).
+    qc : numpy.ndarray
+        Objective joint angles (rad), inside the joint range.
+    beta : float
+        Time/power weight in [0, 1] of Eq. (8).
+    alpha : float
+        Time scale factor of Eq. (8) (> 0).
+    t_max : float
+        Upper bound on tf (s), = tc - Ts.
+    """
+
+    q0: np.ndarray
+    qd0: np.ndarray
+    qc: np.ndarray
+    beta: float = BETA
+    alpha: float = ALPHA
+    t_max: float = T_MAX
+    params: HFMParams = field(default_factory=default_params, repr=False)
+
+    @classmethod
+    def make(
+        cls,
+        q0: Any,
+        qc: Any,
+        qd0: Any = None,
+        beta: float = BETA,
+        alpha: float = ALPHA,
+        t_max: float = T_MAX,
+        params: HFMParams | None = None,
+    ) -> Problem:
+        """Validated request.
+
+        Parameters
+        ----------
+        q0 : array_like
+            Initial joint angles (rad), shape (3,), inside the joint range.
+        qc : array_like
+            Objective joint angles (rad), shape (3,), inside the joint range.
+        qd0 : array_like, optional
+            Initial joint speeds (rad/s), default zero; inside the speed limits and
+            with a tip speed below the ISO limit.
+        beta : float
+            Weight in [0, 1].
+        alpha : float
+            Scale factor (> 0).
+        t_max : float
+            Motion-time bound (s), > 0.
+        params : HFMParams, optional
+            Robot parameters.
+
+        Returns
+        -------
+        Problem
+
+        Raises
+        ------
+        ValueError
+            Naming the bad argument, its value and the allowed range.
+        """
+        prm = params or default_params()
+        q0a = _one(check_configuration(q0, prm, "q0"), "q0")
+        qca = _one(check_configuration(qc, prm, "qc"), "qc")
+        qd0a = np.zeros(3) if qd0 is None else _one(as_vectors(qd0, "qd0"), "qd0")
+        over = np.abs(qd0a) > prm.qd_max * (1 + 1e-9)
+        if np.any(over):
+            i = int(np.argmax(over))
+            raise ValueError(
+                f"qd0[{i}] = {qd0a[i]:.6g} rad/s is outside the allowed range "
+                f"[{-prm.qd_max[i]:.6g}, {prm.qd_max[i]:.6g}] rad/s"
+            )
+        v0 = float(np.linalg.norm(tip_velocity(q0a, qd0a, prm)))
+        if v0 > prm.v_max_ee * (1 + 1e-9):
+            raise ValueError(
+                f"qd0 gives a tip speed of {v0:.6g} m/s, outside the allowed range [0, {prm.v_max_ee:.6g}]"
+            )
+        beta = _scalar(beta, "beta")
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1]; got {beta!r}")
+        alpha = _scalar(alpha, "alpha")
+        if alpha <= 0:
+            raise ValueError(f"alpha must be in (0, inf); got {alpha!r}")
+        t_max = _scalar(t_max, "t_max")
+        if t_max <= 0:
+            raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
+        return cls(q0=_ro(q0a), qd0=_ro(qd0a), qc=_ro(qca), beta=beta, alpha=alpha, t_max=t_max, params=prm)
+
+    def replace(self, **changes: Any) -> Problem:
+        """A validated copy with some fields changed (same keywords as :meth:`make`)."""
+        fields = {"q0": self.q0, "qc": self.qc, "qd0": self.qd0, "beta": self.beta}
+        fields.update(alpha=self.alpha, t_max=self.t_max, params=self.params)
+        fields.update(changes)
+        return Problem.make(**fields)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready request fields."""
+        return {
+            "q0": self.q0.tolist(),
+            "qd0": self.qd0.tolist(),
+            "qc": self.qc.tolist(),
+            "beta": self.beta,
+            "alpha": self.alpha,
+            "t_max": self.t_max,
+        }
+
+
+def _one(a: np.ndarray, name: str) -> np.ndarray:
+    if a.ndim != 1:
+        raise ValueError(f"{name} must have shape (3,); got shape {a.shape}")
+    return a
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _scalar(x: Any, name: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a finite number; got {x!r}") from exc
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number; got {v!r}")
+    return v

@@ -1,0 +1,230 @@
+"""Trajectory parameterizations behind one small interface.
+
+A :class:`TrajectoryFamily` maps a decision vector to a joint trajectory that
+meets the boundary conditions q(0) = q0, qdot(0) = qd0, q(tf) = qc,
+qdot(tf) = 0. It offers
+
+* the symbolic evaluation the NLP embeds (:meth:`TrajectoryFamily.symbolic`),
+  on normalised time ``s = t / tf`` and with *scaled* decision variables;
+* conversions between the scaled vector, the user-facing parameter vector and a
+  numeric :class:`PolynomialTrajectory` (piecewise polynomials in t, SI units),
+  which the verifier, the simulator and the plots use;
+* deterministic initial guesses for the multi-start.
+
+:class:`Quintic` is the paper's Eq. (4)-(6): per joint
+``q(t) = c0 + c1 t + ... + c5 t^5`` with c0 = q0, c1 = qd0, free (c2, c3) and
+c4, c5 from the end conditions; the parameter vector is the paper's
+C = (c2_1, c3_1, c2_2, c3_2, c2_3, c3_3, tf). The scaled vector the NLP uses is
+z = (c2_1 tf^2, c3_1 tf^3, ..., tf): every entry but tf is in rad.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class PolynomialTrajectory:
+    """A joint trajectory made of polynomial pieces in time (SI units).
+
+    Attributes
+    ----------
+    breaks : numpy.ndarray
+        (P + 1,) increasing piece boundaries (s), ``breaks[0] = 0``, ``breaks[-1] = tf``.
+    coeffs : numpy.ndarray
+        (P, J, D + 1) coefficients per piece and joint, ascending powers of the
+        time since the piece's start: ``q_j(t) = sum_k coeffs[p, j, k] (t - breaks[p])^k``
+        (rad, rad/s, rad/s^2, ...).
+    """
+
+    breaks: np.ndarray
+    coeffs: np.ndarray
+
+    @property
+    def tf(self) -> float:
+        """Motion time (s)."""
+        return float(self.breaks[-1])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.coeffs.shape[1])
+
+    def derivative_coeffs(self, order: int) -> np.ndarray:
+        """Coefficients of the ``order``-th time derivative, shape (P, J, D + 1 - order)."""
+        c = self.coeffs
+        for _ in range(order):
+            k = np.arange(1, c.shape[-1])
+            c = c[..., 1:] * k
+        return c
+
+    def evaluate(self, t: Any, order: int = 0) -> np.ndarray:
+        """Joint angles (order 0, rad), speeds (1, rad/s) or accelerations (2, rad/s^2).
+
+        Parameters
+        ----------
+        t : array_like
+            Times (s), clipped to [0, tf].
+        order : int
+            Derivative order, 0, 1 or 2 (or higher).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``t.shape + (J,)``.
+        """
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.tf)
+        piece = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.breaks) - 2)
+        c = self.derivative_coeffs(order)[piece]  # (..., J, K)
+        dt = (t - self.breaks[piece])[..., None, None]
+        powers = dt ** np.arange(c.shape[-1])
+        return np.sum(c * powers, axis=-1)
+
+    def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, qd, qdd)`` at times ``t`` (rad, rad/s, rad/s^2), each ``t.shape + (J,)``."""
+        return self.evaluate(t, 0), self.evaluate(t, 1), self.evaluate(t, 2)
+
+
+class TrajectoryFamily(abc.ABC):
+    """Interface of a trajectory parameterization (see the module docstring)."""
+
+    #: short name, e.g. ``"quintic"``
+    name: str
+    #: length of the decision vector
+    n_vars: int
+
+    @abc.abstractmethod
+    def symbolic(self, z: Any, q0: Any, qd0: Any, qc: Any, s: float) -> tuple[Any, Any, Any]:
+        """casadi expressions of (q, qd, qdd) at normalised time ``s`` in [0, 1].
+
+        Parameters
+        ----------
+        z : casadi.SX or casadi.MX
+            Scaled decision vector, last entry tf (s).
+        q0, qd0, qc : casadi.SX or casadi.MX
+            Initial angles (rad), initial speeds (rad/s), objective angles (rad).
+        s : float or casadi.SX
+            Normalised time t / tf.
+
+        Returns
+        -------
+        tuple
+            (q, qd, qdd) as (J, 1) expressions in rad, rad/s, rad/s^2.
+        """
+
+    @abc.abstractmethod
+    def trajectory(self, z: Any, q0: Any, qd0: Any, qc: Any) -> PolynomialTrajectory:
+        """Numeric trajectory of a scaled decision vector ``z``."""
+
+    @abc.abstractmethod
+    def to_params(self, z: Any) -> np.ndarray:
+        """User-facing parameter vector of a scaled decision vector."""
+
+    @abc.abstractmethod
+    def from_params(self, params: Any) -> np.ndarray:
+        """Scaled decision vector of a user-facing parameter vector."""
+
+    @abc.abstractmethod
+    def guesses(self, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray, tfs: Any) -> np.ndarray:
+        """Deterministic initial guesses: (G, n_vars) scaled vectors for the durations ``tfs`` (s)."""
+
+
+class Quintic(TrajectoryFamily):
+    """The paper's quintic (Eq. 4-6) with free (c2, c3) per joint and tf.
+
+    Parameters
+    ----------
+    n_joints : int
+        Number of joints (3 for the HFM).
+    """
+
+    name = "quintic"
+
+    def __init__(self, n_joints: int = 3) -> None:
+        self.n_joints = n_joints
+        self.n_vars = 2 * n_joints + 1
+
+    @staticmethod
+    def scaled_coeffs(z: Any, q0: Any, qd0: Any, qc: Any, xp: Any = np) -> list[Any]:
+        """Scaled coefficients ``a_k = c_k tf^k`` (rad), k = 0..5, per joint.
+
+        Works for numpy arrays (``xp=np``, joints on the last axis) and casadi
+        column vectors (``xp=ca``).
+        """
+        n = len(q0) if xp is np else q0.shape[0]
+        tf = z[-1] if xp is np else z[2 * n]
+        if xp is np:
+            a2, a3 = z[..., 0 : 2 * n : 2], z[..., 1 : 2 * n : 2]
+        else:
+            a2, a3 = z[0 : 2 * n : 2], z[1 : 2 * n : 2]
+        a0, a1 = q0, qd0 * tf
+        rest = qc - a0 - a1 - a2 - a3  # a4 + a5
+        slope = -(a1 + 2 * a2 + 3 * a3)  # 4 a4 + 5 a5  (qdot(tf) = 0)
+        a4 = 5 * rest - slope
+        a5 = slope - 4 * rest
+        return [a0, a1, a2, a3, a4, a5]
+
+    def symbolic(self, z: Any, q0: Any, qd0: Any, qc: Any, s: float) -> tuple[Any, Any, Any]:
+        """casadi (q, qd, qdd) at normalised time ``s`` (see :meth:`TrajectoryFamily.symbolic`)."""
+        a = self.scaled_coeffs(z, q0, qd0, qc, xp=ca)
+        tf = z[2 * self.n_joints]
+        q = sum(a[k] * s**k for k in range(6))
+        dq = sum(k * a[k] * s ** (k - 1) for k in range(1, 6))
+        ddq = sum(k * (k - 1) * a[k] * s ** (k - 2) for k in range(2, 6))
+        return q, dq / tf, ddq / tf**2
+
+    def coefficients(self, z: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
+        """Polynomial coefficients in t, shape (J, 6), ascending powers (SI)."""
+        z = np.asarray(z, dtype=float)
+        a = self.scaled_coeffs(z, np.asarray(q0, float), np.asarray(qd0, float), np.asarray(qc, float))
+        tf = z[-1]
+        return np.stack([a[k] / tf**k for k in range(6)], axis=-1)
+
+    def trajectory(self, z: Any, q0: Any, qd0: Any, qc: Any) -> PolynomialTrajectory:
+        """Numeric :class:`PolynomialTrajectory` (one piece) of a scaled vector ``z``."""
+        z = np.asarray(z, dtype=float)
+        return PolynomialTrajectory(breaks=np.array([0.0, z[-1]]), coeffs=self.coefficients(z, q0, qd0, qc)[None])
+
+    def to_params(self, z: Any) -> np.ndarray:
+        """Paper's C = (c2_1, c3_1, ..., c2_J, c3_J, tf) of a scaled vector (SI)."""
+        z = np.array(z, dtype=float)
+        tf = z[..., -1:]
+        out = z.copy()
+        out[..., 0:-1:2] = z[..., 0:-1:2] / tf**2
+        out[..., 1:-1:2] = z[..., 1:-1:2] / tf**3
+        return out
+
+    def from_params(self, params: Any) -> np.ndarray:
+        """Scaled vector of the paper's C (inverse of :meth:`to_params`)."""
+        c = np.array(params, dtype=float)
+        tf = c[..., -1:]
+        out = c.copy()
+        out[..., 0:-1:2] = c[..., 0:-1:2] * tf**2
+        out[..., 1:-1:2] = c[..., 1:-1:2] * tf**3
+        return out
+
+    def from_coefficients(self, coeffs: Any, tf: float) -> np.ndarray:
+        """Paper's C from (J, 6) coefficients in t and the duration tf (s)."""
+        coeffs = np.asarray(coeffs, dtype=float)
+        c = np.empty(self.n_vars)
+        c[0:-1:2], c[1:-1:2], c[-1] = coeffs[:, 2], coeffs[:, 3], tf
+        return c
+
+    def guesses(self, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray, tfs: Any) -> np.ndarray:
+        """Two guesses per duration: the minimum-jerk shape (a2 = 0, a3 = 10 D) and the cubic
+        (a2 = 3 D, a3 = -2 D), D = qc - q0 - qd0 tf the displacement net of the initial
+        motion. (c4, c5 follow from the end conditions, so every guess meets them.)
+        """
+        out = []
+        for tf in np.atleast_1d(np.asarray(tfs, dtype=float)):
+            d = qc - q0 - qd0 * tf
+            for a2, a3 in ((0.0 * d, 10.0 * d), (3.0 * d, -2.0 * d)):
+                z = np.empty(self.n_vars)
+                z[0:-1:2], z[1:-1:2], z[-1] = a2, a3, tf
+                out.append(z)
+        return np.array(out)
