@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import os
 import pathlib
@@ -35,25 +36,28 @@ _DEVNULL: int | None = None
 
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout for the block.
+    """Silence stdout for the block, at the Python and at the C level.
 
     qpOASES prints a licence banner when it is set up and error lines for QPs it
-    cannot solve, straight to file descriptor 1, which would corrupt the JSON that
-    ``hfm solve --json`` writes there. Costs two ``dup2`` calls.
+    cannot solve (through casadi, into Python's ``sys.stdout``, or straight to file
+    descriptor 1), which would corrupt the JSON that ``hfm solve --json`` writes.
     """
     global _DEVNULL
+    sink = io.StringIO()
     try:
         sys.stdout.flush()
         fd = sys.stdout.fileno()
     except (AttributeError, OSError, ValueError):  # no real stdout (e.g. captured by a test runner)
-        yield
+        with contextlib.redirect_stdout(sink):
+            yield
         return
     if _DEVNULL is None:
         _DEVNULL = os.open(os.devnull, os.O_WRONLY)
     saved = os.dup(fd)
     os.dup2(_DEVNULL, fd)
     try:
-        yield
+        with contextlib.redirect_stdout(sink):
+            yield
     finally:
         os.dup2(saved, fd)
         os.close(saved)
@@ -141,7 +145,8 @@ def compile_cached(
         res = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if res.returncode != 0:
             warnings.warn(
-                f"compiling {name} failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}; using casadi's virtual machine",
+                f"compiling {name} failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}; "
+                "using casadi's virtual machine",
                 RuntimeWarning,
                 stacklevel=3,
             )

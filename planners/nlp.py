@@ -52,9 +52,13 @@ N_PARAM = 22
 #: joint-range tightening per unit of relative margin (rad): margin 0.01 -> 0.005 rad
 Q_MARGIN_PER_UNIT = 0.5
 
+_QP_OPTIONS: dict[str, dict[str, Any]] = {
+    "qpoases": {"printLevel": "none", "error_on_fail": False},
+    "daqp": {"error_on_fail": False},
+}
 _SQP_OPTIONS: dict[str, Any] = {
     "qpsol": "qpoases",
-    "qpsol_options": {"printLevel": "none", "error_on_fail": False},
+    "qpsol_options": _QP_OPTIONS["qpoases"],
     "convexify_strategy": "eigen-clip",
     "max_iter": 60,
     "print_header": False,
@@ -62,6 +66,7 @@ _SQP_OPTIONS: dict[str, Any] = {
     "print_status": False,
     "print_time": False,
     "error_on_fail": False,
+    "show_eval_warnings": False,  # NaN trial points are rejected by the line search; say nothing
 }
 
 
@@ -128,6 +133,7 @@ class TrajectoryNLP:
         x, w = np.polynomial.legendre.leggauss(cfg.n_quad)
         self.s_quad, self.w_quad = 0.5 * (x + 1.0), 0.5 * w
         self.point_fn = self._point_function()
+        self._gbounds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.compiled = False
         self.solver = self._make_solver(compile)
 
@@ -161,6 +167,8 @@ class TrajectoryNLP:
         return {"x": z, "p": p, "f": f, "g": g}
 
     def _make_solver(self, compile: bool | None) -> ca.Function:
+        qp = self.config.qpsol
+        opts = {**_SQP_OPTIONS, "qpsol": qp, "qpsol_options": _QP_OPTIONS.get(qp, {"error_on_fail": False})}
         if compile is not False:
             key = codegen.cache_key(
                 model=self.params.digest,
@@ -176,9 +184,9 @@ class TrajectoryNLP:
             if lib is not None:
                 self.compiled = True
                 with codegen.quiet_stdout():
-                    return ca.nlpsol("hfm_nlp", "sqpmethod", str(lib), _SQP_OPTIONS)
+                    return ca.nlpsol("hfm_nlp", "sqpmethod", str(lib), opts)
         with codegen.quiet_stdout():
-            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(ca.SX), _SQP_OPTIONS)
+            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(ca.SX), opts)
 
     # -------------------------------------------------------------- numbers ---
     def param_vector(self, problem: Problem, objective: bool = True) -> np.ndarray:
@@ -199,8 +207,19 @@ class TrajectoryNLP:
 
     def bounds(self, problem: Problem, margin: float | None = None) -> dict[str, np.ndarray]:
         """Variable and constraint bounds (tightened by ``margin``, default the config's)."""
-        cfg, prm = self.config, self.params
+        cfg = self.config
         m = cfg.margin if margin is None else margin
+        if m not in self._gbounds:
+            self._gbounds[m] = self._constraint_bounds(m)
+        lbg, ubg = self._gbounds[m]
+        nv = self.family.n_vars
+        lbx = np.full(nv, -np.inf)
+        ubx = np.full(nv, np.inf)
+        lbx[-1], ubx[-1] = min(cfg.tf_min, problem.t_max), problem.t_max
+        return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+
+    def _constraint_bounds(self, m: float) -> tuple[np.ndarray, np.ndarray]:
+        cfg, prm = self.config, self.params
         ng = cfg.n_grid
         lbg = np.full((N_CON_ROWS, ng), -np.inf)
         ubg = np.full((N_CON_ROWS, ng), np.inf)
@@ -213,11 +232,10 @@ class TrajectoryNLP:
         ubg[ROWS["v2"], inner] = (1 - m) ** 2
         a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / prm.qdd_max)
         lbg[ROWS["qdd"], -1], ubg[ROWS["qdd"], -1] = -a_end, a_end
-        nv = self.family.n_vars
-        lbx = np.full(nv, -np.inf)
-        ubx = np.full(nv, np.inf)
-        lbx[-1], ubx[-1] = min(cfg.tf_min, problem.t_max), problem.t_max
-        return {"lbx": lbx, "ubx": ubx, "lbg": lbg.ravel(order="F"), "ubg": ubg.ravel(order="F")}
+        lbg, ubg = lbg.ravel(order="F"), ubg.ravel(order="F")
+        lbg.setflags(write=False)
+        ubg.setflags(write=False)
+        return lbg, ubg
 
     def solve(
         self,
@@ -261,18 +279,28 @@ class TrajectoryNLP:
         if lam_x0 is not None:
             args["lam_x0"] = lam_x0
         t0 = time.perf_counter()
-        with codegen.quiet_stdout():
-            res = self.solver(**args)
+        try:
+            with codegen.quiet_stdout():
+                res = self.solver(**args)
+        except RuntimeError as exc:  # casadi raises on internal failures (e.g. a NaN it cannot step past)
+            t_ms = 1e3 * (time.perf_counter() - t0)
+            nan = np.full(self.family.n_vars, np.nan)
+            return RawSolution(
+                nan, float("nan"), np.zeros(0), np.zeros(0), False, f"solver error: {exc}"[:200], 0, t_ms
+            )
         t_ms = 1e3 * (time.perf_counter() - t0)
-        st = self.solver.stats()
+        try:
+            st = self.solver.stats()
+        except RuntimeError:  # stats of a run that failed deep inside the QP solver
+            st = {}
         return RawSolution(
             z=np.asarray(res["x"]).ravel(),
             f=float(res["f"]),
             lam_g=np.asarray(res["lam_g"]).ravel(),
             lam_x=np.asarray(res["lam_x"]).ravel(),
-            success=bool(st.get("success", False)),
+            success=bool(st.get("success", False)) and bool(np.all(np.isfinite(np.asarray(res["x"])))),
             status=str(st.get("return_status", "unknown")),
-            iterations=int(st.get("iter_count", -1)),
+            iterations=int(st.get("iter_count", 0)),
             t_ms=t_ms,
         )
 

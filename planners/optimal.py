@@ -28,6 +28,8 @@ from planners.verify import LIMIT_KEYS, Verification, Verifier
 DEFAULT_STARTS = 4
 #: bound tightenings tried in turn when a solution fails verification
 MARGIN_STEPS = (1.0, 2.0, 4.0)
+#: relative slack on tf in the second (least-P) stage of the beta = 1 tie-break
+TIE_BREAK_TOL = 1e-8
 
 
 class Status(str, enum.Enum):
@@ -295,16 +297,16 @@ class OptimalPlanner:
     def _least_power_at_min_time(
         self, problem: Problem, raw: RawSolution
     ) -> tuple[RawSolution | None, Verification | None, float]:
-        """Second stage of the beta = 1 tie-break: minimise P with tf <= tf* (1 + 1e-6)."""
+        """Second stage of the beta = 1 tie-break: minimise P with tf <= tf* (1 + TIE_BREAK_TOL)."""
         tf_star = float(raw.z[-1])
         p0 = problem.replace(beta=0.0)
-        raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + 1e-6)))
+        raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + TIE_BREAK_TOL)))
         if not raw2.success:
             return None, None, 0.0
         tv = time.perf_counter()
         ver2 = self.verify(problem, raw2.z)
         dt = 1e3 * (time.perf_counter() - tv)
-        if not ver2.feasible or raw2.z[-1] > tf_star * (1 + 1e-6):
+        if not ver2.feasible or raw2.z[-1] > tf_star * (1 + TIE_BREAK_TOL):
             return None, None, dt
         return raw2, ver2, dt
 
@@ -341,7 +343,7 @@ class OptimalPlanner:
         if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)):
             raise ValueError(f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}")
         if not 0 < guess[-1]:
-            raise ValueError(f"guess tf = {guess[-1]!r} s must be in (0, inf)")
+            raise ValueError(f"guess tf = {float(guess[-1])!r} s must be in (0, inf)")
         t0 = time.perf_counter()
         z0 = self.family.from_params(guess)
         objective = mode == "warm"

@@ -52,6 +52,8 @@ class PlannerConfig:
         satisfy the true limits (checked by :mod:`planners.verify`).
     tf_min : float
         Lower bound of tf in the NLP (s).
+    qpsol : str
+        QP solver of the SQP (a casadi conic plugin: ``"qpoases"``, ``"daqp"``, ...).
     """
 
     a_s: float = A_S
@@ -60,6 +62,7 @@ class PlannerConfig:
     n_quad: int = 10
     margin: float = 0.01
     tf_min: float = 0.05
+    qpsol: str = "qpoases"
 
     def __post_init__(self) -> None:
         for name, lo in (("a_s", 0.0), ("t_s", 0.0)):

@@ -119,15 +119,17 @@ def print_table5(planner: OptimalPlanner | None = None, starts: int | None = Non
         f"Table 5: q0 = {list(Q0)}, qc = {list(QC)} rad, alpha = 10, t_max = 2 s, "
         f"a_s = {cfg.a_s:g} rad/s^2, Vs = {pl.params.v_max_ee:.3f} m/s"
     )
-    head = f"{'beta':>5} | {'tf paper':>8} {'tf ours':>8} | {'P paper':>8} {'P ours':>8} {'dP':>7} | {'F ours':>8} | active"
+    head = (
+        f"{'beta':>5} | {'tf paper':>8} {'tf ours':>8} | {'P paper':>8} {'P ours':>8} {'dP':>7} | "
+        f"{'F ours':>8} | active"
+    )
     print(head)
     print("-" * len(head))
     for r in table5(pl, starts):
         res = r.result
         if not res.feasible:
-            print(
-                f"{r.beta:5.1f} | {r.tf_paper:8.2f} {'-':>8} | {r.p_paper:8.2f} {'-':>8} {'-':>7} | infeasible: {res.reason}"
-            )
+            blank = f"{'-':>8}"
+            print(f"{r.beta:5.1f} | {r.tf_paper:8.2f} {blank} | {r.p_paper:8.2f} {blank} {'-':>7} | {res.reason}")
             continue
         dp = 100.0 * (res.power - r.p_paper) / r.p_paper
         print(

@@ -61,55 +61,72 @@ class Verification:
         return [k for k, v in self.violations.items() if v > 0]
 
 
-def _poly_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact max and min of each joint's piecewise polynomial, and the time of its max |.|.
+def _kinematic_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact extrema of q, qd and qdd of a piecewise polynomial trajectory, in one batched pass.
 
-    Candidates are the piece ends and the real roots of the derivative inside each
-    piece, found for all joints at once as eigenvalues of companion matrices.
+    For each piece, joint and derivative order (0, 1, 2) the candidates are the
+    piece's ends and the real roots of the next derivative inside the piece. All
+    root problems are brought to one degree by multiplying with powers of t (which
+    only adds roots at t = 0, an end point anyway) and solved as eigenvalues of one
+    stack of companion matrices.
 
     Parameters
     ----------
     coeffs : numpy.ndarray
-        (P, J, K) ascending powers of the time since each piece's start.
+        (P, J, K) ascending powers of the time since each piece's start, K >= 4.
     breaks : numpy.ndarray
         (P + 1,) piece boundaries (s).
 
     Returns
     -------
-    tuple of numpy.ndarray
-        (max, min, time of max |value|), each (J,).
+    vmax, vmin, t_absmax : numpy.ndarray
+        (3, J) max, min and time of the max |value| of q, qd, qdd (rows).
+    ends : numpy.ndarray
+        (3, J, 2) values of q, qd, qdd at t = 0 and t = tf.
     """
-    n_pieces, n_joints, k = coeffs.shape
-    dt = np.diff(breaks)  # (P,)
-    cand = [np.zeros((n_pieces, n_joints, 1)), np.broadcast_to(dt[:, None, None], (n_pieces, n_joints, 1))]
-    if k > 2:
-        d = coeffs[..., 1:] * np.arange(1, k)  # derivative, (P, J, K - 1)
-        deg = k - 2
-        lead = d[..., -1]
-        scale = np.max(np.abs(d), axis=-1)
-        ok = np.abs(lead) > 1e-12 * np.maximum(scale, 1e-300)
-        roots = np.full((n_pieces, n_joints, deg), np.nan)
-        if np.any(ok):
-            comp = np.zeros((int(ok.sum()), deg, deg))
-            comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
-            comp[:, :, -1] = -d[ok][:, :-1] / lead[ok][:, None]
-            eig = np.linalg.eigvals(comp)
-            real = np.where(np.abs(eig.imag) <= 1e-9 * np.maximum(1.0, np.abs(eig.real)), eig.real, np.nan)
-            roots[ok] = real
-        for p, j in zip(*np.nonzero(~ok), strict=True):  # degenerate leading term: generic root finder
-            r = np.polynomial.polynomial.polyroots(np.trim_zeros(d[p, j], "b")) if np.any(d[p, j]) else []
-            r = np.asarray(r)
-            r = r.real[np.abs(r.imag) <= 1e-9] if r.size else r
-            roots[p, j, : len(r)] = r[:deg]
-        inside = (roots > 0) & (roots < dt[:, None, None])
-        cand.append(np.where(inside, roots, 0.0))
-    ts = np.concatenate(cand, axis=-1)  # (P, J, C)
-    vals = np.sum(coeffs[..., None, :] * ts[..., None] ** np.arange(k), axis=-1)
-    t_abs = ts + breaks[:-1, None, None]
-    flat_vals = vals.transpose(1, 0, 2).reshape(n_joints, -1)
-    flat_t = t_abs.transpose(1, 0, 2).reshape(n_joints, -1)
-    i_abs = np.argmax(np.abs(flat_vals), axis=1)
-    return flat_vals.max(axis=1), flat_vals.min(axis=1), flat_t[np.arange(n_joints), i_abs]
+    n_p, n_j, k = coeffs.shape
+    kk = np.arange(k)
+    # derivative orders 0, 1, 2 padded to k coefficients: (P, 3, J, k)
+    polys = np.zeros((n_p, 3, n_j, k))
+    polys[:, 0] = coeffs
+    polys[:, 1, :, : k - 1] = coeffs[..., 1:] * kk[1:]
+    polys[:, 2, :, : k - 2] = polys[:, 1, :, 1 : k - 1] * kk[1 : k - 1]
+    # their derivatives, shifted to a common degree k - 2 (multiply order o by t^o)
+    deg = k - 2
+    roots_poly = np.zeros((n_p, 3, n_j, k - 1))
+    for o in range(3):
+        d = polys[:, o, :, 1 : k - o] * kk[1 : k - o]  # derivative of order-o polynomial, degree k - 2 - o
+        roots_poly[:, o, :, o : o + d.shape[-1]] = d
+    flat = roots_poly.reshape(-1, k - 1)
+    lead = flat[:, -1]
+    ok = np.abs(lead) > 1e-12 * np.maximum(np.abs(flat).max(axis=1), 1e-300)
+    roots = np.zeros((flat.shape[0], deg))
+    if np.any(ok):
+        comp = np.zeros((int(ok.sum()), deg, deg))
+        comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+        comp[:, :, -1] = -flat[ok, :-1] / lead[ok, None]
+        eig = np.linalg.eigvals(comp)
+        roots[ok] = np.where(np.abs(eig.imag) <= 1e-9 * np.maximum(1.0, np.abs(eig.real)), eig.real, 0.0)
+    for i in np.nonzero(~ok)[0]:  # degenerate leading term (e.g. an exact cubic): generic root finder
+        c = np.trim_zeros(flat[i], "b")
+        if len(c) > 1:
+            r = np.polynomial.polynomial.polyroots(c)
+            r = r.real[np.abs(r.imag) <= 1e-9]
+            roots[i, : min(len(r), deg)] = r[:deg]
+    dt = np.diff(breaks)
+    roots = roots.reshape(n_p, 3, n_j, deg)
+    roots = np.where((roots > 0) & (roots < dt[:, None, None, None]), roots, 0.0)
+    ts = np.concatenate(
+        [np.zeros((n_p, 3, n_j, 1)), np.broadcast_to(dt[:, None, None, None], (n_p, 3, n_j, 1)), roots], -1
+    )
+    vals = np.einsum("pojk,pojck->pojc", polys, ts[..., None] ** kk)  # (P, 3, J, C)
+    t_abs = ts + breaks[:-1, None, None, None]
+    vals2 = vals.transpose(1, 2, 0, 3).reshape(3, n_j, -1)
+    t2 = t_abs.transpose(1, 2, 0, 3).reshape(3, n_j, -1)
+    i_abs = np.argmax(np.abs(vals2), axis=-1)
+    t_at = np.take_along_axis(t2, i_abs[..., None], axis=-1)[..., 0]
+    ends = np.stack([vals[0, :, :, 0], vals[-1, :, :, 1]], axis=-1)
+    return vals2.max(axis=-1), vals2.min(axis=-1), t_at, ends
 
 
 class Verifier:
@@ -145,9 +162,10 @@ class Verifier:
         self.tol = tol
         self._dense = self._dense_function(compile)
         self._buf, self._buf_eval = self._dense.buffer()
+        self._unit_grid = np.linspace(0.0, 1.0, n_dense)
 
     def _dense_function(self, compile: bool | None) -> ca.Function:
-        """(coeffs (3 x 6), t (1 x n)) -> rows tau (3), v (3), power^2 (1) at each time."""
+        """(coeffs (3 x 6), t (1 x n)) -> rows tau (3), |v|^2 (1), power^2 (1) at each time."""
         prm = self.params
         c, t = ca.SX.sym("c", 3, 6), ca.SX.sym("t")
         powers = ca.vertcat(*[t**k for k in range(6)])
@@ -156,12 +174,12 @@ class Verifier:
         q, qd, qdd = c @ powers, c @ dpow, c @ ddpow
         tau = rnea(q, qd, qdd, prm)
         v = jacobian_casadi(q, prm) @ qd
-        point = ca.Function("hfm_dense_point", [c, t], [ca.vertcat(tau, v, ca.sumsqr(qd * tau))])
+        point = ca.Function("hfm_dense_point", [c, t], [ca.vertcat(tau, ca.sumsqr(v), ca.sumsqr(qd * tau))])
         mapped = point.map(self.n_dense)
         cm, tm = ca.MX.sym("c", 3, 6), ca.MX.sym("t", 1, self.n_dense)
         fn = ca.Function("hfm_dense", [cm, tm], [mapped(cm, tm)])
         if compile is not False:
-            key = codegen.cache_key(model=prm.digest, n_dense=self.n_dense, what="dense")
+            key = codegen.cache_key(model=prm.digest, n_dense=self.n_dense, what="dense", rows=5)
 
             lib = codegen.compile_cached("hfm_dense", key, lambda path: codegen.generate_c(fn, path))
             if lib is not None:
@@ -187,38 +205,38 @@ class Verifier:
         viol: dict[str, float] = {}
         when: dict[str, float] = {}
         # exact polynomial extrema: q, qd, qdd
-        qmax, qmin, _ = _poly_extrema(traj.coeffs, traj.breaks)
-        viol["q"] = float(np.max(np.maximum(qmax - prm.q_max, prm.q_min - qmin)))
-        for key, order, lim in (("qd", 1, prm.qd_max), ("qdd", 2, prm.qdd_max)):
-            hi, lo, t_at = _poly_extrema(traj.derivative_coeffs(order), traj.breaks)
-            over = np.maximum(hi, -lo) - lim
-            viol[key] = float(np.max(over))
-            when[key] = float(t_at[int(np.argmax(over))])
+        vmax, vmin, t_at, ends = _kinematic_extrema(traj.coeffs, traj.breaks)
+        viol["q"] = float(np.max(np.maximum(vmax[0] - prm.q_max, prm.q_min - vmin[0])))
+        for row, key, lim in ((1, "qd", prm.qd_max), (2, "qdd", prm.qdd_max)):
+            over = np.maximum(vmax[row], -vmin[row]) - lim
+            j = int(np.argmax(over))
+            viol[key], when[key] = float(over[j]), float(t_at[row, j])
         viol["tf"] = tf - problem.t_max
-        qdd_end = traj.evaluate(tf, 2)
-        viol["qdd_end"] = float(np.max(np.abs(qdd_end)) - self.config.a_s)
+        viol["qdd_end"] = float(np.max(np.abs(ends[2, :, 1])) - self.config.a_s)
         # dense: torque, tip speed, power
-        ts = np.linspace(0.0, tf, self.n_dense)
+        ts = self._unit_grid * tf
         if traj.coeffs.shape[0] == 1 and traj.coeffs.shape[1:] == (3, 6):
             rows = self._eval_dense(traj.coeffs[0], ts)
         else:  # several pieces: evaluate piece by piece through the same function
             rows = self._dense_pieces(traj, ts)
         h = ts[1] - ts[0]
-        tau, v2 = rows[0:3], np.sum(rows[3:6] ** 2, axis=0, keepdims=True)
-        # bound the smooth signals (tau and -tau, |v|^2), not |tau| or |v| which have kinks at 0
-        top, when["tau"] = self._sampled_max(np.vstack([tau, -tau]), h, ts)
-        viol["tau"] = float(np.max(top - np.tile(prm.tau_max, 2)))
-        top, when["v_ee"] = self._sampled_max(v2, h, ts)
-        viol["v_ee"] = float(np.sqrt(max(top[0], 0.0)) - prm.v_max_ee)
-        power = float(np.sqrt(max(_simpson(rows[6], h), 0.0)))
+        # bound the smooth signals tau and |v|^2 (not |tau| or |v|, which have kinks at 0):
+        # between two samples a C2 function exceeds the larger one by at most h^2/8 max|f''|
+        sig = rows[0:4]  # tau (3) and |v|^2
+        slack = np.abs(np.diff(sig, 2, axis=1)).max(axis=1) / 8.0
+        i_hi, i_lo = sig.argmax(axis=1), sig.argmin(axis=1)
+        rng4 = np.arange(4)
+        hi, lo = sig[rng4, i_hi] + slack, sig[rng4, i_lo] - slack
+        over = np.maximum(hi[:3], -lo[:3]) - prm.tau_max
+        j = int(np.argmax(over))
+        viol["tau"] = float(over[j])
+        when["tau"] = float(ts[i_hi[j] if hi[j] >= -lo[j] else i_lo[j]])
+        viol["v_ee"] = float(np.sqrt(max(hi[3], 0.0)) - prm.v_max_ee)
+        when["v_ee"] = float(ts[i_hi[3]])
+        power = float(np.sqrt(max(_simpson(rows[4], h), 0.0)))
         # boundary conditions
         bc = np.concatenate(
-            [
-                traj.evaluate(0.0) - problem.q0,
-                traj.evaluate(0.0, 1) - problem.qd0,
-                traj.evaluate(tf) - problem.qc,
-                traj.evaluate(tf, 1),
-            ]
+            [ends[0, :, 0] - problem.q0, ends[1, :, 0] - problem.qd0, ends[0, :, 1] - problem.qc, ends[1, :, 1]]
         )
         boundary = float(np.max(np.abs(bc)))
         scale = {
@@ -240,10 +258,10 @@ class Verifier:
         )
 
     def _eval_dense(self, coeffs: np.ndarray, ts: np.ndarray) -> np.ndarray:
-        """Dense rows (7, n) through casadi's zero-copy buffer interface."""
+        """Dense rows (5, n) through casadi's zero-copy buffer interface."""
         c = np.array(coeffs, dtype=float).ravel(order="F")  # casadi is column-major; keep alive
         t = np.ascontiguousarray(ts, dtype=float)
-        out = np.empty((self.n_dense, 7))  # row-major (n, 7) == column-major (7, n)
+        out = np.empty((self.n_dense, 5))  # row-major (n, 5) == column-major (5, n)
         self._buf.set_arg(0, memoryview(c))
         self._buf.set_arg(1, memoryview(t))
         self._buf.set_res(0, memoryview(out.reshape(-1)))
@@ -252,18 +270,6 @@ class Verifier:
 
     def _dense_pieces(self, traj: PolynomialTrajectory, ts: np.ndarray) -> np.ndarray:
         raise NotImplementedError("dense evaluation of multi-piece trajectories comes with the piecewise family")
-
-    @staticmethod
-    def _sampled_max(vals: np.ndarray, h: float, ts: np.ndarray) -> tuple[np.ndarray, float]:
-        """Upper bound of each row's maximum over [0, tf], and the time of the largest sample.
-
-        Between two samples a C2 function exceeds the larger sample by at most
-        ``h^2 / 8 * max|f''|``; ``f''`` is estimated by second differences.
-        """
-        curv = np.abs(np.diff(vals, n=2, axis=1)).max(axis=1) / h**2
-        top = vals.max(axis=1) + h**2 / 8.0 * curv
-        j = int(np.argmax(vals.max(axis=1)))
-        return top, float(ts[int(np.argmax(vals[j]))])
 
 
 def _simpson(y: np.ndarray, h: float) -> float:

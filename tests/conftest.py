@@ -41,3 +41,18 @@ def random_states(params, rng):
     qd = rng.uniform(-1.5, 1.5, (n, 3)) * params.qd_max
     qdd = rng.uniform(-1.5, 1.5, (n, 3)) * params.qdd_max
     return q, qd, qdd
+
+
+@pytest.fixture(scope="session")
+def planner():
+    """The shared default planner (its compiled code is built once per machine, then cached)."""
+    from planners.optimal import default_planner
+
+    return default_planner()
+
+
+@pytest.fixture(scope="session")
+def table5_case():
+    from planners.table5 import Q0, QC
+
+    return np.array(Q0), np.array(QC)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from typing import Any
 
@@ -16,6 +17,26 @@ def info() -> dict[str, Any]:
     return {**env_cli.robot_info(), **planner_cli.planner_info()}
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "nlp":
+        from training.bench_nlp import bench_nlp
+
+        if args.n < 1:
+            raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")
+        bench_nlp(n=args.n, seed=args.seed, slsqp=not args.no_slsqp, qpsol=args.qpsol)
+    return 0
+
+
+def _register_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks that print tables (nlp: planner speed and optimality)")
+    p.add_argument("what", choices=["nlp"], help="which benchmark")
+    p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
+    p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
+    p.add_argument("--qpsol", default="qpoases", help="QP solver inside the SQP (default qpoases; e.g. daqp)")
+    p.set_defaults(func=_cmd_bench)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hfm`` argument parser with all sub-commands."""
     parser = argparse.ArgumentParser(
@@ -26,12 +47,36 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     env_cli.register(sub, info_fn=info)
     planner_cli.register(sub)
+    _register_bench(sub)
     return parser
+
+
+#: options taking comma-separated numbers that may start with a minus sign
+VECTOR_OPTIONS = ("--q0", "--qc", "--qd0")
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--q0 -0.3,0.2,-1`` -> ``--q0=-0.3,0.2,-1`` (argparse takes ``-0.3,...`` for an option)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if tok in VECTOR_OPTIONS and nxt is not None and nxt.startswith("-") and nxt[1:2] in set("0123456789."):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hfm``; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if hasattr(signal, "SIGPIPE"):  # `hfm table5 | head` ends quietly, like other command-line tools
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    args = build_parser().parse_args(_join_negative_values(argv))
     return env_cli.run(args)
 
 

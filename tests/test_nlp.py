@@ -1,0 +1,80 @@
+"""The NLP's objective against an independent quadrature; compiled and VM solvers agree."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from hfm_env.dynamics import dynamics
+from planners import codegen
+from planners.nlp import TrajectoryNLP
+from planners.problem import Problem
+
+
+def _reference_power(tr, params) -> float:
+    """P of Eq. (9) by adaptive quadrature of the numeric dynamics (independent of the NLP)."""
+    dyn = dynamics(params)
+
+    def integrand(t: float) -> float:
+        q, qd, qdd = tr.state(t)
+        tau = dyn.inverse_dynamics(q, qd, qdd)
+        return float(np.sum((qd * tau) ** 2))
+
+    val, _ = quad(integrand, 0.0, tr.tf, epsabs=0, epsrel=1e-11, limit=200)
+    return float(np.sqrt(val))
+
+
+def test_objective_and_power_equal_dense_quadrature(planner, rng):
+    nlp = planner.nlp
+    for _ in range(10):
+        pb = Problem.make(rng.uniform(-0.6, 0.6, 3) * [1, 1, 0] + [0, 0, -1.2], [0.3, 0.2, -0.9], beta=rng.uniform())
+        z = planner.start_guesses(pb, 1)[0]
+        z[:-1] += rng.normal(0, 0.3, 6)
+        z[-1] = rng.uniform(0.8, 2.0)
+        tr = planner.family.trajectory(z, pb.q0, pb.qd0, pb.qc)
+        ref = _reference_power(tr, pb.params)
+        f, p_nlp = nlp.objective(pb, z)
+        assert p_nlp == pytest.approx(ref, rel=1e-4)  # the NLP's 10-node Gauss-Legendre rule
+        assert f == pytest.approx(pb.beta * 10.0 * z[-1] + (1 - pb.beta) * p_nlp, rel=1e-12)
+        ver = planner.verifier.check(tr, pb)
+        assert ver.power == pytest.approx(ref, rel=1e-6)  # the verifier's dense Simpson rule
+
+
+def test_virtual_machine_solver_matches_compiled(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], beta=0.5)
+    vm = TrajectoryNLP(planner.params, planner.config, compile=False)
+    assert not vm.compiled
+    z0 = planner.start_guesses(pb, 1)[0]
+    a, b = vm.solve(pb, z0), planner.nlp.solve(pb, z0)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.z, b.z, rtol=1e-6, atol=1e-8)
+
+
+def test_no_compiler_falls_back_with_a_warning(planner, monkeypatch, tmp_path):
+    monkeypatch.setenv("HFM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        nlp = TrajectoryNLP(planner.params, planner.config)
+    assert not nlp.compiled
+    assert any("no C compiler" in str(w.message) for w in caught)
+    assert not list(tmp_path.iterdir())
+
+
+def test_compiled_code_is_cached_on_disk(planner):
+    if not planner.nlp.compiled:
+        pytest.skip("no C compiler on this machine")
+    libs = list(codegen.cache_dir().glob("hfm_nlp-*.so"))
+    assert libs
+    again = TrajectoryNLP(planner.params, planner.config)  # loads, does not compile
+    assert again.compiled
+
+
+def test_cache_key_changes_with_the_model(planner):
+    k1 = codegen.cache_key(model=planner.params.digest, n_grid=21)
+    assert k1 == codegen.cache_key(model=planner.params.digest, n_grid=21)
+    assert k1 != codegen.cache_key(model="other", n_grid=21)
+    assert k1 != codegen.cache_key(model=planner.params.digest, n_grid=31)

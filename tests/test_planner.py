@@ -1,0 +1,130 @@
+"""The planner: verified global optima, Table 5 trends, refinement, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planners.optimal import Status
+from planners.problem import Problem
+from planners.table5 import PAPER, table5
+from training.bench_nlp import random_problems
+
+
+def test_optima_are_verified_and_no_worse_than_random_starts(planner):
+    problems = random_problems(50, seed=123)
+    rng = np.random.default_rng(99)
+    feasible = 0
+    for pb in problems:
+        res = planner.solve(pb)
+        if not res.feasible:
+            assert res.status is Status.INFEASIBLE and res.reason
+            continue
+        feasible += 1
+        assert res.status is Status.OPTIMAL
+        assert planner.verify(pb, res.z).feasible
+        d = pb.qc - pb.q0
+        best_random = np.inf
+        for _ in range(20):
+            z0 = np.empty(7)
+            z0[-1] = rng.uniform(0.5, pb.t_max)
+            z0[0:-1:2] = rng.normal(0.0, 3.0, 3) * d
+            z0[1:-1:2] = rng.normal(0.0, 3.0, 3) * d
+            raw = planner.nlp.solve(pb, z0)
+            if raw.success:
+                ver = planner.verify(pb, raw.z)
+                if ver.feasible:
+                    best_random = min(best_random, pb.beta * pb.alpha * raw.z[-1] + (1 - pb.beta) * ver.power)
+        assert res.cost <= best_random * (1 + 1e-6) + 1e-9
+    assert feasible >= 45
+
+
+def test_table5_trend(planner):
+    rows = table5(planner)
+    assert [r.beta for r in rows] == sorted(PAPER)
+    tf = np.array([r.result.tf for r in rows])
+    power = np.array([r.result.power for r in rows])
+    assert all(r.result.feasible for r in rows)
+    assert np.all(np.diff(tf) <= 1e-6), tf  # motion time non-increasing in beta
+    assert np.all(np.diff(power) >= -1e-6), power  # power non-decreasing in beta
+    assert tf[0] == pytest.approx(2.0)  # the t_max bound at beta = 0, as in the paper
+    # calibrated: the P column within 2 % where the paper's optimum is unambiguous (beta < 1)
+    for r in rows[:-1]:
+        assert r.result.power == pytest.approx(r.p_paper, rel=0.02), r.beta
+
+
+def test_beta_one_tie_break_gives_least_power(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], beta=1.0)
+    res = planner.solve(pb)
+    assert res.feasible and "tie-break" in res.method
+    # any other minimum-time start found by the NLP alone has at least this power
+    for z0 in planner.start_guesses(pb, 6):
+        raw = planner.nlp.solve(pb, z0)
+        if raw.success and abs(raw.z[-1] - res.tf) < 1e-6 * res.tf:
+            ver = planner.verify(pb, raw.z)
+            if ver.feasible:
+                assert res.power <= ver.power + 1e-6
+
+
+def test_single_start_and_moving_start(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [0.8, 0.3, -1.0], qd0=[0.5, -0.2, 0.3], beta=0.5)
+    one = planner.solve(pb, starts=1)
+    many = planner.solve(pb)
+    assert one.feasible and many.feasible
+    assert many.cost <= one.cost + 1e-9
+    np.testing.assert_allclose(many.trajectory.evaluate(0.0, 1), [0.5, -0.2, 0.3], atol=1e-12)
+
+
+def test_refinement_from_a_neighbour(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], beta=0.5)
+    nb = planner.solve(pb.replace(qc=[1.25, 0.45, -0.95]))
+    glob = planner.solve(pb)
+    feas = planner.refine(pb, nb.params, mode="feasibility", lam_g=nb.lam_g, lam_x=nb.lam_x)
+    warm = planner.refine(pb, nb.params, mode="warm", lam_g=nb.lam_g, lam_x=nb.lam_x)
+    assert feas.feasible and feas.status is Status.FEASIBLE
+    assert warm.feasible and warm.status is Status.OPTIMAL
+    assert warm.cost == pytest.approx(glob.cost, rel=1e-6)
+    assert feas.cost >= glob.cost - 1e-9  # a feasible point is no better than the optimum
+    cold = planner.refine(pb, nb.params, mode="warm")  # multipliers are optional
+    assert cold.cost == pytest.approx(glob.cost, rel=1e-6)
+
+
+def test_infeasible_request_is_a_result_not_an_exception(planner):
+    res = planner.solve(Problem.make([-1.5, 0.0, -1.0], [1.5, 0.0, -1.0], t_max=0.3))
+    assert not res.feasible
+    assert res.status is Status.INFEASIBLE
+    assert "t_max" in res.reason or "violates" in res.reason
+    out = res.to_json()
+    assert out["feasible"] is False and out["status"].startswith("infeasible")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"q0": [0.0, 1.0, -1.0]}, r"q0 = \[0, 1, -1\] rad is outside the allowed range"),
+        ({"qc": [0.0, 0.0, 0.5]}, r"qc = .* is outside the allowed range .*\[-2.35619, 0\]"),
+        ({"q0": [0.0, np.nan, -1.0]}, "q0 must be finite"),
+        ({"t_max": 0.0}, r"t_max must be in \(0, inf\) s; got 0.0"),
+        ({"t_max": -1.0}, "t_max must be in"),
+        ({"beta": 1.5}, r"beta must be in \[0, 1\]; got 1.5"),
+        ({"beta": float("inf")}, "beta must be a finite number"),
+        ({"qd0": [5.0, 0.0, 0.0]}, r"qd0\[0\] = 5 rad/s is outside the allowed range \[-1.74533, 1.74533\]"),
+        ({"q0": [0.0, 0.0]}, r"q0 must have shape \(3,\)"),
+    ],
+)
+def test_bad_requests_raise(kwargs, match):
+    args = {"q0": [-0.3, -0.2, -1.7], "qc": [1.3, 0.5, -0.9], **kwargs}
+    with pytest.raises(ValueError, match=match):
+        Problem.make(**args)
+
+
+def test_bad_refinement_inputs(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
+    with pytest.raises(ValueError, match="mode must be one of"):
+        planner.refine(pb, np.ones(7), mode="fast")
+    with pytest.raises(ValueError, match="guess must be 7 finite numbers"):
+        planner.refine(pb, np.ones(6))
+    with pytest.raises(ValueError, match=r"guess tf = -1.0 s must be in \(0, inf\)"):
+        planner.refine(pb, np.r_[np.ones(6), -1.0])
+    with pytest.raises(ValueError, match="starts must be"):
+        planner.solve(pb, starts=0)

@@ -1,0 +1,139 @@
+"""``hfm solve``, ``hfm table5``, ``hfm curves``, ``hfm bench nlp`` and the planner's ``hfm info`` fields."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from training.cli import main
+
+Q0, QC = "-0.3,-0.2,-1.7", "1.3,0.5,-0.9"
+KEYS = {
+    "q0",
+    "qd0",
+    "qc",
+    "beta",
+    "alpha",
+    "t_max",
+    "tf",
+    "power",
+    "cost",
+    "params",
+    "coeffs",
+    "feasible",
+    "violations",
+    "status",
+    "timing_ms",
+    "method",
+}
+
+
+def _json(capsys):
+    out = capsys.readouterr().out
+    try:
+        return json.loads(out)
+    except json.JSONDecodeError as exc:
+        raise AssertionError(f"stdout is not one JSON object: {out!r}") from exc
+
+
+def test_solve_json(capsys, planner):
+    assert main(["solve", "--q0", Q0, "--qc", QC, "--beta", "0.6", "--json"]) == 0
+    out = _json(capsys)
+    assert KEYS <= set(out)
+    assert out["feasible"] is True and out["status"] == "optimal"
+    assert set(out["violations"]) == {"q", "qd", "qdd", "tau", "v_ee", "qdd_end", "tf"}
+    assert all(v <= 0 for v in out["violations"].values())
+    assert len(out["params"]) == 7 and np.array(out["coeffs"]).shape == (3, 6)
+    assert out["params"][-1] == pytest.approx(out["tf"])
+    assert out["timing_ms"]["total"] > 0
+    c = np.array(out["coeffs"])
+    np.testing.assert_allclose(c[:, 0], [-0.3, -0.2, -1.7])  # c0 = q0, ascending powers
+    np.testing.assert_allclose(c @ out["tf"] ** np.arange(6), [1.3, 0.5, -0.9], atol=1e-9)
+
+
+def test_solve_single_start_and_initial_speed(capsys, planner):
+    assert main(["solve", "--q0", Q0, "--qc", QC, "--qd0", "0.2,-0.1,0", "--starts", "1", "--json"]) == 0
+    out = _json(capsys)
+    assert out["method"] == "single start" and out["qd0"] == [0.2, -0.1, 0.0]
+
+
+def test_solve_text(capsys, planner):
+    assert main(["solve", "--q0", Q0, "--qc", QC]) == 0
+    assert "tf" in capsys.readouterr().out
+
+
+def test_solve_infeasible_exits_non_zero(capsys, planner):
+    rc = main(["solve", "--q0", "-1.5,0,-1", "--qc", "1.5,0,-1", "--t-max", "0.3", "--json"])
+    assert rc == 1
+    out = _json(capsys)
+    assert out["feasible"] is False and out["status"].startswith("infeasible")
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--qc", "1.3,0.5,0.9"], "qc = [1.3, 0.5, 0.9] rad is outside the allowed range"),
+        (["--beta", "2"], "beta must be in [0, 1]; got 2.0"),
+        (["--t-max", "0"], "t_max must be in (0, inf) s; got 0.0"),
+    ],
+)
+def test_solve_invalid(capsys, planner, argv, match):
+    base = {"--q0": Q0, "--qc": QC}
+    for k, v in zip(argv[::2], argv[1::2], strict=True):
+        base[k] = v
+    args = [x for kv in base.items() for x in kv]
+    assert main(["solve", *args]) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err
+    assert main(["solve", *args, "--json"]) == 2
+    out = _json(capsys)
+    assert out["feasible"] is False and match in out["status"]
+
+
+def test_solve_batch(tmp_path, capsys, planner):
+    lines = [
+        json.dumps({"q0": [-0.3, -0.2, -1.7], "qc": [1.3, 0.5, -0.9]}),
+        "not json",
+        json.dumps({"q0": [-0.3, -0.2, -1.7], "qc": [1.3, 0.5, 0.9]}),
+        json.dumps({"q0": [-0.3, -0.2, -1.7], "qc": [0.8, 0.3, -1.0], "qd0": [0.1, 0, 0], "beta": 1.0, "t_max": 1.8}),
+        json.dumps({"q0": [-0.3, -0.2, -1.7]}),
+    ]
+    f = tmp_path / "req.jsonl"
+    f.write_text("\n".join(lines) + "\n")
+    assert main(["solve", "--batch", str(f)]) == 0
+    out = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(out) == 5
+    assert out[0]["feasible"] and out[3]["feasible"]
+    assert out[3]["beta"] == 1.0 and out[3]["t_max"] == 1.8
+    assert out[1]["status"].startswith("invalid: line 2")
+    assert "qc = [1.3, 0.5, 0.9] rad is outside" in out[2]["status"]
+    assert "needs 'qc'" in out[4]["status"]
+
+
+def test_info_has_planner_fields(capsys):
+    assert main(["info", "--json"]) == 0
+    info = _json(capsys)
+    assert {"a_s", "Ts", "t_max", "alpha", "beta"} <= set(info)
+    assert info["alpha"] == 10.0 and info["t_max"] == 2.0
+
+
+def test_table5_prints(capsys, planner):
+    assert main(["table5"]) == 0
+    out = capsys.readouterr().out
+    assert "tf paper" in out and "Minimum motion time" in out
+    assert out.count("|") > 30
+
+
+def test_curves_writes_png(tmp_path, capsys, planner):
+    out = tmp_path / "c.png"
+    assert main(["curves", "--q0", "-0.53,-0.13,-1.71", "--qc", "-0.23,-0.40,-1.12", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bench_nlp_runs_small(capsys, planner):
+    assert main(["bench", "nlp", "--n", "3", "--seed", "5"]) == 0
+    out = capsys.readouterr().out
+    for text in ("cold single start", "multi-start", "warm refine", "feasibility-only", "SLSQP", "speed-up"):
+        assert text in out
