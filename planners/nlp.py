@@ -136,6 +136,7 @@ class TrajectoryNLP:
         self._gbounds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.compiled = False
         self.solver = self._make_solver(compile)
+        self._bind_buffers()
 
     # ----------------------------------------------------------------- model ---
     def _point_function(self) -> ca.Function:
@@ -271,38 +272,52 @@ class TrajectoryNLP:
         b = self.bounds(problem, margin)
         if t_max is not None:
             b["ubx"][-1] = t_max
-        z0 = np.array(z0, dtype=float)
-        z0[-1] = np.clip(z0[-1], b["lbx"][-1], b["ubx"][-1])
-        args: dict[str, Any] = {"x0": z0, "p": self.param_vector(problem, objective), **b}
-        if lam_g0 is not None:
-            args["lam_g0"] = lam_g0
-        if lam_x0 is not None:
-            args["lam_x0"] = lam_x0
+        io = self._io
+        io["x0"][:] = z0
+        io["x0"][-1] = np.clip(io["x0"][-1], b["lbx"][-1], b["ubx"][-1])
+        io["p"][:] = self.param_vector(problem, objective)
+        for key in ("lbx", "ubx", "lbg", "ubg"):
+            io[key][:] = b[key]
+        io["lam_x0"][:] = 0.0 if lam_x0 is None else lam_x0
+        io["lam_g0"][:] = 0.0 if lam_g0 is None else lam_g0
         t0 = time.perf_counter()
         try:
             with codegen.quiet_stdout():
-                res = self.solver(**args)
+                self._eval()
         except RuntimeError as exc:  # casadi raises on internal failures (e.g. a NaN it cannot step past)
             t_ms = 1e3 * (time.perf_counter() - t0)
             nan = np.full(self.family.n_vars, np.nan)
-            return RawSolution(
-                nan, float("nan"), np.zeros(0), np.zeros(0), False, f"solver error: {exc}"[:200], 0, t_ms
-            )
+            status = f"solver error: {exc}"[:200]
+            return RawSolution(nan, float("nan"), np.zeros(0), np.zeros(0), False, status, 0, t_ms)
         t_ms = 1e3 * (time.perf_counter() - t0)
         try:
-            st = self.solver.stats()
+            st = self._buf.stats()
         except RuntimeError:  # stats of a run that failed deep inside the QP solver
             st = {}
+        z = io["x"].copy()
         return RawSolution(
-            z=np.asarray(res["x"]).ravel(),
-            f=float(res["f"]),
-            lam_g=np.asarray(res["lam_g"]).ravel(),
-            lam_x=np.asarray(res["lam_x"]).ravel(),
-            success=bool(st.get("success", False)) and bool(np.all(np.isfinite(np.asarray(res["x"])))),
+            z=z,
+            f=float(io["f"][0]),
+            lam_g=io["lam_g"].copy(),
+            lam_x=io["lam_x"].copy(),
+            success=bool(st.get("success", False)) and bool(np.all(np.isfinite(z))),
             status=str(st.get("return_status", "unknown")),
             iterations=int(st.get("iter_count", 0)),
             t_ms=t_ms,
         )
+
+    def _bind_buffers(self) -> None:
+        """Bind numpy arrays to the solver's inputs and outputs (casadi's zero-copy buffer call)."""
+        nv, ng = self.family.n_vars, N_CON_ROWS * self.config.n_grid
+        sizes_in = {"x0": nv, "p": N_PARAM, "lbx": nv, "ubx": nv, "lbg": ng, "ubg": ng, "lam_x0": nv, "lam_g0": ng}
+        sizes_out = {"x": nv, "f": 1, "g": ng, "lam_x": nv, "lam_g": ng, "lam_p": N_PARAM}
+        self._io = {k: np.zeros(n) for k, n in {**sizes_in, **sizes_out}.items()}
+        with codegen.quiet_stdout():  # qpOASES greets when its memory is set up
+            self._buf, self._eval = self.solver.buffer()
+        for i, name in enumerate(self.solver.name_in()):
+            self._buf.set_arg(i, memoryview(self._io[name]))
+        for i, name in enumerate(self.solver.name_out()):
+            self._buf.set_res(i, memoryview(self._io[name]))
 
     def grid_values(self, problem: Problem, z: np.ndarray) -> np.ndarray:
         """The 14 per-point rows at the grid and quadrature nodes, shape (14, n_grid + n_quad)."""

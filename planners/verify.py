@@ -16,6 +16,7 @@ m/s, rad/s^2, s) as ``worst value - limit``: <= 0 when satisfied.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -61,6 +62,27 @@ class Verification:
         return [k for k, v in self.violations.items() if v > 0]
 
 
+@functools.cache
+def _derivative_maps(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Linear maps from polynomial coefficients (k, ascending) to
+
+    * ``E[o]`` (k x k): the coefficients of the o-th derivative, o = 0, 1, 2;
+    * ``D[o]`` (k x k-1): the coefficients of the (o+1)-th derivative times t^o,
+      so that the three root problems share the degree k - 2.
+    """
+    deriv = np.zeros((k, k))  # c -> c' (padded)
+    for i in range(1, k):
+        deriv[i, i - 1] = i
+    e = [np.eye(k), deriv, deriv @ deriv]
+    d = []
+    for o in range(3):
+        shift = np.zeros((k, k - 1))  # multiply by t^o: index i -> i + o, keep k - 1 coefficients
+        for i in range(k - 1 - o):
+            shift[i, i + o] = 1.0
+        d.append(e[o] @ deriv @ shift)
+    return np.stack(e), np.stack(d)
+
+
 def _kinematic_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Exact extrema of q, qd and qdd of a piecewise polynomial trajectory, in one batched pass.
 
@@ -85,46 +107,38 @@ def _kinematic_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarr
         (3, J, 2) values of q, qd, qdd at t = 0 and t = tf.
     """
     n_p, n_j, k = coeffs.shape
-    kk = np.arange(k)
-    # derivative orders 0, 1, 2 padded to k coefficients: (P, 3, J, k)
-    polys = np.zeros((n_p, 3, n_j, k))
-    polys[:, 0] = coeffs
-    polys[:, 1, :, : k - 1] = coeffs[..., 1:] * kk[1:]
-    polys[:, 2, :, : k - 2] = polys[:, 1, :, 1 : k - 1] * kk[1 : k - 1]
-    # their derivatives, shifted to a common degree k - 2 (multiply order o by t^o)
+    emap, dmap = _derivative_maps(k)
+    polys = coeffs[:, None] @ emap[None]  # (P, 3, J, k): q, qd, qdd
+    flat = (coeffs[:, None] @ dmap[None]).reshape(-1, k - 1)  # their derivatives (times t^o), degree k - 2
     deg = k - 2
-    roots_poly = np.zeros((n_p, 3, n_j, k - 1))
-    for o in range(3):
-        d = polys[:, o, :, 1 : k - o] * kk[1 : k - o]  # derivative of order-o polynomial, degree k - 2 - o
-        roots_poly[:, o, :, o : o + d.shape[-1]] = d
-    flat = roots_poly.reshape(-1, k - 1)
     lead = flat[:, -1]
     ok = np.abs(lead) > 1e-12 * np.maximum(np.abs(flat).max(axis=1), 1e-300)
     roots = np.zeros((flat.shape[0], deg))
-    if np.any(ok):
-        comp = np.zeros((int(ok.sum()), deg, deg))
+    if np.all(ok):
+        comp = np.zeros((flat.shape[0], deg, deg))
         comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
-        comp[:, :, -1] = -flat[ok, :-1] / lead[ok, None]
+        comp[:, :, -1] = -flat[:, :-1] / lead[:, None]
         eig = np.linalg.eigvals(comp)
-        roots[ok] = np.where(np.abs(eig.imag) <= 1e-9 * np.maximum(1.0, np.abs(eig.real)), eig.real, 0.0)
-    for i in np.nonzero(~ok)[0]:  # degenerate leading term (e.g. an exact cubic): generic root finder
-        c = np.trim_zeros(flat[i], "b")
-        if len(c) > 1:
-            r = np.polynomial.polynomial.polyroots(c)
-            r = r.real[np.abs(r.imag) <= 1e-9]
-            roots[i, : min(len(r), deg)] = r[:deg]
-    dt = np.diff(breaks)
+        roots = np.where(np.abs(eig.imag) <= 1e-9 * np.maximum(1.0, np.abs(eig.real)), eig.real, 0.0)
+    else:  # a degenerate leading term (e.g. an exact cubic): generic root finder, row by row
+        for i, c in enumerate(flat):
+            c = np.trim_zeros(c, "b")
+            if len(c) > 1:
+                r = np.polynomial.polynomial.polyroots(c)
+                r = r.real[np.abs(r.imag) <= 1e-9]
+                roots[i, : min(len(r), deg)] = r[:deg]
+    dt = np.diff(breaks)[:, None, None, None]
     roots = roots.reshape(n_p, 3, n_j, deg)
-    roots = np.where((roots > 0) & (roots < dt[:, None, None, None]), roots, 0.0)
-    ts = np.concatenate(
-        [np.zeros((n_p, 3, n_j, 1)), np.broadcast_to(dt[:, None, None, None], (n_p, 3, n_j, 1)), roots], -1
-    )
-    vals = np.einsum("pojk,pojck->pojc", polys, ts[..., None] ** kk)  # (P, 3, J, C)
-    t_abs = ts + breaks[:-1, None, None, None]
-    vals2 = vals.transpose(1, 2, 0, 3).reshape(3, n_j, -1)
-    t2 = t_abs.transpose(1, 2, 0, 3).reshape(3, n_j, -1)
-    i_abs = np.argmax(np.abs(vals2), axis=-1)
-    t_at = np.take_along_axis(t2, i_abs[..., None], axis=-1)[..., 0]
+    inside = np.where((roots > 0) & (roots < dt), roots, 0.0)
+    ts = np.concatenate([np.zeros((n_p, 3, n_j, 1)), np.broadcast_to(dt, (n_p, 3, n_j, 1)), inside], axis=-1)
+    vals = ((ts[..., None] ** np.arange(k)) @ polys[..., None])[..., 0]  # (P, 3, J, C)
+    if n_p == 1:
+        vals2, t2 = vals[0], ts[0]
+    else:
+        vals2 = vals.transpose(1, 2, 0, 3).reshape(3, n_j, -1)
+        t2 = (ts + breaks[:-1, None, None, None]).transpose(1, 2, 0, 3).reshape(3, n_j, -1)
+    i_abs = np.abs(vals2).argmax(axis=-1)
+    t_at = t2[np.arange(3)[:, None], np.arange(n_j)[None, :], i_abs]
     ends = np.stack([vals[0, :, :, 0], vals[-1, :, :, 1]], axis=-1)
     return vals2.max(axis=-1), vals2.min(axis=-1), t_at, ends
 
@@ -266,7 +280,7 @@ class Verifier:
         self._buf.set_arg(1, memoryview(t))
         self._buf.set_res(0, memoryview(out.reshape(-1)))
         self._buf_eval()
-        return out.T
+        return np.ascontiguousarray(out.T)  # row operations below want contiguous rows
 
     def _dense_pieces(self, traj: PolynomialTrajectory, ts: np.ndarray) -> np.ndarray:
         raise NotImplementedError("dense evaluation of multi-piece trajectories comes with the piecewise family")
