@@ -127,6 +127,13 @@ def _cmd_table5(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from planners.calibrate import print_calibration
+
+    print_calibration()
+    return 0
+
+
 def _cmd_curves(args: argparse.Namespace) -> int:
     from planners.curves import plot_curves
     from planners.optimal import default_planner
@@ -156,6 +163,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("table5", help="reproduce the paper's Table 5 (tf and P against beta)")
     p.add_argument("--starts", type=int, default=None, help="multi-start size")
     p.set_defaults(func=_cmd_table5)
+
+    p = sub.add_parser("calibrate", help="re-run the fit of a_s, armature and mass scale to Table 5 (prints only)")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("curves", help="Fig. 10: joint speed, acceleration, torque and tip speed against time")
     p.add_argument("--q0", type=_vec, required=True, help="initial joint angles a,b,c (rad)")

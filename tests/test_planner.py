@@ -128,3 +128,15 @@ def test_bad_refinement_inputs(planner):
         planner.refine(pb, np.r_[np.ones(6), -1.0])
     with pytest.raises(ValueError, match="starts must be"):
         planner.solve(pb, starts=0)
+
+
+def test_shipped_model_is_the_calibration_fixed_point():
+    """Re-running the Table 5 fit on the shipped MJCF returns the shipped values."""
+    from planners.calibrate import calibrate, min_time_a_s
+
+    a_s = min_time_a_s(iters=10)
+    assert 5.0 < a_s <= 5.6 + 1e-9  # the shipped a_s is the smallest reaching 1.33 s, rounded up
+    fit = calibrate(armatures=np.array([2.7, 3.4, 4.1]), a_s=5.6)
+    assert fit.armature == pytest.approx(3.4)
+    assert fit.scale == pytest.approx(1.0, abs=0.02)
+    assert fit.ratios[1] == pytest.approx(fit.target_ratios[1], rel=0.01)
