@@ -229,10 +229,7 @@ class Verifier:
         viol["qdd_end"] = float(np.max(np.abs(ends[2, :, 1])) - self.config.a_s)
         # dense: torque, tip speed, power
         ts = self._unit_grid * tf
-        if traj.coeffs.shape[0] == 1 and traj.coeffs.shape[1:] == (3, 6):
-            rows = self._eval_dense(traj.coeffs[0], ts)
-        else:  # several pieces: evaluate piece by piece through the same function
-            rows = self._dense_pieces(traj, ts)
+        rows = self._dense_rows(traj, ts)
         h = ts[1] - ts[0]
         # bound the smooth signals tau and |v|^2 (not |tau| or |v|, which have kinks at 0):
         # between two samples a C2 function exceeds the larger one by at most h^2/8 max|f''|
@@ -282,8 +279,21 @@ class Verifier:
         self._buf_eval()
         return np.ascontiguousarray(out.T)  # row operations below want contiguous rows
 
-    def _dense_pieces(self, traj: PolynomialTrajectory, ts: np.ndarray) -> np.ndarray:
-        raise NotImplementedError("dense evaluation of multi-piece trajectories comes with the piecewise family")
+    def _dense_rows(self, traj: PolynomialTrajectory, ts: np.ndarray) -> np.ndarray:
+        """Dense rows (5, n) of a trajectory of one or more pieces of degree <= 5."""
+        n_p, n_j, k = traj.coeffs.shape
+        if n_j != 3 or k > 6:
+            raise ValueError(f"the verifier handles 3 joints and degree <= 5; got {n_j} joints, degree {k - 1}")
+        coeffs = np.zeros((n_p, 3, 6))
+        coeffs[..., :k] = traj.coeffs
+        if n_p == 1:
+            return self._eval_dense(coeffs[0], ts)
+        piece = np.clip(np.searchsorted(traj.breaks, ts, side="right") - 1, 0, n_p - 1)
+        rows = np.empty((5, len(ts)))
+        for p in range(n_p):  # each piece on its own local time, through the same function
+            mask = piece == p
+            rows[:, mask] = self._eval_dense(coeffs[p], ts - traj.breaks[p])[:, mask]
+        return rows
 
 
 def _simpson(y: np.ndarray, h: float) -> float:

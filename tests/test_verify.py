@@ -121,3 +121,26 @@ def test_unverified_results_are_never_marked_feasible(planner):
     assert not res.feasible
     assert res.status.value == "infeasible"
     assert "violates" in res.reason
+
+
+def test_multi_piece_trajectory_equals_the_single_piece(planner, wavy):
+    """Splitting a quintic into two pieces at t1 changes nothing the verifier reports."""
+    from planners.trajectory import PolynomialTrajectory
+
+    pb, z = wavy
+    tr = planner.family.trajectory(z, pb.q0, pb.qd0, pb.qc)
+    t1 = 0.37 * tr.tf
+    c = tr.coeffs[0]
+    # re-expand the polynomial around t1: coefficients of q(t1 + s) in s
+    shifted = np.array(
+        [
+            np.polynomial.polynomial.polyval(t1, np.polynomial.polynomial.polyder(cj, m)) / np.prod(np.arange(1, m + 1))
+            for cj in c
+            for m in range(6)
+        ]
+    ).reshape(3, 6)
+    two = PolynomialTrajectory(np.array([0.0, t1, tr.tf]), np.stack([c, shifted]))
+    a, b = planner.verifier.check(tr, pb), planner.verifier.check(two, pb)
+    for key in a.violations:
+        assert b.violations[key] == pytest.approx(a.violations[key], rel=1e-6, abs=1e-9), key
+    assert b.power == pytest.approx(a.power, rel=1e-9)
