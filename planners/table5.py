@@ -14,6 +14,7 @@ import numpy as np
 
 from planners.optimal import OptimalPlanner, PlanResult, default_planner
 from planners.problem import Problem
+from planners.verify import limit_scales
 
 #: the case of Table 5 (rad)
 Q0 = (-0.3, -0.2, -1.7)
@@ -43,16 +44,7 @@ class Row:
 
 def active_constraints(res: PlanResult, a_s: float) -> list[str]:
     """Constraints within 1.5 % of their limit at the result (q: within 0.05 rad)."""
-    prm, pb = res.problem.params, res.problem
-    scale = {
-        "q": 0.05,
-        "qd": float(prm.qd_max.max()),
-        "qdd": float(prm.qdd_max.max()),
-        "tau": float(prm.tau_max.max()),
-        "tf": pb.t_max,
-        "qdd_end": a_s,
-        "v_ee": prm.v_max_ee,
-    }
+    scale = limit_scales(res.problem.params, res.problem.t_max, a_s, q_scale=0.05 / ACTIVE)
     return [key for key, v in res.violations.items() if v > -ACTIVE * scale[key]]
 
 

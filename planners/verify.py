@@ -83,6 +83,31 @@ def _derivative_maps(k: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(e), np.stack(d)
 
 
+def limit_scales(params: HFMParams, t_max: float, a_s: float, q_scale: float = 1.0) -> dict[str, float]:
+    """A typical size of each limit of ``LIMIT_KEYS`` (its unit), to express tolerances relatively.
+
+    Parameters
+    ----------
+    params : HFMParams
+        Limits.
+    t_max : float
+        Motion-time bound (s).
+    a_s : float
+        End-acceleration bound (rad/s^2).
+    q_scale : float
+        Size used for the joint range (rad).
+    """
+    return {
+        "q": q_scale,
+        "qd": float(params.qd_max.max()),
+        "qdd": float(params.qdd_max.max()),
+        "tau": float(params.tau_max.max()),
+        "tf": t_max,
+        "qdd_end": a_s,
+        "v_ee": params.v_max_ee,
+    }
+
+
 def _kinematic_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Exact extrema of q, qd and qdd of a piecewise polynomial trajectory, in one batched pass.
 
@@ -250,15 +275,7 @@ class Verifier:
             [ends[0, :, 0] - problem.q0, ends[1, :, 0] - problem.qd0, ends[0, :, 1] - problem.qc, ends[1, :, 1]]
         )
         boundary = float(np.max(np.abs(bc)))
-        scale = {
-            "q": 1.0,
-            "qd": float(prm.qd_max.max()),
-            "qdd": float(prm.qdd_max.max()),
-            "tau": float(prm.tau_max.max()),
-            "tf": problem.t_max,
-            "qdd_end": max(self.config.a_s, 1.0),
-            "v_ee": prm.v_max_ee,
-        }
+        scale = limit_scales(prm, problem.t_max, max(self.config.a_s, 1.0), q_scale=1.0)
         ok = all(viol[k] <= tol * scale[k] for k in LIMIT_KEYS) and boundary <= 1e-7 and tf > 0
         return Verification(
             feasible=bool(ok),
