@@ -8,7 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import Any
+
+import numpy as np
 
 from planners import problem as pdefs
 
@@ -99,7 +102,12 @@ def _solve_batch(args: argparse.Namespace) -> int:
     from planners.optimal import default_planner
 
     planner = default_planner()
-    with open(args.batch) as fh:
+    return _batch(args.batch, lambda pb: planner.solve(pb, starts=args.starts))
+
+
+def _batch(file: str, run: Any) -> int:
+    """One JSON request per line in ``file``; one JSON result per line on stdout."""
+    with open(file) as fh:
         lines = fh.read().splitlines()
     for n, line in enumerate(lines, 1):
         if not line.strip():
@@ -116,8 +124,66 @@ def _solve_batch(args: argparse.Namespace) -> int:
         except (ValueError, TypeError) as exc:
             print(json.dumps(_invalid(f"line {n}: {exc}", fields)))
             continue
-        print(json.dumps(planner.solve(pb, starts=args.starts).to_json()), flush=True)
+        print(json.dumps(run(pb).to_json()), flush=True)
     return 0
+
+
+def _cmd_build_db(args: argparse.Namespace) -> int:
+    from planners.database import build
+
+    db = build(args.out, args.n0, args.nc, seed=args.seed, workers=args.workers, beta=args.beta, t_max=args.t_max)
+    ok = int(db.valid.sum())
+    print(
+        f"wrote {args.out}: {db.shape[0]} x {db.shape[1]} entries, {ok} verified optima, "
+        f"median solve {np.median(db.solve_ms):.2f} ms"
+    )
+    return 0
+
+
+def _online(args: argparse.Namespace) -> Any:
+    from planners.online import OnlinePlanner
+
+    return OnlinePlanner.from_database(
+        args.db, method=args.method, refine=args.refine, k=args.k, k0=args.k0, kc=args.kc, lam=args.lam
+    )
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from planners.optimal import default_planner
+
+    if args.method == "nlp":
+        planner = default_planner()
+
+        def run(pb: pdefs.Problem) -> Any:
+            t0 = time.perf_counter()
+            res = planner.solve(pb)
+            total = 1e3 * (time.perf_counter() - t0)
+            res.timing_ms = {"predict": 0.0, "refine": total, "total": total}
+            res.path = "nlp"
+            return res
+    else:
+        online = _online(args)
+        run = online.plan
+    if args.batch:
+        return _batch(args.batch, run)
+    if args.q0 is None or args.qc is None:
+        raise ValueError("--q0 and --qc are required (or --batch FILE)")
+    fields = {"q0": args.q0, "qc": args.qc, "qd0": args.qd0, "beta": args.beta, "t_max": args.t_max}
+    try:
+        pb = _request({k: v for k, v in fields.items() if v is not None})
+    except ValueError as exc:
+        if args.json:
+            print(json.dumps(_invalid(str(exc), fields)))
+            return 2
+        raise
+    res = run(pb)
+    if args.json:
+        print(json.dumps(res.to_json()))
+    else:
+        print(_summary(res))
+        t = res.timing_ms
+        print(f"timing     predict {t['predict']:.3f} ms, refine {t['refine']:.3f} ms, total {t['total']:.3f} ms")
+    return 0 if res.feasible else 1
 
 
 def _cmd_table5(args: argparse.Namespace) -> int:
@@ -159,6 +225,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--batch", metavar="FILE", help="one JSON request per line; one JSON result per line")
     p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("build-db", help="database of optima: Np0 (SE) x Npc (SC) global solves, parallel, resumable")
+    p.add_argument("--n0", type=int, default=100, help="initial configurations from SE (default 100)")
+    p.add_argument("--nc", type=int, default=25, help="objective configurations from SC (default 25)")
+    p.add_argument("--out", required=True, help="output .npz")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the samplers (default 0)")
+    p.add_argument("--beta", type=float, default=pdefs.BETA, help=f"beta of every entry (default {pdefs.BETA})")
+    p.add_argument("--t-max", dest="t_max", type=float, default=pdefs.T_MAX, help="tf bound of every entry (s)")
+    p.set_defaults(func=_cmd_build_db)
+
+    p = sub.add_parser("plan", help="the online planner: predict from the database, refine, verify")
+    p.add_argument("--method", choices=["knn", "k0kc", "lwr", "nlp"], default="knn")
+    p.add_argument("--k", type=int, default=6, help="CM-k-NN neighbours per class (default 6)")
+    p.add_argument("--k0", type=int, help="k0-kc-NN initial neighbours")
+    p.add_argument("--kc", type=int, help="k0-kc-NN objective neighbours")
+    p.add_argument("--lam", type=float, default=0.5, help="CM-LWR bandwidth (default 0.5)")
+    p.add_argument("--db", help="database file (default: checkpoints/db_100x25.npz)")
+    p.add_argument("--refine", choices=["none", "feasibility", "full"], default="feasibility")
+    p.add_argument("--q0", type=_vec, help="initial joint angles a,b,c (rad)")
+    p.add_argument("--qc", type=_vec, help="objective joint angles a,b,c (rad)")
+    p.add_argument("--qd0", type=_vec, help="initial joint speeds a,b,c (rad/s)")
+    p.add_argument("--beta", type=float, help="time/power weight")
+    p.add_argument("--t-max", dest="t_max", type=float, help="bound on tf (s)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--batch", metavar="FILE", help="one JSON request per line; one JSON result per line")
+    p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("table5", help="reproduce the paper's Table 5 (tf and P against beta)")
     p.add_argument("--starts", type=int, default=None, help="multi-start size")

@@ -75,6 +75,8 @@ class PlanResult:
         Scaled solution and multipliers, for warm starts.
     iterations : int
         SQP iterations summed over every run.
+    path : str
+        For the online planner: the stage that produced the result.
     """
 
     status: Status
@@ -93,6 +95,7 @@ class PlanResult:
     lam_g: np.ndarray | None = None
     lam_x: np.ndarray | None = None
     iterations: int = 0
+    path: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object of ``hfm solve --json``."""
@@ -111,6 +114,7 @@ class PlanResult:
             "timing_ms": {k: round(v, 4) for k, v in self.timing_ms.items()},
             "method": self.method,
             "iterations": self.iterations,
+            **({"path": self.path} if self.path else {}),
         }
 
 

@@ -1,0 +1,342 @@
+"""The database of optimal trajectories D = {x_ij = (q0_i, qc_j), C_ij} (paper Section 5, Eq. 25).
+
+Np0 initial configurations from SE times Npc objective configurations from SC,
+every pair solved by the planner's global solve.
+
+File format (``.npz``, no pickle; every array named):
+
+==============  ================  ==============================================
+array           shape / dtype     meaning
+==============  ================  ==============================================
+``q0``          (Np0, 3) f8       initial configurations (rad)
+``qc``          (Npc, 3) f8       objective configurations (rad)
+``params``      (Np0, Npc, 7) f8  the paper's C of each pair (SI)
+``cost``        (Np0, Npc) f8     F of Eq. (8) (dense P)
+``tf``          (Np0, Npc) f8     motion time (s)
+``power``       (Np0, Npc) f8     P of Eq. (9)
+``status``      (Np0, Npc) i1     0 optimal (verified), 1 infeasible
+``solve_ms``    (Np0, Npc) f4     wall time of the global solve (ms)
+``meta``        () unicode        JSON: model hash, limits, beta, alpha, t_max,
+                                  planner settings, seed, sizes, code version
+==============  ================  ==============================================
+
+Generation is parallel (one planner per worker process) and resumable: each row
+i (one q0 against every qc) is written atomically to ``<out>.parts/`` as it
+finishes; a re-run with the same arguments skips finished rows, and the final
+file is assembled atomically. Every array but ``solve_ms`` is then identical
+to an uninterrupted run's (the solves are deterministic; their times are not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pathlib
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hfm_env.model import HFMParams, default_params
+from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
+from planners import codegen
+from planners.problem import ALPHA, BETA, T_MAX, PlannerConfig, Problem
+
+FORMAT_VERSION = 1
+STATUS_OPTIMAL, STATUS_INFEASIBLE = 0, 1
+_ARRAYS = ("q0", "qc", "params", "cost", "tf", "power", "status", "solve_ms")
+
+
+def limits_hash(params: HFMParams) -> str:
+    """Hash of the model digest and every limit the optima depend on."""
+    blob = json.dumps(
+        {
+            "digest": params.digest,
+            "q": [params.q_min.tolist(), params.q_max.tolist()],
+            "qd": params.qd_max.tolist(),
+            "qdd": params.qdd_max.tolist(),
+            "tau": params.tau_max.tolist(),
+            "v": params.v_max_ee,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def make_meta(
+    n0: int,
+    nc: int,
+    seed: int,
+    beta: float = BETA,
+    alpha: float = ALPHA,
+    t_max: float = T_MAX,
+    starts: int | None = None,
+    params: HFMParams | None = None,
+    config: PlannerConfig | None = None,
+) -> dict[str, Any]:
+    """The metadata that identifies a database (and must match to reuse one)."""
+    from planners.optimal import DEFAULT_STARTS
+
+    prm = params or default_params()
+    cfg = config or PlannerConfig()
+    return {
+        "format": FORMAT_VERSION,
+        "code": codegen.CODE_VERSION,
+        "model": limits_hash(prm),
+        "n0": int(n0),
+        "nc": int(nc),
+        "seed": int(seed),
+        "beta": float(beta),
+        "alpha": float(alpha),
+        "t_max": float(t_max),
+        "starts": int(DEFAULT_STARTS if starts is None else starts),
+        "planner": dataclasses.asdict(cfg),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Database:
+    """A loaded database of optima (read-only arrays; see the module docstring)."""
+
+    q0: np.ndarray
+    qc: np.ndarray
+    params: np.ndarray
+    cost: np.ndarray
+    tf: np.ndarray
+    power: np.ndarray
+    status: np.ndarray
+    solve_ms: np.ndarray
+    meta: dict[str, Any]
+    path: pathlib.Path | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(Np0, Npc)."""
+        return int(self.q0.shape[0]), int(self.qc.shape[0])
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(Np0, Npc) mask of the entries with a verified optimum."""
+        return self.status == STATUS_OPTIMAL
+
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write atomically to ``path`` (.npz)."""
+        path = pathlib.Path(path)
+        arrays = {k: getattr(self, k) for k in _ARRAYS}
+        _atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+        return path
+
+
+def _atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict[str, Any] | None = None) -> Database:
+    """Load and validate a database.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.npz`` file.
+    params : HFMParams, optional
+        The model it must have been built for (default: the shipped one).
+    expect : dict, optional
+        Further metadata that must match (e.g. ``{"beta": 0.5}``).
+
+    Returns
+    -------
+    Database
+
+    Raises
+    ------
+    ValueError
+        Missing or unreadable file, missing arrays, inconsistent shapes, or
+        metadata that does not match the current model and limits.
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"database file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"database file {str(path)!r} is not a readable .npz ({exc})") from exc
+    missing = [k for k in (*_ARRAYS, "meta") if k not in data]
+    if missing:
+        raise ValueError(f"database file {str(path)!r} lacks the arrays {missing}")
+    meta = json.loads(str(data["meta"]))
+    prm = params or default_params()
+    want = {"format": FORMAT_VERSION, "model": limits_hash(prm), **(expect or {})}
+    for key, value in want.items():
+        if meta.get(key) != value:
+            raise ValueError(
+                f"database file {str(path)!r} was built for {key} = {meta.get(key)!r}, but the current one is "
+                f"{value!r} (rebuild it with `hfm build-db`)"
+            )
+    n0, nc = data["q0"].shape[0], data["qc"].shape[0]
+    shapes = {"params": (n0, nc, 7), "cost": (n0, nc), "tf": (n0, nc), "power": (n0, nc), "status": (n0, nc)}
+    for key, shape in shapes.items():
+        if data[key].shape != shape:
+            raise ValueError(f"database file {str(path)!r}: {key} has shape {data[key].shape}, expected {shape}")
+    for key in _ARRAYS:
+        data[key].setflags(write=False)
+    return Database(**{k: data[k] for k in _ARRAYS}, meta=meta, path=path)
+
+
+# ---------------------------------------------------------------------- generation
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(config: PlannerConfig, starts: int) -> None:
+    from planners.optimal import OptimalPlanner
+
+    _WORKER["planner"] = OptimalPlanner(config=config)
+    _WORKER["starts"] = starts
+
+
+def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
+    """Global solves of one initial configuration against every objective configuration."""
+    planner = _WORKER.get("planner")
+    if planner is None:
+        _init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
+        planner = _WORKER["planner"]
+    nc = len(qc)
+    out = {
+        "params": np.full((nc, 7), np.nan),
+        "cost": np.full(nc, np.nan),
+        "tf": np.full(nc, np.nan),
+        "power": np.full(nc, np.nan),
+        "status": np.full(nc, STATUS_INFEASIBLE, dtype=np.int8),
+        "solve_ms": np.zeros(nc, dtype=np.float32),
+    }
+    for j in range(nc):
+        pb = Problem.make(q0, qc[j], beta=beta, alpha=alpha, t_max=t_max)
+        t0 = time.perf_counter()
+        res = planner.solve(pb, starts=_WORKER["starts"])
+        out["solve_ms"][j] = 1e3 * (time.perf_counter() - t0)
+        if res.feasible:
+            out["params"][j] = res.params
+            out["cost"][j], out["tf"][j], out["power"][j] = res.cost, res.tf, res.power
+            out["status"][j] = STATUS_OPTIMAL
+    return out
+
+
+def _task(args: tuple[int, np.ndarray, np.ndarray, float, float, float]) -> tuple[int, dict[str, np.ndarray]]:
+    i, q0, qc, beta, alpha, t_max = args
+    return i, solve_row(q0, qc, beta, alpha, t_max)
+
+
+Executor = Callable[[Iterable[Any], Callable[[Any], Any]], Iterator[Any]]
+
+
+def build(
+    out: str | pathlib.Path,
+    n0: int,
+    nc: int,
+    seed: int = 0,
+    workers: int | None = None,
+    beta: float = BETA,
+    alpha: float = ALPHA,
+    t_max: float = T_MAX,
+    progress: bool = True,
+    config: PlannerConfig | None = None,
+) -> Database:
+    """Build (or resume building) a database and write it to ``out``.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output ``.npz``; finished rows live in ``<out>.parts/`` until the end.
+    n0, nc : int
+        Np0 initial (SE) and Npc objective (SC) configurations.
+    seed : int
+        Seed of the samplers (q0 from ``seed``, qc from ``seed + 1``).
+    workers : int, optional
+        Worker processes (default: all cores); 1 runs in this process.
+    beta, alpha, t_max : float
+        Objective weights and motion-time bound of every entry.
+    progress : bool
+        Show a tqdm progress bar with ETA.
+    config : PlannerConfig, optional
+        Planner settings.
+
+    Returns
+    -------
+    Database
+    """
+    from tqdm import tqdm
+
+    from planners.optimal import DEFAULT_STARTS
+
+    cfg = config or PlannerConfig()
+    if n0 < 1 or nc < 1:
+        raise ValueError(f"n0 and nc must be integers in [1, inf); got {n0}, {nc}")
+    out = pathlib.Path(out)
+    meta = make_meta(n0, nc, seed, beta, alpha, t_max, DEFAULT_STARTS, config=cfg)
+    q0 = sample_initial_configurations(n0, seed)
+    qc = sample_objective_configurations(nc, seed + 1)
+    parts = out.with_name(out.name + ".parts")
+    parts.mkdir(parents=True, exist_ok=True)
+    meta_file = parts / "meta.json"
+    if meta_file.exists():
+        old = json.loads(meta_file.read_text())
+        if old != meta:
+            raise ValueError(
+                f"{str(parts)!r} holds an unfinished build with other settings ({_diff(old, meta)}); "
+                "remove it or use the same arguments"
+            )
+    else:
+        meta_file.write_text(json.dumps(meta, sort_keys=True))
+    todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
+    workers = os.cpu_count() or 1 if workers is None else max(1, int(workers))
+    tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
+    bar = tqdm(total=n0 * nc, initial=(n0 - len(todo)) * nc, desc=f"build {n0}x{nc}", unit="pb", disable=not progress)
+    try:
+        if workers == 1:
+            _init_worker(cfg, DEFAULT_STARTS)
+            results: Iterator[Any] = map(_task, tasks)
+            _drain(results, parts, bar, nc)
+        else:
+            with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(cfg, DEFAULT_STARTS)) as pool:
+                _drain(pool.map(_task, tasks), parts, bar, nc)
+    finally:
+        bar.close()
+    rows = [np.load(parts / f"row{i:05d}.npz", allow_pickle=False) for i in range(n0)]
+    stack = {k: np.stack([r[k] for r in rows]) for k in ("params", "cost", "tf", "power", "status", "solve_ms")}
+    for r in rows:
+        r.close()
+    db = Database(q0=q0, qc=qc, meta=meta, path=out, **stack)
+    db.save(out)
+    shutil.rmtree(parts)
+    return db
+
+
+def _drain(results: Iterator[tuple[int, dict[str, np.ndarray]]], parts: pathlib.Path, bar: Any, nc: int) -> None:
+    for i, row in results:
+        _atomic_savez(parts / f"row{i:05d}.npz", **row)
+        bar.update(nc)
+
+
+def _diff(a: dict[str, Any], b: dict[str, Any]) -> str:
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return ", ".join(f"{k}: {a.get(k)!r} vs {b.get(k)!r}" for k in keys)

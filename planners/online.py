@@ -1,0 +1,158 @@
+"""The paper's online method as a planner: predict from the database, refine, verify, fall back.
+
+Stages and their times (the paper's Table 6 names):
+
+* TR, ``predict``: the regression's C for (q0, qc);
+* TO, ``refine``: ``"none"`` (verify the prediction as it is), ``"feasibility"``
+  (the paper's Eq. 27) or ``"full"`` (full objective, warm-started);
+* TT, ``total``: everything, verification included.
+
+Whatever the path, the result has passed continuous-time verification or is
+reported infeasible. ``path`` says which stage produced it: ``"predict"``,
+``"refine"``, ``"fallback"`` (the refined result failed; the global solve was
+used) or ``"none"`` (nothing feasible).
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+from typing import Any
+
+import numpy as np
+
+from planners.database import Database, load
+from planners.optimal import OptimalPlanner, PlanResult, Status, default_planner
+from planners.problem import Problem
+from planners.regression import Predictor, make_predictor
+
+REFINE_MODES = ("none", "feasibility", "full")
+#: the shipped default database
+DEFAULT_DB = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "db_100x25.npz"
+
+
+class OnlinePlanner:
+    """Database regression + refinement, every output verified.
+
+    Parameters
+    ----------
+    predictor : Predictor
+        A fitted predictor (see :func:`planners.regression.make_predictor`).
+    refine : {"none", "feasibility", "full"}
+        Refinement of the prediction.
+    planner : OptimalPlanner, optional
+        Supplies the refinement, the verifier and the fallback global solve.
+    fallback : bool
+        Run the global solve when the refined prediction fails verification.
+    """
+
+    def __init__(
+        self,
+        predictor: Predictor,
+        refine: str = "feasibility",
+        planner: OptimalPlanner | None = None,
+        fallback: bool = True,
+    ) -> None:
+        if refine not in REFINE_MODES:
+            raise ValueError(f"refine must be one of {list(REFINE_MODES)}; got {refine!r}")
+        if not hasattr(predictor, "db"):
+            raise ValueError("the predictor must be fitted on a database first")
+        self.predictor = predictor
+        self.refine_mode = refine
+        self.planner = planner or default_planner()
+        self.fallback = fallback
+
+    @classmethod
+    def from_database(
+        cls,
+        db: Database | str | pathlib.Path | None = None,
+        method: str = "knn",
+        refine: str = "feasibility",
+        planner: OptimalPlanner | None = None,
+        **kwargs: Any,
+    ) -> OnlinePlanner:
+        """Load a database (default: the shipped 100 x 25), fit a predictor, wrap it.
+
+        Parameters
+        ----------
+        db : Database, str or pathlib.Path, optional
+            The database or its file.
+        method : {"knn", "k0kc", "lwr"}
+            Regression method.
+        refine : {"none", "feasibility", "full"}
+            Refinement mode.
+        planner : OptimalPlanner, optional
+            Refinement / verification / fallback planner.
+        **kwargs
+            ``k``, ``k0``, ``kc``, ``lam`` of :func:`planners.regression.make_predictor`.
+        """
+        pl = planner or default_planner()
+        if not isinstance(db, Database):
+            db = load(DEFAULT_DB if db is None else db, params=pl.params)
+        return cls(make_predictor(method, **kwargs).fit(db), refine=refine, planner=pl)
+
+    def plan(self, problem: Problem) -> PlanResult:
+        """Predict, refine, verify and, if needed, fall back.
+
+        Parameters
+        ----------
+        problem : Problem
+            The request.
+
+        Returns
+        -------
+        PlanResult
+            With ``timing_ms`` = ``predict``, ``refine``, ``total`` (ms) and ``path``
+            set in :attr:`PlanResult.method` as ``"<method> / <path>"``.
+        """
+        t0 = time.perf_counter()
+        guess = self.predictor.predict(problem.q0, problem.qc)
+        t_pred = time.perf_counter()
+        pl = self.planner
+        if not np.all(np.isfinite(guess)) or guess[-1] <= 0:
+            res = None
+        elif self.refine_mode == "none":
+            z = pl.family.from_params(guess)
+            ver = pl.verify(problem, z)
+            res = self._as_result(problem, z, ver)
+        else:
+            mode = "feasibility" if self.refine_mode == "feasibility" else "warm"
+            res = pl.refine(problem, guess, mode=mode)
+        t_ref = time.perf_counter()
+        path = "predict" if self.refine_mode == "none" else "refine"
+        if res is None or not res.feasible:
+            if self.fallback:
+                res = pl.solve(problem)
+                path = "fallback" if res.feasible else "none"
+            elif res is None:
+                res = PlanResult(Status.INFEASIBLE, False, problem, reason="the prediction is not a valid trajectory")
+                path = "none"
+            else:
+                path = "none"
+        t1 = time.perf_counter()
+        res.timing_ms = {
+            "predict": 1e3 * (t_pred - t0),
+            "refine": 1e3 * (t_ref - t_pred),
+            "total": 1e3 * (t1 - t0),
+        }
+        res.method = f"{self.predictor.name} ({self.refine_mode}) / {path}"
+        res.path = path
+        return res
+
+    def _as_result(self, problem: Problem, z: np.ndarray, ver: Any) -> PlanResult:
+        pl = self.planner
+        traj = pl.family.trajectory(z, problem.q0, problem.qd0, problem.qc)
+        ok = ver.feasible
+        return PlanResult(
+            status=Status.FEASIBLE if ok else Status.INFEASIBLE,
+            feasible=ok,
+            problem=problem,
+            trajectory=traj,
+            params=pl.family.to_params(z),
+            tf=traj.tf,
+            power=ver.power,
+            cost=problem.beta * problem.alpha * traj.tf + (1 - problem.beta) * ver.power,
+            violations=ver.violations,
+            reason="" if ok else f"the prediction violates {', '.join(ver.failed()) or 'boundary conditions'}",
+            z=z,
+        )
