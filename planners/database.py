@@ -37,6 +37,7 @@ import pathlib
 import shutil
 import tempfile
 import time
+import zipfile
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -177,7 +178,7 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise ValueError(f"database file {str(path)!r} is not a readable .npz ({exc})") from exc
     missing = [k for k in (*_ARRAYS, "meta") if k not in data]
     if missing:
@@ -220,6 +221,7 @@ def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: 
     if planner is None:
         _init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
         planner = _WORKER["planner"]
+    planner.reset()  # bit-identical rows whatever ran before in this process
     nc = len(qc)
     out = {
         "params": np.full((nc, 7), np.nan),

@@ -151,6 +151,15 @@ class OptimalPlanner:
         self.family = self.nlp.family
         self.n_starts = n_starts
 
+    def reset(self) -> None:
+        """Start from a fresh solver instance (loads the cached library, a few ms).
+
+        One instance's results depend on what it solved before at the 1e-6 level
+        (internal solver state); the database builder resets per row so that its
+        output is bit-identical whatever the order, the workers or the interruptions.
+        """
+        self.nlp = TrajectoryNLP(self.params, self.config, compile=self.nlp.compiled or None)
+
     # ------------------------------------------------------------ starts ---
     def time_estimate(self, problem: Problem) -> float:
         """Rough lower bound on tf from the speed and acceleration limits (s)."""
