@@ -94,7 +94,7 @@ def test_other_settings_refuse_to_resume(tmp_path, monkeypatch):
     parts = tmp_path / "x.npz.parts"
     parts.mkdir()
     (parts / "meta.json").write_text(json.dumps(dbm.make_meta(4, 3, seed=9)))
-    with pytest.raises(ValueError, match="unfinished build with other settings.*seed"):
+    with pytest.raises(ValueError, match=r"unfinished build with other settings.*seed"):
         dbm.build(out, 4, 3, seed=1, workers=1, progress=False)
 
 
@@ -102,7 +102,7 @@ def test_mismatched_model_is_refused(params):
     other = dataclasses.replace(params, qd_max=params.qd_max * 1.1)
     with pytest.raises(ValueError, match=r"db_20x5.npz' was built for model"):
         dbm.load(DEFAULT_DB.with_name("db_20x5.npz"), params=other)
-    with pytest.raises(ValueError, match="built for beta = 0.5, but the current one is 0.9"):
+    with pytest.raises(ValueError, match=r"built for beta = 0\.5, but the current one is 0\.9"):
         dbm.load(DEFAULT_DB.with_name("db_20x5.npz"), expect={"beta": 0.9})
 
 
@@ -112,7 +112,7 @@ def test_missing_and_truncated_files(tmp_path):
     src = DEFAULT_DB.with_name("db_20x5.npz").read_bytes()
     bad = tmp_path / "cut.npz"
     bad.write_bytes(src[: len(src) // 2])
-    with pytest.raises(ValueError, match="cut.npz' is not a readable .npz"):
+    with pytest.raises(ValueError, match=r"cut\.npz. is not a readable \.npz"):
         dbm.load(bad)
     partial = tmp_path / "partial.npz"
     np.savez(partial, q0=np.zeros((2, 3)))

@@ -18,6 +18,13 @@ def info() -> dict[str, Any]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "paper":
+        from training.bench_paper import bench_paper
+
+        if args.inputs < 1:
+            raise ValueError(f"--inputs must be an integer in [1, inf); got {args.inputs}")
+        bench_paper(inputs=args.inputs, out=args.out, seed=args.seed + 1000, k_max=args.k_max)
+        return 0
     if args.what == "nlp":
         from training.bench_nlp import bench_nlp
 
@@ -29,7 +36,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _register_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print tables (nlp: planner speed and optimality)")
-    p.add_argument("what", choices=["nlp"], help="which benchmark")
+    p.add_argument("what", choices=["nlp", "paper"], help="which benchmark (paper: the paper's Tables 6-8, Figs 12-14)")
+    p.add_argument("--inputs", type=int, default=500, help="paper: fresh inputs (default 500)")
+    p.add_argument("--out", default="bench_paper", help="paper: folder for tables.md and figures")
+    p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
     p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
