@@ -46,7 +46,7 @@ def as_vectors(x: Any, name: str, dim: int = 3) -> np.ndarray:
         raise ValueError(f"{name} must be numeric with shape ({dim},) or (N, {dim}); got {x!r}") from exc
     if arr.ndim not in (1, 2) or arr.shape[-1] != dim:
         raise ValueError(f"{name} must have shape ({dim},) or (N, {dim}); got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite; got {_short(arr)}")
     return arr
 

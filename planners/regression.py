@@ -56,6 +56,7 @@ class Predictor(abc.ABC):
         self._qc = np.ascontiguousarray(db.qc)
         valid = db.valid
         self._all_valid = bool(valid.all())
+        self._bad = [tuple(int(v) for v in ij) for ij in np.argwhere(~valid)]  # usually none or a few
         self._valid = valid.astype(float)
         self._c = np.where(valid[..., None], db.params, 0.0)
         self._check(db)
@@ -83,7 +84,7 @@ class Predictor(abc.ABC):
         a, b = as_vectors(q0, "q0"), as_vectors(qc, "qc")
         if a.shape != b.shape:
             raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {b.shape}")
-        if a.ndim == 1 and self._all_valid:
+        if a.ndim == 1:
             return self._predict_one(a, b)
         a2, b2 = np.atleast_2d(a), np.atleast_2d(b)
         d1 = ((a2[:, None, :] - self._q0[None]) ** 2).sum(-1)  # (N, Np0): Sim1^-1
@@ -119,11 +120,13 @@ class Predictor(abc.ABC):
         """Batched prediction from squared distances d1 (N, Np0) and d2 (N, Npc)."""
 
     def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
-        """One input, every entry valid: the same equations without batch overhead (the hot path)."""
+        """One input: the same equations without batch overhead (the hot path)."""
         e1, e2 = self._q0 - q0, self._qc - qc
-        d1, d2 = np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)
+        e1 *= e1
+        e2 *= e2
+        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
         i, j = int(d1.argmin()), int(d2.argmin())
-        if d1[i] == 0.0 and d2[j] == 0.0:
+        if d1[i] == 0.0 and d2[j] == 0.0 and self._valid[i, j] > 0:
             return self.db.params[i, j].copy()
         return self._one(d1, d2)
 
@@ -181,10 +184,15 @@ class K0KcNN(Predictor):
         s1, s2 = d1[i1], d2[i2]
         s1 = 1.0 / s1 if s1.min() > 0 else (s1 == 0).astype(float)  # exact hit: all the weight
         s2 = 1.0 / s2 if s2.min() > 0 else (s2 == 0).astype(float)
-        c = self._c[np.ix_(i1, i2)]  # (k0, kc, 7)
+        c = self._c[i1][:, i2]  # (k0, kc, 7)
         w1 = s1 / (2 * self.kc * s1.sum())
         w2 = s2 / (2 * self.k0 * s2.sum())
-        return w1 @ c.sum(axis=1) + w2 @ c.sum(axis=0)
+        if not any((i1 == bi).any() and (i2 == bj).any() for bi, bj in self._bad):
+            return w1 @ c.sum(axis=1) + w2 @ c.sum(axis=0)
+        w = (w1[:, None] + w2[None, :]) * self._valid[np.ix_(i1, i2)]
+        if w.sum() <= 0:
+            raise ValueError("no verified database entry among the neighbours; use more neighbours or rebuild")
+        return np.tensordot(w / w.sum(), c, axes=2)
 
 
 class CMkNN(K0KcNN):
@@ -252,8 +260,9 @@ class CMLWR(Predictor):
         u = np.exp((d1.min() - d1) / s)
         v = np.exp((d2.min() - d2) / s)
         n0, nc, k = self._c.shape
-        out = (u @ self._c.reshape(n0, nc * k)).reshape(nc, k)
-        return (v @ out) / (u.sum() * v.sum())
+        num = v @ (u @ self._c.reshape(n0, nc * k)).reshape(nc, k)
+        den = u.sum() * v.sum() if self._all_valid else u @ self._valid @ v
+        return num / den
 
 
 def make_predictor(

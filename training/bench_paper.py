@@ -94,7 +94,10 @@ def _timings(planner: OptimalPlanner, pred: Predictor, problems: list[Problem], 
 
 
 def bench_paper(
-    inputs: int = 500, out: str | pathlib.Path = "bench_paper", seed: int = 1000, k_max: int = 25,
+    inputs: int = 500,
+    out: str | pathlib.Path = "bench_paper",
+    seed: int = 1000,
+    k_max: int = 25,
     lambdas: tuple[float, ...] = LAMBDAS,
 ) -> dict[str, Any]:
     """Run the evaluation; write ``out``/tables.md and figures; print the tables."""
@@ -153,8 +156,10 @@ def _best(table: dict[Any, EF], size: str, mode: str) -> tuple[Any, EF]:
 def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
     lines = [f"Inputs: {r['n']} fresh seeded (q0 in SE, qc in SC, beta 0.5, t_max 2 s), Fa from the global solve.", ""]
     lines += ["### Table 7: eF (%) by database size, best k / lambda (mean; median; p95)", ""]
-    lines += ["| size | mode | k-NN ours | best k | k-NN paper (k) | LWR ours (lambda) | LWR paper (0.5) | feasible raw |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "| size | mode | k-NN ours | best k | k-NN paper (k) | LWR ours (lambda) | LWR paper (0.5) | feasible raw |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for size in SIZES:
         for mode in MODES:
             k, ek = _best(r["knn"], size, mode)
@@ -166,7 +171,10 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
                 f"{el.mean:.3f}; {el.median:.3f}; {el.p95:.3f} ({lam:g}) | {pl} | {feas} |"
             )
     lines += ["", "### Table 6: stage times on 100 x 25 (ms, median / p99)", ""]
-    lines += ["| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |", "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for (name, mode), t in r["timing"].items():
         p = PAPER_T6[name]
         cells = " | ".join(f"{np.median(t[k]):.4f} / {np.percentile(t[k], 99):.4f}" for k in ("TR", "TO", "TT"))
