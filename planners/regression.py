@@ -17,7 +17,9 @@ product of two vectors.
 Exact hits: a distance 0 makes a similarity infinite; the normalised similarity
 of that class becomes the indicator of the hit(s) (the limit of the formula),
 and an input equal to a database pair returns that entry exactly. Entries
-without a verified optimum carry no weight (the rest are renormalised).
+without a verified optimum carry no weight (the rest are renormalised); when
+every neighbour is such an entry the prediction is NaN (no prediction), which
+the online planner answers with its fallback.
 """
 
 from __future__ import annotations
@@ -111,9 +113,8 @@ class Predictor(abc.ABC):
         w = w1[:, :, None] + w2[:, None, :] if mode == "sum" else w1[:, :, None] * w2[:, None, :]
         w = w * valid
         total = w.sum(axis=(1, 2), keepdims=True)
-        if np.any(total <= 0):
-            raise ValueError("no verified database entry among the neighbours; use more neighbours or rebuild")
-        return np.einsum("nij,nijk->nk", w / total, c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.einsum("nij,nijk->nk", w / total, c)  # NaN where no neighbour is valid
 
     @abc.abstractmethod
     def _predict(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
@@ -191,7 +192,7 @@ class K0KcNN(Predictor):
             return w1 @ c.sum(axis=1) + w2 @ c.sum(axis=0)
         w = (w1[:, None] + w2[None, :]) * self._valid[np.ix_(i1, i2)]
         if w.sum() <= 0:
-            raise ValueError("no verified database entry among the neighbours; use more neighbours or rebuild")
+            return np.full(c.shape[-1], np.nan)  # no valid neighbour: no prediction
         return np.tensordot(w / w.sum(), c, axes=2)
 
 

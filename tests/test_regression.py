@@ -162,3 +162,21 @@ def test_bad_lambda_and_method():
         make_predictor("k0kc", k0=3)
     with pytest.raises(ValueError, match="call fit"):
         CMkNN(3).predict([0, 0, -1], [0, 0, -1])
+
+
+def test_invalid_entries_carry_no_weight(db):
+    status = db.status.copy()
+    status[3, 2] = 1  # as if this pair had no verified optimum
+    params = db.params.copy()
+    params[3, 2] = np.nan
+    broken = dataclasses.replace(db, status=status, params=params)
+    q0, qc = db.q0[3] + 1e-3, db.qc[2] + 1e-3
+    one = CMkNN(1).fit(broken)
+    assert np.all(np.isnan(one.predict(q0, qc)))  # the only neighbour is invalid: no prediction
+    assert np.all(np.isnan(one.predict(q0[None], qc[None])))
+    two = CMkNN(2).fit(broken).predict(q0, qc)
+    assert np.all(np.isfinite(two))
+    np.testing.assert_allclose(CMkNN(2).fit(broken).predict(q0[None], qc[None])[0], two, rtol=1e-12)
+    np.testing.assert_allclose(
+        CMLWR(0.5).fit(broken).predict(q0, qc), CMLWR(0.5).fit(broken).predict(q0[None], qc[None])[0], rtol=1e-12
+    )

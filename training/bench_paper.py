@@ -154,7 +154,7 @@ def _best(table: dict[Any, EF], size: str, mode: str) -> tuple[Any, EF]:
 
 
 def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
-    lines = [f"Inputs: {r['n']} fresh seeded (q0 in SE, qc in SC, beta 0.5, t_max 2 s), Fa from the global solve.", ""]
+    lines = [f"Inputs: {r['n']} fresh seeded (q0 in SE, qc in SC, beta 0.5, t_max 2 s); Fa from the global solve.", ""]
     lines += ["### Table 7: eF (%) by database size, best k / lambda (mean; median; p95)", ""]
     lines += [
         "| size | mode | k-NN ours | best k | k-NN paper (k) | LWR ours (lambda) | LWR paper (0.5) | feasible raw |",
@@ -218,10 +218,7 @@ def _figures(r: dict[str, Any], out: pathlib.Path, lambdas: tuple[float, ...]) -
     fig.tight_layout()
     fig.savefig(out / "fig12.png", dpi=110)
     plt.close(fig)
-    for name, key, xs, fname, paper_idx in (
-        ("k", "knn", None, "fig13.png", 0),
-        ("lambda", "lwr", lambdas, "fig14.png", 2),
-    ):
+    for name, key, fname, paper_idx in (("k", "knn", "fig13.png", 0), ("lambda", "lwr", "fig14.png", 2)):
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for ax, mode in zip(axes, ("feasibility", "full"), strict=True):
             for size, color in zip(SIZES, ("tab:blue", "tab:orange", "tab:green"), strict=True):
