@@ -131,7 +131,17 @@ def _batch(file: str, run: Any) -> int:
 def _cmd_build_db(args: argparse.Namespace) -> int:
     from planners.database import build
 
-    db = build(args.out, args.n0, args.nc, seed=args.seed, workers=args.workers, beta=args.beta, t_max=args.t_max)
+    db = build(
+        args.out,
+        args.n0,
+        args.nc,
+        seed=args.seed,
+        workers=args.workers,
+        beta=args.beta,
+        t_max=args.t_max,
+        executor=args.executor,
+        address=args.address,
+    )
     ok = int(db.valid.sum())
     print(
         f"wrote {args.out}: {db.shape[0]} x {db.shape[1]} entries, {ok} verified optima, "
@@ -234,6 +244,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the samplers (default 0)")
     p.add_argument("--beta", type=float, default=pdefs.BETA, help=f"beta of every entry (default {pdefs.BETA})")
     p.add_argument("--t-max", dest="t_max", type=float, default=pdefs.T_MAX, help="tf bound of every entry (s)")
+    p.add_argument("--executor", choices=["process", "ray"], default="process", help="local processes or Ray")
+    p.add_argument("--address", help="Ray cluster address (default: running or new local cluster)")
     p.set_defaults(func=_cmd_build_db)
 
     p = sub.add_parser("plan", help="the online planner: predict from the database, refine, verify")

@@ -38,7 +38,7 @@ import shutil
 import tempfile
 import time
 import zipfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -211,8 +211,10 @@ _WORKER: dict[str, Any] = {}
 def _init_worker(config: PlannerConfig, starts: int) -> None:
     from planners.optimal import OptimalPlanner
 
-    _WORKER["planner"] = OptimalPlanner(config=config)
-    _WORKER["starts"] = starts
+    if _WORKER.get("config") != (config, starts):  # one planner per worker process
+        _WORKER["planner"] = OptimalPlanner(config=config)
+        _WORKER["starts"] = starts
+        _WORKER["config"] = (config, starts)
 
 
 def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
@@ -248,7 +250,38 @@ def _task(args: tuple[int, np.ndarray, np.ndarray, float, float, float]) -> tupl
     return i, solve_row(q0, qc, beta, alpha, t_max)
 
 
-Executor = Callable[[Iterable[Any], Callable[[Any], Any]], Iterator[Any]]
+def _batch_task(config: PlannerConfig, starts: int, batch: list[Any]) -> list[tuple[int, dict[str, np.ndarray]]]:
+    _init_worker(config, starts)
+    return [_task(t) for t in batch]
+
+
+def _local_map(tasks: list[Any], config: PlannerConfig, starts: int, workers: int) -> Iterator[Any]:
+    """Rows in this process (workers = 1) or in a local process pool."""
+    if workers == 1:
+        _init_worker(config, starts)
+        yield from map(_task, tasks)
+        return
+    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(config, starts)) as pool:
+        yield from pool.map(_task, tasks)
+
+
+def _ray_map(tasks: list[Any], config: PlannerConfig, starts: int, address: str | None, batch: int) -> Iterator[Any]:
+    """Rows on a Ray cluster (``address`` = None: a running local one, or start one), ``batch`` rows per task."""
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - depends on the optional extra
+        raise ValueError("the ray executor needs Ray: pip install -e '.[distributed]'") from exc
+    if not ray.is_initialized():
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    remote = ray.remote(_batch_task)
+    pending = [remote.remote(config, starts, tasks[k : k + batch]) for k in range(0, len(tasks), batch)]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        yield from ray.get(done[0])
+
+
+#: executors of :func:`build`
+EXECUTORS = ("process", "ray")
 
 
 def build(
@@ -262,6 +295,9 @@ def build(
     t_max: float = T_MAX,
     progress: bool = True,
     config: PlannerConfig | None = None,
+    executor: str = "process",
+    address: str | None = None,
+    batch: int = 4,
 ) -> Database:
     """Build (or resume building) a database and write it to ``out``.
 
@@ -281,6 +317,13 @@ def build(
         Show a tqdm progress bar with ETA.
     config : PlannerConfig, optional
         Planner settings.
+    executor : {"process", "ray"}
+        Local worker processes, or tasks on a Ray cluster.
+    address : str, optional
+        Ray cluster address (``"auto"``, ``"ray://host:10001"``, ...); default: the
+        running one, else a local one started for the job.
+    batch : int
+        Rows per Ray task.
 
     Returns
     -------
@@ -312,15 +355,15 @@ def build(
     todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
     workers = os.cpu_count() or 1 if workers is None else max(1, int(workers))
     tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {list(EXECUTORS)}; got {executor!r}")
     bar = tqdm(total=n0 * nc, initial=(n0 - len(todo)) * nc, desc=f"build {n0}x{nc}", unit="pb", disable=not progress)
     try:
-        if workers == 1:
-            _init_worker(cfg, DEFAULT_STARTS)
-            results: Iterator[Any] = map(_task, tasks)
-            _drain(results, parts, bar, nc)
+        if executor == "ray":
+            results = _ray_map(tasks, cfg, DEFAULT_STARTS, address, max(1, int(batch)))
         else:
-            with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(cfg, DEFAULT_STARTS)) as pool:
-                _drain(pool.map(_task, tasks), parts, bar, nc)
+            results = _local_map(tasks, cfg, DEFAULT_STARTS, workers)
+        _drain(results, parts, bar, nc)
     finally:
         bar.close()
     rows = [np.load(parts / f"row{i:05d}.npz", allow_pickle=False) for i in range(n0)]

@@ -128,3 +128,22 @@ def test_shipped_databases_load(name):
     assert db.valid.mean() > 0.99
     assert db.meta["beta"] == 0.5 and db.meta["t_max"] == 2.0
     assert DEFAULT_DB.with_name(name).stat().st_size < 400_000
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_executor_equals_local(tmp_path, ray_cluster, planner):
+    local = dbm.build(tmp_path / "l.npz", 5, 3, seed=4, workers=1, progress=False)
+    remote = dbm.build(tmp_path / "r.npz", 5, 3, seed=4, executor="ray", batch=2, progress=False)
+    _same_content(local, remote)
+
+
+def test_unknown_executor(tmp_path):
+    with pytest.raises(ValueError, match="executor must be one of"):
+        dbm.build(tmp_path / "x.npz", 2, 2, executor="slurm", progress=False)
