@@ -179,21 +179,28 @@ class K0KcNN(Predictor):
         valid = self._valid[i1[:, :, None], i2[:, None, :]]
         return self._combine(w1, w2, c, valid, "sum")
 
-    def _one(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
+        """One input, Eq. (44) with the fewest array operations (the hot path)."""
+        e1, e2 = self._q0 - q0, self._qc - qc
+        e1 *= e1
+        e2 *= e2
+        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
         i1 = np.argpartition(d1, self.k0 - 1)[: self.k0] if self.k0 < len(d1) else np.arange(len(d1))
         i2 = np.argpartition(d2, self.kc - 1)[: self.kc] if self.kc < len(d2) else np.arange(len(d2))
         s1, s2 = d1[i1], d2[i2]
-        s1 = 1.0 / s1 if s1.min() > 0 else (s1 == 0).astype(float)  # exact hit: all the weight
-        s2 = 1.0 / s2 if s2.min() > 0 else (s2 == 0).astype(float)
-        c = self._c[i1][:, i2]  # (k0, kc, 7)
-        w1 = s1 / (2 * self.kc * s1.sum())
-        w2 = s2 / (2 * self.k0 * s2.sum())
-        if not any((i1 == bi).any() and (i2 == bj).any() for bi, bj in self._bad):
-            return w1 @ c.sum(axis=1) + w2 @ c.sum(axis=0)
-        w = (w1[:, None] + w2[None, :]) * self._valid[np.ix_(i1, i2)]
-        if w.sum() <= 0:
-            return np.full(c.shape[-1], np.nan)  # no valid neighbour: no prediction
-        return np.tensordot(w / w.sum(), c, axes=2)
+        a1, a2 = int(s1.argmin()), int(s2.argmin())
+        if s1[a1] == 0.0 and s2[a2] == 0.0 and self._valid[i1[a1], i2[a2]] > 0:
+            return self.db.params[i1[a1], i2[a2]].copy()  # an exact database pair
+        s1 = 1.0 / s1 if s1[a1] > 0 else (s1 == 0).astype(float)  # exact hit of one class: all its weight
+        s2 = 1.0 / s2 if s2[a2] > 0 else (s2 == 0).astype(float)
+        w = s1[:, None] * (0.5 / (self.kc * s1.sum())) + s2[None, :] * (0.5 / (self.k0 * s2.sum()))
+        c = self._c[i1[:, None], i2[None, :]]  # (k0, kc, 7)
+        if any((i1 == bi).any() and (i2 == bj).any() for bi, bj in self._bad):
+            w = w * self._valid[i1[:, None], i2[None, :]]
+            if w.sum() <= 0:
+                return np.full(c.shape[-1], np.nan)  # no valid neighbour: no prediction
+            w /= w.sum()
+        return w.ravel() @ c.reshape(-1, c.shape[-1])
 
 
 class CMkNN(K0KcNN):
