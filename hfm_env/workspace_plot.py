@@ -6,6 +6,8 @@ import pathlib
 
 import numpy as np
 
+from hfm_env.figures import pyplot, save_figure
+
 from hfm_env.model import HFMParams, default_params
 from hfm_env.workspace import Region, reachable_set, sample_panel_points
 
@@ -31,10 +33,7 @@ def plot_workspace(
     pathlib.Path
         The written file.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     prm = params or default_params()
     ws = reachable_set(n, seed, prm)
@@ -60,9 +59,4 @@ def plot_workspace(
         ax.set(xlabel=f"{'xyz'[i]} (m)", ylabel=f"{'xyz'[j]} (m)", title=f"({'bcd'[k]}) projection on plane {name}")
         ax.set_aspect("equal")
     fig.suptitle(f"HFM reachable workspace ({n} Monte Carlo samples, seed {seed}) and control panel SC")
-    fig.tight_layout()
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

@@ -71,11 +71,10 @@ def _summary(res: Any) -> str:
     return "\n".join(lines)
 
 
-def _cmd_solve(args: argparse.Namespace) -> int:
-    from planners.optimal import default_planner
-
+def _run_requests(args: argparse.Namespace, run: Any, stages: bool = False) -> int:
+    """Shared body of ``hfm solve`` and ``hfm plan``: one request from the options, or a batch file."""
     if args.batch:
-        return _solve_batch(args)
+        return _batch(args.batch, run)
     if args.q0 is None or args.qc is None:
         raise ValueError("--q0 and --qc are required (or --batch FILE)")
     fields = {"q0": args.q0, "qc": args.qc, "qd0": args.qd0, "beta": args.beta, "t_max": args.t_max}
@@ -86,23 +85,26 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             print(json.dumps(_invalid(str(exc), fields)))
             return 2
         raise
-    res = default_planner().solve(pb, starts=args.starts)
+    res = run(pb)
     if args.json:
         print(json.dumps(res.to_json()))
     else:
         print(_summary(res))
+        if stages:
+            t = res.timing_ms
+            print(f"timing     predict {t['predict']:.3f} ms, refine {t['refine']:.3f} ms, total {t['total']:.3f} ms")
     if not res.feasible:
         if not args.json:
-            print(f"hfm solve: infeasible: {res.reason}", file=sys.stderr)
+            print(f"hfm {args.command}: infeasible: {res.reason}", file=sys.stderr)
         return 1
     return 0
 
 
-def _solve_batch(args: argparse.Namespace) -> int:
+def _cmd_solve(args: argparse.Namespace) -> int:
     from planners.optimal import default_planner
 
     planner = default_planner()
-    return _batch(args.batch, lambda pb: planner.solve(pb, starts=args.starts))
+    return _run_requests(args, lambda pb: planner.solve(pb, starts=args.starts))
 
 
 def _batch(file: str, run: Any) -> int:
@@ -161,39 +163,19 @@ def _online(args: argparse.Namespace) -> Any:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from planners.optimal import default_planner
 
-    if args.method == "nlp":
-        planner = default_planner()
+    if args.method != "nlp":
+        return _run_requests(args, _online(args).plan, stages=True)
+    planner = default_planner()
 
-        def run(pb: pdefs.Problem) -> Any:
-            t0 = time.perf_counter()
-            res = planner.solve(pb)
-            total = 1e3 * (time.perf_counter() - t0)
-            res.timing_ms = {"predict": 0.0, "refine": total, "total": total}
-            res.path = "nlp"
-            return res
-    else:
-        online = _online(args)
-        run = online.plan
-    if args.batch:
-        return _batch(args.batch, run)
-    if args.q0 is None or args.qc is None:
-        raise ValueError("--q0 and --qc are required (or --batch FILE)")
-    fields = {"q0": args.q0, "qc": args.qc, "qd0": args.qd0, "beta": args.beta, "t_max": args.t_max}
-    try:
-        pb = _request({k: v for k, v in fields.items() if v is not None})
-    except ValueError as exc:
-        if args.json:
-            print(json.dumps(_invalid(str(exc), fields)))
-            return 2
-        raise
-    res = run(pb)
-    if args.json:
-        print(json.dumps(res.to_json()))
-    else:
-        print(_summary(res))
-        t = res.timing_ms
-        print(f"timing     predict {t['predict']:.3f} ms, refine {t['refine']:.3f} ms, total {t['total']:.3f} ms")
-    return 0 if res.feasible else 1
+    def run(pb: pdefs.Problem) -> Any:
+        t0 = time.perf_counter()
+        res = planner.solve(pb)
+        total = 1e3 * (time.perf_counter() - t0)
+        res.timing_ms = {"predict": 0.0, "refine": total, "total": total}
+        res.path = "nlp"
+        return res
+
+    return _run_requests(args, run, stages=True)
 
 
 def _cmd_table5(args: argparse.Namespace) -> int:

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env.figures import pyplot, save_figure
+
 from hfm_env.dynamics import dynamics
 from hfm_env.kinematics import tip_velocity
 
@@ -32,10 +34,7 @@ def plot_curves(results: Mapping[str, Any], out: str | pathlib.Path, n: int = 40
     pathlib.Path
         The written file.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     first = next(iter(results.values()))
     prm = first.problem.params
@@ -76,9 +75,4 @@ def plot_curves(results: Mapping[str, Any], out: str | pathlib.Path, n: int = 40
         f"q0 = {np.round(pb.q0, 3).tolist()}, qc = {np.round(pb.qc, 3).tolist()} rad, beta = {pb.beta:g}; "
         "dashed grey: limits"
     )
-    fig.tight_layout()
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

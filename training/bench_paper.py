@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from hfm_env.figures import pyplot, save_figure
 from planners.database import Database, load
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
@@ -201,10 +202,7 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
 
 
 def _figures(r: dict[str, Any], out: pathlib.Path, lambdas: tuple[float, ...]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     db100 = load(DEFAULT_DB)
     problems = random_problems(200, 4242, moving=0.0)
@@ -215,9 +213,7 @@ def _figures(r: dict[str, Any], out: pathlib.Path, lambdas: tuple[float, ...]) -
     ax.plot([6, 25], [0.58, 1.71], "r*", ms=10, label="paper: k = 6 (0.58 ms), k = 25 (1.71 ms)")
     ax.set(xlabel="k", ylabel="TR (ms)", yscale="log", title="Fig. 12: TR of CM-k-NN, 100 x 25")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig12.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "fig12.png")
     for name, key, fname, paper_idx in (("k", "knn", "fig13.png", 0), ("lambda", "lwr", "fig14.png", 2)):
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for ax, mode in zip(axes, ("feasibility", "full"), strict=True):
@@ -229,6 +225,4 @@ def _figures(r: dict[str, Any], out: pathlib.Path, lambdas: tuple[float, ...]) -
             ax.set(xlabel=name, ylabel="mean eF (%)", yscale="log", title=f"eF vs {name}, {mode} refinement")
             ax.legend(fontsize=7)
         fig.suptitle("Fig. 13: CM-k-NN" if key == "knn" else "Fig. 14: CM-LWR")
-        fig.tight_layout()
-        fig.savefig(out / fname, dpi=110)
-        plt.close(fig)
+        save_figure(fig, out / fname)
