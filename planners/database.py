@@ -353,7 +353,7 @@ def build(
     else:
         meta_file.write_text(json.dumps(meta, sort_keys=True))
     todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
-    workers = os.cpu_count() or 1 if workers is None else max(1, int(workers))
+    workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {list(EXECUTORS)}; got {executor!r}")
