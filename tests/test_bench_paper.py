@@ -9,7 +9,13 @@ def test_bench_paper_small(tmp_path, capsys, planner):
     out = tmp_path / "bp"
     assert main(["bench", "paper", "--inputs", "4", "--k-max", "3", "--out", str(out)]) == 0
     text = (out / "tables.md").read_text()
-    for heading in ("Table 7", "Table 6", "Table 8", "Fig. 13", "Fig. 14"):
+    for heading in (
+        "Table 7",
+        "Table 6",
+        "Table 8",
+        "Fig. 13, CM-k-NN), refinement none",
+        "Fig. 14, CM-LWR), refinement full",
+    ):
         assert heading in text
     assert "| 100x25 | feasibility |" in text and "| 20x5 | full |" in text
     for fig in ("fig12.png", "fig13.png", "fig14.png"):

@@ -188,16 +188,23 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
             f"| {size} | {np.median(tk):.4f} / {np.percentile(tk, 99):.4f} ({k}) | {pk} | "
             f"{np.median(tl):.4f} / {np.percentile(tl, 99):.4f} | {pl} |"
         )
-    lines += ["", "### eF (%) mean against k (Fig. 13) and lambda (Fig. 14), feasibility refinement", ""]
     ks = sorted({key[2] for key in r["knn"]})
-    lines += ["| k | " + " | ".join(SIZES) + " |", "|---" * (len(SIZES) + 1) + "|"]
-    for k in ks:
-        vals = [r["knn"].get((s, "feasibility", k)) for s in SIZES]
-        lines.append(f"| {k} | " + " | ".join(f"{v.mean:.3f}" if v else "-" for v in vals) + " |")
-    lines += ["", "| lambda | " + " | ".join(SIZES) + " |", "|---" * (len(SIZES) + 1) + "|"]
-    for lam in lambdas:
-        vals = [r["lwr"][s, "feasibility", lam] for s in SIZES]
-        lines.append(f"| {lam:g} | " + " | ".join(f"{v.mean:.3f}" for v in vals) + " |")
+    for key, name, xs in (("knn", "k", ks), ("lwr", "lambda", list(lambdas))):
+        fig = "Fig. 13, CM-k-NN" if key == "knn" else "Fig. 14, CM-LWR"
+        for mode in MODES:
+            extra = " (and the share of raw predictions that are feasible)" if mode == "none" else ""
+            lines += ["", f"### eF (%) against {name} ({fig}), refinement {mode}: mean; median; p95{extra}", ""]
+            lines += [f"| {name} | " + " | ".join(SIZES) + " |", "|---" * (len(SIZES) + 1) + "|"]
+            for x in xs:
+                cells = []
+                for size in SIZES:
+                    v = r[key].get((size, mode, x))
+                    if v is None or not np.isfinite(v.mean):
+                        cells.append("-")
+                        continue
+                    cell = f"{v.mean:.3f}; {v.median:.3f}; {v.p95:.3f}"
+                    cells.append(cell + (f" ({v.feasible:.0f} %)" if mode == "none" else ""))
+                lines.append(f"| {x:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
