@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from planners.database import Database, load
+from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner, PlanResult, Status, default_planner
 from planners.problem import Problem
 from planners.regression import Predictor, make_predictor
@@ -113,8 +114,8 @@ class OnlinePlanner:
             res = None
         elif self.refine_mode == "none":
             z = pl.family.from_params(guess)
-            ver = pl.verify(problem, z)
-            res = self._as_result(problem, z, ver)
+            raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "prediction", 0, 0.0)
+            res = pl.make_result(problem, raw, pl.verify(problem, z), Status.FEASIBLE, "prediction", {}, 0)
         else:
             mode = "feasibility" if self.refine_mode == "feasibility" else "warm"
             res = pl.refine(problem, guess, mode=mode)
@@ -138,21 +139,3 @@ class OnlinePlanner:
         res.method = f"{self.predictor.name} ({self.refine_mode}) / {path}"
         res.path = path
         return res
-
-    def _as_result(self, problem: Problem, z: np.ndarray, ver: Any) -> PlanResult:
-        pl = self.planner
-        traj = pl.family.trajectory(z, problem.q0, problem.qd0, problem.qc)
-        ok = ver.feasible
-        return PlanResult(
-            status=Status.FEASIBLE if ok else Status.INFEASIBLE,
-            feasible=ok,
-            problem=problem,
-            trajectory=traj,
-            params=pl.family.to_params(z),
-            tf=traj.tf,
-            power=ver.power,
-            cost=problem.beta * problem.alpha * traj.tf + (1 - problem.beta) * ver.power,
-            violations=ver.violations,
-            reason="" if ok else f"the prediction violates {', '.join(ver.failed()) or 'boundary conditions'}",
-            z=z,
-        )

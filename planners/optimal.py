@@ -197,7 +197,7 @@ class OptimalPlanner:
         return out
 
     # ----------------------------------------------------------- results ---
-    def _result(
+    def make_result(
         self,
         problem: Problem,
         raw: RawSolution,
@@ -207,6 +207,7 @@ class OptimalPlanner:
         timing: dict[str, float],
         iterations: int,
     ) -> PlanResult:
+        """Verified :class:`PlanResult` of a scaled solution (INFEASIBLE with a reason if ``ver`` failed)."""
         traj = self.family.trajectory(raw.z, problem.q0, problem.qd0, problem.qc)
         tf = traj.tf
         cost = problem.beta * problem.alpha * tf + (1 - problem.beta) * ver.power
@@ -283,7 +284,7 @@ class OptimalPlanner:
         if best is None:
             timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
             if fallback is not None:
-                return self._result(problem, *fallback, Status.INFEASIBLE, method, timing, iters)
+                return self.make_result(problem, *fallback, Status.INFEASIBLE, method, timing, iters)
             statuses = sorted({r.status for r in runs})
             return PlanResult(
                 status=Status.INFEASIBLE,
@@ -305,7 +306,7 @@ class OptimalPlanner:
                 raw, ver = raw2, ver2
                 method += " + least-P tie-break"
         timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
-        return self._result(problem, raw, ver, Status.OPTIMAL, method, timing, iters)
+        return self.make_result(problem, raw, ver, Status.OPTIMAL, method, timing, iters)
 
     def _least_power_at_min_time(
         self, problem: Problem, raw: RawSolution
@@ -378,7 +379,7 @@ class OptimalPlanner:
         raw, ver = last
         status = Status.OPTIMAL if objective else Status.FEASIBLE
         timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
-        res = self._result(problem, raw, ver, status, f"refine ({mode})", timing, iters)
+        res = self.make_result(problem, raw, ver, status, f"refine ({mode})", timing, iters)
         if not raw.success and res.feasible:
             res.method += f" [solver: {raw.status}]"
         return res
