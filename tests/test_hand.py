@@ -1,0 +1,58 @@
+"""Minimum-jerk reaches and the contact tracker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hfm_env.hand import Tracker, min_jerk, sample_reach
+from hfm_env.workspace import Region, classify
+
+
+def test_min_jerk_profile():
+    u = np.linspace(0, 1, 11)
+    s = min_jerk(u)
+    assert s[0] == 0 and s[-1] == 1
+    np.testing.assert_allclose(s + min_jerk(1 - u), 1.0, atol=1e-12)  # symmetric
+    h = 1e-6
+    for x in (0.0, 1.0):  # zero speed at both ends
+        assert abs(min_jerk(np.array(x + h)) - min_jerk(np.array(x - h))) / (2 * h) < 1e-5
+
+
+@pytest.mark.parametrize("difficulty", [0, 1, 2])
+def test_reaches_end_on_the_panel_at_rest(params, difficulty):
+    rng = np.random.default_rng(difficulty)
+    for _ in range(20):
+        r = sample_reach(rng, difficulty)
+        tc = r.contact_time
+        np.testing.assert_allclose(r.position(tc), r.contact_point, atol=1e-12)
+        np.testing.assert_allclose(r.velocity(tc), 0.0, atol=1e-12)
+        assert classify(r.contact_point) == Region.SC
+        assert classify(r.start) == Region.SP  # the hand starts on the user's side
+        # velocity is the derivative of position
+        t = 0.4 * tc
+        fd = (r.position(t + 1e-6) - r.position(t - 1e-6)) / 2e-6
+        np.testing.assert_allclose(r.velocity(t), fd, atol=1e-6)
+
+
+def test_tracker_converges(params):
+    rng = np.random.default_rng(5)
+    errors = []
+    for _ in range(10):
+        r = sample_reach(rng, 1)
+        tr = Tracker(params.panel)
+        for t in np.arange(0.0, 0.6 * r.contact_time, 0.02):
+            tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
+        pc, tc = tr.predict()
+        errors.append((np.linalg.norm(pc - r.contact_point), abs(tc - r.contact_time)))
+    err = np.array(errors)
+    assert np.median(err[:, 0]) < 0.01 and np.median(err[:, 1]) < 0.05
+
+
+def test_tracker_prior_and_bad_difficulty(params):
+    tr = Tracker(params.panel)
+    pc, tc = tr.predict()
+    np.testing.assert_allclose(pc, params.panel.center)
+    assert tc > 0
+    with pytest.raises(ValueError, match="difficulty must be one of"):
+        sample_reach(np.random.default_rng(0), 3)
