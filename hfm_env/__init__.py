@@ -4,7 +4,13 @@ workspace regions and (later) the MuJoCo Gymnasium environment.
 This package knows nothing of :mod:`planners` or :mod:`training`.
 """
 
+import gymnasium
+
 from hfm_env.model import ROBOT_XML, SCENE_XML, HFMParams, default_params, load_model
 
-__all__ = ["ROBOT_XML", "SCENE_XML", "HFMParams", "default_params", "load_model"]
+#: registered environment ids (``gymnasium.make`` works after ``import hfm_env``)
+ENV_IDS = ("hfm_env/HFM-v0",)
+gymnasium.register(id="hfm_env/HFM-v0", entry_point="hfm_env.hfm_v0:HFMEnv", max_episode_steps=300)
+
+__all__ = ["ENV_IDS", "ROBOT_XML", "SCENE_XML", "HFMParams", "default_params", "load_model"]
 __version__ = "0.1.0"

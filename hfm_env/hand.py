@@ -186,13 +186,23 @@ class Tracker:
         rel = p - p0
         if np.linalg.norm(rel[-1]) < self.min_travel or len(t) < 3:
             return self.panel.center.copy(), max(self.prior_duration, t[-1] + 0.1)
-        s = min_jerk(t[None, :] / self.durations[:, None])  # (D, n)
+        coarse = self.durations[::4]
+        d0, _ = self._fit(t, rel, coarse)
+        step = coarse[1] - coarse[0] if len(coarse) > 1 else 0.1
+        fine = np.clip(d0 + np.linspace(-step, step, 9), self.durations[0], self.durations[-1])
+        dur, disp = self._fit(t, rel, fine)
+        return self._project(p0 + disp), float(max(dur, t[-1]))
+
+    @staticmethod
+    def _fit(t: np.ndarray, rel: np.ndarray, durations: np.ndarray) -> tuple[float, np.ndarray]:
+        """Best duration and its least-squares end displacement among ``durations``."""
+        s = min_jerk(t[None, :] / durations[:, None])  # (D, n)
         ss = np.maximum((s * s).sum(axis=1), 1e-12)
         disp = (s @ rel) / ss[:, None]  # (D, 3): best pf - p0 for each duration
-        resid = ((rel[None] - s[..., None] * disp[:, None, :]) ** 2).sum(axis=(1, 2))
+        # residual = |rel|^2 - 2 disp . (s rel) + |disp|^2 ss, without forming (D, n, 3)
+        resid = -(disp * disp).sum(axis=1) * ss
         k = int(np.argmin(resid))
-        pc = self._project(p0 + disp[k])
-        return pc, float(max(self.durations[k], t[-1]))
+        return float(durations[k]), disp[k]
 
     def _project(self, p: np.ndarray) -> np.ndarray:
         u, v, _ = self.panel.coordinates(p)

@@ -12,6 +12,7 @@ MJCF. Tests check it against MuJoCo's ``site_xpos`` and ``mj_jacSite``.
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 from typing import Any
 
@@ -176,6 +177,11 @@ def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 
     """
     prm = params or default_params()
     pts = as_vectors(p, "p")
+    if pts.ndim == 1 and margin == 0.0 and q_ref is None:
+        q = _ik_point(float(pts[0]), float(pts[1]), float(pts[2]), prm)
+        if q is not None:
+            return q
+        # unreachable or outside the limits: the batched path below explains why
     if margin != 0.0:
         margin = positive_scalar(margin, "margin", "rad")
     batch = np.atleast_2d(pts)
@@ -219,6 +225,31 @@ def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 
         )
     best = np.clip(best, prm.q_min, prm.q_max)
     return best if pts.ndim == 2 else best[0]
+
+
+def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> np.ndarray | None:
+    """The batched solution of :func:`inverse_kinematics` for one point, in scalar math (the hot path).
+
+    Returns None when no solution lies inside the limits (the caller then raises).
+    """
+    rho = math.hypot(x, y)
+    h = prm.l1 - z
+    best, best_slack = None, -math.inf
+    for sign in (1.0, -1.0):
+        r = sign * rho
+        c3 = (r * r + h * h - prm.l2**2 - prm.l3**2) / (2.0 * prm.l2 * prm.l3)
+        if abs(c3) > 1.0 + 1e-12:
+            continue
+        q1 = math.atan2(sign * y, sign * x) if rho > 1e-12 else 0.0
+        q3 = -math.acos(min(1.0, max(-1.0, c3)))
+        q2 = math.atan2(h, r) - math.atan2(prm.l3 * math.sin(q3), prm.l2 + prm.l3 * math.cos(q3))
+        q = ((q1 + math.pi) % (2 * math.pi) - math.pi, (q2 + math.pi) % (2 * math.pi) - math.pi, q3)
+        slack = min(min(qi - lo, hi - qi) for qi, lo, hi in zip(q, prm.q_min, prm.q_max, strict=True))
+        if slack >= -1e-12 and slack > best_slack:
+            best, best_slack = q, slack
+    if best is None:
+        return None
+    return np.clip(np.array(best), prm.q_min, prm.q_max)
 
 
 def check_configuration(q: Any, params: HFMParams | None = None, name: str = "q") -> np.ndarray:

@@ -1,0 +1,415 @@
+"""HFM-v0: the arm brings the button to a moving hand's predicted contact point."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces, utils
+
+from hfm_env.hand import Reach, Tracker, sample_reach
+from hfm_env.kinematics import inverse_kinematics
+from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params
+from hfm_env.workspace import sample_initial_configurations
+
+#: physical ranges of the action (the paper's C): c2 (rad/s^2), c3 (rad/s^3), tf (s)
+C2_MAX = 7.5  # = qdd_max / 2: |qdd(0)| <= qdd_max
+C3_MAX = 40.0
+TF_RANGE = (0.1, 3.0)
+#: tracking controller (computed torque), natural frequency 30 rad/s, damping ratio 1
+KP = 900.0  # 1/s^2
+KD = 60.0  # 1/s
+#: per-period penalty weights (each times the share of simulation steps in violation)
+PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
+SUCCESS_REWARD = 10.0
+
+# observation layout: name -> (slice, unit)
+OBS_LAYOUT: dict[str, tuple[slice, str]] = {
+    "q": (slice(0, 3), "rad"),
+    "qd": (slice(3, 6), "rad/s"),
+    "tip": (slice(6, 9), "m"),
+    "hand": (slice(9, 12), "m"),
+    "hand_velocity": (slice(12, 15), "m/s"),
+    "pc": (slice(15, 18), "m"),
+    "time_to_contact": (slice(18, 19), "s"),
+    "q_target": (slice(19, 22), "rad"),
+    "elapsed": (slice(22, 23), "s"),
+}
+OBS_DIM = 23
+
+
+def hand_model(scene: str = str(SCENE_XML)) -> mujoco.MjModel:
+    """The scene with the user's hand added as a mocap sphere (visual only)."""
+    spec = mujoco.MjSpec.from_file(scene)
+    body = spec.worldbody.add_body(name="hand", mocap=True, pos=[0.8, 0.0, 1.0])
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.04, 0, 0], rgba=[0.95, 0.75, 0.6, 1], contype=0, conaffinity=0
+    )
+    return spec.compile()
+
+
+class HFMEnv(gym.Env, utils.EzPickle):
+    """
+    ## Description
+    A virtual-cockpit user reaches for a button that exists only in VR; the haptic
+    feedback manipulator (HFM) must bring the real button (site ``button``) to the point
+    ``pc`` where the hand will touch the control panel, before the contact time ``tc``,
+    and stand still there. Every period ``T`` a tracker predicts (pc, tc) from the
+    observed, noisy hand positions; the policy answers with the 7 parameters of a quintic
+    trajectory (the paper's C) from the arm's current state to IK(pc), which a
+    computed-torque controller tracks until the next period (the paper's Fig. 2 and 6).
+
+    ## Action Space
+    ``Box(-1, 1, (7,), float32)``, mapped linearly to the paper's C:
+
+    | index | action | min | max | unit |
+    |---|---|---|---|---|
+    | 0, 2, 4 | c2 of joints 1, 2, 3 | -7.5 | 7.5 | rad/s^2 |
+    | 1, 3, 5 | c3 of joints 1, 2, 3 | -40 | 40 | rad/s^3 |
+    | 6 | tf, duration of the new motion | 0.1 | 3.0 | s |
+
+    c0 = q and c1 = qdot are the current state; c4, c5 follow from q(tf) = IK(pc),
+    qdot(tf) = 0. Out-of-range actions are clipped (counted in ``info``); non-finite
+    actions raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(low, high, (23,), float32)``; ``HFMEnv.observation_structure`` maps names to
+    index slices.
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0-2 | joint angles q | rad |
+    | 3-5 | joint speeds qdot | rad/s |
+    | 6-8 | button position | m |
+    | 9-11 | observed hand position (noisy) | m |
+    | 12-14 | observed hand velocity (finite difference) | m/s |
+    | 15-17 | predicted contact point pc (on the panel) | m |
+    | 18 | predicted time to contact tc - t | s |
+    | 19-21 | IK(pc), the objective configuration | rad |
+    | 22 | time since the reach began | s |
+
+    ## Rewards
+    Per period: ``-(beta * alpha * T_moving + (1 - beta) * dP) - sum_k w_k * share_k``,
+    where ``dP`` is the increase of the executed motion's P (Eq. 9, so the episode's sum is
+    the paper's F of the executed motion), ``T_moving`` is T while the arm is moving, and
+    ``share_k`` the share of simulation steps with a safety violation of kind k (tip speed
+    above Vs, torque saturation, joint limit, button in the prohibited area SP), weights
+    ``w_k = 10``. At contact: +10 on success, -10 otherwise.
+
+    ## Starting State
+    The hand rests on the user's side; the arm starts from a configuration drawn from
+    SE at rest. The reach (duration 1.8-2.6 s, target on the panel) starts at t = 0.
+
+    ## Episode End
+    Terminated at the true contact time. Success: the button is within
+    ``success_tolerance`` of the true contact point, slower than 0.05 m/s, and arrived
+    (entered the tolerance for good) at least ``t_s`` earlier. Truncated by
+    ``max_episode_steps`` (300 periods, 6 s, in the registration).
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | ``period`` | 0.02 | re-planning period T (s) |
+    | ``timestep`` | 0.002 | simulation step (s), <= 0.002, divides T |
+    | ``beta`` | 0.5 | time/power weight of the reward |
+    | ``alpha`` | 10.0 | time scale factor |
+    | ``difficulty`` | 1 | 0: panel centre; 1: whole panel; 2: plus a mid-reach target switch |
+    | ``hand_noise`` | 0.002 | std of the observed hand position (m) |
+    | ``success_tolerance`` | 0.01 | contact position tolerance (m) |
+    | ``t_s`` | 0.1 | required arrival margin before contact (s) |
+    | ``render_mode`` | None | ``"rgb_array"`` or ``"human"`` |
+    | ``width``, ``height`` | 480, 480 | rgb_array size |
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
+
+    def __init__(
+        self,
+        period: float = 0.02,
+        timestep: float = 0.002,
+        beta: float = 0.5,
+        alpha: float = 10.0,
+        difficulty: int = 1,
+        hand_noise: float = 0.002,
+        success_tolerance: float = 0.01,
+        t_s: float = 0.1,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+    ) -> None:
+        utils.EzPickle.__init__(
+            self,
+            period,
+            timestep,
+            beta,
+            alpha,
+            difficulty,
+            hand_noise,
+            success_tolerance,
+            t_s,
+            render_mode,
+            width,
+            height,
+        )
+        if not 0 < timestep <= 0.002:
+            raise ValueError(f"timestep must be in (0, 0.002] s; got {timestep!r}")
+        steps = period / timestep
+        if period <= 0 or abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"period must be a positive multiple of timestep {timestep} s; got {period!r}")
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1]; got {beta!r}")
+        if difficulty not in (0, 1, 2):
+            raise ValueError(f"difficulty must be one of [0, 1, 2]; got {difficulty!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None; got {render_mode!r}")
+        self.params: HFMParams = default_params()
+        self.period, self.frame_skip = float(period), round(steps)
+        self.beta, self.alpha, self.difficulty = float(beta), float(alpha), int(difficulty)
+        self.hand_noise, self.tolerance, self.t_s = float(hand_noise), float(success_tolerance), float(t_s)
+        self.render_mode, self.width, self.height = render_mode, int(width), int(height)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.period)}
+
+        self.model = hand_model()
+        self.model.opt.timestep = timestep
+        self.data = mujoco.MjData(self.model)
+        self._site = self.model.site(TIP_SITE).id
+        self._mocap = int(self.model.body("hand").mocapid[0])
+        self._vel_adr = int(self.model.sensor("button_linvel").adr[0])
+        prm = self.params
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+        low = np.full(OBS_DIM, -2.0)
+        high = np.full(OBS_DIM, 2.0)
+        for name, lo, hi in (
+            ("q", prm.q_min - 0.5, prm.q_max + 0.5),
+            ("qd", -3 * prm.qd_max, 3 * prm.qd_max),
+            ("hand_velocity", -5.0, 5.0),
+            ("time_to_contact", -1.0, 5.0),
+            ("q_target", prm.q_min, prm.q_max),
+            ("elapsed", 0.0, 10.0),
+        ):
+            sl = OBS_LAYOUT[name][0]
+            low[sl], high[sl] = lo, hi
+        self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self.tracker = Tracker(prm.panel)
+        self._renderer: Any = None
+        self._viewer: Any = None
+        self.reach: Reach | None = None
+
+    # ------------------------------------------------------------------ API
+    @property
+    def observation_structure(self) -> dict[str, slice]:
+        """Name -> index slice of the observation vector."""
+        return {k: v[0] for k, v in OBS_LAYOUT.items()}
+
+    @staticmethod
+    def params_from_action(action: np.ndarray) -> np.ndarray:
+        """The paper's C (SI) of an action in [-1, 1]^7."""
+        a = np.asarray(action, dtype=float)
+        c = np.empty(7)
+        c[0:6:2], c[1:6:2] = a[0:6:2] * C2_MAX, a[1:6:2] * C3_MAX
+        c[6] = TF_RANGE[0] + 0.5 * (a[6] + 1.0) * (TF_RANGE[1] - TF_RANGE[0])
+        return c
+
+    @staticmethod
+    def action_from_params(params: np.ndarray) -> np.ndarray:
+        """The action in [-1, 1]^7 (float32, clipped) that encodes the paper's C."""
+        c = np.asarray(params, dtype=float)
+        a = np.empty(7)
+        a[0:6:2], a[1:6:2] = c[0:6:2] / C2_MAX, c[1:6:2] / C3_MAX
+        a[6] = 2.0 * (c[6] - TF_RANGE[0]) / (TF_RANGE[1] - TF_RANGE[0]) - 1.0
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.reach = sample_reach(self.np_random, self.difficulty, self.params)
+        q0 = sample_initial_configurations(1, int(self.np_random.integers(2**31)), self.params)[0]
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = q0
+        self.data.mocap_pos[self._mocap] = self.reach.start
+        mujoco.mj_forward(self.model, self.data)
+        self.t = 0.0
+        self.tracker.reset()
+        self._hand_prev: np.ndarray | None = None
+        self._observe_hand()
+        self._plan = None  # (coeffs (3, 6), tf, t_start)
+        self._p2 = 0.0  # running integral of sum (qd tau)^2
+        self._arrived_at: float | None = None
+        self._clipped = 0
+        return self._obs(), self._info({})
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.reach is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (7,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be 7 finite numbers in [-1, 1]; got {action!r}")
+        if np.any(np.abs(a) > 1.0):
+            self._clipped += 1
+            a = np.clip(a, -1.0, 1.0)
+        self._start_plan(self.params_from_action(a))
+        p_before = np.sqrt(self._p2)
+        dt = self.model.opt.timestep
+        prm = self.params
+        q_ref, qd_ref, qdd_ref = self._reference(self.t + dt * np.arange(self.frame_skip))
+        d, model = self.data, self.model
+        tau = np.empty(3)
+        tau_max = prm.tau_max
+        n = self.frame_skip
+        qs, vs, tips, cmd = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        power = np.empty((n, 3))
+        adr = self._vel_adr
+        for i in range(n):
+            mujoco.mj_step1(model, d)  # positions, velocities, M, bias forces, tip-speed sensor
+            acc = qdd_ref[i] + KP * (q_ref[i] - d.qpos) + KD * (qd_ref[i] - d.qvel)
+            mujoco.mj_mulM(model, d, tau, acc)
+            tau += d.qfrc_bias
+            cmd[i] = tau
+            d.ctrl[:] = tau  # the motors saturate at ctrlrange = +-tau_max
+            qs[i], vs[i], tips[i] = d.qpos, d.sensordata[adr : adr + 3], d.site_xpos[self._site]
+            power[i] = d.qvel * np.clip(tau, -tau_max, tau_max)  # what the saturating motors apply
+            mujoco.mj_step2(model, d)
+        self.t += dt * n
+        self._p2 += float((power * power).sum()) * dt
+        moving = float(np.abs(vs).max()) > 0 and float(np.abs(qs[-1] - qs[0]).max()) > 1e-4
+        counts = self._safety(qs, vs, tips, cmd)
+        self.data.mocap_pos[self._mocap] = self.reach.position(self.t)
+        mujoco.mj_forward(self.model, self.data)
+        self._observe_hand()
+        self._track_arrival()
+        d_p = float(np.sqrt(self._p2) - p_before)
+        time_term = self.beta * self.alpha * (self.period if moving else 0.0)
+        shares = {k: v / self.frame_skip for k, v in counts.items()}
+        penalty = sum(PENALTY[k] * shares[k] for k in PENALTY)
+        reward = -(time_term + (1.0 - self.beta) * d_p) - penalty
+        terminated = self.t >= self.reach.contact_time - 1e-9
+        success = False
+        if terminated:
+            success = self._success()
+            reward += SUCCESS_REWARD if success else -SUCCESS_REWARD
+        terms = {"reward_time": -time_term, "reward_power": -(1.0 - self.beta) * d_p, "reward_safety": -penalty}
+        info = self._info(terms, counts)
+        info["is_success"] = bool(success)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), float(reward), bool(terminated), False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._renderer.update_scene(self.data)
+            return self._renderer.render()
+        if self.render_mode == "human":
+            if self._viewer is None:
+                import mujoco.viewer
+
+                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+            self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    # ------------------------------------------------------------ internals
+    def _observe_hand(self) -> None:
+        true = self.reach.position(self.t)
+        obs = true + self.np_random.normal(0.0, self.hand_noise, 3)
+        self._hand_vel = np.zeros(3) if self._hand_prev is None else (obs - self._hand_prev) / self.period
+        self._hand_prev = obs
+        self._hand_obs = obs
+        self.tracker.observe(self.t, obs)
+        self._pc, self._tc = self.tracker.predict()
+        self._q_target = inverse_kinematics(self._pc, self.params)
+
+    def _start_plan(self, c: np.ndarray) -> None:
+        """The quintic from the current state to IK(pc) with the action's (c2, c3, tf)."""
+        q0, qd0, qc, tf = self.data.qpos.copy(), self.data.qvel.copy(), self._q_target, float(c[6])
+        c2, c3 = c[0:6:2], c[1:6:2]
+        rest = qc - q0 - qd0 * tf - c2 * tf**2 - c3 * tf**3  # c4 tf^4 + c5 tf^5
+        slope = -(qd0 + 2 * c2 * tf + 3 * c3 * tf**2)  # 4 c4 tf^3 + 5 c5 tf^4
+        c4 = (5 * rest - slope * tf) / tf**4
+        c5 = (slope * tf - 4 * rest) / tf**5
+        self._plan = (np.stack([q0, qd0, c2, c3, c4, c5], axis=1), tf, self.t)
+
+    def _reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Commanded (q, qd, qdd) at times t (s), each (len(t), 3); the end state is held after tf."""
+        coeffs, tf, t0 = self._plan
+        s = np.clip(np.asarray(t, dtype=float) - t0, 0.0, tf)[:, None]
+        k = np.arange(6)
+        q = (s**k) @ coeffs.T
+        qd = (k[1:] * s ** (k[1:] - 1)) @ coeffs[:, 1:].T
+        qdd = (k[2:] * (k[2:] - 1) * s ** (k[2:] - 2)) @ coeffs[:, 2:].T
+        after = (np.asarray(t) - t0 >= tf)[:, None]
+        return q, np.where(after, 0.0, qd), np.where(after, 0.0, qdd)
+
+    def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, cmd: np.ndarray) -> dict[str, int]:
+        """Simulation steps of the period in violation, by kind (one vectorised pass)."""
+        prm = self.params
+        dist = (tips - prm.panel.center) @ prm.panel.normal
+        return {
+            "v_ee": int(((vs * vs).sum(axis=1) > prm.v_max_ee**2).sum()),
+            "torque": int((np.abs(cmd) > prm.tau_max).any(axis=1).sum()),
+            "joint_limit": int(((qs < prm.q_min - 1e-6) | (qs > prm.q_max + 1e-6)).any(axis=1).sum()),
+            "prohibited": int((dist > self.tolerance).sum()),
+        }
+
+    def _track_arrival(self) -> None:
+        err = float(np.linalg.norm(self.data.site_xpos[self._site] - self.reach.contact_point))
+        if err <= self.tolerance:
+            if self._arrived_at is None:
+                self._arrived_at = self.t
+        else:
+            self._arrived_at = None
+
+    def _tip_speed(self) -> float:
+        return float(np.linalg.norm(self.data.sensordata[self._vel_adr : self._vel_adr + 3]))
+
+    def _success(self) -> bool:
+        if self._arrived_at is None:
+            return False
+        return self._tip_speed() <= 0.05 and self.reach.contact_time - self._arrived_at >= self.t_s - 1e-9
+
+    def _obs(self) -> np.ndarray:
+        d = self.data
+        obs = np.concatenate(
+            [
+                d.qpos,
+                d.qvel,
+                d.site_xpos[self._site],
+                self._hand_obs,
+                self._hand_vel,
+                self._pc,
+                [self._tc - self.t],
+                self._q_target,
+                [self.t],
+            ]
+        )
+        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
+
+    def _info(self, terms: dict[str, float], counts: dict[str, int] | None = None) -> dict[str, Any]:
+        reach = self.reach
+        tip = self.data.site_xpos[self._site]
+        arrived = self._arrived_at is not None
+        margin = reach.contact_time - self._arrived_at if arrived else 0.0
+        return {
+            **terms,
+            "violations": dict(counts or dict.fromkeys(PENALTY, 0)),
+            "arrived": arrived,  # the button is within tolerance of the true contact point
+            "arrival_margin": float(margin),  # s before contact (0 when not arrived)
+            "prediction_error": float(np.linalg.norm(self._pc - reach.contact_point)),
+            "contact_error": float(np.linalg.norm(tip - reach.contact_point)),
+            "predicted_contact_point": self._pc.copy(),
+            "predicted_contact_time": float(self._tc),
+            "actions_clipped": int(self._clipped),
+            "is_success": False,
+        }

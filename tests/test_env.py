@@ -1,0 +1,121 @@
+"""HFM-v0 against Gymnasium's and stable-baselines3's checkers, and its own promises."""
+
+from __future__ import annotations
+
+import pickle
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hfm_env
+from hfm_env.hfm_v0 import OBS_DIM, HFMEnv
+
+#: warnings the checkers may raise, with why they are acceptable
+ALLOWED = [
+    # the action space is symmetric and normalised, as SB3 asks; gymnasium's checker
+    # still notes that the observation bounds are wide for some entries
+]
+
+
+@pytest.mark.parametrize("env_id", hfm_env.ENV_IDS)
+def test_gymnasium_and_sb3_checkers(env_id):
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make(env_id).unwrapped
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check(env, skip_render_check=True)
+        sb3_check(env, warn=True)
+    bad = [w for w in caught if not any(re.search(p, str(w.message)) for p in ALLOWED)]
+    assert not bad, [str(w.message) for w in bad]
+    env.close()
+    env.close()  # twice is safe
+
+
+def test_vector_envs_step():
+    for mode in ("sync", "async"):
+        envs = gym.make_vec("hfm_env/HFM-v0", num_envs=4, vectorization_mode=mode)
+        obs, _ = envs.reset(seed=3)
+        assert obs.shape == (4, OBS_DIM)
+        for _ in range(3):
+            obs, reward, term, trunc, info = envs.step(envs.action_space.sample())
+        assert obs.shape == (4, OBS_DIM) and reward.shape == (4,)
+        envs.close()
+
+
+def test_same_seed_same_episode():
+    def run(seed):
+        env = gym.make("hfm_env/HFM-v0")
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(30):
+            obs, r, term, trunc, _ = env.step(env.action_space.sample())
+            out.append(np.r_[obs, r])
+            if term or trunc:
+                break
+        return np.concatenate(out)
+
+    np.testing.assert_array_equal(run(11), run(11))
+    assert not np.array_equal(run(11), run(12))
+
+
+def test_observation_layout_matches_docstring():
+    env = HFMEnv()
+    doc = HFMEnv.__doc__
+    rows = re.findall(
+        r"\| (\d+)(?:-(\d+))? \| ([^|]+) \| ([^|]+) \|", doc.split("## Observation Space")[1].split("##")[0]
+    )
+    assert rows, "the docstring has an observation table"
+    structure = env.observation_structure
+    covered = np.zeros(OBS_DIM, dtype=int)
+    for sl in structure.values():
+        covered[sl] += 1
+    assert np.all(covered == 1)  # the named slices tile the vector
+    starts = sorted(sl.start for sl in structure.values())
+    doc_starts = sorted(int(a) for a, _, _, _ in rows)
+    assert starts == doc_starts
+    for a, b, _, _ in rows:
+        lo, hi = int(a), int(b or a)
+        match = [sl for sl in structure.values() if sl.start == lo]
+        assert match and match[0].stop == hi + 1
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs[structure["q"]], env.data.qpos, atol=1e-6)
+    np.testing.assert_allclose(obs[structure["tip"]], env.data.site_xpos[env._site], atol=1e-6)
+
+
+def test_random_actions_never_crash_and_bad_actions_raise():
+    env = gym.make("hfm_env/HFM-v0")
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        obs, r, term, trunc, info = env.step(rng.uniform(-3, 3, 7).astype(np.float32))
+        assert np.isfinite(r) and env.observation_space.contains(obs)
+        if term or trunc:
+            env.reset()
+    assert info["actions_clipped"] > 0
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step(np.full(7, np.nan))
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step(np.zeros(6))
+
+
+def test_action_mapping_round_trip():
+    c = np.array([1.0, -2.0, 0.5, 3.0, -0.25, 10.0, 1.2])
+    np.testing.assert_allclose(HFMEnv.params_from_action(HFMEnv.action_from_params(c)), c, rtol=1e-6)
+
+
+def test_pickles_and_bad_arguments():
+    env = HFMEnv(difficulty=0)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.difficulty == 0
+    with pytest.raises(ValueError, match="period must be a positive multiple"):
+        HFMEnv(period=0.0215)
+    with pytest.raises(ValueError, match="timestep must be in"):
+        HFMEnv(timestep=0.005)
+    with pytest.raises(ValueError, match="difficulty must be one of"):
+        HFMEnv(difficulty=7)
