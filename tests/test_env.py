@@ -42,7 +42,7 @@ def test_vector_envs_step():
         obs, _ = envs.reset(seed=3)
         assert obs.shape == (4, OBS_DIM)
         for _ in range(3):
-            obs, reward, term, trunc, info = envs.step(envs.action_space.sample())
+            obs, reward, _, _, _ = envs.step(envs.action_space.sample())
         assert obs.shape == (4, OBS_DIM) and reward.shape == (4,)
         envs.close()
 
@@ -119,3 +119,17 @@ def test_pickles_and_bad_arguments():
         HFMEnv(timestep=0.005)
     with pytest.raises(ValueError, match="difficulty must be one of"):
         HFMEnv(difficulty=7)
+
+
+def test_rgb_array_frame():
+    import os
+
+    if os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
+        pytest.skip("headless rendering needs MUJOCO_GL=egl or osmesa (set by .ci/run)")
+    env = gym.make("hfm_env/HFM-v0", render_mode="rgb_array", width=96, height=64)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
+    assert frame.std() > 0  # not a blank image
+    env.close()
+    env.close()
