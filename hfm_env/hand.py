@@ -146,7 +146,7 @@ class Tracker:
     panel : PanelArea
         Predictions are projected onto this rectangle.
     durations : numpy.ndarray, optional
-        Candidate total durations (s) of the fit.
+        Candidate total durations (s) of the fit (default 1.2-4.0 s).
     min_travel : float
         Below this observed travel (m) the prior (panel centre, prior duration) is used.
     prior_duration : float
@@ -161,7 +161,9 @@ class Tracker:
         prior_duration: float = float(np.mean(DURATION_RANGE)),
     ) -> None:
         self.panel = panel
-        self.durations = np.linspace(0.6, 4.0, 69) if durations is None else np.asarray(durations, dtype=float)
+        # candidate durations: the plausible human range around the generator's (a prior the
+        # tracker is allowed to know); early fits are otherwise badly short
+        self.durations = np.linspace(1.2, 4.0, 57) if durations is None else np.asarray(durations, dtype=float)
         self.min_travel = min_travel
         self.prior_duration = prior_duration
         self.reset()
