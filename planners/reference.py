@@ -22,6 +22,12 @@ from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 
 
+#: once the button is this close to the predicted contact point (m) ...
+SETTLE_RADIUS = 0.005
+#: ... corrections take at least this long (s), at least power
+SETTLE_TIME = 0.5
+
+
 class ReferencePolicy:
     """Optimization + CMR policy for ``hfm_env/HFM-v0``.
 
@@ -92,9 +98,14 @@ class ReferencePolicy:
         qc = obs[st["q_target"]].astype(float)
         ttc = float(obs[st["time_to_contact"]][0])
         t_max = float(np.clip(ttc - self.t_s, TF_RANGE[0], TF_RANGE[1]))
+        beta = self.env.beta
+        if float(np.linalg.norm(obs[st["tip"]] - obs[st["pc"]])) < SETTLE_RADIUS:
+            # arrived: the predicted point only jitters with the sensor noise; follow it gently
+            # (least power, no hurry) so that the button is at rest at contact
+            t_max, beta = max(t_max, SETTLE_TIME), 0.0
         shifted = self._shifted(elapsed)
         try:
-            pb = Problem.make(q, qc, qd0=qd, beta=self.env.beta, alpha=self.env.alpha, t_max=t_max, params=prm)
+            pb = Problem.make(q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm)
         except ValueError:
             return self._keep(shifted, "invalid-state")
         guess = shifted if shifted is not None else self.online.predictor.predict(q, qc)
