@@ -17,7 +17,19 @@ def info() -> dict[str, Any]:
     return {**env_cli.robot_info(), **planner_cli.planner_info()}
 
 
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from training.rollout import rollout
+
+    rollout(args.policy, episodes=args.episodes, seed=args.seed, difficulty=args.difficulty, video=args.video)
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "env":
+        from training.rollout import bench_env
+
+        bench_env(steps=args.steps, seed=args.seed)
+        return 0
     if args.what == "paper":
         from training.bench_paper import bench_paper
 
@@ -36,7 +48,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _register_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print tables (nlp: planner speed and optimality)")
-    p.add_argument("what", choices=["nlp", "paper"], help="which benchmark (paper: the paper's Tables 6-8, Figs 12-14)")
+    p.add_argument(
+        "what", choices=["nlp", "paper", "env"], help="nlp: planner; paper: Tables 6-8, Figs 12-14; env: HFM-v0 steps/s"
+    )
+    p.add_argument("--steps", type=int, default=3000, help="env: steps with random actions (reference: a fifth)")
     p.add_argument("--inputs", type=int, default=500, help="paper: fresh inputs (default 500)")
     p.add_argument("--out", default="bench_paper", help="paper: folder for tables.md and figures")
     p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
@@ -45,6 +60,16 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
     p.add_argument("--qpsol", default="qpoases", help="QP solver inside the SQP (default qpoases; e.g. daqp)")
     p.set_defaults(func=_cmd_bench)
+
+
+def _register_rollout(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rollout", help="HFM-v0 episodes under a policy: success, safety, cost, latency")
+    p.add_argument("--policy", choices=["reference", "random"], default="reference")
+    p.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--difficulty", type=int, choices=[0, 1, 2], default=1, help="env difficulty (default 1)")
+    p.add_argument("--video", help="write the first episode as an animated GIF (headless: MUJOCO_GL=egl)")
+    p.set_defaults(func=_cmd_rollout)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     env_cli.register(sub, info_fn=info)
     planner_cli.register(sub)
     _register_bench(sub)
+    _register_rollout(sub)
     return parser
 
 
