@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env._validate import as_vectors
+from hfm_env._validate import as_vectors, positive_scalar
 from planners.database import Database
 
 
@@ -237,13 +237,7 @@ class CMLWR(Predictor):
     name = "lwr"
 
     def __init__(self, lam: float = 0.5) -> None:
-        try:
-            lam = float(lam)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"lam must be a number in (0, inf) rad; got {lam!r}") from exc
-        if not np.isfinite(lam) or lam <= 0:
-            raise ValueError(f"lam must be in (0, inf) rad; got {lam!r}")
-        self.lam = lam
+        self.lam = positive_scalar(lam, "lam", "rad")
 
     def _check(self, db: Database) -> None:
         """Any database size works."""
