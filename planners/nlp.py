@@ -151,15 +151,12 @@ class TrajectoryNLP:
         rows = ca.vertcat(q, qd / qd_max, qdd / qdd_max, tau / tau_max, ca.sumsqr(v) / v_max**2, ca.sumsqr(qd * tau))
         return ca.Function("hfm_point", [z, p, s], [rows], ["z", "p", "s"], ["rows"])
 
-    def _nlp(self, sym: type) -> dict[str, Any]:
-        """NLP dict; ``sym`` = ca.MX (mapped point function) or ca.SX (flat)."""
+    def _nlp(self) -> dict[str, Any]:
+        """The NLP dict over the flat SX graph (the point function inlined at every node)."""
         nv, ng = self.family.n_vars, self.config.n_grid
-        z, p = sym.sym("z", nv), sym.sym("p", N_PARAM)
+        z, p = ca.SX.sym("z", nv), ca.SX.sym("p", N_PARAM)
         nodes = np.concatenate([self.s_grid, self.s_quad])
-        if sym is ca.MX:
-            rows = self.point_fn.map(len(nodes))(z, p, ca.DM(nodes).T)
-        else:
-            rows = ca.horzcat(*[self.point_fn(z, p, float(s)) for s in nodes])
+        rows = ca.horzcat(*[self.point_fn(z, p, float(s)) for s in nodes])
         g = ca.vec(rows[:N_CON_ROWS, :ng])
         tf = z[nv - 1]
         power = ca.sqrt(tf * ca.mtimes(rows[ROWS["pow"], ng:], ca.DM(self.w_quad)) + 1e-12)
@@ -181,13 +178,13 @@ class TrajectoryNLP:
             )
             # The flat SX form gives the fastest code (exact Hessian 3x faster than the mapped
             # MX form) at the price of a ~25 s compile, paid once per machine.
-            lib = codegen.compile_cached("hfm_nlp", key, lambda path: _generate(self._nlp(ca.SX), path), flags="-O1")
+            lib = codegen.compile_cached("hfm_nlp", key, lambda path: _generate(self._nlp(), path), flags="-O1")
             if lib is not None:
                 self.compiled = True
                 with codegen.quiet_stdout():
                     return ca.nlpsol("hfm_nlp", "sqpmethod", str(lib), opts)
         with codegen.quiet_stdout():
-            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(ca.SX), opts)
+            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(), opts)
 
     # -------------------------------------------------------------- numbers ---
     def param_vector(self, problem: Problem, objective: bool = True) -> np.ndarray:

@@ -87,7 +87,7 @@ class SLSQPBaseline:
 
     def __init__(self, nlp: TrajectoryNLP) -> None:
         self.nlp = nlp
-        sx = nlp._nlp(ca.SX)
+        sx = nlp._nlp()
         self.fg = ca.Function("fg", [sx["x"], sx["p"]], [sx["f"], sx["g"]])
 
     def solve(self, problem: Problem, z0: np.ndarray) -> tuple[np.ndarray, bool, float, int]:

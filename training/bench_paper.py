@@ -144,7 +144,7 @@ def bench_paper(
     text = _tables(results, lambdas)
     (out / "tables.md").write_text(text)
     print(text)
-    _figures(results, out, lambdas)
+    _figures(results, out)
     print(f"wrote {out / 'tables.md'} and {out}/fig12.png, fig13.png, fig14.png")
     return results
 
@@ -208,7 +208,7 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figures(r: dict[str, Any], out: pathlib.Path, lambdas: tuple[float, ...]) -> None:
+def _figures(r: dict[str, Any], out: pathlib.Path) -> None:
     plt = pyplot()
 
     db100 = load(DEFAULT_DB)
