@@ -15,6 +15,7 @@ Units: m, s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,8 +25,13 @@ from hfm_env.model import HFMParams, PanelArea, default_params
 
 def min_jerk(u: np.ndarray) -> np.ndarray:
     """Minimum-jerk profile s(u) for u in [0, 1] (clipped), s(0) = 0, s(1) = 1."""
-    u = np.clip(u, 0.0, 1.0)
+    u = np.minimum(np.maximum(u, 0.0), 1.0)
     return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+
+def _min_jerk_scalar(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
 
 
 def min_jerk_rate(u: np.ndarray) -> np.ndarray:
@@ -75,6 +81,12 @@ class Reach:
 
     def position(self, t: float | np.ndarray) -> np.ndarray:
         """Hand position at time(s) t (s), shape t.shape + (3,)."""
+        if isinstance(t, float):  # the env's hot path: scalar math
+            p = self.start + (self.target - self.start) * _min_jerk_scalar(t / self.duration)
+            if self.new_target is not None:
+                u = (t - self.switch_time) / self.switch_duration
+                p = p + (self.new_target - self.target) * _min_jerk_scalar(u)
+            return p
         t = np.asarray(t, dtype=float)[..., None]
         p = self.start + (self.target - self.start) * min_jerk(t / self.duration)
         if self.new_target is not None:
@@ -146,11 +158,17 @@ class Tracker:
     panel : PanelArea
         Predictions are projected onto this rectangle.
     durations : numpy.ndarray, optional
-        Candidate total durations (s) of the fit (default 1.2-4.0 s).
+        Candidate total durations (s) of the fit (default 1.2-4.0 s every 0.05 s).
     min_travel : float
         Below this observed travel (m) the prior (panel centre, prior duration) is used.
     prior_duration : float
-        Prior contact time (s).
+        Prior contact time (s): the prior mean of the reach duration.
+    prior_std : float
+        Prior standard deviation of the reach duration (s). The fit maximises the
+        posterior (Gaussian noise, Gaussian duration prior): early in a reach the data
+        hardly constrain the duration and a pure least-squares fit is badly short.
+    noise : float
+        Standard deviation of the observed positions (m), per axis.
     """
 
     def __init__(
@@ -159,55 +177,67 @@ class Tracker:
         durations: np.ndarray | None = None,
         min_travel: float = 0.02,
         prior_duration: float = float(np.mean(DURATION_RANGE)),
+        prior_std: float = 0.3,
+        noise: float = 0.002,
     ) -> None:
         self.panel = panel
-        # candidate durations: the plausible human range around the generator's (a prior the
-        # tracker is allowed to know); early fits are otherwise badly short
+        # candidate durations: the plausible human range around the generator's, every 0.05 s
         self.durations = np.linspace(1.2, 4.0, 57) if durations is None else np.asarray(durations, dtype=float)
         self.min_travel = min_travel
         self.prior_duration = prior_duration
+        # residual units (m^2) per unit of squared prior deviation (s^2)
+        self._prior_weight = max(noise, 1e-4) ** 2 / prior_std**2
         self.reset()
 
     def reset(self) -> None:
         """Forget the observations."""
-        self._t: list[float] = []
-        self._p: list[np.ndarray] = []
+        n = len(self.durations)
+        self._n = 0
+        self._t_last = 0.0
+        self._p0 = np.zeros(3)
+        self._rel_last = np.zeros(3)
+        # sufficient statistics of the least-squares fit, one row per candidate duration D:
+        # sum_i s_i^2 and sum_i s_i (p_i - p_0), with s_i = min_jerk(t_i / D)
+        self._ss = np.zeros(n)
+        self._sr = np.zeros((n, 3))
+        self._inv_d = 1.0 / self.durations
+        self._prior_term = self._prior_weight * (self.durations - self.prior_duration) ** 2
 
     def observe(self, t: float, p: np.ndarray) -> None:
-        """Add an observed hand position p (m) at time t (s since the reach began)."""
-        self._t.append(float(t))
-        self._p.append(np.asarray(p, dtype=float))
+        """Add an observed hand position p (m) at time t (s since the reach began); O(candidates)."""
+        p = np.asarray(p, dtype=float)
+        if self._n == 0:
+            self._p0 = p.copy()
+        rel = p - self._p0
+        u = np.minimum(float(t) * self._inv_d, 1.0)  # t >= 0
+        s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)  # min_jerk(u), inlined (hot path)
+        self._ss += s * s
+        self._sr += s[:, None] * rel
+        self._rel_last = rel
+        self._t_last = float(t)
+        self._n += 1
 
     def predict(self) -> tuple[np.ndarray, float]:
-        """Predicted contact point (m, on the panel) and contact time (s since the reach began)."""
-        if not self._p:
-            return self.panel.center.copy(), self.prior_duration
-        t = np.asarray(self._t)
-        p = np.asarray(self._p)
-        p0 = p[0]
-        rel = p - p0
-        if np.linalg.norm(rel[-1]) < self.min_travel or len(t) < 3:
-            return self.panel.center.copy(), max(self.prior_duration, t[-1] + 0.1)
-        coarse = self.durations[::4]
-        d0, _ = self._fit(t, rel, coarse)
-        step = coarse[1] - coarse[0] if len(coarse) > 1 else 0.1
-        fine = np.clip(d0 + np.linspace(-step, step, 9), self.durations[0], self.durations[-1])
-        dur, disp = self._fit(t, rel, fine)
-        return self._project(p0 + disp), float(max(dur, t[-1]))
+        """Predicted contact point (m, on the panel) and contact time (s since the reach began).
 
-    @staticmethod
-    def _fit(t: np.ndarray, rel: np.ndarray, durations: np.ndarray) -> tuple[float, np.ndarray]:
-        """Best duration and its least-squares end displacement among ``durations``."""
-        s = min_jerk(t[None, :] / durations[:, None])  # (D, n)
-        ss = np.maximum((s * s).sum(axis=1), 1e-12)
-        disp = (s @ rel) / ss[:, None]  # (D, 3): best pf - p0 for each duration
-        # residual = |rel|^2 - 2 disp . (s rel) + |disp|^2 ss, without forming (D, n, 3)
-        resid = -(disp * disp).sum(axis=1) * ss
+        The most probable duration D among the candidates (least squares plus the
+        Gaussian prior) and, for it, the least-squares end point.
+        """
+        if self._n == 0:
+            return self.panel.center.copy(), self.prior_duration
+        if self._n < 3 or math.hypot(*self._rel_last) < self.min_travel:
+            return self.panel.center.copy(), max(self.prior_duration, self._t_last + 0.1)
+        ss = np.maximum(self._ss, 1e-12)
+        disp = self._sr / ss[:, None]  # (D, 3): best pf - p0 for each duration
+        # residual = |rel|^2 - 2 disp . (s rel) + |disp|^2 ss, the first term common to all D
+        resid = self._prior_term - (disp * disp).sum(axis=1) * ss
         k = int(np.argmin(resid))
-        return float(durations[k]), disp[k]
+        return self._project(self._p0 + disp[k]), float(max(self.durations[k], self._t_last))
 
     def _project(self, p: np.ndarray) -> np.ndarray:
-        u, v, _ = self.panel.coordinates(p)
-        u = np.clip(u, -self.panel.half_width, self.panel.half_width)
-        v = np.clip(v, -self.panel.half_height, self.panel.half_height)
-        return self.panel.point(u, v)
+        """The point of the panel rectangle nearest to p (m), in scalar math (hot path)."""
+        panel = self.panel
+        rel = p - panel.center
+        u = min(max(float(rel @ panel.u_axis), -panel.half_width), panel.half_width)
+        v = min(max(float(rel @ panel.v_axis), -panel.half_height), panel.half_height)
+        return panel.center + u * panel.u_axis + v * panel.v_axis

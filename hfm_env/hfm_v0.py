@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
 import mujoco
+import mujoco.rollout
 import numpy as np
 from gymnasium import spaces, utils
 
@@ -18,7 +20,8 @@ from hfm_env.workspace import sample_initial_configurations
 C2_MAX = 7.5  # = qdd_max / 2: |qdd(0)| <= qdd_max
 C3_MAX = 40.0
 TF_RANGE = (0.1, 3.0)
-#: tracking controller (computed torque), natural frequency 30 rad/s, damping ratio 1
+#: tracking controller: inverse-dynamics feed-forward plus PD feedback whose gains are these
+#: times the joint's inertia M_jj (natural frequency 30 rad/s, damping ratio 1)
 KP = 900.0  # 1/s^2
 KD = 60.0  # 1/s
 #: per-period penalty weights (each times the share of simulation steps in violation)
@@ -59,7 +62,14 @@ class HFMEnv(gym.Env, utils.EzPickle):
     and stand still there. Every period ``T`` a tracker predicts (pc, tc) from the
     observed, noisy hand positions; the policy answers with the 7 parameters of a quintic
     trajectory (the paper's C) from the arm's current state to IK(pc), which a
-    computed-torque controller tracks until the next period (the paper's Fig. 2 and 6).
+    controller tracks until the next period (the paper's Fig. 2 and 6).
+
+    The controller is MuJoCo's: each joint's motor is an affine actuator whose force
+    ``ff + Kp (q_ref - q) + Kd (qd_ref - qd)`` saturates at +-180 Nm. ``ff`` is the
+    inverse dynamics (``mj_inverse``) of the reference at the period's two ends,
+    linear in between; ``Kp = 900 M_jj``, ``Kd = 60 M_jj`` (1/s^2, 1/s) with M_jj the
+    joint's inertia at the period's start. A period runs as one ``mujoco.rollout``
+    call; the button follows the commanded quintic to a few micro-radians.
 
     ## Action Space
     ``Box(-1, 1, (7,), float32)``, mapped linearly to the paper's C:
@@ -180,6 +190,35 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._site = self.model.site(TIP_SITE).id
         self._mocap = int(self.model.body("hand").mocapid[0])
         self._vel_adr = int(self.model.sensor("button_linvel").adr[0])
+        self._pos_adr = int(self.model.sensor("button_pos").adr[0])
+        # affine actuators (PD gains set each period), saturating in force rather than in ctrl
+        tau_max = default_params().tau_max
+        self.model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
+        self.model.actuator_ctrllimited[:] = 0
+        self.model.actuator_forcelimited[:] = 1
+        self.model.actuator_forcerange[:] = np.stack([-tau_max, tau_max], axis=1)
+        # index of each diagonal element of the inertia matrix in MjData.M (CSR, diagonal last)
+        self._m_diag_adr = self.model.M_rowadr + self.model.M_rownnz - 1
+        self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+        self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._nstate = mujoco.mj_stateSize(self.model, self._state_spec)
+        self._inv_data = mujoco.MjData(self.model)
+        self._rollout = mujoco.rollout.Rollout(nthread=0)  # runs in the calling thread
+        n = self.frame_skip
+        self._state0 = np.empty((1, self._nstate))
+        self._states = np.empty((1, n, self._nstate))
+        self._sensors = np.empty((1, n, self.model.nsensordata))
+        self._qs, self._qds = np.empty((n, 3)), np.empty((n, 3))
+        self._w1 = (np.arange(n) / n)[:, None]  # feed-forward interpolation weights
+        self._w0 = 1.0 - self._w1
+        self._s = timestep * np.arange(n + 1)  # the period's simulation instants from its start (s)
+        k = np.arange(6)
+        sk = self._s[:, None] ** k
+        zero = np.zeros((n + 1, 1))
+        # rows: q, qd, qdd at each instant; columns: the coefficients c0..c5
+        self._powers = np.vstack(
+            [sk, k * np.hstack([zero, sk[:, :-1]]), k * (k - 1) * np.hstack([zero, zero, sk[:, :-2]])]
+        )
         prm = self.params
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         low = np.full(OBS_DIM, -2.0)
@@ -194,8 +233,13 @@ class HFMEnv(gym.Env, utils.EzPickle):
         ):
             sl = OBS_LAYOUT[name][0]
             low[sl], high[sl] = lo, hi
+        low, high = low.astype(np.float32).astype(float), high.astype(np.float32).astype(float)
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-        self.tracker = Tracker(prm.panel)
+        self._obs_low, self._obs_high = low, high
+        self.tracker = Tracker(prm.panel, noise=self.hand_noise)
+        self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6
+        # the button is in SP when its signed distance to the panel plane exceeds the tolerance
+        self._sp_level = float(prm.panel.center @ prm.panel.normal) + self.tolerance
         self._renderer: Any = None
         self._viewer: Any = None
         self.reach: Reach | None = None
@@ -236,7 +280,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.tracker.reset()
         self._hand_prev: np.ndarray | None = None
         self._observe_hand()
-        self._plan = None  # (coeffs (3, 6), tf, t_start)
+        self._plan = None  # (coeffs (6, 3), tf), starting at the current period
         self._p2 = 0.0  # running integral of sum (qd tau)^2
         self._arrived_at: float | None = None
         self._clipped = 0
@@ -246,45 +290,68 @@ class HFMEnv(gym.Env, utils.EzPickle):
         if self.reach is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (7,) or not np.all(np.isfinite(a)):
+        if a.shape != (7,):
             raise ValueError(f"action must be 7 finite numbers in [-1, 1]; got {action!r}")
-        if np.any(np.abs(a) > 1.0):
+        if not np.abs(a).max() <= 1.0:  # one reduction in the usual case; NaN lands here too
+            if not np.isfinite(a).all():
+                raise ValueError(f"action must be 7 finite numbers in [-1, 1]; got {action!r}")
             self._clipped += 1
             a = np.clip(a, -1.0, 1.0)
         self._start_plan(self.params_from_action(a))
-        p_before = np.sqrt(self._p2)
-        dt = self.model.opt.timestep
-        prm = self.params
-        q_ref, qd_ref, qdd_ref = self._reference(self.t + dt * np.arange(self.frame_skip))
-        d, model = self.data, self.model
-        tau = np.empty(3)
-        tau_max = prm.tau_max
-        n = self.frame_skip
-        qs, vs, tips, cmd = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        power = np.empty((n, 3))
-        adr = self._vel_adr
-        for i in range(n):
-            mujoco.mj_step1(model, d)  # positions, velocities, M, bias forces, tip-speed sensor
-            acc = qdd_ref[i] + KP * (q_ref[i] - d.qpos) + KD * (qd_ref[i] - d.qvel)
-            mujoco.mj_mulM(model, d, tau, acc)
-            tau += d.qfrc_bias
-            cmd[i] = tau
-            d.ctrl[:] = tau  # the motors saturate at ctrlrange = +-tau_max
-            qs[i], vs[i], tips[i] = d.qpos, d.sensordata[adr : adr + 3], d.site_xpos[self._site]
-            power[i] = d.qvel * np.clip(tau, -tau_max, tau_max)  # what the saturating motors apply
-            mujoco.mj_step2(model, d)
+        p_before = math.sqrt(self._p2)
+        prm, n, dt = self.params, self.frame_skip, self.model.opt.timestep
+        model, d = self.model, self.data
+        q_ref, qd_ref, qdd_ref = self._reference()  # at the n + 1 simulation instants of the period
+        # Tracking controller, run inside MuJoCo (mujoco.rollout, one call per period):
+        # inverse-dynamics feed-forward of the reference plus PD feedback,
+        #   tau = ff + Kp (q_ref - q) + Kd (qd_ref - qd),  Kp = KP M_jj,  Kd = KD M_jj,
+        # gains scheduled on the inertia at the period's start, ff exact at the period's ends
+        # and linear between them. Each actuator is affine (force = ctrl - Kp q - Kd qd) and
+        # saturates at +-tau_max.
+        m_diag = d.M[self._m_diag_adr]
+        kp, kd = KP * m_diag, KD * m_diag
+        bias = model.actuator_biasprm
+        bias[:, 1], bias[:, 2] = -kp, -kd
+        ff0, ff1 = (
+            self._inverse_dynamics(q_ref[0], qd_ref[0], qdd_ref[0]),
+            self._inverse_dynamics(q_ref[n], qd_ref[n], qdd_ref[n]),
+        )
+        ctrl = self._w0 * ff0 + self._w1 * ff1 + kp * q_ref[:n] + kd * qd_ref[:n]
+        state0, states, sensors = self._state0, self._states, self._sensors
+        mujoco.mj_getState(model, d, state0[0], self._state_spec)
+        self._rollout.rollout(
+            [model],
+            [d],
+            state0,
+            ctrl[None],
+            control_spec=self._ctrl_spec,
+            skip_checks=True,
+            nstep=n,
+            state=states,
+            sensordata=sensors,
+        )
+        mujoco.mj_setState(model, d, states[0, -1], self._state_spec)
+        # the state at the start of each simulation step (sensors are evaluated there too)
+        qs, qds = self._qs, self._qds
+        qs[0], qds[0] = state0[0, 1:4], state0[0, 4:7]
+        qs[1:], qds[1:] = states[0, :-1, 1:4], states[0, :-1, 4:7]
+        cmd = ctrl - kp * qs - kd * qds  # commanded torque, before saturation
+        vs = sensors[0, :, self._vel_adr : self._vel_adr + 3]
+        tips = sensors[0, :, self._pos_adr : self._pos_adr + 3]
+        saturated = np.abs(cmd) > prm.tau_max
+        power = qds * np.minimum(np.maximum(cmd, -prm.tau_max), prm.tau_max)  # what the saturating motors apply
         self.t += dt * n
-        self._p2 += float((power * power).sum()) * dt
-        moving = float(np.abs(vs).max()) > 0 and float(np.abs(qs[-1] - qs[0]).max()) > 1e-4
-        counts = self._safety(qs, vs, tips, cmd)
-        self.data.mocap_pos[self._mocap] = self.reach.position(self.t)
-        mujoco.mj_forward(self.model, self.data)
-        self._observe_hand()
+        self._p2 += float(np.vdot(power, power)) * dt
+        moving = float(np.abs(qs[-1] - qs[0]).max()) > 1e-4
+        counts = self._safety(qs, vs, tips, saturated)
+        hand = self.reach.position(self.t)
+        d.mocap_pos[self._mocap] = hand
+        mujoco.mj_forward(model, d)
+        self._observe_hand(hand)
         self._track_arrival()
-        d_p = float(np.sqrt(self._p2) - p_before)
+        d_p = math.sqrt(self._p2) - p_before
         time_term = self.beta * self.alpha * (self.period if moving else 0.0)
-        shares = {k: v / self.frame_skip for k, v in counts.items()}
-        penalty = sum(PENALTY[k] * shares[k] for k in PENALTY)
+        penalty = sum(PENALTY[k] * v for k, v in counts.items()) / n
         reward = -(time_term + (1.0 - self.beta) * d_p) - penalty
         terminated = self.t >= self.reach.contact_time - 1e-9
         success = False
@@ -321,8 +388,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
             self._viewer = None
 
     # ------------------------------------------------------------ internals
-    def _observe_hand(self) -> None:
-        true = self.reach.position(self.t)
+    def _observe_hand(self, true: np.ndarray | None = None) -> None:
+        if true is None:
+            true = self.reach.position(self.t)
         obs = true + self.np_random.normal(0.0, self.hand_noise, 3)
         self._hand_vel = np.zeros(3) if self._hand_prev is None else (obs - self._hand_prev) / self.period
         self._hand_prev = obs
@@ -333,38 +401,54 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     def _start_plan(self, c: np.ndarray) -> None:
         """The quintic from the current state to IK(pc) with the action's (c2, c3, tf)."""
-        q0, qd0, qc, tf = self.data.qpos.copy(), self.data.qvel.copy(), self._q_target, float(c[6])
-        c2, c3 = c[0:6:2], c[1:6:2]
-        rest = qc - q0 - qd0 * tf - c2 * tf**2 - c3 * tf**3  # c4 tf^4 + c5 tf^5
-        slope = -(qd0 + 2 * c2 * tf + 3 * c3 * tf**2)  # 4 c4 tf^3 + 5 c5 tf^4
-        c4 = (5 * rest - slope * tf) / tf**4
-        c5 = (slope * tf - 4 * rest) / tf**5
-        self._plan = (np.stack([q0, qd0, c2, c3, c4, c5], axis=1), tf, self.t)
+        tf = float(c[6])
+        coeffs = np.empty((6, 3))  # ascending powers x joints
+        q0, qd0, c2, c3 = coeffs[0], coeffs[1], coeffs[2], coeffs[3]
+        q0[:], qd0[:], c2[:], c3[:] = self.data.qpos, self.data.qvel, c[0:6:2], c[1:6:2]
+        t2 = tf * tf
+        rest = self._q_target - q0 - qd0 * tf - (c2 + c3 * tf) * t2  # c4 tf^4 + c5 tf^5
+        slope_tf = -(qd0 + 2 * c2 * tf + 3 * c3 * t2) * tf  # (4 c4 tf^3 + 5 c5 tf^4) tf
+        coeffs[4] = (5 * rest - slope_tf) / (t2 * t2)
+        coeffs[5] = (slope_tf - 4 * rest) / (t2 * t2 * tf)
+        self._plan = (coeffs, tf)
 
-    def _reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Commanded (q, qd, qdd) at times t (s), each (len(t), 3); the end state is held after tf."""
-        coeffs, tf, t0 = self._plan
-        s = np.clip(np.asarray(t, dtype=float) - t0, 0.0, tf)[:, None]
+    def _reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Commanded (q, qd, qdd) at the period's n + 1 simulation instants, each (n + 1, 3).
+
+        The plan starts now; after its tf the end state is held.
+        """
+        coeffs, tf = self._plan
+        n = self.frame_skip
+        if tf >= self._s[-1]:  # the usual case: precomputed powers of the fixed instants
+            r = self._powers @ coeffs
+            return r[: n + 1], r[n + 1 : 2 * n + 2], r[2 * n + 2 :]
+        s = np.minimum(self._s, tf)[:, None]
         k = np.arange(6)
-        q = (s**k) @ coeffs.T
-        qd = (k[1:] * s ** (k[1:] - 1)) @ coeffs[:, 1:].T
-        qdd = (k[2:] * (k[2:] - 1) * s ** (k[2:] - 2)) @ coeffs[:, 2:].T
-        after = (np.asarray(t) - t0 >= tf)[:, None]
+        q = (s**k) @ coeffs
+        qd = (k[1:] * s ** (k[1:] - 1)) @ coeffs[1:]
+        qdd = (k[2:] * (k[2:] - 1) * s ** (k[2:] - 2)) @ coeffs[2:]
+        after = (self._s >= tf)[:, None]
         return q, np.where(after, 0.0, qd), np.where(after, 0.0, qdd)
 
-    def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, cmd: np.ndarray) -> dict[str, int]:
+    def _inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (Nm) realising (q, qd, qdd), by MuJoCo's inverse dynamics."""
+        d = self._inv_data
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(self.model, d)
+        return d.qfrc_inverse.copy()
+
+    def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, saturated: np.ndarray) -> dict[str, int]:
         """Simulation steps of the period in violation, by kind (one vectorised pass)."""
         prm = self.params
-        dist = (tips - prm.panel.center) @ prm.panel.normal
         return {
-            "v_ee": int(((vs * vs).sum(axis=1) > prm.v_max_ee**2).sum()),
-            "torque": int((np.abs(cmd) > prm.tau_max).any(axis=1).sum()),
-            "joint_limit": int(((qs < prm.q_min - 1e-6) | (qs > prm.q_max + 1e-6)).any(axis=1).sum()),
-            "prohibited": int((dist > self.tolerance).sum()),
+            "v_ee": int(np.count_nonzero(np.einsum("ij,ij->i", vs, vs) > prm.v_max_ee**2)),
+            "torque": int(np.count_nonzero(saturated.any(axis=1))),
+            "joint_limit": int(np.count_nonzero(((qs < self._q_lo) | (qs > self._q_hi)).any(axis=1))),
+            "prohibited": int(np.count_nonzero(tips @ prm.panel.normal > self._sp_level)),
         }
 
     def _track_arrival(self) -> None:
-        err = float(np.linalg.norm(self.data.site_xpos[self._site] - self.reach.contact_point))
+        err = math.dist(self.data.site_xpos[self._site], self.reach.contact_point)
         if err <= self.tolerance:
             if self._arrived_at is None:
                 self._arrived_at = self.t
@@ -394,7 +478,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
                 [self.t],
             ]
         )
-        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
+        return np.minimum(np.maximum(obs, self._obs_low), self._obs_high).astype(np.float32)
 
     def _info(self, terms: dict[str, float], counts: dict[str, int] | None = None) -> dict[str, Any]:
         reach = self.reach
@@ -406,8 +490,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
             "violations": dict(counts or dict.fromkeys(PENALTY, 0)),
             "arrived": arrived,  # the button is within tolerance of the true contact point
             "arrival_margin": float(margin),  # s before contact (0 when not arrived)
-            "prediction_error": float(np.linalg.norm(self._pc - reach.contact_point)),
-            "contact_error": float(np.linalg.norm(tip - reach.contact_point)),
+            "prediction_error": math.dist(self._pc, reach.contact_point),
+            "contact_error": math.dist(tip, reach.contact_point),
             "predicted_contact_point": self._pc.copy(),
             "predicted_contact_time": float(self._tc),
             "actions_clipped": int(self._clipped),

@@ -232,6 +232,7 @@ def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> np.ndarray | None
 
     Returns None when no solution lies inside the limits (the caller then raises).
     """
+    limits = _joint_limits(prm)
     rho = math.hypot(x, y)
     h = prm.l1 - z
     best, best_slack = None, -math.inf
@@ -244,12 +245,24 @@ def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> np.ndarray | None
         q3 = -math.acos(min(1.0, max(-1.0, c3)))
         q2 = math.atan2(h, r) - math.atan2(prm.l3 * math.sin(q3), prm.l2 + prm.l3 * math.cos(q3))
         q = ((q1 + math.pi) % (2 * math.pi) - math.pi, (q2 + math.pi) % (2 * math.pi) - math.pi, q3)
-        slack = min(min(qi - lo, hi - qi) for qi, lo, hi in zip(q, prm.q_min, prm.q_max, strict=True))
+        slack = min(min(qi - lo, hi - qi) for qi, (lo, hi) in zip(q, limits, strict=True))
         if slack >= -1e-12 and slack > best_slack:
             best, best_slack = q, slack
     if best is None:
         return None
-    return np.clip(np.array(best), prm.q_min, prm.q_max)
+    return np.array([min(max(qi, lo), hi) for qi, (lo, hi) in zip(best, limits, strict=True)])
+
+
+_LIMITS: dict[int, tuple[HFMParams, tuple[tuple[float, float], ...]]] = {}
+
+
+def _joint_limits(prm: HFMParams) -> tuple[tuple[float, float], ...]:
+    """((q_min, q_max) per joint) as Python floats, cached per parameter object."""
+    hit = _LIMITS.get(id(prm))
+    if hit is None or hit[0] is not prm:
+        hit = (prm, tuple(zip(prm.q_min.tolist(), prm.q_max.tolist(), strict=True)))
+        _LIMITS[id(prm)] = hit
+    return hit[1]
 
 
 def check_configuration(q: Any, params: HFMParams | None = None, name: str = "q") -> np.ndarray:

@@ -166,7 +166,12 @@ class TrajectoryNLP:
 
     def _make_solver(self, compile: bool | None) -> ca.Function:
         qp = self.config.qpsol
-        opts = {**_SQP_OPTIONS, "qpsol": qp, "qpsol_options": _QP_OPTIONS.get(qp, {"error_on_fail": False})}
+        opts = {
+            **_SQP_OPTIONS,
+            "qpsol": qp,
+            "qpsol_options": _QP_OPTIONS.get(qp, {"error_on_fail": False}),
+            "max_iter": self.config.max_iter,
+        }
         if compile is not False:
             key = codegen.cache_key(
                 model=self.params.digest,
@@ -283,6 +288,7 @@ class TrajectoryNLP:
                 self._eval()
         except RuntimeError as exc:  # casadi raises on internal failures (e.g. a NaN it cannot step past)
             t_ms = 1e3 * (time.perf_counter() - t0)
+            self._bind_buffers()
             nan = np.full(self.family.n_vars, np.nan)
             status = f"solver error: {exc}"[:200]
             return RawSolution(nan, float("nan"), np.zeros(0), np.zeros(0), False, status, 0, t_ms)
@@ -292,7 +298,7 @@ class TrajectoryNLP:
         except RuntimeError:  # stats of a run that failed deep inside the QP solver
             st = {}
         z = io["x"].copy()
-        return RawSolution(
+        raw = RawSolution(
             z=z,
             f=float(io["f"][0]),
             lam_g=io["lam_g"].copy(),
@@ -302,6 +308,12 @@ class TrajectoryNLP:
             iterations=int(st.get("iter_count", 0)),
             t_ms=t_ms,
         )
+        if not raw.success:
+            # after a failed run qpOASES can keep a broken working set in the solver's memory,
+            # and every later run then stops at once with Non_Regular_Sensitivities: start
+            # from fresh memory (about 40 us)
+            self._bind_buffers()
+        return raw
 
     def _bind_buffers(self) -> None:
         """Bind numpy arrays to the solver's inputs and outputs (casadi's zero-copy buffer call)."""

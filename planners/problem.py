@@ -54,6 +54,10 @@ class PlannerConfig:
         Lower bound of tf in the NLP (s).
     qpsol : str
         QP solver of the SQP (a casadi conic plugin: ``"qpoases"``, ``"daqp"``, ...).
+    max_iter : int
+        SQP iteration limit. Converging solves need a handful (at most 17 in 2,000
+        re-planning periods of HFM-v0); a lower limit bounds the time a hopeless
+        request can cost, which matters on-line.
     """
 
     a_s: float = A_S
@@ -63,6 +67,7 @@ class PlannerConfig:
     margin: float = 0.01
     tf_min: float = 0.05
     qpsol: str = "qpoases"
+    max_iter: int = 60
 
     def __post_init__(self) -> None:
         for name, lo in (("a_s", 0.0), ("t_s", 0.0)):
@@ -71,6 +76,8 @@ class PlannerConfig:
                 raise ValueError(f"{name} must be in [{lo}, inf); got {v!r}")
         if not (0.0 <= self.margin < 0.5):
             raise ValueError(f"margin must be in [0, 0.5); got {self.margin!r}")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError(f"max_iter must be an integer in [1, inf); got {self.max_iter!r}")
         if self.n_grid < 3 or self.n_quad < 2:
             raise ValueError(f"n_grid must be >= 3 and n_quad >= 2; got {self.n_grid}, {self.n_quad}")
 
@@ -216,3 +223,46 @@ def _scalar(x: Any, name: str) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number; got {v!r}")
     return v
+
+
+def min_time_bound(q0: Any, qc: Any, qd0: Any, qd_max: Any, qdd_max: Any) -> float:
+    """A lower bound on the motion time of any trajectory from (q0, qd0) to (qc, 0) (s).
+
+    Each joint on its own, with only its speed and acceleration limits, moves fastest
+    by a bang-(coast-)bang profile; the largest of these times bounds every trajectory
+    (quintic or not) that respects the limits. A request with ``t_max`` below it is
+    infeasible, which saves the solver's futile iterations.
+
+    Parameters
+    ----------
+    q0, qc : array_like
+        Initial and final configurations (rad), shape (3,).
+    qd0 : array_like
+        Initial joint speeds (rad/s), ``|qd0| <= qd_max``.
+    qd_max, qdd_max : array_like
+        Speed (rad/s) and acceleration (rad/s^2) limits.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    Rest to rest over 1 rad with 1 rad/s and 1 rad/s^2: accelerate 1 s, decelerate 1 s.
+
+    >>> min_time_bound([0.0], [1.0], [0.0], [1.0], [1.0])
+    2.0
+    """
+    q0, qc, v0 = (np.asarray(x, dtype=float) for x in (q0, qc, qd0))
+    vmax, amax = np.asarray(qd_max, dtype=float), np.asarray(qdd_max, dtype=float)
+    d = qc - q0
+    # head towards the goal; after flipping, d - stop >= 0 with stop the braking distance
+    sign = np.where(d - v0 * np.abs(v0) / (2 * amax) >= 0, 1.0, -1.0)
+    d, v0 = d * sign, v0 * sign
+    vp = np.sqrt(np.maximum(amax * d + 0.5 * v0 * v0, 0.0))  # peak speed of bang-bang
+    t = np.where(
+        vp <= vmax,
+        (2 * vp - v0) / amax,
+        (2 * vmax - v0) / amax + (d - (2 * vmax**2 - v0**2) / (2 * amax)) / vmax,
+    )
+    return float(np.max(t))

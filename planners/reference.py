@@ -18,14 +18,22 @@ import numpy as np
 
 from hfm_env.hfm_v0 import TF_RANGE, HFMEnv
 from planners.online import OnlinePlanner
-from planners.optimal import OptimalPlanner, default_planner
-from planners.problem import Problem
+from planners.optimal import OptimalPlanner
+from planners.problem import PlannerConfig, Problem, min_time_bound
 
 
-#: once the button is this close to the predicted contact point (m) ...
+#: SQP iteration limit on-line: converging refinements need at most 17 (measured over 2,000
+#: periods), while a hopeless deadline would otherwise burn 60 iterations (~15 ms)
+ONLINE_MAX_ITER = 20
+#: plans end this long (s) before the latest allowed time, tc - Ts: the tracker's tc
+#: errs by up to about 0.05 s in the last half second, and arriving exactly at the deadline
+#: leaves no room for the tracking error
+TIME_MARGIN = 0.1
+#: once the button is this close to the predicted contact point (m) at the end of a
+#: motion (and until it is twice as far) ...
 SETTLE_RADIUS = 0.005
-#: ... corrections take at least this long (s), at least power
-SETTLE_TIME = 0.5
+#: ... corrections aim at the least power within windows of this length (s)
+SETTLE_TIME = 0.3
 
 
 class ReferencePolicy:
@@ -43,7 +51,7 @@ class ReferencePolicy:
     refine : {"feasibility", "full"}
         Refinement each period (``"full"``: warm-started full objective).
     planner : OptimalPlanner, optional
-        Shared planner.
+        Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER``).
     **kwargs
         ``k``, ``k0``, ``kc``, ``lam`` of the regression.
     """
@@ -58,7 +66,7 @@ class ReferencePolicy:
         **kwargs: Any,
     ) -> None:
         self.env: HFMEnv = env.unwrapped
-        self.planner = planner or default_planner()
+        self.planner = planner or OptimalPlanner(config=PlannerConfig(max_iter=ONLINE_MAX_ITER))
         self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
         self.mode = "warm" if refine == "full" else "feasibility"
         self.t_s = self.env.t_s
@@ -70,6 +78,8 @@ class ReferencePolicy:
         """Forget the previous plan (call at the start of each episode)."""
         self._plan: tuple[np.ndarray, np.ndarray, float] | None = None  # (coeffs (3, 6), C, t_start)
         self._last_elapsed = np.inf
+        self._settled = False
+        self._settle_until = -np.inf
 
     def predict(
         self,
@@ -97,32 +107,55 @@ class ReferencePolicy:
         qd = np.clip(obs[st["qd"]], -prm.qd_max, prm.qd_max)
         qc = obs[st["q_target"]].astype(float)
         ttc = float(obs[st["time_to_contact"]][0])
-        t_max = float(np.clip(ttc - self.t_s, TF_RANGE[0], TF_RANGE[1]))
+        t_max = float(np.clip(ttc - self.t_s - TIME_MARGIN, TF_RANGE[0], TF_RANGE[1]))
         beta = self.env.beta
-        if float(np.linalg.norm(obs[st["tip"]] - obs[st["pc"]])) < SETTLE_RADIUS:
-            # arrived: the predicted point only jitters with the sensor noise; follow it gently
-            # (least power, no hurry) so that the button is at rest at contact
-            t_max, beta = max(t_max, SETTLE_TIME), 0.0
         shifted = self._shifted(elapsed)
+        dist = float(np.linalg.norm(obs[st["tip"]] - obs[st["pc"]]))
+        if dist < SETTLE_RADIUS and (shifted is None or shifted[-1] < 2 * self.env.period):
+            self._settled = True  # the motion to the contact point is over
+        elif dist > 2 * SETTLE_RADIUS:
+            self._settled = False  # the target moved away (a switch)
+        settled = self._settled
+        if settled:
+            # arrived: the predicted point only jitters with the sensor noise; follow it gently
+            # (least power) so that the button is at rest at contact, within windows of
+            # SETTLE_TIME: a deadline restarted every period would never be reached
+            if elapsed >= self._settle_until - 1e-9:
+                self._settle_until = elapsed + SETTLE_TIME
+            t_max, beta = max(self._settle_until - elapsed, TF_RANGE[0]), 0.0
         try:
             pb = Problem.make(q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm)
         except ValueError:
             return self._keep(shifted, "invalid-state")
         guess = shifted if shifted is not None else self.online.predictor.predict(q, qc)
-        res = None
-        if guess is not None and np.all(np.isfinite(guess)):
-            guess = guess.copy()
-            guess[-1] = min(max(guess[-1], 0.05), t_max)
-            res = self.planner.refine(pb, guess, mode=self.mode)
-        path = "refine"
+        if guess is None or not np.all(np.isfinite(guess)):
+            guess = None
+        # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
+        # (and a late plan, time-optimal, still running longer than the deadline says the same)
+        late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6
+        reachable = not late_running and min_time_bound(q, qc, qd, prm.qd_max, prm.qdd_max) <= t_max
+        res, path = (self._refine(pb, guess) if reachable else None), "refine"
+        if (res is None or not res.feasible) and t_max < TF_RANGE[1]:
+            # the deadline cannot be met (the tracker's early tc is often short, or the arm is
+            # late): arrive as early as the limits allow, still verified
+            late_beta = 0.0 if settled else 1.0
+            late = Problem.make(q, qc, qd0=qd, beta=late_beta, alpha=self.env.alpha, t_max=TF_RANGE[1], params=prm)
+            res, path = self._refine(late, guess), "refine-late"
+            pb = late
+        if (res is None or not res.feasible) and shifted is None:
+            res, path = self.planner.solve(pb, starts=2), "fallback-global"
         if res is None or not res.feasible:
-            res = self.planner.solve(pb, starts=2)
-            path = "fallback-global"
-        if not res.feasible:
             return self._keep(shifted, "fallback-continue")
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = (res.trajectory.coeffs[0].copy(), res.params.copy(), elapsed)
         return res.params
+
+    def _refine(self, pb: Problem, guess: np.ndarray | None) -> Any:
+        if guess is None:
+            return None
+        guess = guess.copy()
+        guess[-1] = min(max(guess[-1], 0.05), pb.t_max)
+        return self.planner.refine(pb, guess, mode=self.mode)
 
     def _shifted(self, elapsed: float) -> np.ndarray | None:
         """The previous plan from now on, as the paper's C (None when it has ended)."""

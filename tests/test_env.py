@@ -133,3 +133,47 @@ def test_rgb_array_frame():
     assert frame.std() > 0  # not a blank image
     env.close()
     env.close()
+
+
+def test_controller_tracks_the_commanded_quintic():
+    """Each period the arm follows the quintic that the action defines, computed here
+    independently (c4, c5 from the end conditions by a linear solve), to 1e-4 rad."""
+    env = HFMEnv()
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    errors = []
+    for k in range(60):
+        q0, qd0 = env.data.qpos.copy(), env.data.qvel.copy()  # the float64 state
+        qc = env._q_target.copy()
+        action = np.r_[rng.uniform(-0.05, 0.05, 6), -0.3 if k < 30 else 0.2].astype(np.float32)
+        c = env.params_from_action(action)
+        tf, T = c[6], env.period
+        a = np.array([[tf**4, tf**5], [4 * tf**3, 5 * tf**4]])
+        q_T = np.empty(3)
+        for j in range(3):
+            c2, c3 = c[2 * j], c[2 * j + 1]
+            rhs = [qc[j] - q0[j] - qd0[j] * tf - c2 * tf**2 - c3 * tf**3, -qd0[j] - 2 * c2 * tf - 3 * c3 * tf**2]
+            c4, c5 = np.linalg.solve(a, rhs)
+            q_T[j] = np.polynomial.polynomial.polyval(T, [q0[j], qd0[j], c2, c3, c4, c5])
+        _, _, terminated, truncated, info = env.step(action)
+        errors.append(np.abs(env.data.qpos - q_T).max())
+        assert info["violations"]["torque"] == 0
+        if terminated or truncated:
+            break
+    assert max(errors) < 1e-4, max(errors)
+    env.close()
+
+
+def test_reference_fast_path_equals_the_general_one():
+    env = HFMEnv()
+    env.reset(seed=0)
+    coeffs = np.random.default_rng(1).normal(size=(6, 3))
+    for tf in (1.0, 0.013):  # precomputed powers; then a plan ending inside the period
+        env._plan = (coeffs, tf)
+        q, qd, qdd = env._reference()
+        s = np.minimum(env._s, tf)
+        poly = np.polynomial.polynomial
+        held = (env._s >= tf)[:, None]
+        np.testing.assert_allclose(q, poly.polyval(s, coeffs).T, atol=1e-12)
+        np.testing.assert_allclose(qd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs)).T), atol=1e-12)
+        np.testing.assert_allclose(qdd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs, 2)).T), atol=1e-10)

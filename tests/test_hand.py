@@ -56,3 +56,36 @@ def test_tracker_prior_and_bad_difficulty(params):
     assert tc > 0
     with pytest.raises(ValueError, match="difficulty must be one of"):
         sample_reach(np.random.default_rng(0), 3)
+
+
+def test_duration_prior_keeps_early_predictions_plausible(params):
+    """Early in a reach the data hardly constrain the duration: the plain least-squares fit
+    (no prior) is badly short, the posterior stays near the human range."""
+    rng = np.random.default_rng(7)
+    err_prior, err_plain = [], []
+    for _ in range(20):
+        r = sample_reach(rng, 1)
+        with_prior, plain = Tracker(params.panel), Tracker(params.panel, prior_std=1e6)
+        for t in np.arange(0.0, 0.3 * r.contact_time, 0.02):
+            p = r.position(t) + rng.normal(0, 0.002, 3)
+            with_prior.observe(t, p)
+            plain.observe(t, p)
+        err_prior.append(abs(with_prior.predict()[1] - r.contact_time))
+        err_plain.append(abs(plain.predict()[1] - r.contact_time))
+    assert np.mean(err_prior) < 0.5 * np.mean(err_plain)
+
+
+def test_tracker_statistics_equal_a_direct_fit(params):
+    """The incremental sufficient statistics give the direct least-squares end point."""
+    rng = np.random.default_rng(3)
+    r = sample_reach(rng, 1)
+    tr = Tracker(params.panel, durations=np.array([r.duration]))
+    ts = np.arange(0.0, 0.7 * r.duration, 0.02)
+    ps = r.position(ts) + rng.normal(0, 0.002, (len(ts), 3))
+    for t, p in zip(ts, ps, strict=True):
+        tr.observe(t, p)
+    s = min_jerk(ts / r.duration)
+    disp, *_ = np.linalg.lstsq(s[:, None], ps - ps[0], rcond=None)
+    pc, tc = tr.predict()
+    np.testing.assert_allclose(pc, tr._project(ps[0] + disp[0]), atol=1e-12)
+    assert tc == r.duration

@@ -78,3 +78,42 @@ def test_cache_key_changes_with_the_model(planner):
     assert k1 == codegen.cache_key(model=planner.params.digest, n_grid=21)
     assert k1 != codegen.cache_key(model="other", n_grid=21)
     assert k1 != codegen.cache_key(model=planner.params.digest, n_grid=31)
+
+
+def test_a_failed_solve_leaves_no_trace():
+    """After a failed run the solver starts from fresh memory (qpOASES kept a broken working
+    set, and later runs then failed at once): the next run equals a fresh solver's, bit for bit.
+    The two requests are re-planning states recorded from HFM-v0."""
+    ok = Problem.make(
+        [-0.7907898426055908, 0.567590057849884, -0.5252369046211243],
+        [-0.15149760246276855, 0.09584985673427582, -1.4570841789245605],
+        qd0=[0.7598484754562378, -0.4676857590675354, -0.9920513033866882],
+        t_max=0.8499999880790711,
+    )
+    z_ok = [0.3450338873721146, -0.5589995098638831, -0.2846775336325649, 0.5282530604114987]
+    z_ok += [-0.9403023755609561, 0.5731746290333518, 0.8499999880790711]
+    bad = Problem.make(
+        [-0.775393009185791, 0.5580920577049255, -0.5455992221832275],
+        [-0.07597698271274567, 0.13541565835475922, -1.4635975360870361],
+        qd0=[0.7776947021484375, -0.48055166006088257, -1.0391345024108887],
+        t_max=0.6300000190734864,
+    )
+    z_bad = [0.168497880674811, -0.18413788349138696, -0.12106496436156312, 0.13591784369562565]
+    z_bad += [-0.4620465522568158, 0.1645628090203434, 0.6300000190734864]
+    fresh = TrajectoryNLP().solve(ok, np.array(z_ok))
+    nlp = TrajectoryNLP()
+    failed = nlp.solve(bad, np.array(z_bad))
+    after = nlp.solve(ok, np.array(z_ok))
+    assert fresh.success and not failed.success
+    np.testing.assert_array_equal(after.z, fresh.z)
+
+
+def test_iteration_limit_is_a_validated_setting():
+    from planners.problem import PlannerConfig
+
+    with pytest.raises(ValueError, match="max_iter must be an integer"):
+        PlannerConfig(max_iter=0)
+    nlp = TrajectoryNLP(config=PlannerConfig(max_iter=2))
+    bad = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], t_max=0.5)
+    raw = nlp.solve(bad, np.array([0, 0, 0, 0, 0, 0, 0.5]))
+    assert raw.iterations <= 2 and not raw.success

@@ -140,3 +140,26 @@ def test_shipped_model_is_the_calibration_fixed_point():
     assert fit.armature == pytest.approx(3.4)
     assert fit.scale == pytest.approx(1.0, abs=0.02)
     assert fit.ratios[1] == pytest.approx(fit.target_ratios[1], rel=0.01)
+
+
+def test_min_time_bound_bounds_the_fastest_verified_motion(planner, params):
+    """The bang-bang bound never exceeds the minimum time the NLP finds (beta = 1), from
+    rest and in motion, and equals closed-form cases."""
+    from planners.problem import min_time_bound
+
+    assert min_time_bound([0.0], [0.25], [0.0], [1.0], [1.0]) == pytest.approx(1.0)  # triangle
+    assert min_time_bound([0.0], [3.0], [0.0], [1.0], [1.0]) == pytest.approx(4.0)  # with a coast
+    assert min_time_bound([0.0], [0.0], [1.0], [1.0], [1.0]) == pytest.approx(1 + np.sqrt(2))  # overshoot
+    rng = np.random.default_rng(11)
+    from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
+
+    q0s = sample_initial_configurations(20, 3, params)
+    qcs = sample_objective_configurations(20, 4, params)
+    checked = 0
+    for q0, qc in zip(q0s, qcs, strict=True):
+        qd0 = rng.uniform(-0.5, 0.5, 3) if checked % 2 else np.zeros(3)
+        res = planner.solve(Problem.make(q0, qc, qd0=qd0, beta=1.0, t_max=3.0, params=params))
+        if res.feasible:
+            checked += 1
+            assert min_time_bound(q0, qc, qd0, params.qd_max, params.qdd_max) <= res.tf + 1e-9
+    assert checked >= 15

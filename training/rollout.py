@@ -28,9 +28,11 @@ def make_policy(name: str, env: gym.Env, seed: int) -> Any:
 
 
 class _RandomPolicy:
+    """Uniform actions in [-1, 1]^7 from a seeded numpy Generator (``Box.sample`` costs ~25 us)."""
+
     def __init__(self, env: gym.Env, seed: int) -> None:
-        self.space = env.action_space
-        self.space.seed(seed)
+        self.shape = env.action_space.shape
+        self.rng = np.random.default_rng(seed)
         self.latencies: list[float] = []
 
     def reset(self) -> None:
@@ -38,7 +40,7 @@ class _RandomPolicy:
 
     def predict(self, obs: np.ndarray, state: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
         t0 = time.perf_counter()
-        action = self.space.sample()
+        action = self.rng.uniform(-1.0, 1.0, self.shape).astype(np.float32)
         self.latencies.append(1e3 * (time.perf_counter() - t0))
         return action, state
 
