@@ -18,7 +18,7 @@ from hfm_env.workspace import sample_initial_configurations
 
 #: physical ranges of the action (the paper's C): c2 (rad/s^2), c3 (rad/s^3), tf (s)
 C2_MAX = 7.5  # = qdd_max / 2: |qdd(0)| <= qdd_max
-C3_MAX = 40.0
+C3_MAX = 100.0  # covers every verified re-plan of the reference policy (largest seen: 70)
 TF_RANGE = (0.1, 3.0)
 #: tracking controller: inverse-dynamics feed-forward plus PD feedback whose gains are these
 #: times the joint's inertia M_jj (natural frequency 30 rad/s, damping ratio 1)
@@ -77,7 +77,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     | index | action | min | max | unit |
     |---|---|---|---|---|
     | 0, 2, 4 | c2 of joints 1, 2, 3 | -7.5 | 7.5 | rad/s^2 |
-    | 1, 3, 5 | c3 of joints 1, 2, 3 | -40 | 40 | rad/s^3 |
+    | 1, 3, 5 | c3 of joints 1, 2, 3 | -100 | 100 | rad/s^3 |
     | 6 | tf, duration of the new motion | 0.1 | 3.0 | s |
 
     c0 = q and c1 = qdot are the current state; c4, c5 follow from q(tf) = IK(pc),
@@ -258,6 +258,16 @@ class HFMEnv(gym.Env, utils.EzPickle):
         c[0:6:2], c[1:6:2] = a[0:6:2] * C2_MAX, a[1:6:2] * C3_MAX
         c[6] = TF_RANGE[0] + 0.5 * (a[6] + 1.0) * (TF_RANGE[1] - TF_RANGE[0])
         return c
+
+    @staticmethod
+    def representable(params: np.ndarray) -> bool:
+        """Whether the paper's C (SI) lies inside the action's physical ranges (no clipping)."""
+        c = np.asarray(params, dtype=float)
+        return bool(
+            np.all(np.abs(c[0:6:2]) <= C2_MAX)
+            and np.all(np.abs(c[1:6:2]) <= C3_MAX)
+            and TF_RANGE[0] <= c[6] <= TF_RANGE[1]
+        )
 
     @staticmethod
     def action_from_params(params: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from typing import Any
 import casadi as ca
 
 #: bump when generated code changes for reasons the key does not see
-CODE_VERSION = "1"
+CODE_VERSION = "2"
 
 
 _DEVNULL: int | None = None

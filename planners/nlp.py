@@ -12,6 +12,7 @@ Reads like Section 4.3 of the paper::
                tf <= t_max = tc - Ts                                        (19)
                |qdd(tf)| <= a_s                                             (20)
                |J(q) qd| <= Vs                                              (21-23)
+               n . (p(q) - c) <= 0          (optional: the button stays in SE; not the paper's)
 
 ``w`` is 1 for the full problem and 0 for the paper's feasibility-only
 refinement (Eq. 27): one compiled solver serves both. Path constraints are
@@ -38,17 +39,22 @@ import casadi as ca
 import numpy as np
 
 from hfm_env.dynamics import rnea
-from hfm_env.kinematics import jacobian_casadi
+from hfm_env.kinematics import forward_kinematics_casadi, jacobian_casadi
 from hfm_env.model import HFMParams, default_params
 from planners import codegen
 from planners.problem import PlannerConfig, Problem
 from planners.trajectory import Quintic, TrajectoryFamily
 
-#: rows of the per-point function
-ROWS = {"q": slice(0, 3), "qd": slice(3, 6), "qdd": slice(6, 9), "tau": slice(9, 12), "v2": 12, "pow": 13}
-N_ROWS = 14
-N_CON_ROWS = 13  # rows that are constrained (all but the power)
-N_PARAM = 22
+#: rows of the per-point function ("sp": the button's signed distance to the panel plane
+#: (m), times the request's keep-out flag)
+ROWS = {"q": slice(0, 3), "qd": slice(3, 6), "qdd": slice(6, 9), "tau": slice(9, 12), "v2": 12, "sp": 13, "pow": 14}
+N_ROWS = 15
+N_CON_ROWS = 14  # rows that are constrained (all but the power)
+N_PARAM = 27
+#: SP distance margin (m) per unit of the relative margin. Zero: the button must end on the
+#: panel plane at rest, so near tf it approaches as d(t) ~ d''(tf) (t - tf)^2 / 2, and any
+#: margin at the last grid points would demand a large end acceleration (a_s bounds it)
+SP_MARGIN_PER_UNIT = 0.0
 #: joint-range tightening per unit of relative margin (rad): margin 0.01 -> 0.005 rad
 Q_MARGIN_PER_UNIT = 0.5
 
@@ -133,22 +139,26 @@ class TrajectoryNLP:
         x, w = np.polynomial.legendre.leggauss(cfg.n_quad)
         self.s_quad, self.w_quad = 0.5 * (x + 1.0), 0.5 * w
         self.point_fn = self._point_function()
-        self._gbounds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._gbounds: dict[tuple[float, bool], tuple[np.ndarray, np.ndarray]] = {}
         self.compiled = False
         self.solver = self._make_solver(compile)
         self._bind_buffers()
 
     # ----------------------------------------------------------------- model ---
     def _point_function(self) -> ca.Function:
-        """(z, p, s) -> the 14 rows of ROWS at normalised time s."""
+        """(z, p, s) -> the 15 rows of ROWS at normalised time s."""
         nv = self.family.n_vars
         z, p, s = ca.SX.sym("z", nv), ca.SX.sym("p", N_PARAM), ca.SX.sym("s")
         q0, qd0, qc = p[0:3], p[3:6], p[6:9]
         qd_max, qdd_max, tau_max, v_max = p[12:15], p[15:18], p[18:21], p[21]
+        normal, offset, keep_out = p[22:25], p[25], p[26]
         q, qd, qdd = self.family.symbolic(z, q0, qd0, qc, s)
         tau = rnea(q, qd, qdd, self.params)
         v = jacobian_casadi(q, self.params) @ qd
-        rows = ca.vertcat(q, qd / qd_max, qdd / qdd_max, tau / tau_max, ca.sumsqr(v) / v_max**2, ca.sumsqr(qd * tau))
+        sp = keep_out * (ca.dot(normal, forward_kinematics_casadi(q, self.params)) - offset)
+        rows = ca.vertcat(
+            q, qd / qd_max, qdd / qdd_max, tau / tau_max, ca.sumsqr(v) / v_max**2, sp, ca.sumsqr(qd * tau)
+        )
         return ca.Function("hfm_point", [z, p, s], [rows], ["z", "p", "s"], ["rows"])
 
     def _nlp(self) -> dict[str, Any]:
@@ -205,6 +215,8 @@ class TrajectoryNLP:
                 prm.qdd_max,
                 prm.tau_max,
                 [prm.v_max_ee],
+                prm.panel.normal,
+                [float(prm.panel.normal @ prm.panel.center), 1.0 if problem.keep_out else 0.0],
             ]
         )
 
@@ -212,16 +224,17 @@ class TrajectoryNLP:
         """Variable and constraint bounds (tightened by ``margin``, default the config's)."""
         cfg = self.config
         m = cfg.margin if margin is None else margin
-        if m not in self._gbounds:
-            self._gbounds[m] = self._constraint_bounds(m)
-        lbg, ubg = self._gbounds[m]
+        key = (m, problem.keep_out)
+        if key not in self._gbounds:
+            self._gbounds[key] = self._constraint_bounds(m, problem.keep_out)
+        lbg, ubg = self._gbounds[key]
         nv = self.family.n_vars
         lbx = np.full(nv, -np.inf)
         ubx = np.full(nv, np.inf)
         lbx[-1], ubx[-1] = min(cfg.tf_min, problem.t_max), problem.t_max
         return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
 
-    def _constraint_bounds(self, m: float) -> tuple[np.ndarray, np.ndarray]:
+    def _constraint_bounds(self, m: float, keep_out: bool) -> tuple[np.ndarray, np.ndarray]:
         cfg, prm = self.config, self.params
         ng = cfg.n_grid
         lbg = np.full((N_CON_ROWS, ng), -np.inf)
@@ -233,6 +246,8 @@ class TrajectoryNLP:
         lbg[ROWS["qd"], inner], ubg[ROWS["qd"], inner] = -(1 - m), 1 - m
         lbg[6:12, :], ubg[6:12, :] = -(1 - m), 1 - m
         ubg[ROWS["v2"], inner] = (1 - m) ** 2
+        if keep_out:
+            ubg[ROWS["sp"], inner] = -SP_MARGIN_PER_UNIT * m
         a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / prm.qdd_max)
         lbg[ROWS["qdd"], -1], ubg[ROWS["qdd"], -1] = -a_end, a_end
         lbg, ubg = lbg.ravel(order="F"), ubg.ravel(order="F")
@@ -329,7 +344,7 @@ class TrajectoryNLP:
             self._buf.set_res(i, memoryview(self._io[name]))
 
     def grid_values(self, problem: Problem, z: np.ndarray) -> np.ndarray:
-        """The 14 per-point rows at the grid and quadrature nodes, shape (14, n_grid + n_quad)."""
+        """The 15 per-point rows at the grid and quadrature nodes, shape (15, n_grid + n_quad)."""
         nodes = np.concatenate([self.s_grid, self.s_quad])
         return np.asarray(self.point_fn(z, self.param_vector(problem), nodes[None, :]))
 

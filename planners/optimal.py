@@ -387,7 +387,8 @@ class OptimalPlanner:
 
 def violation_summary(violations: dict[str, float]) -> str:
     """One line: each limit with its worst excess (<= 0 is satisfied)."""
-    return ", ".join(f"{k} {violations.get(k, float('nan')):+.3g}" for k in LIMIT_KEYS)
+    keys = [*LIMIT_KEYS, *(k for k in violations if k not in LIMIT_KEYS)]
+    return ", ".join(f"{k} {violations.get(k, float('nan')):+.3g}" for k in keys)
 
 
 _DEFAULT: dict[int, OptimalPlanner] = {}

@@ -107,6 +107,10 @@ class Problem:
         Time scale factor of Eq. (8) (> 0).
     t_max : float
         Upper bound on tf (s), = tc - Ts.
+    keep_out : bool
+        Keep the button on the robot's side of the control-panel plane (in SE, out of
+        the user's area SP) during the motion. Not part of the paper's NLP; HFM-v0's
+        reference policy sets it.
     """
 
     q0: np.ndarray
@@ -115,6 +119,7 @@ class Problem:
     beta: float = BETA
     alpha: float = ALPHA
     t_max: float = T_MAX
+    keep_out: bool = False
     params: HFMParams = field(default_factory=default_params, repr=False)
 
     @classmethod
@@ -127,6 +132,7 @@ class Problem:
         alpha: float = ALPHA,
         t_max: float = T_MAX,
         params: HFMParams | None = None,
+        keep_out: bool = False,
     ) -> Problem:
         """Validated request.
 
@@ -147,6 +153,9 @@ class Problem:
             Motion-time bound (s), > 0.
         params : HFMParams, optional
             Robot parameters.
+        keep_out : bool
+            Keep the button out of SP during the motion (the start must then be in
+            SE or on the panel plane).
 
         Returns
         -------
@@ -182,12 +191,23 @@ class Problem:
         t_max = _scalar(t_max, "t_max")
         if t_max <= 0:
             raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
-        return cls(q0=_ro(q0a), qd0=_ro(qd0a), qc=_ro(qca), beta=beta, alpha=alpha, t_max=t_max, params=prm)
+        if not isinstance(keep_out, bool | np.bool_):
+            raise ValueError(f"keep_out must be True or False; got {keep_out!r}")
+        return cls(
+            q0=_ro(q0a),
+            qd0=_ro(qd0a),
+            qc=_ro(qca),
+            beta=beta,
+            alpha=alpha,
+            t_max=t_max,
+            keep_out=bool(keep_out),
+            params=prm,
+        )
 
     def replace(self, **changes: Any) -> Problem:
         """A validated copy with some fields changed (same keywords as :meth:`make`)."""
         fields = {"q0": self.q0, "qc": self.qc, "qd0": self.qd0, "beta": self.beta}
-        fields.update(alpha=self.alpha, t_max=self.t_max, params=self.params)
+        fields.update(alpha=self.alpha, t_max=self.t_max, params=self.params, keep_out=self.keep_out)
         fields.update(changes)
         return Problem.make(**fields)
 
@@ -200,6 +220,7 @@ class Problem:
             "beta": self.beta,
             "alpha": self.alpha,
             "t_max": self.t_max,
+            "keep_out": self.keep_out,
         }
 
 

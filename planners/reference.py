@@ -51,7 +51,9 @@ class ReferencePolicy:
     refine : {"feasibility", "full"}
         Refinement each period (``"full"``: warm-started full objective).
     planner : OptimalPlanner, optional
-        Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER``).
+        Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER`` and
+        ``tf_min`` the action's shortest duration). Plans the action cannot carry
+        unclipped are not used.
     **kwargs
         ``k``, ``k0``, ``kc``, ``lam`` of the regression.
     """
@@ -66,7 +68,9 @@ class ReferencePolicy:
         **kwargs: Any,
     ) -> None:
         self.env: HFMEnv = env.unwrapped
-        self.planner = planner or OptimalPlanner(config=PlannerConfig(max_iter=ONLINE_MAX_ITER))
+        # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s)
+        config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0])
+        self.planner = planner or OptimalPlanner(config=config)
         self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
         self.mode = "warm" if refine == "full" else "feasibility"
         self.t_s = self.env.t_s
@@ -123,8 +127,14 @@ class ReferencePolicy:
             if elapsed >= self._settle_until - 1e-9:
                 self._settle_until = elapsed + SETTLE_TIME
             t_max, beta = max(self._settle_until - elapsed, TF_RANGE[0]), 0.0
+        # keep the button out of the user's area SP, unless it is already there (then the
+        # constraint cannot hold at the start; the plan brings it back to the panel)
+        panel = prm.panel
+        keep_out = float(panel.normal @ (obs[st["tip"]] - panel.center)) <= 0.0
         try:
-            pb = Problem.make(q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm)
+            pb = Problem.make(
+                q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm, keep_out=keep_out
+            )
         except ValueError:
             return self._keep(shifted, "invalid-state")
         guess = shifted if shifted is not None else self.online.predictor.predict(q, qc)
@@ -139,11 +149,11 @@ class ReferencePolicy:
             # the deadline cannot be met (the tracker's early tc is often short, or the arm is
             # late): arrive as early as the limits allow, still verified
             late_beta = 0.0 if settled else 1.0
-            late = Problem.make(q, qc, qd0=qd, beta=late_beta, alpha=self.env.alpha, t_max=TF_RANGE[1], params=prm)
+            late = pb.replace(beta=late_beta, t_max=TF_RANGE[1])
             res, path = self._refine(late, guess), "refine-late"
             pb = late
         if (res is None or not res.feasible) and shifted is None:
-            res, path = self.planner.solve(pb, starts=2), "fallback-global"
+            res, path = self._executable(self.planner.solve(pb, starts=2)), "fallback-global"
         if res is None or not res.feasible:
             return self._keep(shifted, "fallback-continue")
         self.paths[path] = self.paths.get(path, 0) + 1
@@ -155,7 +165,14 @@ class ReferencePolicy:
             return None
         guess = guess.copy()
         guess[-1] = min(max(guess[-1], 0.05), pb.t_max)
-        return self.planner.refine(pb, guess, mode=self.mode)
+        return self._executable(self.planner.refine(pb, guess, mode=self.mode))
+
+    def _executable(self, res: Any) -> Any:
+        """A verified plan counts only if the action can carry it unclipped."""
+        if res.feasible and not self.env.representable(res.params):
+            self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
+            return None
+        return res
 
     def _shifted(self, elapsed: float) -> np.ndarray | None:
         """The previous plan from now on, as the paper's C (None when it has ended)."""

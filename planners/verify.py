@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from hfm_env.dynamics import rnea
-from hfm_env.kinematics import jacobian_casadi
+from hfm_env.kinematics import forward_kinematics_casadi, jacobian_casadi
 from hfm_env.model import HFMParams, default_params
 from planners import codegen
 from planners.problem import PlannerConfig, Problem
@@ -31,6 +31,13 @@ from planners.trajectory import PolynomialTrajectory
 
 #: constraint names, in the order of the paper's Eq. (15)-(21)
 LIMIT_KEYS = ("q", "qd", "qdd", "tau", "tf", "qdd_end", "v_ee")
+#: the keep-out constraint (not the paper's): checked and reported only for requests that ask
+SP_KEY = "sp"
+#: rows of the dense function: tau (3), |v|^2, power^2, button position (3)
+N_DENSE_ROWS = 8
+#: SP intrusion (m) tolerated: the bound between samples, h^2/8 max|d''|, of a grid-constrained
+#: motion (d <= 0 at the NLP's 21 points) is about 0.3 mm for a 1 s motion
+SP_TOL = 1e-3
 
 
 @dataclass
@@ -42,7 +49,9 @@ class Verification:
     feasible : bool
         Every violation <= tolerance and the boundary conditions hold.
     violations : dict[str, float]
-        Worst amount over each limit (``LIMIT_KEYS``), <= 0 when satisfied.
+        Worst amount over each limit (``LIMIT_KEYS``, plus ``"sp"``, the button's
+        largest signed distance into SP (m), for keep-out requests), <= 0 when
+        satisfied.
     boundary_error : float
         Largest error of q(0) = q0, qd(0) = qd0, q(tf) = qc, qd(tf) = 0 (rad, rad/s).
     power : float
@@ -204,7 +213,7 @@ class Verifier:
         self._unit_grid = np.linspace(0.0, 1.0, n_dense)
 
     def _dense_function(self, compile: bool | None) -> ca.Function:
-        """(coeffs (3 x 6), t (1 x n)) -> rows tau (3), |v|^2 (1), power^2 (1) at each time."""
+        """(coeffs (3 x 6), t (1 x n)) -> rows tau (3), |v|^2, power^2, button position (3) at each time."""
         prm = self.params
         c, t = ca.SX.sym("c", 3, 6), ca.SX.sym("t")
         powers = ca.vertcat(*[t**k for k in range(6)])
@@ -213,12 +222,13 @@ class Verifier:
         q, qd, qdd = c @ powers, c @ dpow, c @ ddpow
         tau = rnea(q, qd, qdd, prm)
         v = jacobian_casadi(q, prm) @ qd
-        point = ca.Function("hfm_dense_point", [c, t], [ca.vertcat(tau, ca.sumsqr(v), ca.sumsqr(qd * tau))])
+        tip = forward_kinematics_casadi(q, prm)
+        point = ca.Function("hfm_dense_point", [c, t], [ca.vertcat(tau, ca.sumsqr(v), ca.sumsqr(qd * tau), tip)])
         mapped = point.map(self.n_dense)
         cm, tm = ca.MX.sym("c", 3, 6), ca.MX.sym("t", 1, self.n_dense)
         fn = ca.Function("hfm_dense", [cm, tm], [mapped(cm, tm)])
         if compile is not False:
-            key = codegen.cache_key(model=prm.digest, n_dense=self.n_dense, what="dense", rows=5)
+            key = codegen.cache_key(model=prm.digest, n_dense=self.n_dense, what="dense", rows=N_DENSE_ROWS)
 
             lib = codegen.compile_cached("hfm_dense", key, lambda path: codegen.generate_c(fn, path))
             if lib is not None:
@@ -270,6 +280,13 @@ class Verifier:
         viol["v_ee"] = float(np.sqrt(max(hi[3], 0.0)) - prm.v_max_ee)
         when["v_ee"] = float(ts[i_hi[3]])
         power = float(np.sqrt(max(_simpson(rows[4], h), 0.0)))
+        if problem.keep_out:
+            # the signed distance to the panel plane is smooth: the same h^2/8 bound
+            panel = prm.panel
+            dist = panel.normal @ rows[5:8] - float(panel.normal @ panel.center)
+            i = int(dist.argmax())
+            viol[SP_KEY] = float(dist[i] + np.abs(np.diff(dist, 2)).max() / 8.0)
+            when[SP_KEY] = float(ts[i])
         # boundary conditions
         bc = np.concatenate(
             [ends[0, :, 0] - problem.q0, ends[1, :, 0] - problem.qd0, ends[0, :, 1] - problem.qc, ends[1, :, 1]]
@@ -277,19 +294,22 @@ class Verifier:
         boundary = float(np.max(np.abs(bc)))
         scale = limit_scales(prm, problem.t_max, max(self.config.a_s, 1.0), q_scale=1.0)
         ok = all(viol[k] <= tol * scale[k] for k in LIMIT_KEYS) and boundary <= 1e-7 and tf > 0
+        if problem.keep_out:
+            ok = ok and viol[SP_KEY] <= SP_TOL
+        keys = (*LIMIT_KEYS, SP_KEY) if problem.keep_out else LIMIT_KEYS
         return Verification(
             feasible=bool(ok),
-            violations={k: viol[k] for k in LIMIT_KEYS},
+            violations={k: viol[k] for k in keys},
             boundary_error=boundary,
             power=power,
             worst_time=when,
         )
 
     def _eval_dense(self, coeffs: np.ndarray, ts: np.ndarray) -> np.ndarray:
-        """Dense rows (5, n) through casadi's zero-copy buffer interface."""
+        """Dense rows (N_DENSE_ROWS, n) through casadi's zero-copy buffer interface."""
         c = np.array(coeffs, dtype=float).ravel(order="F")  # casadi is column-major; keep alive
         t = np.ascontiguousarray(ts, dtype=float)
-        out = np.empty((self.n_dense, 5))  # row-major (n, 5) == column-major (5, n)
+        out = np.empty((self.n_dense, N_DENSE_ROWS))  # row-major (n, rows) == column-major (rows, n)
         self._buf.set_arg(0, memoryview(c))
         self._buf.set_arg(1, memoryview(t))
         self._buf.set_res(0, memoryview(out.reshape(-1)))
@@ -297,7 +317,7 @@ class Verifier:
         return np.ascontiguousarray(out.T)  # row operations below want contiguous rows
 
     def _dense_rows(self, traj: PolynomialTrajectory, ts: np.ndarray) -> np.ndarray:
-        """Dense rows (5, n) of a trajectory of one or more pieces of degree <= 5."""
+        """Dense rows (N_DENSE_ROWS, n) of a trajectory of one or more pieces of degree <= 5."""
         n_p, n_j, k = traj.coeffs.shape
         if n_j != 3 or k > 6:
             raise ValueError(f"the verifier handles 3 joints and degree <= 5; got {n_j} joints, degree {k - 1}")
@@ -306,7 +326,7 @@ class Verifier:
         if n_p == 1:
             return self._eval_dense(coeffs[0], ts)
         piece = np.clip(np.searchsorted(traj.breaks, ts, side="right") - 1, 0, n_p - 1)
-        rows = np.empty((5, len(ts)))
+        rows = np.empty((N_DENSE_ROWS, len(ts)))
         for p in range(n_p):  # each piece on its own local time, through the same function
             mask = piece == p
             rows[:, mask] = self._eval_dense(coeffs[p], ts - traj.breaks[p])[:, mask]

@@ -177,3 +177,13 @@ def test_reference_fast_path_equals_the_general_one():
         np.testing.assert_allclose(q, poly.polyval(s, coeffs).T, atol=1e-12)
         np.testing.assert_allclose(qd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs)).T), atol=1e-12)
         np.testing.assert_allclose(qdd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs, 2)).T), atol=1e-10)
+
+
+def test_representable_matches_the_action_ranges():
+    ok = HFMEnv.params_from_action(np.array([1, -1, 0.5, 0.2, -1, 1, -1.0]))
+    assert HFMEnv.representable(ok)
+    np.testing.assert_allclose(HFMEnv.params_from_action(HFMEnv.action_from_params(ok)), ok, atol=1e-5)
+    for i, bad in ((1, 1.01 * 100.0), (0, 7.6), (6, 0.09), (6, 3.2)):
+        c = ok.copy()
+        c[i] = bad
+        assert not HFMEnv.representable(c)

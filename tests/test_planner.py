@@ -163,3 +163,10 @@ def test_min_time_bound_bounds_the_fastest_verified_motion(planner, params):
             checked += 1
             assert min_time_bound(q0, qc, qd0, params.qd_max, params.qdd_max) <= res.tf + 1e-9
     assert checked >= 15
+
+
+def test_keep_out_flag_is_validated_and_kept_by_replace(params):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], keep_out=True)
+    assert pb.keep_out and pb.replace(beta=1.0).keep_out and pb.as_dict()["keep_out"] is True
+    with pytest.raises(ValueError, match="keep_out must be True or False"):
+        Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], keep_out="yes")

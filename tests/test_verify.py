@@ -144,3 +144,35 @@ def test_multi_piece_trajectory_equals_the_single_piece(planner, wavy):
     for key in a.violations:
         assert b.violations[key] == pytest.approx(a.violations[key], rel=1e-6, abs=1e-9), key
     assert b.power == pytest.approx(a.power, rel=1e-9)
+
+
+def test_keep_out_plans_stay_in_se_and_the_verifier_catches_intrusions(planner, params):
+    """The unconstrained optimum of some requests crosses the panel plane into SP; with
+    ``keep_out`` the plan stays behind it (dense check, independent of the NLP grid), and
+    the verifier refuses the unconstrained plan for a keep-out request."""
+    from hfm_env.kinematics import forward_kinematics
+    from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
+
+    panel = params.panel
+    q0s = sample_initial_configurations(40, 5, params)
+    qcs = sample_objective_configurations(40, 6, params)
+
+    def intrusion(res):
+        ts = np.linspace(0.0, res.tf, 2001)
+        tips = forward_kinematics(res.trajectory.evaluate(ts), params)
+        return float(((tips - panel.center) @ panel.normal).max())
+
+    crossing = 0
+    for q0, qc in zip(q0s, qcs, strict=True):
+        free = planner.solve(Problem.make(q0, qc, params=params))
+        if not free.feasible or intrusion(free) < 0.01:
+            continue
+        crossing += 1
+        kept = planner.solve(Problem.make(q0, qc, params=params, keep_out=True))
+        assert kept.feasible and intrusion(kept) <= 1e-3
+        assert kept.violations["sp"] <= 1e-3 and "sp" not in free.violations
+        check = planner.verifier.check(free.trajectory, Problem.make(q0, qc, params=params, keep_out=True))
+        assert not check.feasible and check.violations["sp"] >= 0.01 - 1e-9
+        if crossing == 3:
+            break
+    assert crossing == 3
