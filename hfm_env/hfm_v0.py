@@ -26,7 +26,8 @@ KP = 900.0  # 1/s^2
 KD = 60.0  # 1/s
 #: per-period penalty weights (each times the share of simulation steps in violation)
 PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
-SUCCESS_REWARD = 10.0
+#: terminal reward: +/- this at contact; it outweighs any episode's cost (F of a typical reach: about 20)
+SUCCESS_REWARD = 50.0
 
 # observation layout: name -> (slice, unit)
 OBS_LAYOUT: dict[str, tuple[slice, str]] = {
@@ -106,7 +107,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
     the paper's F of the executed motion), ``T_moving`` is T while the arm is moving, and
     ``share_k`` the share of simulation steps with a safety violation of kind k (tip speed
     above Vs, torque saturation, joint limit, button in the prohibited area SP), weights
-    ``w_k = 10``. At contact: +10 on success, -10 otherwise.
+    ``w_k = 10``. At contact: +50 on success, -50 otherwise, so that succeeding outweighs
+    any episode's cost (F of a typical reach is about 20).
 
     ## Starting State
     The hand rests on the user's side; the arm starts from a configuration drawn from

@@ -133,6 +133,23 @@ def _batch(file: str, run: Any) -> int:
 def _cmd_build_db(args: argparse.Namespace) -> int:
     from planners.database import build
 
+    if args.replanning:
+        from planners import replan_db
+
+        rdb = replan_db.build(
+            args.out,
+            episodes=args.episodes,
+            seed=args.seed,
+            stride=args.stride,
+            difficulty=args.difficulty,
+            workers=args.workers,
+            beta=args.beta,
+        )
+        print(
+            f"wrote {args.out}: {len(rdb)} re-planning requests from {args.episodes} HFM-v0 episodes, "
+            f"{int(rdb.valid.sum())} verified optima, median solve {np.median(rdb.solve_ms):.2f} ms"
+        )
+        return 0
     db = build(
         args.out,
         args.n0,
@@ -155,6 +172,10 @@ def _cmd_build_db(args: argparse.Namespace) -> int:
 def _online(args: argparse.Namespace) -> Any:
     from planners.online import OnlinePlanner
 
+    if args.method == "neural":
+        from planners.neural import DEFAULT_MODEL, NeuralPredictor
+
+        return OnlinePlanner(NeuralPredictor.load(args.model or DEFAULT_MODEL), refine=args.refine)
     return OnlinePlanner.from_database(
         args.db, method=args.method, refine=args.refine, k=args.k, k0=args.k0, kc=args.kc, lam=args.lam
     )
@@ -228,10 +249,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--t-max", dest="t_max", type=float, default=pdefs.T_MAX, help="tf bound of every entry (s)")
     p.add_argument("--executor", choices=["process", "ray"], default="process", help="local processes or Ray")
     p.add_argument("--address", help="Ray cluster address (default: running or new local cluster)")
+    p.add_argument(
+        "--replanning",
+        action="store_true",
+        help="instead: the re-planning requests HFM-v0's reference policy makes (qd0 != 0, shrinking t_max)",
+    )
+    p.add_argument("--episodes", type=int, default=300, help="--replanning: HFM-v0 episodes sampled (default 300)")
+    p.add_argument("--stride", type=int, default=4, help="--replanning: record every stride-th period (default 4)")
+    p.add_argument("--difficulty", type=int, default=1, choices=[0, 1, 2], help="--replanning: env difficulty")
     p.set_defaults(func=_cmd_build_db)
 
     p = sub.add_parser("plan", help="the online planner: predict from the database, refine, verify")
-    p.add_argument("--method", choices=["knn", "k0kc", "lwr", "nlp"], default="knn")
+    p.add_argument("--method", choices=["knn", "k0kc", "lwr", "neural", "nlp"], default="knn")
+    p.add_argument("--model", help="--method neural: checkpoint (default: checkpoints/neural_100x25.safetensors)")
     p.add_argument("--k", type=int, default=6, help="CM-k-NN neighbours per class (default 6)")
     p.add_argument("--k0", type=int, help="k0-kc-NN initial neighbours")
     p.add_argument("--kc", type=int, help="k0-kc-NN objective neighbours")

@@ -131,11 +131,11 @@ class Database:
         """Write atomically to ``path`` (.npz)."""
         path = pathlib.Path(path)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        _atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+        atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
         return path
 
 
-def _atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
+def atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
@@ -205,24 +205,24 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
 # ---------------------------------------------------------------------- generation
 
 
-_WORKER: dict[str, Any] = {}
+WORKER: dict[str, Any] = {}
 
 
-def _init_worker(config: PlannerConfig, starts: int) -> None:
+def init_worker(config: PlannerConfig, starts: int) -> None:
     from planners.optimal import OptimalPlanner
 
-    if _WORKER.get("config") != (config, starts):  # one planner per worker process
-        _WORKER["planner"] = OptimalPlanner(config=config)
-        _WORKER["starts"] = starts
-        _WORKER["config"] = (config, starts)
+    if WORKER.get("config") != (config, starts):  # one planner per worker process
+        WORKER["planner"] = OptimalPlanner(config=config)
+        WORKER["starts"] = starts
+        WORKER["config"] = (config, starts)
 
 
 def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
     """Global solves of one initial configuration against every objective configuration."""
-    planner = _WORKER.get("planner")
+    planner = WORKER.get("planner")
     if planner is None:
-        _init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
-        planner = _WORKER["planner"]
+        init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
+        planner = WORKER["planner"]
     planner.reset()  # bit-identical rows whatever ran before in this process
     nc = len(qc)
     out = {
@@ -236,7 +236,7 @@ def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: 
     for j in range(nc):
         pb = Problem.make(q0, qc[j], beta=beta, alpha=alpha, t_max=t_max)
         t0 = time.perf_counter()
-        res = planner.solve(pb, starts=_WORKER["starts"])
+        res = planner.solve(pb, starts=WORKER["starts"])
         out["solve_ms"][j] = 1e3 * (time.perf_counter() - t0)
         if res.feasible:
             out["params"][j] = res.params
@@ -251,17 +251,17 @@ def _task(args: tuple[int, np.ndarray, np.ndarray, float, float, float]) -> tupl
 
 
 def _batch_task(config: PlannerConfig, starts: int, batch: list[Any]) -> list[tuple[int, dict[str, np.ndarray]]]:
-    _init_worker(config, starts)
+    init_worker(config, starts)
     return [_task(t) for t in batch]
 
 
 def _local_map(tasks: list[Any], config: PlannerConfig, starts: int, workers: int) -> Iterator[Any]:
     """Rows in this process (workers = 1) or in a local process pool."""
     if workers == 1:
-        _init_worker(config, starts)
+        init_worker(config, starts)
         yield from map(_task, tasks)
         return
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(config, starts)) as pool:
+    with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(config, starts)) as pool:
         yield from pool.map(_task, tasks)
 
 
@@ -340,18 +340,7 @@ def build(
     meta = make_meta(n0, nc, seed, beta, alpha, t_max, DEFAULT_STARTS, config=cfg)
     q0 = sample_initial_configurations(n0, seed)
     qc = sample_objective_configurations(nc, seed + 1)
-    parts = out.with_name(out.name + ".parts")
-    parts.mkdir(parents=True, exist_ok=True)
-    meta_file = parts / "meta.json"
-    if meta_file.exists():
-        old = json.loads(meta_file.read_text())
-        if old != meta:
-            raise ValueError(
-                f"{str(parts)!r} holds an unfinished build with other settings ({_diff(old, meta)}); "
-                "remove it or use the same arguments"
-            )
-    else:
-        meta_file.write_text(json.dumps(meta, sort_keys=True))
+    parts = open_parts(out, meta)
     todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
@@ -376,12 +365,33 @@ def build(
     return db
 
 
+def open_parts(out: pathlib.Path, meta: dict[str, Any]) -> pathlib.Path:
+    """The folder ``<out>.parts/`` of a resumable build, created or reused.
+
+    A new folder records ``meta``; an existing one must hold the same, else the build
+    would mix results of other settings (ValueError naming the differences).
+    """
+    parts = out.with_name(out.name + ".parts")
+    parts.mkdir(parents=True, exist_ok=True)
+    meta_file = parts / "meta.json"
+    if meta_file.exists():
+        old = json.loads(meta_file.read_text())
+        if old != meta:
+            raise ValueError(
+                f"{str(parts)!r} holds an unfinished build with other settings ({settings_diff(old, meta)}); "
+                "remove it or use the same arguments"
+            )
+    else:
+        meta_file.write_text(json.dumps(meta, sort_keys=True))
+    return parts
+
+
 def _drain(results: Iterator[tuple[int, dict[str, np.ndarray]]], parts: pathlib.Path, bar: Any, nc: int) -> None:
     for i, row in results:
-        _atomic_savez(parts / f"row{i:05d}.npz", **row)
+        atomic_savez(parts / f"row{i:05d}.npz", **row)
         bar.update(nc)
 
 
-def _diff(a: dict[str, Any], b: dict[str, Any]) -> str:
+def settings_diff(a: dict[str, Any], b: dict[str, Any]) -> str:
     keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
     return ", ".join(f"{k}: {a.get(k)!r} vs {b.get(k)!r}" for k in keys)

@@ -37,8 +37,9 @@ class OnlinePlanner:
 
     Parameters
     ----------
-    predictor : Predictor
-        A fitted predictor (see :func:`planners.regression.make_predictor`).
+    predictor : Predictor or NeuralPredictor
+        A fitted predictor (see :func:`planners.regression.make_predictor` and
+        :class:`planners.neural.NeuralPredictor`).
     refine : {"none", "feasibility", "full"}
         Refinement of the prediction.
     planner : OptimalPlanner, optional
@@ -56,7 +57,7 @@ class OnlinePlanner:
     ) -> None:
         if refine not in REFINE_MODES:
             raise ValueError(f"refine must be one of {list(REFINE_MODES)}; got {refine!r}")
-        if not hasattr(predictor, "db"):
+        if not getattr(predictor, "fitted", False):
             raise ValueError("the predictor must be fitted on a database first")
         self.predictor = predictor
         self.refine_mode = refine
@@ -107,7 +108,7 @@ class OnlinePlanner:
             set in :attr:`PlanResult.method` as ``"<method> / <path>"``.
         """
         t0 = time.perf_counter()
-        guess = self.predictor.predict(problem.q0, problem.qc)
+        guess = self.predictor.predict(problem.q0, problem.qc, qd0=problem.qd0, t_max=problem.t_max)
         t_pred = time.perf_counter()
         pl = self.planner
         if not np.all(np.isfinite(guess)) or guess[-1] <= 0:

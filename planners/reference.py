@@ -50,6 +50,9 @@ class ReferencePolicy:
         Regression method of the first plan.
     refine : {"feasibility", "full"}
         Refinement each period (``"full"``: warm-started full objective).
+    predictor : optional
+        A fitted predictor with ``predict(q0, qc, qd0=, t_max=)`` (CMR or
+        :class:`planners.neural.NeuralPredictor`); default: ``method`` fitted on ``db``.
     planner : OptimalPlanner, optional
         Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER`` and
         ``tf_min`` the action's shortest duration). Plans the action cannot carry
@@ -65,13 +68,19 @@ class ReferencePolicy:
         method: str = "knn",
         refine: str = "full",
         planner: OptimalPlanner | None = None,
+        predictor: Any = None,
         **kwargs: Any,
     ) -> None:
         self.env: HFMEnv = env.unwrapped
         # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s)
         config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0])
         self.planner = planner or OptimalPlanner(config=config)
-        self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
+        if predictor is None:
+            self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
+        else:
+            self.online = OnlinePlanner(predictor, refine=refine, planner=self.planner)
+        #: the period's first (deadline) request, for logs and datasets
+        self.last_problem: Problem | None = None
         self.mode = "warm" if refine == "full" else "feasibility"
         self.t_s = self.env.t_s
         self.latencies: list[float] = []
@@ -107,6 +116,7 @@ class ReferencePolicy:
     # ------------------------------------------------------------------
     def _plan_params(self, obs: np.ndarray, st: dict[str, slice], elapsed: float) -> np.ndarray:
         prm = self.planner.params
+        self.last_problem = None
         q = np.clip(obs[st["q"]], prm.q_min, prm.q_max)
         qd = np.clip(obs[st["qd"]], -prm.qd_max, prm.qd_max)
         qc = obs[st["q_target"]].astype(float)
@@ -137,7 +147,8 @@ class ReferencePolicy:
             )
         except ValueError:
             return self._keep(shifted, "invalid-state")
-        guess = shifted if shifted is not None else self.online.predictor.predict(q, qc)
+        self.last_problem = pb
+        guess = shifted if shifted is not None else self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max)
         if guess is None or not np.all(np.isfinite(guess)):
             guess = None
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it

@@ -68,13 +68,21 @@ class Predictor(abc.ABC):
     def _check(self, db: Database) -> None:
         """Validate hyper-parameters against the database size."""
 
-    def predict(self, q0: Any, qc: Any) -> np.ndarray:
+    @property
+    def fitted(self) -> bool:
+        """Whether a database is attached."""
+        return hasattr(self, "db")
+
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
         """Predicted C for one input (shape (7,)) or a batch ((N, 7)).
 
         Parameters
         ----------
         q0, qc : array_like
             Initial and objective joint angles (rad), (3,) or (N, 3).
+        qd0, t_max : optional
+            Accepted for a common interface with :class:`planners.neural.NeuralPredictor`
+            and ignored: the database regression knows only (q0, qc).
 
         Returns
         -------

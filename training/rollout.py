@@ -13,18 +13,74 @@ from tqdm import tqdm
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.hfm_v0 import PENALTY
 
-POLICIES = ("reference", "random")
+POLICIES = ("reference", "random", "min-jerk", "sb3")
 
 
-def make_policy(name: str, env: gym.Env, seed: int) -> Any:
-    """A policy with ``predict(obs) -> (action, state)`` and a ``reset()``."""
+def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | None = None) -> Any:
+    """A policy with ``predict(obs) -> (action, state)``, a ``reset()`` and ``latencies`` (ms).
+
+    ``"sb3"`` needs ``model``, a saved stable-baselines3 agent (``hfm train-rl``).
+    """
     if name == "reference":
         from planners.reference import ReferencePolicy
 
         return ReferencePolicy(env)
     if name == "random":
         return _RandomPolicy(env, seed)
+    if name == "min-jerk":
+        return MinJerkPolicy(env)
+    if name == "sb3":
+        if model is None:
+            raise ValueError("policy 'sb3' needs --model FILE (a stable-baselines3 agent from hfm train-rl)")
+        return SB3Policy(model)
     raise ValueError(f"policy must be one of {list(POLICIES)}; got {name!r}")
+
+
+class SB3Policy:
+    """A saved stable-baselines3 agent with the rollout interface (deterministic actions)."""
+
+    def __init__(self, path: str | pathlib.Path) -> None:
+        from training.train_rl import load_agent
+
+        self.model = load_agent(path)
+        self.latencies: list[float] = []
+
+    def reset(self) -> None:
+        """Nothing to forget (MLP policy)."""
+
+    def predict(self, obs: np.ndarray, state: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        t0 = time.perf_counter()
+        action, state = self.model.predict(obs, state=state, deterministic=deterministic)
+        self.latencies.append(1e3 * (time.perf_counter() - t0))
+        return action, state
+
+
+class MinJerkPolicy:
+    """Naive baseline: every period the minimum-jerk quintic to IK(pc), timed to end Ts + 0.1 s before
+    the predicted contact (unverified: the limits are not checked)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        from planners.baseline import MinJerkPredictor
+
+        self.env = env.unwrapped
+        self.predictor = MinJerkPredictor()
+        self.latencies: list[float] = []
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def predict(self, obs: np.ndarray, state: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        from hfm_env.hfm_v0 import TF_RANGE
+
+        t0 = time.perf_counter()
+        st = self.env.observation_structure
+        o = np.asarray(obs, dtype=float)
+        ttc = float(o[st["time_to_contact"]][0])
+        t_max = float(np.clip(ttc - self.env.t_s - 0.1, TF_RANGE[0], TF_RANGE[1]))
+        c = self.predictor.predict(o[st["q"]], o[st["q_target"]], t_max=t_max)
+        action = self.env.action_from_params(c)
+        self.latencies.append(1e3 * (time.perf_counter() - t0))
+        return action, state
 
 
 class _RandomPolicy:
@@ -51,13 +107,15 @@ def rollout(
     seed: int = 0,
     difficulty: int = 1,
     video: str | pathlib.Path | None = None,
+    model: str | pathlib.Path | None = None,
+    quiet: bool = False,
 ) -> dict[str, Any]:
     """Run episodes and print the table; return the figures.
 
     Parameters
     ----------
-    policy : {"reference", "random"}
-        Which policy.
+    policy : {"reference", "random", "min-jerk", "sb3"} or object
+        Which policy, or a policy object (``predict``, ``reset``, ``latencies``).
     episodes : int
         Number of episodes (seeds ``seed .. seed + episodes - 1``).
     seed : int
@@ -66,16 +124,21 @@ def rollout(
         Env difficulty (0, 1, 2).
     video : str or pathlib.Path, optional
         Write the first episode as an animated GIF (needs ``MUJOCO_GL=egl`` headless).
+    model : str or pathlib.Path, optional
+        The agent file of policy ``"sb3"``.
+    quiet : bool
+        Do not print the table.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, render_mode="rgb_array" if video else None)
-    pol = make_policy(policy, env, seed)
+    pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
+    label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     success, margins, costs, steps = [], [], [], 0
     violations = {k: [] for k in PENALTY}
     frames: list[np.ndarray] = []
     t_env = 0.0
-    for ep in tqdm(range(episodes), desc=f"{policy} rollouts", leave=False):
+    for ep in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet):
         obs, _ = env.reset(seed=seed + ep)
         pol.reset()
         done, cost = False, 0.0
@@ -108,15 +171,16 @@ def rollout(
         "latency_ms": (float(np.median(lat)), float(np.percentile(lat, 99))),
         "env_steps_per_s": steps / max(t_env, 1e-9),
     }
-    print(f"policy {policy}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), difficulty {difficulty}")
-    print("| figure | value |\n|---|---|")
-    print(f"| success rate | {100 * out['success']:.1f} % |")
-    for k, v in out["violations"].items():
-        print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
-    print(f"| arrival margin, median over arrivals (s) | {out['arrival_margin']:.3f} |")
-    print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
-    print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")
-    print(f"| env steps per second (env.step only) | {out['env_steps_per_s']:.0f} |")
+    if not quiet:
+        print(f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), difficulty {difficulty}")
+        print("| figure | value |\n|---|---|")
+        print(f"| success rate | {100 * out['success']:.1f} % |")
+        for k, v in out["violations"].items():
+            print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
+        print(f"| arrival margin, median over arrivals (s) | {out['arrival_margin']:.3f} |")
+        print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
+        print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")
+        print(f"| env steps per second (env.step only) | {out['env_steps_per_s']:.0f} |")
     if video and frames:
         from PIL import Image
 

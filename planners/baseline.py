@@ -1,0 +1,60 @@
+"""A naive baseline predictor: the fixed-time minimum-jerk quintic.
+
+No database and no optimisation: from rest, the minimum-jerk motion (Flash and
+Hogan 1985) ``q(t) = q0 + (qc - q0) (10 s^3 - 15 s^4 + 6 s^5)``, s = t / tf, with
+tf fixed to the time bound t_max. In the paper's C that is c2 = 0,
+c3 = 10 (qc - q0) / tf^3, tf = t_max (with qd0 != 0 the end conditions then fix
+c4, c5, so the motion still ends at rest at qc). It shows what the optimisation
+and the regression add.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hfm_env._validate import as_vectors
+
+
+class MinJerkPredictor:
+    """Fixed-time minimum-jerk quintic in the predictor interface (``predict(q0, qc, qd0=, t_max=)``).
+
+    Parameters
+    ----------
+    t_fixed : float, optional
+        Motion time (s); default: the request's t_max.
+    """
+
+    name = "min-jerk"
+    fitted = True
+
+    def __init__(self, t_fixed: float | None = None) -> None:
+        if t_fixed is not None and not t_fixed > 0:
+            raise ValueError(f"t_fixed must be in (0, inf) s; got {t_fixed!r}")
+        self.t_fixed = t_fixed
+
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+        """The paper's C (SI) of the minimum-jerk quintic, (7,) or (N, 7).
+
+        Parameters
+        ----------
+        q0, qc : array_like
+            Initial and objective joint angles (rad), (3,) or (N, 3).
+        qd0 : array_like, optional
+            Ignored (the shape is the rest-to-rest one).
+        t_max : float or array_like, optional
+            Motion time (s) when ``t_fixed`` is not set; default 2.
+        """
+        a, c = as_vectors(q0, "q0"), as_vectors(qc, "qc")
+        if a.shape != c.shape:
+            raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {c.shape}")
+        a2, c2 = np.atleast_2d(a), np.atleast_2d(c)
+        tf = np.broadcast_to(
+            np.asarray(self.t_fixed if self.t_fixed is not None else (2.0 if t_max is None else t_max), dtype=float),
+            (len(a2),),
+        )
+        out = np.zeros((len(a2), 7))
+        out[:, 1:6:2] = 10.0 * (c2 - a2) / tf[:, None] ** 3
+        out[:, 6] = tf
+        return out if a.ndim == 2 else out[0]

@@ -1,0 +1,248 @@
+"""The neural regressor: an MLP from the request to the paper's C, inferred in plain numpy.
+
+An alternative to the classified regressions of :mod:`planners.regression`
+with the same ``predict`` interface, so the online planner, ``hfm plan``,
+``hfm bench`` and the reference policy take either. Unlike CMR it can use the
+initial speed ``qd0`` and the time bound ``t_max`` of a re-planning request.
+
+The network is trained by :mod:`training.train_regressor` (PyTorch) and
+shipped as a ``safetensors`` file whose header metadata holds the JSON that
+identifies it (inputs, normalisation, architecture, the database and the robot
+model it was trained on). Inference does not use PyTorch: the weights are numpy
+arrays, and one input costs a few matrix-vector products.
+
+Inputs (features, in this order):
+
+* ``"q0,qc"``: (q0, qc), rad, as the paper's database;
+* ``"q0,qd0,qc,t_max"``: also the initial speeds (rad/s) and the bound on tf (s).
+
+Outputs: the paper's C (c2_1, c3_1, c2_2, c3_2, c2_3, c3_3, tf), SI, with tf
+clipped to [``TF_MIN``, t_max].
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hfm_env._validate import as_vectors
+from hfm_env.model import HFMParams, default_params
+
+#: feature sets and their sizes
+INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10}
+#: hidden-layer activations
+ACTIVATIONS = ("tanh", "silu")
+#: format of the checkpoint metadata
+CHECKPOINT_FORMAT = 1
+#: shortest motion time a prediction may carry (s)
+TF_MIN = 0.05
+#: the shipped checkpoints: trained on the 100 x 25 database, and on the re-planning one
+DEFAULT_MODEL = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "neural_100x25.safetensors"
+REPLAN_MODEL = DEFAULT_MODEL.with_name("neural_replan.safetensors")
+
+
+def _silu(x: np.ndarray) -> np.ndarray:
+    return x / (1.0 + np.exp(-x))
+
+
+@dataclass
+class NeuralPredictor:
+    """A trained MLP regressor (numpy inference).
+
+    Attributes
+    ----------
+    weights : list of (numpy.ndarray, numpy.ndarray)
+        (W (n_in, n_out), b (n_out,)) per layer; hidden layers use ``activation``,
+        the last is linear.
+    x_mean, x_std, y_mean, y_std : numpy.ndarray
+        Normalisation of the features and of the outputs.
+    inputs : str
+        Feature set, a key of :data:`INPUTS`.
+    activation : str
+        ``"tanh"`` or ``"silu"``.
+    meta : dict
+        Metadata (training settings, database and model hashes, validation loss).
+    """
+
+    weights: list[tuple[np.ndarray, np.ndarray]]
+    x_mean: np.ndarray
+    x_std: np.ndarray
+    y_mean: np.ndarray
+    y_std: np.ndarray
+    inputs: str = "q0,qc"
+    activation: str = "tanh"
+    meta: dict[str, Any] = field(default_factory=dict)
+    name: str = "neural"
+
+    def __post_init__(self) -> None:
+        if self.inputs not in INPUTS:
+            raise ValueError(f"inputs must be one of {list(INPUTS)}; got {self.inputs!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {list(ACTIVATIONS)}; got {self.activation!r}")
+        if self.weights[0][0].shape[0] != INPUTS[self.inputs] or self.weights[-1][0].shape[1] != 7:
+            raise ValueError(
+                f"the network maps {self.weights[0][0].shape[0]} features to {self.weights[-1][0].shape[1]} "
+                f"outputs; inputs {self.inputs!r} need {INPUTS[self.inputs]} features to 7 outputs"
+            )
+        self._act = np.tanh if self.activation == "tanh" else _silu
+        # fold the input normalisation into the first layer and the output one into the last
+        # C order first: the folding products must not depend on how the arrays were made
+        layers = [(np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(b, dtype=float)) for w, b in self.weights]
+        w0, b0 = layers[0]
+        layers[0] = (w0 / self.x_std[:, None], b0 - (self.x_mean / self.x_std) @ w0)
+        wl, bl = layers[-1]
+        layers[-1] = (wl * self.y_std, bl * self.y_std + self.y_mean)
+        self._layers = [(np.ascontiguousarray(w), np.ascontiguousarray(b)) for w, b in layers]
+
+    @property
+    def fitted(self) -> bool:
+        """Always True (a network is used as loaded)."""
+        return True
+
+    # ------------------------------------------------------------------ inference
+    def features(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+        """The feature matrix (N, n_features) of requests (rad, rad/s, s)."""
+        a = np.atleast_2d(as_vectors(q0, "q0"))
+        c = np.atleast_2d(as_vectors(qc, "qc"))
+        if a.shape != c.shape:
+            raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {c.shape}")
+        if self.inputs == "q0,qc":
+            return np.hstack([a, c])
+        v = np.zeros_like(a) if qd0 is None else np.broadcast_to(np.atleast_2d(as_vectors(qd0, "qd0")), a.shape)
+        t = np.broadcast_to(np.asarray(2.0 if t_max is None else t_max, dtype=float).reshape(-1, 1), (len(a), 1))
+        return np.hstack([a, v, c, t])
+
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+        """Predicted C for one input (shape (7,)) or a batch ((N, 7)).
+
+        Parameters
+        ----------
+        q0, qc : array_like
+            Initial and objective joint angles (rad), (3,) or (N, 3).
+        qd0 : array_like, optional
+            Initial joint speeds (rad/s); default zero. Used by re-planning networks.
+        t_max : float or array_like, optional
+            Bound on tf (s); default 2. Used by re-planning networks, and to clip tf.
+
+        Returns
+        -------
+        numpy.ndarray
+            The paper's C (c2_1, c3_1, ..., tf), SI.
+        """
+        one = np.ndim(q0) == 1
+        if one:  # the hot path: no validation beyond shapes, no allocation of batches
+            x = self._one_features(q0, qc, qd0, t_max)
+        else:
+            x = self.features(q0, qc, qd0, t_max)
+        h = x
+        last = len(self._layers) - 1
+        for k, (w, b) in enumerate(self._layers):
+            h = h @ w + b
+            if k < last:
+                h = self._act(h)
+        hi = 2.0 if t_max is None else t_max
+        if one:
+            h[6] = min(max(h[6], TF_MIN), float(hi))
+            return h
+        h[:, 6] = np.clip(h[:, 6], TF_MIN, np.broadcast_to(np.asarray(hi, dtype=float), (len(h),)))
+        return h
+
+    def _one_features(self, q0: Any, qc: Any, qd0: Any, t_max: Any) -> np.ndarray:
+        a, c = np.asarray(q0, dtype=float), np.asarray(qc, dtype=float)
+        if a.shape != (3,) or c.shape != (3,):
+            raise ValueError(f"q0 and qc must have shape (3,); got {a.shape} and {c.shape}")
+        if self.inputs == "q0,qc":
+            return np.concatenate([a, c])
+        v = np.zeros(3) if qd0 is None else np.asarray(qd0, dtype=float)
+        return np.concatenate([a, v, c, [2.0 if t_max is None else float(t_max)]])
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write the checkpoint (``.safetensors``, metadata in its header)."""
+        from safetensors.numpy import save_file
+
+        path = pathlib.Path(path)
+        tensors = {}
+        for k, (w, b) in enumerate(self.weights):
+            tensors[f"layer{k}.weight"] = np.ascontiguousarray(w, dtype=np.float32)
+            tensors[f"layer{k}.bias"] = np.ascontiguousarray(b, dtype=np.float32)
+        header = {
+            **self.meta,
+            "format": CHECKPOINT_FORMAT,
+            "inputs": self.inputs,
+            "activation": self.activation,
+            "layers": len(self.weights),
+            "x_mean": self.x_mean.tolist(),
+            "x_std": self.x_std.tolist(),
+            "y_mean": self.y_mean.tolist(),
+            "y_std": self.y_std.tolist(),
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        save_file(tensors, str(tmp), metadata={"hfm": json.dumps(header, sort_keys=True)})
+        mask = os.umask(0)  # safetensors writes 0600; give the file the usual permissions
+        os.umask(mask)
+        tmp.chmod(0o666 & ~mask)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path, params: HFMParams | None = None) -> NeuralPredictor:
+        """Read a checkpoint; refuse one trained for another robot model or limits.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.safetensors`` file.
+        params : HFMParams, optional
+            The model it must match (default: the shipped one).
+
+        Raises
+        ------
+        ValueError
+            A missing or unreadable file, or metadata that does not match the model.
+        """
+        from safetensors import safe_open
+
+        from planners.database import limits_hash
+
+        path = pathlib.Path(path)
+        if not path.is_file():
+            raise ValueError(f"checkpoint {str(path)!r} does not exist")
+        try:
+            with safe_open(str(path), framework="numpy") as f:
+                raw = (f.metadata() or {}).get("hfm")
+                tensors = {k: f.get_tensor(k) for k in f.keys()}
+        except Exception as exc:  # safetensors raises its own error types
+            raise ValueError(f"checkpoint {str(path)!r} is not a readable safetensors file ({exc})") from exc
+        if raw is None:
+            raise ValueError(f"checkpoint {str(path)!r} lacks the 'hfm' metadata")
+        meta = json.loads(raw)
+        if meta.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"checkpoint {str(path)!r} has format {meta.get('format')!r}; want {CHECKPOINT_FORMAT}")
+        want = limits_hash(params or default_params())
+        if meta.get("model") != want:
+            raise ValueError(
+                f"checkpoint {str(path)!r} was trained for model {meta.get('model')!r}, not this one ({want!r}): "
+                "retrain it with hfm train-regressor"
+            )
+        n = int(meta["layers"])
+        weights = [
+            (tensors[f"layer{k}.weight"].astype(float), tensors[f"layer{k}.bias"].astype(float)) for k in range(n)
+        ]
+        extra = {k: v for k, v in meta.items() if k not in ("x_mean", "x_std", "y_mean", "y_std")}
+        return cls(
+            weights=weights,
+            x_mean=np.array(meta["x_mean"]),
+            x_std=np.array(meta["x_std"]),
+            y_mean=np.array(meta["y_mean"]),
+            y_std=np.array(meta["y_std"]),
+            inputs=meta["inputs"],
+            activation=meta["activation"],
+            meta=extra,
+        )

@@ -1,0 +1,325 @@
+"""A database of re-planning optima: the requests HFM-v0's reference policy makes.
+
+The paper's database holds requests from rest with one time bound (qd0 = 0,
+t_max = 2 s). Re-planning every period asks other questions: the arm moves
+(qd0 != 0) and the deadline shrinks (t_max = tc - t - Ts - margin). This
+database samples exactly those requests and solves each globally.
+
+Sampling (documented, seeded): ``episodes`` episodes of ``hfm_env/HFM-v0``
+(seeds ``seed .. seed + episodes - 1``, the given difficulty) run by
+:class:`planners.reference.ReferencePolicy`; every ``stride``-th period the
+policy's request is recorded: the joint state (q, qd) clipped to the limits,
+the objective configuration IK(pc), the time bound
+``t_max = clip(tc - t - Ts - 0.1 s, 0.1 s, 3 s)`` and the keep-out flag. Requests
+are then solved by the global solve (the planner's default starts, the env's
+beta and alpha), in parallel worker processes. Generation is resumable: chunks
+of requests are written atomically to ``<out>.parts/``.
+
+File format (``.npz``, no pickle):
+
+==============  ============  ================================================
+array           shape         meaning
+==============  ============  ================================================
+``q0``          (N, 3)        initial joint angles (rad)
+``qd0``         (N, 3)        initial joint speeds (rad/s)
+``qc``          (N, 3)        objective joint angles (rad)
+``t_max``       (N,)          bound on tf (s)
+``keep_out``    (N,) bool     the button must stay out of SP
+``params``      (N, 7)        the paper's C of the optimum (SI; NaN if none)
+``cost``        (N,)          F of Eq. (8)
+``tf``          (N,)          motion time (s)
+``status``      (N,) i1       0 optimal (verified), 1 infeasible
+``solve_ms``    (N,) f4       wall time of the global solve (ms)
+``meta``        ()            JSON: model hash, sampling settings, planner settings
+==============  ============  ================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hfm_env.model import HFMParams, default_params
+from planners import codegen
+from planners.database import (
+    STATUS_INFEASIBLE,
+    STATUS_OPTIMAL,
+    WORKER,
+    atomic_savez,
+    init_worker,
+    limits_hash,
+    open_parts,
+)
+from planners.problem import ALPHA, BETA, PlannerConfig, Problem
+
+FORMAT = "replan-1"
+_ARRAYS = ("q0", "qd0", "qc", "t_max", "keep_out", "params", "cost", "tf", "status", "solve_ms")
+#: requests per resumable chunk
+CHUNK = 64
+
+
+@dataclass(frozen=True, eq=False)
+class ReplanDatabase:
+    """A loaded re-planning database (see the module docstring)."""
+
+    q0: np.ndarray
+    qd0: np.ndarray
+    qc: np.ndarray
+    t_max: np.ndarray
+    keep_out: np.ndarray
+    params: np.ndarray
+    cost: np.ndarray
+    tf: np.ndarray
+    status: np.ndarray
+    solve_ms: np.ndarray
+    meta: dict[str, Any]
+    path: pathlib.Path | None = None
+
+    def __len__(self) -> int:
+        return int(self.q0.shape[0])
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(N,) mask of the requests with a verified optimum."""
+        return self.status == STATUS_OPTIMAL
+
+    def problems(self, params: HFMParams | None = None) -> list[Problem]:
+        """The requests as :class:`Problem` objects (the env's beta and alpha)."""
+        beta, alpha = float(self.meta["beta"]), float(self.meta["alpha"])
+        return [
+            Problem.make(
+                self.q0[i],
+                self.qc[i],
+                qd0=self.qd0[i],
+                beta=beta,
+                alpha=alpha,
+                t_max=float(self.t_max[i]),
+                params=params,
+                keep_out=bool(self.keep_out[i]),
+            )
+            for i in range(len(self))
+        ]
+
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write atomically to ``path`` (.npz)."""
+        path = pathlib.Path(path)
+        arrays = {k: getattr(self, k) for k in _ARRAYS}
+        atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+        return path
+
+
+def sample_requests(episodes: int, seed: int = 0, stride: int = 4, difficulty: int = 1) -> dict[str, np.ndarray]:
+    """Record the reference policy's requests in HFM-v0 episodes (see the module docstring).
+
+    Parameters
+    ----------
+    episodes : int
+        Episodes (seeds ``seed ..``).
+    seed : int
+        First episode seed.
+    stride : int
+        Record every ``stride``-th period.
+    difficulty : int
+        Env difficulty.
+
+    Returns
+    -------
+    dict
+        ``q0``, ``qd0``, ``qc`` (N, 3), ``t_max`` (N,), ``keep_out`` (N,).
+    """
+    import gymnasium as gym
+
+    import hfm_env  # noqa: F401  (registers the env)
+    from planners import reference
+
+    if episodes < 1 or stride < 1:
+        raise ValueError(f"episodes and stride must be integers in [1, inf); got {episodes}, {stride}")
+    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
+    policy = reference.ReferencePolicy(env)
+    recorded: list[Problem] = []
+    try:
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=seed + ep)
+            policy.reset()
+            done, period = False, 0
+            while not done:
+                action, _ = policy.predict(obs)
+                if period % stride == 0 and policy.last_problem is not None:
+                    recorded.append(policy.last_problem)
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+                period += 1
+    finally:
+        env.close()
+    return {
+        "q0": np.array([p.q0 for p in recorded]).reshape(-1, 3),
+        "qd0": np.array([p.qd0 for p in recorded]).reshape(-1, 3),
+        "qc": np.array([p.qc for p in recorded]).reshape(-1, 3),
+        "t_max": np.array([p.t_max for p in recorded]),
+        "keep_out": np.array([p.keep_out for p in recorded], dtype=bool),
+    }
+
+
+def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float, float]) -> tuple[int, dict[str, np.ndarray]]:
+    k, req, beta, alpha = args
+    planner = WORKER["planner"]
+    planner.reset()  # bit-identical chunks whatever ran before in this process
+    n = len(req["t_max"])
+    out = {
+        "params": np.full((n, 7), np.nan),
+        "cost": np.full(n, np.nan),
+        "tf": np.full(n, np.nan),
+        "status": np.full(n, STATUS_INFEASIBLE, dtype=np.int8),
+        "solve_ms": np.zeros(n, dtype=np.float32),
+    }
+    for i in range(n):
+        pb = Problem.make(
+            req["q0"][i],
+            req["qc"][i],
+            qd0=req["qd0"][i],
+            beta=beta,
+            alpha=alpha,
+            t_max=float(req["t_max"][i]),
+            keep_out=bool(req["keep_out"][i]),
+        )
+        t0 = time.perf_counter()
+        res = planner.solve(pb, starts=WORKER["starts"])
+        out["solve_ms"][i] = 1e3 * (time.perf_counter() - t0)
+        if res.feasible:
+            out["params"][i], out["cost"][i], out["tf"][i] = res.params, res.cost, res.tf
+            out["status"][i] = STATUS_OPTIMAL
+    return k, out
+
+
+def build(
+    out: str | pathlib.Path,
+    episodes: int = 300,
+    seed: int = 0,
+    stride: int = 4,
+    difficulty: int = 1,
+    workers: int | None = None,
+    beta: float = BETA,
+    alpha: float = ALPHA,
+    progress: bool = True,
+    config: PlannerConfig | None = None,
+) -> ReplanDatabase:
+    """Sample requests, solve them globally (parallel, resumable) and write ``out``.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output ``.npz``; finished chunks live in ``<out>.parts/`` until the end.
+    episodes, seed, stride, difficulty
+        Sampling, see :func:`sample_requests`.
+    workers : int, optional
+        Worker processes (default: all cores); 1 runs in this process.
+    beta, alpha : float
+        Objective weights (the env's defaults).
+    progress : bool
+        Show tqdm progress bars.
+    config : PlannerConfig, optional
+        Planner settings of the global solves.
+
+    Returns
+    -------
+    ReplanDatabase
+    """
+    from tqdm import tqdm
+
+    from planners.optimal import DEFAULT_STARTS
+
+    cfg = config or PlannerConfig()
+    out = pathlib.Path(out)
+    meta = {
+        "format": FORMAT,
+        "code": codegen.CODE_VERSION,
+        "model": limits_hash(default_params()),
+        "episodes": int(episodes),
+        "seed": int(seed),
+        "stride": int(stride),
+        "difficulty": int(difficulty),
+        "beta": float(beta),
+        "alpha": float(alpha),
+        "starts": int(DEFAULT_STARTS),
+        "planner": dataclasses.asdict(cfg),
+    }
+    parts = open_parts(out, meta)
+    req_file = parts / "requests.npz"
+    if req_file.exists():
+        with np.load(req_file, allow_pickle=False) as f:
+            req = {k: f[k] for k in f.files}
+    else:
+        req = sample_requests(episodes, seed, stride, difficulty)
+        atomic_savez(req_file, **req)
+    n = len(req["t_max"])
+    chunks = [(k, slice(k * CHUNK, min(n, (k + 1) * CHUNK))) for k in range((n + CHUNK - 1) // CHUNK)]
+    todo = [
+        (k, {a: v[sl] for a, v in req.items()}, beta, alpha)
+        for k, sl in chunks
+        if not (parts / f"c{k:05d}.npz").exists()
+    ]
+    workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+    done = n - sum(len(t[1]["t_max"]) for t in todo)
+    bar = tqdm(total=n, initial=done, desc=f"re-planning optima ({n} requests)", unit="pb", disable=not progress)
+    try:
+        if workers == 1:
+            init_worker(cfg, DEFAULT_STARTS)
+            results: Any = map(_solve_chunk, todo)
+            for k, part in results:
+                atomic_savez(parts / f"c{k:05d}.npz", **part)
+                bar.update(len(part["tf"]))
+        else:
+            with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(cfg, DEFAULT_STARTS)) as pool:
+                for k, part in pool.map(_solve_chunk, todo):
+                    atomic_savez(parts / f"c{k:05d}.npz", **part)
+                    bar.update(len(part["tf"]))
+    finally:
+        bar.close()
+    pieces = []
+    for k, _ in chunks:
+        with np.load(parts / f"c{k:05d}.npz", allow_pickle=False) as f:
+            pieces.append({a: f[a] for a in f.files})
+    solved = {a: np.concatenate([p[a] for p in pieces]) for a in ("params", "cost", "tf", "status", "solve_ms")}
+    db = ReplanDatabase(**req, **solved, meta=meta, path=out)
+    db.save(out)
+    shutil.rmtree(parts)
+    return db
+
+
+def load(path: str | pathlib.Path, params: HFMParams | None = None) -> ReplanDatabase:
+    """Read a re-planning database; refuse a missing, truncated or mismatched file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.npz`` file.
+    params : HFMParams, optional
+        The model it must have been built for (default: the shipped one).
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"re-planning database {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"re-planning database {str(path)!r} is not a readable .npz ({exc})") from exc
+    meta = json.loads(str(arrays.pop("meta"))) if "meta" in arrays else {}
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{str(path)!r} has format {meta.get('format')!r}; a re-planning database has {FORMAT!r}")
+    missing = [k for k in _ARRAYS if k not in arrays]
+    if missing:
+        raise ValueError(f"re-planning database {str(path)!r} lacks the arrays {missing}")
+    want = limits_hash(params or default_params())
+    if meta.get("model") != want:
+        raise ValueError(f"re-planning database {str(path)!r} was built for model {meta.get('model')!r}, not {want!r}")
+    return ReplanDatabase(**arrays, meta=meta, path=path)

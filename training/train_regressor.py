@@ -1,0 +1,231 @@
+"""``hfm train-regressor``: fit the neural regressor (PyTorch MLP) to a database of optima.
+
+Data: the verified entries of a paper database (``hfm build-db``; features
+(q0, qc)) or of a re-planning database (``planners.replan_db``; features
+(q0, qd0, qc, t_max)). Features and outputs (the paper's C) are standardised;
+the loss is the mean squared error of the standardised outputs. A seeded
+split holds out ``val_frac`` of the entries; Adam with mini-batches, early
+stopping on the validation loss (the best epoch's weights are kept). On the
+CPU a fixed seed gives the same network (deterministic algorithms, one
+thread). The result is saved as a ``safetensors`` checkpoint with JSON
+metadata (:class:`planners.neural.NeuralPredictor`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pathlib
+import time
+from typing import Any
+
+import numpy as np
+
+from planners.database import Database, limits_hash
+from planners.database import load as load_grid
+from planners.neural import NeuralPredictor
+from planners.replan_db import FORMAT as REPLAN_FORMAT
+from planners.replan_db import ReplanDatabase
+from planners.replan_db import load as load_replan
+
+
+def load_any(path: str | pathlib.Path) -> Database | ReplanDatabase:
+    """A paper database or a re-planning database, by its metadata."""
+    import json
+
+    path = pathlib.Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            fmt = json.loads(str(f["meta"])).get("format") if "meta" in f.files else None
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"database {str(path)!r} is not a readable .npz ({exc})") from exc
+    return load_replan(path) if fmt == REPLAN_FORMAT else load_grid(path)
+
+
+def dataset(db: Database | ReplanDatabase) -> tuple[np.ndarray, np.ndarray, str]:
+    """Features X (N, d), outputs Y (N, 7) of the verified entries, and the feature set."""
+    if isinstance(db, ReplanDatabase):
+        ok = db.valid
+        x = np.hstack([db.q0, db.qd0, db.qc, db.t_max[:, None]])[ok]
+        return x, db.params[ok], "q0,qd0,qc,t_max"
+    i, j = np.nonzero(db.valid)
+    return np.hstack([db.q0[i], db.qc[j]]), db.params[i, j], "q0,qc"
+
+
+def file_hash(path: str | pathlib.Path) -> str:
+    """SHA-256 (first 20 hex digits) of a file."""
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()[:20]
+
+
+def train(
+    db_path: str | pathlib.Path,
+    out: str | pathlib.Path | None = None,
+    epochs: int = 3000,
+    seed: int = 0,
+    hidden: tuple[int, ...] = (128, 128),
+    activation: str = "tanh",
+    lr: float = 3e-3,
+    batch: int = 256,
+    patience: int = 200,
+    val_frac: float = 0.1,
+    weight_decay: float = 0.0,
+    progress: bool = True,
+) -> tuple[NeuralPredictor, dict[str, Any]]:
+    """Train the regressor; write ``out`` if given.
+
+    Parameters
+    ----------
+    db_path : str or pathlib.Path
+        Database file (paper or re-planning).
+    out : str or pathlib.Path, optional
+        Checkpoint to write (``.safetensors``).
+    epochs : int
+        Largest number of epochs.
+    seed : int
+        Seed of the split, the initialisation and the batches.
+    hidden : tuple of int
+        Hidden-layer widths.
+    activation : {"tanh", "silu"}
+        Hidden activation.
+    lr : float
+        Adam learning rate (halved on validation plateaus).
+    batch : int
+        Mini-batch size.
+    patience : int
+        Epochs without a better validation loss before stopping.
+    val_frac : float
+        Share of the entries held out for validation, in (0, 0.5].
+    weight_decay : float
+        Adam weight decay.
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    (NeuralPredictor, dict)
+        The network (as saved: float32 weights) and the training record (losses per
+        epoch, best epoch, sizes, time).
+    """
+    import torch
+    from tqdm import tqdm
+
+    if not 0.0 < val_frac <= 0.5:
+        raise ValueError(f"val_frac must be in (0, 0.5]; got {val_frac!r}")
+    if epochs < 1 or batch < 1 or patience < 1:
+        raise ValueError(f"epochs, batch and patience must be integers in [1, inf); got {epochs}, {batch}, {patience}")
+    if activation not in ("tanh", "silu"):
+        raise ValueError(f"activation must be one of ['tanh', 'silu']; got {activation!r}")
+    db = load_any(db_path)
+    x, y, inputs = dataset(db)
+    n = len(x)
+    if n < 10:
+        raise ValueError(f"database {str(db_path)!r} has {n} verified entries; training needs at least 10")
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(n)
+    n_val = max(1, round(val_frac * n))
+    val, tr = perm[:n_val], perm[n_val:]
+    x_mean, x_std = x[tr].mean(axis=0), x[tr].std(axis=0) + 1e-8
+    y_mean, y_std = y[tr].mean(axis=0), y[tr].std(axis=0) + 1e-8
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(True)
+    try:
+        torch.manual_seed(seed)
+        act = torch.nn.Tanh if activation == "tanh" else torch.nn.SiLU
+        widths = [x.shape[1], *hidden, 7]
+        layers: list[Any] = []
+        for k in range(len(widths) - 1):
+            layers.append(torch.nn.Linear(widths[k], widths[k + 1]))
+            if k < len(widths) - 2:
+                layers.append(act())
+        net = torch.nn.Sequential(*layers)
+        xs = torch.tensor((x - x_mean) / x_std, dtype=torch.float32)
+        ys = torch.tensor((y - y_mean) / y_std, dtype=torch.float32)
+        xt, yt, xv, yv = xs[tr], ys[tr], xs[val], ys[val]
+        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=patience // 4)
+        gen = torch.Generator().manual_seed(seed)
+        best, best_epoch, best_state = float("inf"), -1, None
+        history: list[tuple[float, float]] = []
+        t0 = time.perf_counter()
+        bar = tqdm(range(epochs), desc=f"train regressor ({len(tr)} / {n_val})", disable=not progress, leave=False)
+        for epoch in bar:
+            net.train()
+            order = torch.randperm(len(tr), generator=gen)
+            total = 0.0
+            for k in range(0, len(tr), batch):
+                idx = order[k : k + batch]
+                opt.zero_grad()
+                loss = torch.mean((net(xt[idx]) - yt[idx]) ** 2)
+                loss.backward()
+                opt.step()
+                total += loss.detach().item() * len(idx)
+            net.eval()
+            with torch.no_grad():
+                v = float(torch.mean((net(xv) - yv) ** 2))
+            history.append((total / len(tr), v))
+            sched.step(v)
+            if v < best:
+                best, best_epoch = v, epoch
+                best_state = {k: t.detach().clone() for k, t in net.state_dict().items()}
+            bar.set_postfix(train=f"{total / len(tr):.4f}", val=f"{v:.4f}", best=f"{best:.4f}")
+            if epoch - best_epoch >= patience:
+                break
+        bar.close()
+        net.load_state_dict(best_state)
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        weights = [
+            (
+                m.weight.detach().numpy().T.astype(np.float32).astype(float),
+                m.bias.detach().numpy().astype(np.float32).astype(float),
+            )
+            for m in linears
+        ]
+    finally:
+        torch.use_deterministic_algorithms(deterministic)
+        torch.set_num_threads(threads)
+    record = {
+        "train_loss": [h[0] for h in history],
+        "val_loss": [h[1] for h in history],
+        "best_epoch": best_epoch,
+        "best_val_loss": best,
+        "epochs_run": len(history),
+        "n_train": len(tr),
+        "n_val": int(n_val),
+        "seconds": time.perf_counter() - t0,
+    }
+    meta = {
+        "model": limits_hash(_params()),
+        "database": str(pathlib.Path(db_path).name),
+        "database_sha256": file_hash(db_path),
+        "hidden": list(hidden),
+        "seed": int(seed),
+        "epochs_run": len(history),
+        "best_epoch": int(best_epoch),
+        "best_val_loss": float(best),
+        "n_train": len(tr),
+        "n_val": int(n_val),
+        "lr": float(lr),
+        "batch": int(batch),
+        "patience": int(patience),
+    }
+    predictor = NeuralPredictor(
+        weights=weights,
+        x_mean=x_mean,
+        x_std=x_std,
+        y_mean=y_mean,
+        y_std=y_std,
+        inputs=inputs,
+        activation=activation,
+        meta=meta,
+    )
+    if out is not None:
+        predictor.save(out)
+    return predictor, record
+
+
+def _params() -> Any:
+    from hfm_env.model import default_params
+
+    return default_params()

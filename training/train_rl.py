@@ -1,0 +1,235 @@
+"""``hfm train-rl``: a stable-baselines3 agent (PPO or SAC) on HFM-v0.
+
+The agent sees the env's observation and answers with the paper's 7
+parameters, like the reference policy, but learns from the reward alone
+(optionally after behaviour cloning of the reference policy, whose actions are
+SB3-shaped). Training runs on ``n_envs`` vectorised envs with an evaluation
+callback (success rate, mean reward; the best model is kept next to ``out``),
+an optional TensorBoard log, and a tqdm progress bar.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+from typing import Any
+
+import numpy as np
+
+import hfm_env  # noqa: F401  (registers the env)
+
+ALGOS = ("ppo", "sac")
+ENV_ID = "hfm_env/HFM-v0"
+
+
+def algo_class(algo: str) -> Any:
+    """The stable-baselines3 class of ``algo``."""
+    from stable_baselines3 import PPO, SAC
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}; got {algo!r}")
+    return PPO if algo == "ppo" else SAC
+
+
+def load_agent(path: str | pathlib.Path) -> Any:
+    """Load a saved agent (PPO or SAC, whichever the file holds)."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"agent file {str(path)!r} does not exist")
+    errors = []
+    for algo in ALGOS:
+        try:
+            return algo_class(algo).load(path, device="cpu")
+        except (ValueError, KeyError, TypeError, RuntimeError) as exc:
+            errors.append(f"{algo}: {exc}")
+    raise ValueError(f"{str(path)!r} is not a stable-baselines3 PPO or SAC agent ({'; '.join(errors)})")
+
+
+def reference_demonstrations(episodes: int, seed: int, difficulty: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(observations, actions) of the reference policy over seeded episodes."""
+    import gymnasium as gym
+
+    from planners.reference import ReferencePolicy
+
+    env = gym.make(ENV_ID, difficulty=difficulty)
+    policy = ReferencePolicy(env)
+    obs_list, act_list = [], []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        policy.reset()
+        done = False
+        while not done:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs_list.append(obs)
+            act_list.append(action)
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+    env.close()
+    return np.array(obs_list, dtype=np.float32), np.array(act_list, dtype=np.float32)
+
+
+def behaviour_clone(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: int = 50, seed: int = 0) -> float:
+    """Fit the agent's deterministic action to demonstrations (MSE); returns the final loss."""
+    import torch
+
+    policy = model.policy
+    device = policy.device
+    x = torch.tensor(obs, device=device)
+    y = torch.tensor(actions, device=device)
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    gen = torch.Generator().manual_seed(seed)
+    loss_value = float("nan")
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=gen)
+        for k in range(0, len(x), 256):
+            idx = order[k : k + 256]
+            obs_t = policy.obs_to_tensor(x[idx].cpu().numpy())[0]
+            if hasattr(policy, "actor"):  # SAC: the squashed deterministic action
+                pred = policy.actor(obs_t, deterministic=True)
+            else:  # PPO: the Gaussian's mean
+                pred = policy.get_distribution(obs_t).distribution.mean
+            loss = torch.mean((pred - y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_value = loss.detach().item()
+    policy.set_training_mode(False)
+    return loss_value
+
+
+def _progress_callback(total: int) -> Any:
+    """A plain-tqdm progress bar callback (SB3's own needs the ``rich`` package)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class TqdmCallback(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, desc="train-rl", unit="step")
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return TqdmCallback()
+
+
+def train_rl(
+    algo: str = "ppo",
+    timesteps: int = 100_000,
+    out: str | pathlib.Path = "checkpoints/ppo_hfm.zip",
+    seed: int = 0,
+    n_envs: int = 4,
+    eval_freq: int = 10_000,
+    eval_episodes: int = 10,
+    tensorboard: str | None = None,
+    bc_episodes: int = 0,
+    difficulty: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train an agent and save it to ``out`` (a stable-baselines3 ``.zip``).
+
+    Parameters
+    ----------
+    algo : {"ppo", "sac"}
+        Algorithm.
+    timesteps : int
+        Environment steps of RL training (periods of 20 ms, summed over the envs).
+    out : str or pathlib.Path
+        Where to save the final agent; the best evaluated one goes to ``<out stem>_best.zip``.
+    seed : int
+        Seed of the agent, the envs and the demonstrations.
+    n_envs : int
+        Vectorised training envs.
+    eval_freq : int
+        Evaluate every this many steps (summed over envs).
+    eval_episodes : int
+        Episodes per evaluation.
+    tensorboard : str, optional
+        TensorBoard log folder.
+    bc_episodes : int
+        Reference-policy episodes to behaviour-clone before RL (0: none).
+    difficulty : int
+        Env difficulty.
+    progress : bool
+        tqdm progress bar.
+
+    Returns
+    -------
+    dict
+        ``out``, ``best``, ``seconds``, ``bc_loss`` and the evaluations (timesteps, mean reward,
+        success rate).
+    """
+    import shutil
+
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    if timesteps < 1 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0:
+        raise ValueError(
+            "timesteps, n_envs, eval_freq and eval_episodes must be integers in [1, inf) and bc_episodes in "
+            f"[0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_episodes}"
+        )
+    cls = algo_class(algo)
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    kwargs = {"difficulty": difficulty}
+    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=kwargs)
+    hyper: dict[str, Any] = (
+        {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
+        if algo == "ppo"
+        else {"buffer_size": 200_000, "learning_starts": 1000, "batch_size": 256}
+    )
+    if algo == "ppo" and bc_episodes:
+        # after cloning, explore around the cloned mean (the default std of 1 on [-1, 1] actions
+        # would bury it in noise) and fine-tune slowly (learning rate 1e-4 instead of 3e-4)
+        hyper["policy_kwargs"] = {"log_std_init": -2.0}
+    model = cls("MlpPolicy", env, seed=seed, verbose=0, tensorboard_log=tensorboard, device="cpu", **hyper)
+    t0 = time.perf_counter()
+    bc_loss = None
+    if bc_episodes:
+        obs, actions = reference_demonstrations(bc_episodes, seed + 20_000, difficulty)
+        bc_loss = behaviour_clone(model, obs, actions, seed=seed)
+    best_dir = out.parent / f".{out.stem}_eval"
+    callback = EvalCallback(
+        eval_env,
+        n_eval_episodes=eval_episodes,
+        eval_freq=max(1, eval_freq // n_envs),
+        best_model_save_path=str(best_dir),
+        log_path=str(best_dir),
+        deterministic=True,
+        verbose=0,
+    )
+    callbacks: list[Any] = [callback] + ([_progress_callback(timesteps)] if progress else [])
+    model.learn(total_timesteps=timesteps, callback=callbacks)
+    model.save(out)
+    best = out.with_name(f"{out.stem}_best.zip")
+    if (best_dir / "best_model.zip").exists():
+        shutil.copyfile(best_dir / "best_model.zip", best)
+    evaluations = []
+    log = best_dir / "evaluations.npz"
+    if log.exists():
+        with np.load(log) as f:
+            succ = f["successes"].mean(axis=1) if "successes" in f.files and f["successes"].size else None
+            for k, t in enumerate(f["timesteps"]):
+                evaluations.append(
+                    {
+                        "timesteps": int(t),
+                        "mean_reward": float(f["results"][k].mean()),
+                        "success": None if succ is None else float(succ[k]),
+                    }
+                )
+    shutil.rmtree(best_dir, ignore_errors=True)
+    env.close()
+    eval_env.close()
+    return {
+        "out": str(out),
+        "best": str(best) if best.exists() else None,
+        "seconds": time.perf_counter() - t0,
+        "bc_loss": bc_loss,
+        "evaluations": evaluations,
+    }
