@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from hfm_env.figures import pyplot, save_figure
 from planners.database import Database, load
+from planners.neural import DEFAULT_MODEL, NeuralPredictor
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
@@ -100,8 +101,13 @@ def bench_paper(
     seed: int = 1000,
     k_max: int = 25,
     lambdas: tuple[float, ...] = LAMBDAS,
+    neural: str | pathlib.Path | None = None,
 ) -> dict[str, Any]:
-    """Run the evaluation; write ``out``/tables.md and figures; print the tables."""
+    """Run the evaluation; write ``out``/tables.md and figures; print the tables.
+
+    ``neural``: a neural-regressor checkpoint evaluated on the same inputs (default: the
+    shipped ``checkpoints/neural_100x25.safetensors``, when present).
+    """
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     planner = default_planner()
@@ -141,6 +147,15 @@ def bench_paper(
             k_best,
         )
     results["timing"], results["tr_size"] = timing, tr_size
+    ckpt = pathlib.Path(neural) if neural is not None else DEFAULT_MODEL
+    results["neural"] = {}
+    if ckpt.exists():
+        nn = NeuralPredictor.load(ckpt, planner.params)
+        for mode in MODES:
+            results["neural"][mode] = EF.of(_evaluate(planner, nn, problems, mode), fa_arr)
+            if mode != "none":
+                timing["neural", mode] = _timings(planner, nn, problems, mode)
+        results["neural_file"] = ckpt.name
     text = _tables(results, lambdas)
     (out / "tables.md").write_text(text)
     print(text)
@@ -171,13 +186,18 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
                 f"| {size} | {mode} | {ek.mean:.3f}; {ek.median:.3f}; {ek.p95:.3f} | {k} | {pk} ({pkk}) | "
                 f"{el.mean:.3f}; {el.median:.3f}; {el.p95:.3f} ({lam:g}) | {pl} | {feas} |"
             )
+    if r.get("neural"):
+        lines += ["", f"### The neural regressor ({r['neural_file']}, trained on 100 x 25), same inputs", ""]
+        lines += ["| mode | eF mean; median; p95 | feasible |", "|---|---|---|"]
+        for mode, e in r["neural"].items():
+            lines.append(f"| {mode} | {e.mean:.3f}; {e.median:.3f}; {e.p95:.3f} | {e.feasible:.0f} % |")
     lines += ["", "### Table 6: stage times on 100 x 25 (ms, median / p99)", ""]
     lines += [
         "| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for (name, mode), t in r["timing"].items():
-        p = PAPER_T6[name]
+        p = PAPER_T6.get(name, ("-", "-", "-"))
         cells = " | ".join(f"{np.median(t[k]):.4f} / {np.percentile(t[k], 99):.4f}" for k in ("TR", "TO", "TT"))
         lines.append(f"| {name} | {mode} | {cells} | {p[0]} | {p[1]} | {p[2]} |")
     lines += ["", "### Table 8: TR by database size (ms, median / p99)", ""]

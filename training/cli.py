@@ -52,7 +52,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise ValueError(
                 f"--inputs and --episodes must be integers in [1, inf); got {args.inputs}, {args.episodes}"
             )
-        bench_compare(inputs=args.inputs, episodes=args.episodes, out=args.out or "bench_compare", seed=args.seed)
+        bench_compare(
+            inputs=args.inputs,
+            episodes=args.episodes,
+            out=args.out or "bench_compare",
+            seed=args.seed,
+            replan_episodes=args.replan_episodes,
+        )
         return 0
     if args.what == "nlp":
         from training.bench_nlp import bench_nlp
@@ -73,6 +79,13 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=3000, help="env: steps with random actions (reference: a fifth)")
     p.add_argument("--inputs", type=int, default=500, help="paper, compare: fresh inputs (default 500)")
     p.add_argument("--episodes", type=int, default=20, help="compare: HFM-v0 episodes per policy (default 20)")
+    p.add_argument(
+        "--replan-episodes",
+        dest="replan_episodes",
+        type=int,
+        default=20,
+        help="compare: held-out episodes whose re-planning requests are evaluated (default 20)",
+    )
     p.add_argument("--out", default=None, help="paper, compare: output folder (default bench_paper, bench_compare)")
     p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
     p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
