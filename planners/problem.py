@@ -55,8 +55,8 @@ class PlannerConfig:
     qpsol : str
         QP solver of the SQP (a casadi conic plugin: ``"qpoases"``, ``"daqp"``, ...).
     max_iter : int
-        SQP iteration limit. Converging solves need a handful (at most 17 in 2,000
-        re-planning periods of HFM-v0); a lower limit bounds the time a hopeless
+        SQP iteration limit. Converging solves need a handful (at most 18 in 3,400
+        re-planning solves of HFM-v0); a lower limit bounds the time a hopeless
         request can cost, which matters on-line.
     """
 

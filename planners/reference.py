@@ -22,8 +22,8 @@ from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
 
 
-#: SQP iteration limit on-line: converging refinements need at most 17 (measured over 2,000
-#: periods), while a hopeless deadline would otherwise burn 60 iterations (~15 ms)
+#: SQP iteration limit on-line: converging refinements need at most 18 (measured over 3,400
+#: solves), while a hopeless deadline would otherwise burn 60 iterations (~15 ms)
 ONLINE_MAX_ITER = 20
 #: plans end this long (s) before the latest allowed time, tc - Ts: the tracker's tc
 #: errs by up to about 0.05 s in the last half second, and arriving exactly at the deadline
