@@ -8,7 +8,9 @@ displacement (Flash and Henis 1991), so the path stays smooth.
 The tracker sees noisy positions and fits the same model by least squares
 (for each candidate duration the end point is linear in the data), giving the
 predicted contact point ``pc`` (projected onto the control panel) and time
-``tc``. Predictions sharpen as the hand approaches.
+``tc``. Predictions sharpen as the hand approaches. When new observations
+leave the last consistent fit (an innovation test), it declares a target
+switch and fits two superposed movements instead.
 
 Units: m, s.
 """
@@ -169,6 +171,14 @@ class Tracker:
         hardly constrain the duration and a pure least-squares fit is badly short.
     noise : float
         Standard deviation of the observed positions (m), per axis.
+    switch_threshold : float
+        A target switch is declared when ``switch_count`` consecutive observations lie
+        farther than this (m) from the single-movement fit. From then on the tracker
+        fits the superposition of two minimum-jerk movements (Flash and Henis 1991):
+        the first with its duration frozen at the last consistent fit, the second with
+        its onset and duration searched on grids; both displacements by least squares.
+    switch_count : int
+        Consecutive outlying observations that declare a switch.
     """
 
     def __init__(
@@ -179,6 +189,8 @@ class Tracker:
         prior_duration: float = float(np.mean(DURATION_RANGE)),
         prior_std: float = 0.3,
         noise: float = 0.002,
+        switch_threshold: float = 0.01,
+        switch_count: int = 3,
     ) -> None:
         self.panel = panel
         # candidate durations: the plausible human range around the generator's, every 0.05 s
@@ -187,6 +199,9 @@ class Tracker:
         self.prior_duration = prior_duration
         # residual units (m^2) per unit of squared prior deviation (s^2)
         self._prior_weight = max(noise, 1e-4) ** 2 / prior_std**2
+        self.switch_threshold, self.switch_count = float(switch_threshold), int(switch_count)
+        # grid of the second movement's duration (s)
+        self._t2_grid = np.linspace(0.4, 2.0, 33)
         self.reset()
 
     def reset(self) -> None:
@@ -202,6 +217,14 @@ class Tracker:
         self._sr = np.zeros((n, 3))
         self._inv_d = 1.0 / self.durations
         self._prior_term = self._prior_weight * (self.durations - self.prior_duration) ** 2
+        # raw history (for the two-movement fit after a switch)
+        self._hist_t = np.empty(512)
+        self._hist_p = np.empty((512, 3))
+        self._outliers = 0
+        self._first: tuple[float, np.ndarray] | None = None  # (duration, displacement) before a switch
+        #: time (s) at which a target switch was detected, None before
+        self.switched_at: float | None = None
+        self._prediction: tuple[np.ndarray, float] = (self.panel.center.copy(), self.prior_duration)
 
     def observe(self, t: float, p: np.ndarray) -> None:
         """Add an observed hand position p (m) at time t (s since the reach began); O(candidates)."""
@@ -215,24 +238,71 @@ class Tracker:
         self._sr += s[:, None] * rel
         self._rel_last = rel
         self._t_last = float(t)
+        if self._n == len(self._hist_t):
+            self._hist_t = np.concatenate([self._hist_t, np.empty_like(self._hist_t)])
+            self._hist_p = np.concatenate([self._hist_p, np.empty_like(self._hist_p)])
+        self._hist_t[self._n], self._hist_p[self._n] = t, rel
         self._n += 1
+        self._prediction = self._update()
 
     def predict(self) -> tuple[np.ndarray, float]:
         """Predicted contact point (m, on the panel) and contact time (s since the reach began).
 
         The most probable duration D among the candidates (least squares plus the
-        Gaussian prior) and, for it, the least-squares end point.
+        Gaussian prior) and, for it, the least-squares end point; after a detected
+        target switch, the two-movement fit. Computed when an observation arrives.
         """
-        if self._n == 0:
-            return self.panel.center.copy(), self.prior_duration
+        pc, tc = self._prediction
+        return pc.copy(), tc
+
+    def _update(self) -> tuple[np.ndarray, float]:
+        """The prediction after a new observation (and the switch detection)."""
         if self._n < 3 or math.hypot(*self._rel_last) < self.min_travel:
             return self.panel.center.copy(), max(self.prior_duration, self._t_last + 0.1)
+        if self.switched_at is not None:
+            return self._predict_two()
         ss = np.maximum(self._ss, 1e-12)
         disp = self._sr / ss[:, None]  # (D, 3): best pf - p0 for each duration
         # residual = |rel|^2 - 2 disp . (s rel) + |disp|^2 ss, the first term common to all D
         resid = self._prior_term - (disp * disp).sum(axis=1) * ss
         k = int(np.argmin(resid))
-        return self._project(self._p0 + disp[k]), float(max(self.durations[k], self._t_last))
+        dur, d = float(self.durations[k]), disp[k]
+        # does the newest observation still follow the last consistent fit (an innovation test:
+        # the current fit bends towards the new data and would hide a switch)?
+        ref_dur, ref_d = self._first if self._first is not None else (dur, d)
+        miss = self._rel_last - ref_d * _min_jerk_scalar(self._t_last / ref_dur)
+        if self._n >= 10 and math.hypot(*miss) > self.switch_threshold:
+            self._outliers += 1
+            if self._outliers >= self.switch_count and self._first is not None:
+                self.switched_at = self._t_last
+                return self._predict_two()
+        else:
+            self._outliers = 0
+            self._first = (dur, d.copy())
+        return self._project(self._p0 + d), float(max(dur, self._t_last))
+
+    def _predict_two(self) -> tuple[np.ndarray, float]:
+        """Fit of two superposed minimum-jerk movements after a switch."""
+        t1, _ = self._first
+        n = self._n
+        t, rel = self._hist_t[:n], self._hist_p[:n]
+        onsets = np.arange(max(self.switched_at - 0.8, 0.0), self.switched_at - 0.02, 0.04)
+        t2 = self._t2_grid
+        onset, dur2 = np.repeat(onsets, len(t2)), np.tile(t2, len(onsets))  # (G,)
+        s1 = min_jerk(t / t1)  # (n,)
+        s2 = min_jerk((t[None, :] - onset[:, None]) / dur2[:, None])  # (G, n), 0 before the onset
+        a = float(s1 @ s1)
+        b, c = s2 @ s1, np.einsum("gn,gn->g", s2, s2)
+        y1, y2 = s1 @ rel, s2 @ rel  # (3,), (G, 3)
+        det = np.maximum(a * c - b * b, 1e-12)
+        d1 = (c[:, None] * y1 - b[:, None] * y2) / det[:, None]
+        d2 = (a * y2 - b[:, None] * y1) / det[:, None]
+        resid = -(d1 @ y1 + (d2 * y2).sum(axis=1))  # residual minus the common |rel|^2
+        # prior: the correction takes about the time the first movement had left
+        resid += self._prior_weight * (dur2 - np.maximum(t1 - onset, 0.4)) ** 2
+        k = int(np.argmin(resid))
+        tc = max(t1, float(onset[k] + dur2[k]), self._t_last)
+        return self._project(self._p0 + d1[k] + d2[k]), tc
 
     def _project(self, p: np.ndarray) -> np.ndarray:
         """The point of the panel rectangle nearest to p (m), in scalar math (hot path)."""

@@ -166,7 +166,7 @@ class ReferencePolicy:
         if (res is None or not res.feasible) and shifted is None:
             res, path = self._executable(self.planner.solve(pb, starts=2)), "fallback-global"
         if res is None or not res.feasible:
-            return self._keep(shifted, "fallback-continue")
+            return self._keep(shifted, "fallback", pb.replace(t_max=TF_RANGE[1]))
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = (res.trajectory.coeffs[0].copy(), res.params.copy(), elapsed)
         return res.params
@@ -201,11 +201,22 @@ class ReferencePolicy:
         out[0:6:2], out[1:6:2], out[6] = qdd / 2.0, jerk / 6.0, tf
         return out
 
-    def _keep(self, shifted: np.ndarray | None, path: str) -> np.ndarray:
-        """Safe answer when no verified plan exists: continue the previous plan, or move slowly."""
-        self.paths[path] = self.paths.get(path, 0) + 1
-        if shifted is not None:
-            return shifted
-        c = np.zeros(7)
-        c[6] = TF_RANGE[1]
-        return c
+    def _keep(self, shifted: np.ndarray | None, path: str, pb: Problem | None = None) -> np.ndarray:
+        """Answer when no plan was found: the previous plan continued, or a slow motion.
+
+        Each candidate is verified against ``pb`` (the request with the longest tf)
+        when there is one; the path records ``-verified`` or ``-unverified``. A slow
+        motion is tf = 3 s with c2 = c3 = 0.
+        """
+        slow = np.zeros(7)
+        slow[6] = TF_RANGE[1]
+        candidates = [c for c in (shifted, slow) if c is not None]
+        if pb is not None:
+            fam = self.planner.family
+            for c in candidates:
+                if self.env.representable(c) and self.planner.verify(pb, fam.from_params(c)).feasible:
+                    self.paths[f"{path}-verified"] = self.paths.get(f"{path}-verified", 0) + 1
+                    return c
+        key = f"{path}-unverified"
+        self.paths[key] = self.paths.get(key, 0) + 1
+        return candidates[0]

@@ -89,3 +89,32 @@ def test_tracker_statistics_equal_a_direct_fit(params):
     pc, tc = tr.predict()
     np.testing.assert_allclose(pc, tr._project(ps[0] + disp[0]), atol=1e-12)
     assert tc == r.duration
+
+
+def test_tracker_follows_a_target_switch(params):
+    """After a mid-reach switch the two-movement fit finds the new target; the single fit does not."""
+    rng = np.random.default_rng(11)
+    err_two, err_one = [], []
+    for _ in range(10):
+        r = sample_reach(rng, 2)
+        two, one = Tracker(params.panel), Tracker(params.panel, switch_threshold=np.inf)
+        for t in np.arange(0.0, r.switch_time + 0.8, 0.02):
+            p = r.position(t) + rng.normal(0, 0.002, 3)
+            two.observe(t, p)
+            one.observe(t, p)
+        assert two.switched_at is not None and one.switched_at is None
+        assert r.switch_time < two.switched_at < r.switch_time + 0.8
+        err_two.append(np.linalg.norm(two.predict()[0] - r.contact_point))
+        err_one.append(np.linalg.norm(one.predict()[0] - r.contact_point))
+    assert np.median(err_two) < 0.03 and np.median(err_two) < 0.5 * np.median(err_one)
+
+
+def test_tracker_sees_no_switch_in_plain_reaches(params):
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        r = sample_reach(rng, 1)
+        tr = Tracker(params.panel)
+        for t in np.arange(0.0, r.contact_time, 0.02):
+            tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
+            tr.predict()
+        assert tr.switched_at is None
