@@ -109,6 +109,7 @@ class Reach:
 DURATION_RANGE = (1.8, 2.6)  # s: a deliberate cockpit reach (the arm needs up to ~1.5 s)
 REST_DISTANCE = (0.30, 0.40)  # m: rest point in front of the panel, along its normal
 REST_SPREAD = 0.10  # m: rest point spread in the panel plane
+SWITCH_WATCH_FROM = 0.5  # s: the tracker looks for target switches from then on
 
 
 def sample_reach(rng: np.random.Generator, difficulty: int = 1, params: HFMParams | None = None) -> Reach:
@@ -178,7 +179,9 @@ class Tracker:
         the first with its duration frozen at the last consistent fit, the second with
         its onset and duration searched on grids; both displacements by least squares.
     switch_count : int
-        Consecutive outlying observations that declare a switch.
+        Consecutive outlying observations that declare a switch. Switches are looked for
+        from ``SWITCH_WATCH_FROM`` s on: before, the fit leans on the duration prior and
+        its extrapolation is too loose for the test.
     """
 
     def __init__(
@@ -271,7 +274,7 @@ class Tracker:
         # the current fit bends towards the new data and would hide a switch)?
         ref_dur, ref_d = self._first if self._first is not None else (dur, d)
         miss = self._rel_last - ref_d * _min_jerk_scalar(self._t_last / ref_dur)
-        if self._n >= 10 and math.hypot(*miss) > self.switch_threshold:
+        if self._t_last >= SWITCH_WATCH_FROM and math.hypot(*miss) > self.switch_threshold:
             self._outliers += 1
             if self._outliers >= self.switch_count and self._first is not None:
                 self.switched_at = self._t_last

@@ -111,7 +111,7 @@ def test_tracker_follows_a_target_switch(params):
 
 def test_tracker_sees_no_switch_in_plain_reaches(params):
     rng = np.random.default_rng(12)
-    for _ in range(20):
+    for _ in range(100):
         r = sample_reach(rng, 1)
         tr = Tracker(params.panel)
         for t in np.arange(0.0, r.contact_time, 0.02):
