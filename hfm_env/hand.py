@@ -172,9 +172,11 @@ class Tracker:
         hardly constrain the duration and a pure least-squares fit is badly short.
     noise : float
         Standard deviation of the observed positions (m), per axis.
-    switch_threshold : float
+    switch_threshold : float, optional
         A target switch is declared when ``switch_count`` consecutive observations lie
-        farther than this (m) from the single-movement fit. From then on the tracker
+        farther than this (m) from the last consistent single-movement fit; default
+        ``max(0.01, 5 noise)`` (false switches in 100 plain reaches: 0 at 2 and 3 mm of
+        noise, 5 at 4 mm). From then on the tracker
         fits the superposition of two minimum-jerk movements (Flash and Henis 1991):
         the first with its duration frozen at the last consistent fit, the second with
         its onset and duration searched on grids; both displacements by least squares.
@@ -192,7 +194,7 @@ class Tracker:
         prior_duration: float = float(np.mean(DURATION_RANGE)),
         prior_std: float = 0.3,
         noise: float = 0.002,
-        switch_threshold: float = 0.01,
+        switch_threshold: float | None = None,
         switch_count: int = 3,
     ) -> None:
         self.panel = panel
@@ -202,9 +204,19 @@ class Tracker:
         self.prior_duration = prior_duration
         # residual units (m^2) per unit of squared prior deviation (s^2)
         self._prior_weight = max(noise, 1e-4) ** 2 / prior_std**2
-        self.switch_threshold, self.switch_count = float(switch_threshold), int(switch_count)
-        # grid of the second movement's duration (s)
-        self._t2_grid = np.linspace(0.4, 2.0, 33)
+        if not noise >= 0 or not prior_std > 0 or not min_travel >= 0:
+            raise ValueError(
+                f"noise, prior_std and min_travel must be >= 0 (prior_std > 0); got {noise!r}, {prior_std!r}, "
+                f"{min_travel!r}"
+            )
+        if switch_count < 1:
+            raise ValueError(f"switch_count must be an integer in [1, inf); got {switch_count!r}")
+        default = max(0.01, 5.0 * noise)
+        self.switch_threshold = default if switch_threshold is None else float(switch_threshold)
+        self.switch_count = int(switch_count)
+        # grid of the second movement's duration (s): the generator's corrections last up to
+        # 1.2 x 0.7 x 2.6 = 2.2 s
+        self._t2_grid = np.linspace(0.4, 2.4, 41)
         self.reset()
 
     def reset(self) -> None:
@@ -230,7 +242,11 @@ class Tracker:
         self._prediction: tuple[np.ndarray, float] = (self.panel.center.copy(), self.prior_duration)
 
     def observe(self, t: float, p: np.ndarray) -> None:
-        """Add an observed hand position p (m) at time t (s since the reach began); O(candidates)."""
+        """Add an observed hand position p (m) at time t (s since the reach began).
+
+        O(candidates) per observation; after a switch the two-movement fit costs
+        O(grid x observations) (about 0.04 ms median, 1 ms p99).
+        """
         p = np.asarray(p, dtype=float)
         if self._n == 0:
             self._p0 = p.copy()

@@ -54,6 +54,8 @@ class MinJerkPredictor:
             np.asarray(self.t_fixed if self.t_fixed is not None else (2.0 if t_max is None else t_max), dtype=float),
             (len(a2),),
         )
+        if not np.all(tf > 0):
+            raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
         out = np.zeros((len(a2), 7))
         out[:, 1:6:2] = 10.0 * (c2 - a2) / tf[:, None] ** 3
         out[:, 6] = tf

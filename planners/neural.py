@@ -134,6 +134,8 @@ class NeuralPredictor:
         numpy.ndarray
             The paper's C (c2_1, c3_1, ..., tf), SI.
         """
+        if t_max is not None and not np.all(np.asarray(t_max, dtype=float) > 0):
+            raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
         one = np.ndim(q0) == 1
         if one:  # the hot path: no validation beyond shapes, no allocation of batches
             x = self._one_features(q0, qc, qd0, t_max)
@@ -159,6 +161,8 @@ class NeuralPredictor:
         if self.inputs == "q0,qc":
             return np.concatenate([a, c])
         v = np.zeros(3) if qd0 is None else np.asarray(qd0, dtype=float)
+        if v.shape != (3,):
+            raise ValueError(f"qd0 must have shape (3,); got {v.shape}")
         return np.concatenate([a, v, c, [2.0 if t_max is None else float(t_max)]])
 
     # ------------------------------------------------------------------ files

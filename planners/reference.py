@@ -1,11 +1,15 @@
 """The reference policy of HFM-v0: database regression + refinement, re-planned every period.
 
 Each period it reads the arm state and the tracker's prediction from the
-observation, warm-starts from the better-placed of (a) the previous plan shifted
-in time (a quintic shifted in time is again a quintic with the same end
-conditions) and (b) the database regression's prediction, refines with the
-current qdot0 and t_max = predicted time to contact - Ts, verifies, and falls
-back to the global solve, then to continuing the previous plan. It has
+observation and warm-starts from the better of (a) the previous plan shifted in
+time (a quintic shifted in time is again a quintic with the same end
+conditions) and (b) the predictor's guess (database regression or neural
+network); "better" is scored on a coarse grid: the smaller excess over the joint,
+speed, acceleration and end-acceleration limits (ties keep the shifted plan). It
+refines with the current qdot0 and t_max = predicted time to contact - Ts -
+``TIME_MARGIN``, verifies, asks for the earliest verified arrival when the
+deadline cannot be met, and falls back to the global solve (first period), then
+to the previous plan or a slow motion, verified when possible. It has
 stable-baselines3's ``predict`` signature and records its planning latency.
 """
 
@@ -34,6 +38,14 @@ TIME_MARGIN = 0.1
 SETTLE_RADIUS = 0.005
 #: ... corrections aim at the least power within windows of this length (s)
 SETTLE_TIME = 0.3
+
+
+def _quintic(q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray, c2: np.ndarray, c3: np.ndarray, tf: float) -> np.ndarray:
+    """Coefficients (6, 3), ascending powers, of the quintic with the end conditions q(tf) = qc, qd(tf) = 0."""
+    t2 = tf * tf
+    rest = qc - q0 - qd0 * tf - (c2 + c3 * tf) * t2
+    slope_tf = -(qd0 + 2 * c2 * tf + 3 * c3 * t2) * tf
+    return np.stack([q0, qd0, c2, c3, (5 * rest - slope_tf) / (t2 * t2), (slope_tf - 4 * rest) / (t2 * t2 * tf)])
 
 
 class ReferencePolicy:
@@ -148,9 +160,8 @@ class ReferencePolicy:
         except ValueError:
             return self._keep(shifted, "invalid-state")
         self.last_problem = pb
-        guess = shifted if shifted is not None else self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max)
-        if guess is None or not np.all(np.isfinite(guess)):
-            guess = None
+        predicted = np.asarray(self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max), dtype=float)
+        guess = self._better_guess(pb, shifted, predicted)
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
         # (and a late plan, time-optimal, still running longer than the deadline says the same)
         late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6
@@ -170,6 +181,36 @@ class ReferencePolicy:
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = (res.trajectory.coeffs[0].copy(), res.params.copy(), elapsed)
         return res.params
+
+    def _better_guess(self, pb: Problem, *guesses: np.ndarray | None) -> np.ndarray | None:
+        """The guess with the smaller limit excess on an 11-point grid; ties go to the earlier one.
+
+        The shifted previous plan comes first: it continues a verified optimum, so the
+        predictor's guess replaces it only when it fits the current state better.
+        """
+        prm = self.planner.params
+        best, best_score = None, np.inf
+        s = np.linspace(0.0, 1.0, 11)[:, None]
+        for c in guesses:
+            if c is None or not np.all(np.isfinite(c)):
+                continue
+            tf = float(min(max(c[-1], TF_RANGE[0]), TF_RANGE[1]))  # as the late path would take it
+            coeffs = _quintic(pb.q0, pb.qd0, pb.qc, c[0:6:2], c[1:6:2], tf)  # (6, 3)
+            t = s * tf
+            q = coeffs[0] + t * (coeffs[1] + t * (coeffs[2] + t * (coeffs[3] + t * (coeffs[4] + t * coeffs[5]))))
+            qd = coeffs[1] + t * (2 * coeffs[2] + t * (3 * coeffs[3] + t * (4 * coeffs[4] + t * 5 * coeffs[5])))
+            qdd = 2 * coeffs[2] + t * (6 * coeffs[3] + t * (12 * coeffs[4] + t * 20 * coeffs[5]))
+            excess = max(
+                float(np.max((q - prm.q_max) / (prm.q_max - prm.q_min))),
+                float(np.max((prm.q_min - q) / (prm.q_max - prm.q_min))),
+                float(np.max(np.abs(qd) / prm.qd_max)) - 1.0,
+                float(np.max(np.abs(qdd) / prm.qdd_max)) - 1.0,
+                float(np.max(np.abs(qdd[-1]) / self.planner.config.a_s)) - 1.0,
+            )
+            score = max(excess, 0.0)
+            if score < best_score:
+                best, best_score = np.asarray(c, dtype=float), score
+        return best
 
     def _refine(self, pb: Problem, guess: np.ndarray | None) -> Any:
         if guess is None:
@@ -216,7 +257,13 @@ class ReferencePolicy:
             for c in candidates:
                 if self.env.representable(c) and self.planner.verify(pb, fam.from_params(c)).feasible:
                     self.paths[f"{path}-verified"] = self.paths.get(f"{path}-verified", 0) + 1
-                    return c
+                    return self._forget_unless(c, shifted)
         key = f"{path}-unverified"
         self.paths[key] = self.paths.get(key, 0) + 1
-        return candidates[0]
+        return self._forget_unless(candidates[0], shifted)
+
+    def _forget_unless(self, c: np.ndarray, shifted: np.ndarray | None) -> np.ndarray:
+        """Keep the stored plan only when the answer continues it (the slow motion replaces it)."""
+        if c is not shifted:
+            self._plan = None
+        return c

@@ -24,6 +24,7 @@ array           shape         meaning
 ``qd0``         (N, 3)        initial joint speeds (rad/s)
 ``qc``          (N, 3)        objective joint angles (rad)
 ``t_max``       (N,)          bound on tf (s)
+``beta``        (N,)          time/power weight of the request (0 while settling)
 ``keep_out``    (N,) bool     the button must stay out of SP
 ``params``      (N, 7)        the paper's C of the optimum (SI; NaN if none)
 ``cost``        (N,)          F of Eq. (8)
@@ -62,7 +63,7 @@ from planners.database import (
 from planners.problem import ALPHA, BETA, PlannerConfig, Problem
 
 FORMAT = "replan-1"
-_ARRAYS = ("q0", "qd0", "qc", "t_max", "keep_out", "params", "cost", "tf", "status", "solve_ms")
+_ARRAYS = ("q0", "qd0", "qc", "t_max", "beta", "keep_out", "params", "cost", "tf", "status", "solve_ms")
 #: requests per resumable chunk
 CHUNK = 64
 
@@ -75,6 +76,7 @@ class ReplanDatabase:
     qd0: np.ndarray
     qc: np.ndarray
     t_max: np.ndarray
+    beta: np.ndarray
     keep_out: np.ndarray
     params: np.ndarray
     cost: np.ndarray
@@ -94,13 +96,13 @@ class ReplanDatabase:
 
     def problems(self, params: HFMParams | None = None) -> list[Problem]:
         """The requests as :class:`Problem` objects (the env's beta and alpha)."""
-        beta, alpha = float(self.meta["beta"]), float(self.meta["alpha"])
+        alpha = float(self.meta["alpha"])
         return [
             Problem.make(
                 self.q0[i],
                 self.qc[i],
                 qd0=self.qd0[i],
-                beta=beta,
+                beta=float(self.beta[i]),
                 alpha=alpha,
                 t_max=float(self.t_max[i]),
                 params=params,
@@ -117,7 +119,9 @@ class ReplanDatabase:
         return path
 
 
-def sample_requests(episodes: int, seed: int = 0, stride: int = 4, difficulty: int = 1) -> dict[str, np.ndarray]:
+def sample_requests(
+    episodes: int, seed: int = 0, stride: int = 4, difficulty: int = 1, beta: float = BETA
+) -> dict[str, np.ndarray]:
     """Record the reference policy's requests in HFM-v0 episodes (see the module docstring).
 
     Parameters
@@ -130,11 +134,13 @@ def sample_requests(episodes: int, seed: int = 0, stride: int = 4, difficulty: i
         Record every ``stride``-th period.
     difficulty : int
         Env difficulty.
+    beta : float
+        The env's time/power weight.
 
     Returns
     -------
     dict
-        ``q0``, ``qd0``, ``qc`` (N, 3), ``t_max`` (N,), ``keep_out`` (N,).
+        ``q0``, ``qd0``, ``qc`` (N, 3), ``t_max``, ``beta``, ``keep_out`` (N,).
     """
     import gymnasium as gym
 
@@ -143,7 +149,7 @@ def sample_requests(episodes: int, seed: int = 0, stride: int = 4, difficulty: i
 
     if episodes < 1 or stride < 1:
         raise ValueError(f"episodes and stride must be integers in [1, inf); got {episodes}, {stride}")
-    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
+    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, beta=beta)
     policy = reference.ReferencePolicy(env)
     recorded: list[Problem] = []
     try:
@@ -165,12 +171,13 @@ def sample_requests(episodes: int, seed: int = 0, stride: int = 4, difficulty: i
         "qd0": np.array([p.qd0 for p in recorded]).reshape(-1, 3),
         "qc": np.array([p.qc for p in recorded]).reshape(-1, 3),
         "t_max": np.array([p.t_max for p in recorded]),
+        "beta": np.array([p.beta for p in recorded]),
         "keep_out": np.array([p.keep_out for p in recorded], dtype=bool),
     }
 
 
-def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float, float]) -> tuple[int, dict[str, np.ndarray]]:
-    k, req, beta, alpha = args
+def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, dict[str, np.ndarray]]:
+    k, req, alpha = args
     planner = WORKER["planner"]
     planner.reset()  # bit-identical chunks whatever ran before in this process
     n = len(req["t_max"])
@@ -186,7 +193,7 @@ def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float, float]) -> tuple
             req["q0"][i],
             req["qc"][i],
             qd0=req["qd0"][i],
-            beta=beta,
+            beta=float(req["beta"][i]),
             alpha=alpha,
             t_max=float(req["t_max"][i]),
             keep_out=bool(req["keep_out"][i]),
@@ -223,11 +230,13 @@ def build(
     workers : int, optional
         Worker processes (default: all cores); 1 runs in this process.
     beta, alpha : float
-        Objective weights (the env's defaults).
+        The env's objective weights (each request keeps the beta the policy used).
     progress : bool
         Show tqdm progress bars.
     config : PlannerConfig, optional
-        Planner settings of the global solves.
+        Planner settings of the global solves; default: tf >= the action's shortest
+        duration (0.1 s), as the reference policy plans, so that every optimum can be
+        executed by the env's action.
 
     Returns
     -------
@@ -237,7 +246,9 @@ def build(
 
     from planners.optimal import DEFAULT_STARTS
 
-    cfg = config or PlannerConfig()
+    from hfm_env.hfm_v0 import TF_RANGE
+
+    cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
     out = pathlib.Path(out)
     meta = {
         "format": FORMAT,
@@ -258,14 +269,12 @@ def build(
         with np.load(req_file, allow_pickle=False) as f:
             req = {k: f[k] for k in f.files}
     else:
-        req = sample_requests(episodes, seed, stride, difficulty)
+        req = sample_requests(episodes, seed, stride, difficulty, beta=beta)
         atomic_savez(req_file, **req)
     n = len(req["t_max"])
     chunks = [(k, slice(k * CHUNK, min(n, (k + 1) * CHUNK))) for k in range((n + CHUNK - 1) // CHUNK)]
     todo = [
-        (k, {a: v[sl] for a, v in req.items()}, beta, alpha)
-        for k, sl in chunks
-        if not (parts / f"c{k:05d}.npz").exists()
+        (k, {a: v[sl] for a, v in req.items()}, alpha) for k, sl in chunks if not (parts / f"c{k:05d}.npz").exists()
     ]
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     done = n - sum(len(t[1]["t_max"]) for t in todo)

@@ -72,6 +72,7 @@ def test_numpy_inference_equals_the_torch_network():
     pred = NeuralPredictor.load(REPLAN_MODEL)
     rng = np.random.default_rng(0)
     x = rng.normal(size=(20, 10)) * pred.x_std + pred.x_mean
+    x[:, 9] = np.abs(x[:, 9]) + 0.1  # a positive time bound
     layers = []
     for k, (w, b) in enumerate(pred.weights):
         lin = torch.nn.Linear(*w.shape).double()

@@ -5,7 +5,8 @@ Two request sets, both with the global optimum Fa from the global solve:
 * ``paper``: fresh inputs of the paper's setting (q0 from SE, qc from SC, at
   rest, t_max = 2 s);
 * ``re-planning``: the requests HFM-v0's reference policy makes in held-out
-  episodes (seeds from 100000; moving starts, shrinking t_max, keep-out).
+  episodes (seeds from 100000; moving starts, shrinking t_max, keep-out), in the
+  env's action space (tf >= 0.1 s).
 
 Methods: the global NLP (cold multi-start, the reference of eF), CM-k-NN and
 CM-LWR on the 100 x 25 database (k and lambda: the best of our Table 7 for
@@ -106,6 +107,7 @@ def replanning_requests(episodes: int, seed: int = REPLAN_SEED) -> list[Problem]
             req["qc"][i],
             qd0=req["qd0"][i],
             t_max=float(req["t_max"][i]),
+            beta=float(req["beta"][i]),
             keep_out=bool(req["keep_out"][i]),
         )
         for i in range(len(req["t_max"]))
@@ -161,7 +163,12 @@ def bench_compare(
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    from hfm_env.hfm_v0 import TF_RANGE
+    from planners.problem import PlannerConfig
+
     planner = default_planner()
+    # re-planning requests are answered in the env's action space: tf >= 0.1 s, as the policy plans
+    replan_planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0]))
     db = load(DEFAULT_DB, params=planner.params)
     predictors = {
         f"CM-k-NN (k={KNN_K})": CMkNN(KNN_K).fit(db),
@@ -177,7 +184,8 @@ def bench_compare(
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
     for set_name, problems in sets.items():
-        fa, t_glob = _global(planner, problems)
+        pl = planner if set_name == "paper" else replan_planner
+        fa, t_glob = _global(pl, problems)
         ok = np.isfinite(fa)
         problems = [p for p, k in zip(problems, ok, strict=True) if k]
         fa, t_glob = fa[ok], t_glob[ok]
@@ -199,7 +207,7 @@ def bench_compare(
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
             for mode in MODES:
-                r = evaluate(planner, pred, problems, mode)
+                r = evaluate(pl, pred, problems, mode)
                 ef = EF.of(r["fp"], fa)
                 rows.append(
                     {
@@ -222,7 +230,7 @@ def bench_compare(
     env_rows: dict[str, dict[str, float]] = {}
     for name, pred in tqdm(predictors.items(), desc="env rollouts", leave=False):
         env_rows[f"{name}|full"] = _env_row(ReferencePolicy(env, predictor=pred), episodes, seed)
-    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, seed)
+    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, seed)  # the online settings
     env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, seed)
     agent = pathlib.Path(sb3_model) if sb3_model else SB3_MODEL
     if agent.exists():

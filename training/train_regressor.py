@@ -173,6 +173,8 @@ def train(
             if epoch - best_epoch >= patience:
                 break
         bar.close()
+        if best_state is None:
+            raise ValueError(f"training diverged (validation loss {history[-1][1]!r}); lower lr = {lr!r}")
         net.load_state_dict(best_state)
         linears = [m for m in net if isinstance(m, torch.nn.Linear)]
         weights = [

@@ -45,37 +45,53 @@ def load_agent(path: str | pathlib.Path) -> Any:
     raise ValueError(f"{str(path)!r} is not a stable-baselines3 PPO or SAC agent ({'; '.join(errors)})")
 
 
-def reference_demonstrations(episodes: int, seed: int, difficulty: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(observations, actions) of the reference policy over seeded episodes."""
+def reference_demonstrations(
+    episodes: int, seed: int, difficulty: int = 1, gamma: float = 0.99
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(observations, actions, discounted returns) of the reference policy over seeded episodes."""
     import gymnasium as gym
 
     from planners.reference import ReferencePolicy
 
     env = gym.make(ENV_ID, difficulty=difficulty)
     policy = ReferencePolicy(env)
-    obs_list, act_list = [], []
+    obs_list, act_list, ret_list = [], [], []
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
         policy.reset()
-        done = False
+        done, rewards = False, []
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
             obs_list.append(obs)
             act_list.append(action)
-            obs, _, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            rewards.append(float(reward))
             done = terminated or truncated
+        g, returns = 0.0, []
+        for r in reversed(rewards):  # episodes end at contact: no bootstrap
+            g = r + gamma * g
+            returns.append(g)
+        ret_list.extend(reversed(returns))
     env.close()
-    return np.array(obs_list, dtype=np.float32), np.array(act_list, dtype=np.float32)
+    as32 = [np.array(v, dtype=np.float32) for v in (obs_list, act_list, ret_list)]
+    return as32[0], as32[1], as32[2]
 
 
-def behaviour_clone(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: int = 50, seed: int = 0) -> float:
-    """Fit the agent's deterministic action to demonstrations (MSE); returns the final loss."""
+def behaviour_clone(
+    model: Any, obs: np.ndarray, actions: np.ndarray, returns: np.ndarray | None = None, epochs: int = 50, seed: int = 0
+) -> float:
+    """Fit the agent's deterministic action to demonstrations (MSE); returns the final action loss.
+
+    With ``returns`` (PPO), the value function is fitted to the demonstrations' discounted
+    returns too, so that the first policy-gradient updates do not run on a random critic.
+    """
     import torch
 
     policy = model.policy
     device = policy.device
     x = torch.tensor(obs, device=device)
     y = torch.tensor(actions, device=device)
+    g = None if returns is None else torch.tensor(returns, device=device)
     opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
     gen = torch.Generator().manual_seed(seed)
     loss_value = float("nan")
@@ -90,8 +106,11 @@ def behaviour_clone(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: in
             else:  # PPO: the Gaussian's mean
                 pred = policy.get_distribution(obs_t).distribution.mean
             loss = torch.mean((pred - y[idx]) ** 2)
+            total = loss
+            if g is not None and hasattr(policy, "predict_values"):
+                total = total + 1e-3 * torch.mean((policy.predict_values(obs_t).flatten() - g[idx]) ** 2)
             opt.zero_grad()
-            loss.backward()
+            total.backward()
             opt.step()
             loss_value = loss.detach().item()
     policy.set_training_mode(False)
@@ -192,9 +211,12 @@ def train_rl(
     t0 = time.perf_counter()
     bc_loss = None
     if bc_episodes:
-        obs, actions = reference_demonstrations(bc_episodes, seed + 20_000, difficulty)
-        bc_loss = behaviour_clone(model, obs, actions, seed=seed)
+        obs, actions, returns = reference_demonstrations(bc_episodes, seed + 20_000, difficulty, model.gamma)
+        bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, seed=seed)
     best_dir = out.parent / f".{out.stem}_eval"
+    best = out.with_name(f"{out.stem}_best.zip")
+    best.unlink(missing_ok=True)  # never report an earlier run's best as this one's
+    shutil.rmtree(best_dir, ignore_errors=True)
     callback = EvalCallback(
         eval_env,
         n_eval_episodes=eval_episodes,
@@ -207,7 +229,6 @@ def train_rl(
     callbacks: list[Any] = [callback] + ([_progress_callback(timesteps)] if progress else [])
     model.learn(total_timesteps=timesteps, callback=callbacks)
     model.save(out)
-    best = out.with_name(f"{out.stem}_best.zip")
     if (best_dir / "best_model.zip").exists():
         shutil.copyfile(best_dir / "best_model.zip", best)
     evaluations = []
