@@ -4,8 +4,8 @@ Each period it reads the arm state and the tracker's prediction from the
 observation and warm-starts from the better of (a) the previous plan shifted in
 time (a quintic shifted in time is again a quintic with the same end
 conditions) and (b) the predictor's guess (database regression or neural
-network); "better" is scored on a coarse grid: the smaller excess over the joint,
-speed, acceleration and end-acceleration limits (ties keep the shifted plan). It
+network); "better" is judged by the NLP itself: the smaller constraint violation on
+its grid, then the smaller objective F (ties keep the shifted plan). It
 refines with the current qdot0 and t_max = predicted time to contact - Ts -
 ``TIME_MARGIN``, verifies, asks for the earliest verified arrival when the
 deadline cannot be met, and falls back to the global solve (first period), then
@@ -22,6 +22,8 @@ import numpy as np
 
 from hfm_env.hfm_v0 import TF_RANGE, HFMEnv
 from planners.online import OnlinePlanner
+from planners.nlp import N_CON_ROWS
+from planners.nlp import ROWS as NLP_ROWS
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
 
@@ -183,33 +185,26 @@ class ReferencePolicy:
         return res.params
 
     def _better_guess(self, pb: Problem, *guesses: np.ndarray | None) -> np.ndarray | None:
-        """The guess with the smaller limit excess on an 11-point grid; ties go to the earlier one.
-
-        The shifted previous plan comes first: it continues a verified optimum, so the
-        predictor's guess replaces it only when it fits the current state better.
-        """
-        prm = self.planner.params
-        best, best_score = None, np.inf
-        s = np.linspace(0.0, 1.0, 11)[:, None]
+        """The guess that is better for the NLP: the smaller constraint violation on its grid,
+        then the smaller objective F; ties go to the earlier one (the shifted plan)."""
+        nlp = self.planner.nlp
+        b = nlp.bounds(pb)
+        ng = self.planner.config.n_grid
+        best, best_score = None, (np.inf, np.inf)
         for c in guesses:
             if c is None or not np.all(np.isfinite(c)):
                 continue
-            tf = float(min(max(c[-1], TF_RANGE[0]), TF_RANGE[1]))  # as the late path would take it
-            coeffs = _quintic(pb.q0, pb.qd0, pb.qc, c[0:6:2], c[1:6:2], tf)  # (6, 3)
-            t = s * tf
-            q = coeffs[0] + t * (coeffs[1] + t * (coeffs[2] + t * (coeffs[3] + t * (coeffs[4] + t * coeffs[5]))))
-            qd = coeffs[1] + t * (2 * coeffs[2] + t * (3 * coeffs[3] + t * (4 * coeffs[4] + t * 5 * coeffs[5])))
-            qdd = 2 * coeffs[2] + t * (6 * coeffs[3] + t * (12 * coeffs[4] + t * 20 * coeffs[5]))
-            excess = max(
-                float(np.max((q - prm.q_max) / (prm.q_max - prm.q_min))),
-                float(np.max((prm.q_min - q) / (prm.q_max - prm.q_min))),
-                float(np.max(np.abs(qd) / prm.qd_max)) - 1.0,
-                float(np.max(np.abs(qdd) / prm.qdd_max)) - 1.0,
-                float(np.max(np.abs(qdd[-1]) / self.planner.config.a_s)) - 1.0,
-            )
-            score = max(excess, 0.0)
+            c = np.asarray(c, dtype=float).copy()
+            c[-1] = min(max(c[-1], TF_RANGE[0]), pb.t_max)
+            z = self.planner.family.from_params(c)
+            rows = nlp.grid_values(pb, z)
+            g = rows[:N_CON_ROWS, :ng].ravel(order="F")
+            viol = float(np.max(np.maximum(b["lbg"] - g, g - b["ubg"]), initial=0.0))
+            tf = float(z[-1])
+            power = float(np.sqrt(max(tf * rows[NLP_ROWS["pow"], ng:] @ nlp.w_quad, 0.0)))
+            score = (max(viol, 0.0), pb.beta * pb.alpha * tf + (1 - pb.beta) * power)
             if score < best_score:
-                best, best_score = np.asarray(c, dtype=float), score
+                best, best_score = c, score
         return best
 
     def _refine(self, pb: Problem, guess: np.ndarray | None) -> Any:
