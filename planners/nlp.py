@@ -350,9 +350,23 @@ class TrajectoryNLP:
 
     def objective(self, problem: Problem, z: np.ndarray) -> tuple[float, float]:
         """(F, P) at ``z`` with the NLP's own quadrature."""
+        return self._objective(problem, z, self.grid_values(problem, z))
+
+    def merit(self, problem: Problem, z: np.ndarray) -> tuple[float, float]:
+        """(largest violation of the NLP's grid constraints, F) at ``z``, from one evaluation.
+
+        The violation is in the rows' normalised units (0 when every bound holds); used to
+        rank candidate warm starts.
+        """
         rows = self.grid_values(problem, z)
+        b = self.bounds(problem)
+        g = rows[:N_CON_ROWS, : self.config.n_grid].ravel(order="F")
+        viol = float(np.max(np.maximum(b["lbg"] - g, g - b["ubg"]), initial=0.0))
+        return max(viol, 0.0), self._objective(problem, z, rows)[0]
+
+    def _objective(self, problem: Problem, z: np.ndarray, rows: np.ndarray) -> tuple[float, float]:
         tf = float(z[-1])
-        power = float(np.sqrt(tf * rows[ROWS["pow"], self.config.n_grid :] @ self.w_quad))
+        power = float(np.sqrt(max(tf * rows[ROWS["pow"], self.config.n_grid :] @ self.w_quad, 0.0)))
         return problem.beta * problem.alpha * tf + (1 - problem.beta) * power, power
 
 

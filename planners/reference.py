@@ -22,8 +22,6 @@ import numpy as np
 
 from hfm_env.hfm_v0 import TF_RANGE, HFMEnv
 from planners.online import OnlinePlanner
-from planners.nlp import N_CON_ROWS
-from planners.nlp import ROWS as NLP_ROWS
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
 
@@ -40,14 +38,6 @@ TIME_MARGIN = 0.1
 SETTLE_RADIUS = 0.005
 #: ... corrections aim at the least power within windows of this length (s)
 SETTLE_TIME = 0.3
-
-
-def _quintic(q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray, c2: np.ndarray, c3: np.ndarray, tf: float) -> np.ndarray:
-    """Coefficients (6, 3), ascending powers, of the quintic with the end conditions q(tf) = qc, qd(tf) = 0."""
-    t2 = tf * tf
-    rest = qc - q0 - qd0 * tf - (c2 + c3 * tf) * t2
-    slope_tf = -(qd0 + 2 * c2 * tf + 3 * c3 * t2) * tf
-    return np.stack([q0, qd0, c2, c3, (5 * rest - slope_tf) / (t2 * t2), (slope_tf - 4 * rest) / (t2 * t2 * tf)])
 
 
 class ReferencePolicy:
@@ -187,22 +177,13 @@ class ReferencePolicy:
     def _better_guess(self, pb: Problem, *guesses: np.ndarray | None) -> np.ndarray | None:
         """The guess that is better for the NLP: the smaller constraint violation on its grid,
         then the smaller objective F; ties go to the earlier one (the shifted plan)."""
-        nlp = self.planner.nlp
-        b = nlp.bounds(pb)
-        ng = self.planner.config.n_grid
         best, best_score = None, (np.inf, np.inf)
         for c in guesses:
             if c is None or not np.all(np.isfinite(c)):
                 continue
             c = np.asarray(c, dtype=float).copy()
             c[-1] = min(max(c[-1], TF_RANGE[0]), pb.t_max)
-            z = self.planner.family.from_params(c)
-            rows = nlp.grid_values(pb, z)
-            g = rows[:N_CON_ROWS, :ng].ravel(order="F")
-            viol = float(np.max(np.maximum(b["lbg"] - g, g - b["ubg"]), initial=0.0))
-            tf = float(z[-1])
-            power = float(np.sqrt(max(tf * rows[NLP_ROWS["pow"], ng:] @ nlp.w_quad, 0.0)))
-            score = (max(viol, 0.0), pb.beta * pb.alpha * tf + (1 - pb.beta) * power)
+            score = self.planner.nlp.merit(pb, self.planner.family.from_params(c))
             if score < best_score:
                 best, best_score = c, score
         return best

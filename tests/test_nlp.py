@@ -117,3 +117,12 @@ def test_iteration_limit_is_a_validated_setting():
     bad = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], t_max=0.5)
     raw = nlp.solve(bad, np.array([0, 0, 0, 0, 0, 0, 0.5]))
     assert raw.iterations <= 2 and not raw.success
+
+
+def test_merit_is_zero_violation_for_an_optimum_and_positive_for_a_bad_guess(planner):
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
+    res = planner.solve(pb)
+    viol, f = planner.nlp.merit(pb, res.z)
+    assert viol == 0.0 and f == pytest.approx(planner.nlp.objective(pb, res.z)[0])
+    fast = planner.family.from_params(np.r_[0, 0, 0, 0, 0, 0, 0.3])  # far too fast for the limits
+    assert planner.nlp.merit(pb, fast)[0] > 0.5
