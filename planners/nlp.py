@@ -1,4 +1,4 @@
-"""The paper's NLP, Eq. (7)-(23), in casadi, solved by SQP (``sqpmethod`` + qpOASES).
+"""The paper's NLP, Eq. (7)-(23), in casadi, solved by SQP (``sqpmethod`` + DAQP).
 
 Reads like Section 4.3 of the paper::
 
@@ -62,9 +62,12 @@ _QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qpoases": {"printLevel": "none", "error_on_fail": False},
     "daqp": {"error_on_fail": False},
 }
+#: QP solvers whose casadi interface keeps state from one call to the next (see
+#: :class:`planners.problem.PlannerConfig`); their memory is rebound after a failed run
+STATEFUL_QPSOLS = frozenset({"qpoases"})
 _SQP_OPTIONS: dict[str, Any] = {
-    "qpsol": "qpoases",
-    "qpsol_options": _QP_OPTIONS["qpoases"],
+    "qpsol": "daqp",
+    "qpsol_options": _QP_OPTIONS["daqp"],
     "convexify_strategy": "eigen-clip",
     "max_iter": 60,
     "print_header": False,
@@ -323,10 +326,11 @@ class TrajectoryNLP:
             iterations=int(st.get("iter_count", 0)),
             t_ms=t_ms,
         )
-        if not raw.success:
-            # after a failed run qpOASES can keep a broken working set in the solver's memory,
-            # and every later run then stops at once with Non_Regular_Sensitivities: start
-            # from fresh memory (about 40 us)
+        if not raw.success and self.config.qpsol in STATEFUL_QPSOLS:
+            # qpOASES only: after a failed run it can keep a broken working set, and later
+            # runs then stop at once with Non_Regular_Sensitivities. Fresh outer memory
+            # (about 40 us) helps in that case but cannot reset the QP solver's own memory
+            # 0, which sqpmethod shares across all runs; DAQP (the default) has no such state
             self._bind_buffers()
         return raw
 

@@ -152,11 +152,11 @@ class OptimalPlanner:
         self.n_starts = n_starts
 
     def reset(self) -> None:
-        """Start from a fresh solver instance (loads the cached library, a few ms).
+        """Start from a fresh solver instance (loads the cached library, about 0.3 ms).
 
-        One instance's results depend on what it solved before at the 1e-6 level
-        (internal solver state); the database builder resets per row so that its
-        output is bit-identical whatever the order, the workers or the interruptions.
+        Not needed for history independence with the default QP solver (DAQP keeps no
+        state between calls; see :class:`planners.problem.PlannerConfig`). With the
+        stateful ``qpsol="qpoases"`` it is the only way to drop the QP solver's memory.
         """
         self.nlp = TrajectoryNLP(self.params, self.config, compile=self.nlp.compiled or None)
 

@@ -53,7 +53,15 @@ class PlannerConfig:
     tf_min : float
         Lower bound of tf in the NLP (s).
     qpsol : str
-        QP solver of the SQP (a casadi conic plugin: ``"qpoases"``, ``"daqp"``, ...).
+        QP solver of the SQP (a casadi conic plugin). Default ``"daqp"``: casadi sets
+        DAQP up afresh for every QP, so no solver state crosses from one request to the
+        next and the same request gives bit-identical results whatever the process
+        solved before. ``"qpoases"`` is about 20 % faster on cold solves but stateful:
+        casadi's ``sqpmethod`` always calls its QP solver with memory 0, and the
+        qpOASES interface hot-starts every QP after the first one from the previous
+        working set, across requests. Results then depend on history (about 1e-7), and
+        after about 1,250 hard requests the inherited state made every later solve
+        fail (``../shared/repro/planner-soak-3000.jsonl``, ``hfm bench soak``).
     max_iter : int
         SQP iteration limit. Converging solves need a handful (at most 18 in 3,400
         re-planning solves of HFM-v0); a lower limit bounds the time a hopeless
@@ -66,7 +74,7 @@ class PlannerConfig:
     n_quad: int = 10
     margin: float = 0.01
     tf_min: float = 0.05
-    qpsol: str = "qpoases"
+    qpsol: str = "daqp"
     max_iter: int = 60
 
     def __post_init__(self) -> None:

@@ -80,10 +80,14 @@ def test_cache_key_changes_with_the_model(planner):
     assert k1 != codegen.cache_key(model=planner.params.digest, n_grid=31)
 
 
-def test_a_failed_solve_leaves_no_trace():
-    """After a failed run the solver starts from fresh memory (qpOASES kept a broken working
-    set, and later runs then failed at once): the next run equals a fresh solver's, bit for bit.
+@pytest.mark.parametrize("qpsol", ["daqp", "qpoases"])
+def test_a_failed_solve_leaves_no_trace(qpsol):
+    """After a failed run the next run equals a fresh solver's, bit for bit (qpOASES kept a
+    broken working set, and later runs then failed at once; DAQP keeps no state).
     The two requests are re-planning states recorded from HFM-v0."""
+    from planners.problem import PlannerConfig
+
+    cfg = PlannerConfig(qpsol=qpsol)
     ok = Problem.make(
         [-0.7907898426055908, 0.567590057849884, -0.5252369046211243],
         [-0.15149760246276855, 0.09584985673427582, -1.4570841789245605],
@@ -100,8 +104,8 @@ def test_a_failed_solve_leaves_no_trace():
     )
     z_bad = [0.168497880674811, -0.18413788349138696, -0.12106496436156312, 0.13591784369562565]
     z_bad += [-0.4620465522568158, 0.1645628090203434, 0.6300000190734864]
-    fresh = TrajectoryNLP().solve(ok, np.array(z_ok))
-    nlp = TrajectoryNLP()
+    fresh = TrajectoryNLP(config=cfg).solve(ok, np.array(z_ok))
+    nlp = TrajectoryNLP(config=cfg)
     failed = nlp.solve(bad, np.array(z_bad))
     after = nlp.solve(ok, np.array(z_ok))
     assert fresh.success and not failed.success

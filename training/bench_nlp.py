@@ -274,7 +274,7 @@ def _slsqp_section(planner: OptimalPlanner, problems: list[Problem], single: lis
 
 
 def bench_nlp(
-    n: int = 200, seed: int = 0, slsqp: bool = True, max_starts: int = 14, qpsol: str = "qpoases"
+    n: int = 200, seed: int = 0, slsqp: bool = True, max_starts: int = 14, qpsol: str = "daqp"
 ) -> dict[str, Any]:
     """Run the benchmark and print its tables; returns the figures.
 

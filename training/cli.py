@@ -11,6 +11,7 @@ from typing import Any
 from hfm_env import __version__
 from hfm_env import cli as env_cli
 from planners import cli as planner_cli
+from planners.problem import PlannerConfig
 
 
 def info() -> dict[str, Any]:
@@ -91,7 +92,7 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
-    p.add_argument("--qpsol", default="qpoases", help="QP solver inside the SQP (default qpoases; e.g. daqp)")
+    p.add_argument("--qpsol", default=PlannerConfig().qpsol, help="QP solver inside the SQP (default %(default)s; e.g. qpoases)")
     p.set_defaults(func=_cmd_bench)
 
 
