@@ -41,8 +41,11 @@ def as_vectors(x: Any, name: str, dim: int = 3) -> np.ndarray:
         If ``x`` is not numeric, has the wrong shape, or holds NaN/inf.
     """
     try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "biufO":  # numpy would parse "1.5" and drop imaginary parts
+            raise TypeError(f"dtype {arr.dtype}")
+        arr = arr.astype(float, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{name} must be numeric with shape ({dim},) or (N, {dim}); got {x!r}") from exc
     if arr.ndim not in (1, 2) or arr.shape[-1] != dim:
         raise ValueError(f"{name} must have shape ({dim},) or (N, {dim}); got shape {arr.shape}")
@@ -105,12 +108,43 @@ def positive_scalar(x: Any, name: str, unit: str) -> float:
     float
     """
     try:
+        if isinstance(x, str | bytes):
+            raise TypeError("a string is not a number")
         val = float(x)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{name} must be a number in (0, inf) {unit}; got {x!r}") from exc
     if not np.isfinite(val) or val <= 0.0:
         raise ValueError(f"{name} must be in (0, inf) {unit}; got {val!r}")
     return val
+
+
+def positive_array(x: Any, name: str, unit: str) -> np.ndarray:
+    """Return ``x`` (a number or an array of numbers) as a float array, raising unless all are finite and > 0.
+
+    Parameters
+    ----------
+    x : float or array_like
+        The value(s) to check.
+    name : str
+        Argument name used in the message.
+    unit : str
+        Unit of the values, used in the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        Same shape as ``x`` (0-d for a number).
+    """
+    try:
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "biufO":
+            raise TypeError(f"dtype {arr.dtype}")
+        arr = arr.astype(float, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be in (0, inf) {unit}; got {x!r}") from exc
+    if arr.size == 0 or not (np.isfinite(arr).all() and (arr > 0.0).all()):
+        raise ValueError(f"{name} must be in (0, inf) {unit}; got {x!r}")
+    return arr
 
 
 def count(n: Any, name: str = "n") -> int:

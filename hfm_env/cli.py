@@ -6,12 +6,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
 import numpy as np
 
+from hfm_env import _json as strict_json
 from hfm_env.model import HFMParams, default_params
 
 
@@ -55,7 +55,7 @@ def robot_info(params: HFMParams | None = None) -> dict[str, Any]:
 
 def _print_info(info: dict[str, Any], as_json: bool) -> None:
     if as_json:
-        print(json.dumps(info, indent=2))
+        print(strict_json.dumps(info, indent=2))
         return
     lim = info["limits"]
     deg = np.degrees
@@ -94,7 +94,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
 
     q = sample_configurations(args.region, args.n, args.seed)
     if args.json:
-        print(json.dumps(q.tolist()))
+        print(strict_json.dumps(q.tolist()))
     else:
         print(f"{args.n} configurations from {args.region} (seed {args.seed}), rad:")
         for row in q:

@@ -13,7 +13,7 @@ from gymnasium import spaces, utils
 
 from hfm_env.hand import Reach, Tracker, sample_reach
 from hfm_env.kinematics import inverse_kinematics
-from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params
+from hfm_env.model import SCENE_XML, SP_TOLERANCE, TIP_SITE, HFMParams, default_params
 from hfm_env.workspace import sample_initial_configurations
 
 #: physical ranges of the action (the paper's C): c2 (rad/s^2), c3 (rad/s^3), tf (s)
@@ -106,7 +106,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
     where ``dP`` is the increase of the executed motion's P (Eq. 9, so the episode's sum is
     the paper's F of the executed motion), ``T_moving`` is T while the arm is moving, and
     ``share_k`` the share of simulation steps with a safety violation of kind k (tip speed
-    above Vs, torque saturation, joint limit, button in the prohibited area SP), weights
+    above Vs, torque saturation, joint limit, button in the prohibited area SP: more than
+    ``SP_TOLERANCE`` = 1 mm beyond the panel plane, as for the planner), weights
     ``w_k = 10``. At contact: +50 on success, -50 otherwise, so that succeeding outweighs
     any episode's cost (F of a typical reach is about 20).
 
@@ -240,8 +241,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._obs_low, self._obs_high = low, high
         self.tracker = Tracker(prm.panel, noise=self.hand_noise)
         self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6
-        # the button is in SP when its signed distance to the panel plane exceeds the tolerance
-        self._sp_level = float(prm.panel.center @ prm.panel.normal) + self.tolerance
+        # the button is in SP beyond SP_TOLERANCE (PanelArea.in_prohibited, the planner's definition too)
+        self._sp_level = float(prm.panel.center @ prm.panel.normal) + SP_TOLERANCE
         self._renderer: Any = None
         self._viewer: Any = None
         self.reach: Reach | None = None
@@ -281,6 +282,12 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        accepted: tuple[str, ...] = ()  # the option keys reset reads (none so far)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None; got {options!r}")
+        unknown = sorted(map(repr, set(options or {}) - set(accepted)))
+        if unknown:
+            raise ValueError(f"options has unknown keys {', '.join(unknown)}; accepted: {list(accepted) or 'none'}")
         super().reset(seed=seed)
         self.reach = sample_reach(self.np_random, self.difficulty, self.params)
         q0 = sample_initial_configurations(1, int(self.np_random.integers(2**31)), self.params)[0]
@@ -301,7 +308,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.reach is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(-1)
+        try:
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be 7 finite numbers in [-1, 1]; got {action!r}") from exc
         if a.shape != (7,):
             raise ValueError(f"action must be 7 finite numbers in [-1, 1]; got {action!r}")
         if not np.abs(a).max() <= 1.0:  # one reduction in the usual case; NaN lands here too
@@ -456,6 +466,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
             "v_ee": int(np.count_nonzero(np.einsum("ij,ij->i", vs, vs) > prm.v_max_ee**2)),
             "torque": int(np.count_nonzero(saturated.any(axis=1))),
             "joint_limit": int(np.count_nonzero(((qs < self._q_lo) | (qs > self._q_hi)).any(axis=1))),
+            # = PanelArea.in_prohibited(tips), in one product
             "prohibited": int(np.count_nonzero(tips @ prm.panel.normal > self._sp_level)),
         }
 

@@ -93,6 +93,14 @@ class LinkInertia:
     armature: float = 0.0
 
 
+#: The button is in the user's area SP (prohibited) when it lies more than this (m) beyond the
+#: panel plane, on the user's side. The one definition of SP: HFM-v0 counts violations with it,
+#: the planner's keep-out constraint and its verifier use it. 1 mm allows for the controller's
+#: tracking error (micrometres) and the verifier's between-samples bound; the button's contact
+#: point itself lies on the plane (distance 0).
+SP_TOLERANCE = 1e-3
+
+
 @dataclass(frozen=True, eq=False)
 class PanelArea:
     """The control-panel area SC: a rectangle in the DH base frame.
@@ -173,6 +181,22 @@ class PanelArea:
         """
         rel = np.asarray(p, dtype=float) - self.center
         return np.stack([rel @ self.u_axis, rel @ self.v_axis, rel @ self.normal], axis=-1)
+
+    def signed_distance(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance of points ``p`` (..., 3) to the panel plane (m): > 0 on the user's side."""
+        return np.asarray(p, dtype=float) @ self.normal - float(self.normal @ self.center)
+
+    def in_prohibited(self, p: np.ndarray) -> np.ndarray:
+        """Whether points ``p`` (..., 3) lie in SP: more than :data:`SP_TOLERANCE` beyond the plane.
+
+        Examples
+        --------
+        >>> from hfm_env import default_params
+        >>> panel = default_params().panel
+        >>> bool(panel.in_prohibited(panel.center)), bool(panel.in_prohibited(panel.center + 0.002 * panel.normal))
+        (False, True)
+        """
+        return self.signed_distance(p) > SP_TOLERANCE
 
 
 @dataclass(frozen=True, eq=False)

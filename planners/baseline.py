@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env._validate import as_vectors
+from hfm_env._validate import as_vectors, positive_array, positive_scalar
 
 
 class MinJerkPredictor:
@@ -30,9 +30,7 @@ class MinJerkPredictor:
     fitted = True
 
     def __init__(self, t_fixed: float | None = None) -> None:
-        if t_fixed is not None and not t_fixed > 0:
-            raise ValueError(f"t_fixed must be in (0, inf) s; got {t_fixed!r}")
-        self.t_fixed = t_fixed
+        self.t_fixed = None if t_fixed is None else positive_scalar(t_fixed, "t_fixed", "s")
 
     def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
         """The paper's C (SI) of the minimum-jerk quintic, (7,) or (N, 7).
@@ -50,12 +48,10 @@ class MinJerkPredictor:
         if a.shape != c.shape:
             raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {c.shape}")
         a2, c2 = np.atleast_2d(a), np.atleast_2d(c)
-        tf = np.broadcast_to(
-            np.asarray(self.t_fixed if self.t_fixed is not None else (2.0 if t_max is None else t_max), dtype=float),
-            (len(a2),),
-        )
-        if not np.all(tf > 0):
-            raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
+        t = self.t_fixed if self.t_fixed is not None else 2.0
+        if self.t_fixed is None and t_max is not None:
+            t = positive_array(t_max, "t_max", "s")
+        tf = np.broadcast_to(np.asarray(t, dtype=float), (len(a2),))
         out = np.zeros((len(a2), 7))
         out[:, 1:6:2] = 10.0 * (c2 - a2) / tf[:, None] ** 3
         out[:, 6] = tf

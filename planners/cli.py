@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env import _json as strict_json
 from planners import problem as pdefs
 
 
@@ -75,19 +76,19 @@ def _run_requests(args: argparse.Namespace, run: Any, stages: bool = False) -> i
     """Shared body of ``hfm solve`` and ``hfm plan``: one request from the options, or a batch file."""
     if args.batch:
         return _batch(args.batch, run)
-    if args.q0 is None or args.qc is None:
-        raise ValueError("--q0 and --qc are required (or --batch FILE)")
     fields = {"q0": args.q0, "qc": args.qc, "qd0": args.qd0, "beta": args.beta, "t_max": args.t_max}
     try:
+        if args.q0 is None or args.qc is None:
+            raise ValueError("--q0 and --qc are required (or --batch FILE)")
         pb = _request({k: v for k, v in fields.items() if v is not None})
     except ValueError as exc:
         if args.json:
-            print(json.dumps(_invalid(str(exc), fields)))
+            print(strict_json.dumps(_invalid(str(exc), fields)))
             return 2
         raise
     res = run(pb)
     if args.json:
-        print(json.dumps(res.to_json()))
+        print(strict_json.dumps(res.to_json()))
     else:
         print(_summary(res))
         if stages:
@@ -109,8 +110,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 def _batch(file: str, run: Any) -> int:
     """One JSON request per line in ``file``; one JSON result per line on stdout."""
-    with open(file) as fh:
-        lines = fh.read().splitlines()
+    # JSON Lines: UTF-8, split at newlines only (str.splitlines also splits at U+2028, U+0085, ...,
+    # which JSON strings may hold); undecodable bytes make that line invalid, not the whole batch
+    with open(file, encoding="utf-8", errors="replace") as fh:
+        lines = fh.read().split("\n")
     for n, line in enumerate(lines, 1):
         if not line.strip():
             continue
@@ -118,15 +121,15 @@ def _batch(file: str, run: Any) -> int:
             fields = json.loads(line)
             if not isinstance(fields, dict):
                 raise ValueError("each line must be a JSON object")
-        except (json.JSONDecodeError, ValueError) as exc:
-            print(json.dumps(_invalid(f"line {n}: {exc}")))
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; RecursionError: nesting
+            print(strict_json.dumps(_invalid(f"line {n}: {exc}")))
             continue
         try:
             pb = _request(fields)
         except (ValueError, TypeError) as exc:
-            print(json.dumps(_invalid(f"line {n}: {exc}", fields)))
+            print(strict_json.dumps(_invalid(f"line {n}: {exc}", fields)))
             continue
-        print(json.dumps(run(pb).to_json()), flush=True)
+        print(strict_json.dumps(run(pb).to_json()), flush=True)
     return 0
 
 

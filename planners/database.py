@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env import _json as strict_json
 from hfm_env.model import HFMParams, default_params
 from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners import codegen
@@ -131,7 +132,7 @@ class Database:
         """Write atomically to ``path`` (.npz)."""
         path = pathlib.Path(path)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+        atomic_savez(path, meta=np.array(strict_json.dumps(self.meta, sort_keys=True)), **arrays)
         return path
 
 
@@ -382,7 +383,7 @@ def open_parts(out: pathlib.Path, meta: dict[str, Any]) -> pathlib.Path:
                 "remove it or use the same arguments"
             )
     else:
-        meta_file.write_text(json.dumps(meta, sort_keys=True))
+        meta_file.write_text(strict_json.dumps(meta, sort_keys=True))
     return parts
 
 

@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env._validate import as_vectors
+from hfm_env import _json as strict_json
+from hfm_env._validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
 
 #: feature sets and their sizes
@@ -134,9 +135,12 @@ class NeuralPredictor:
         numpy.ndarray
             The paper's C (c2_1, c3_1, ..., tf), SI.
         """
-        if t_max is not None and not np.all(np.asarray(t_max, dtype=float) > 0):
-            raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
-        one = np.ndim(q0) == 1
+        if t_max is not None:
+            t_max = positive_array(t_max, "t_max", "s")
+        try:
+            one = np.ndim(q0) == 1
+        except ValueError:  # a ragged sequence: features() names it
+            one = False
         if one:  # the hot path: no validation beyond shapes, no allocation of batches
             x = self._one_features(q0, qc, qd0, t_max)
         else:
@@ -155,15 +159,22 @@ class NeuralPredictor:
         return h
 
     def _one_features(self, q0: Any, qc: Any, qd0: Any, t_max: Any) -> np.ndarray:
-        a, c = np.asarray(q0, dtype=float), np.asarray(qc, dtype=float)
+        replan = self.inputs != "q0,qc"
+        try:
+            a, c = np.asarray(q0, dtype=float), np.asarray(qc, dtype=float)
+            v = np.asarray(qd0, dtype=float) if replan and qd0 is not None else np.zeros(3)
+        except (TypeError, ValueError, OverflowError):
+            self.features(q0, qc, qd0, t_max)  # raises, naming the argument
+            raise
         if a.shape != (3,) or c.shape != (3,):
             raise ValueError(f"q0 and qc must have shape (3,); got {a.shape} and {c.shape}")
-        if self.inputs == "q0,qc":
-            return np.concatenate([a, c])
-        v = np.zeros(3) if qd0 is None else np.asarray(qd0, dtype=float)
         if v.shape != (3,):
             raise ValueError(f"qd0 must have shape (3,); got {v.shape}")
-        return np.concatenate([a, v, c, [2.0 if t_max is None else float(t_max)]])
+        x = np.concatenate([a, v, c, [2.0 if t_max is None else float(t_max)]]) if replan else np.concatenate([a, c])
+        if not np.isfinite(x).all():
+            self.features(q0, qc, qd0, t_max)  # raises, naming the non-finite argument
+            raise ValueError(f"q0, qc and qd0 must be finite; got {q0!r}, {qc!r}, {qd0!r}")
+        return x
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | pathlib.Path) -> pathlib.Path:
@@ -188,7 +199,7 @@ class NeuralPredictor:
         }
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
-        save_file(tensors, str(tmp), metadata={"hfm": json.dumps(header, sort_keys=True)})
+        save_file(tensors, str(tmp), metadata={"hfm": strict_json.dumps(header, sort_keys=True)})
         mask = os.umask(0)  # safetensors writes 0600; give the file the usual permissions
         os.umask(mask)
         tmp.chmod(0o666 & ~mask)

@@ -40,7 +40,7 @@ import numpy as np
 
 from hfm_env.dynamics import rnea
 from hfm_env.kinematics import forward_kinematics_casadi, jacobian_casadi
-from hfm_env.model import HFMParams, default_params
+from hfm_env.model import SP_TOLERANCE, HFMParams, default_params
 from planners import codegen
 from planners.problem import PlannerConfig, Problem
 from planners.trajectory import Quintic, TrajectoryFamily
@@ -51,16 +51,21 @@ ROWS = {"q": slice(0, 3), "qd": slice(3, 6), "qdd": slice(6, 9), "tau": slice(9,
 N_ROWS = 15
 N_CON_ROWS = 14  # rows that are constrained (all but the power)
 N_PARAM = 27
-#: SP distance margin (m) per unit of the relative margin. Zero: the button must end on the
-#: panel plane at rest, so near tf it approaches as d(t) ~ d''(tf) (t - tf)^2 / 2, and any
-#: margin at the last grid points would demand a large end acceleration (a_s bounds it)
-SP_MARGIN_PER_UNIT = 0.0
+#: The keep-out row on the NLP's grid: d <= SP_TOLERANCE / 2 - SP_MARGIN_PER_UNIT * margin (m),
+#: i.e. 0.25 mm at the default margin, 0 and -0.5 mm at the planner's 2x and 4x re-solves. The
+#: verifier allows SP_TOLERANCE (1 mm) in continuous time. The button must end on the panel
+#: plane at rest, so near tf it approaches as d(t) ~ d''(tf) (t - tf)^2 / 2, and a large margin
+#: at the last grid points would demand a large end acceleration (a_s bounds it)
+SP_MARGIN_PER_UNIT = 0.025
 #: joint-range tightening per unit of relative margin (rad): margin 0.01 -> 0.005 rad
 Q_MARGIN_PER_UNIT = 0.5
 
 _QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qpoases": {"printLevel": "none", "error_on_fail": False},
-    "daqp": {"error_on_fail": False},
+    # DAQP's default primal tolerance (1e-6, absolute) is coarse against the keep-out row's
+    # bound (0.25 mm): the SQP then stalls at its iteration limit on re-planning requests that
+    # qpOASES solves in a few iterations (23 of 445 HFM-v0 refinements); 1e-9 solves 22 of them
+    "daqp": {"error_on_fail": False, "daqp": {"primal_tol": 1e-9}},
 }
 #: QP solvers whose casadi interface keeps state from one call to the next (see
 #: :class:`planners.problem.PlannerConfig`); their memory is rebound after a failed run
@@ -250,7 +255,7 @@ class TrajectoryNLP:
         lbg[6:12, :], ubg[6:12, :] = -(1 - m), 1 - m
         ubg[ROWS["v2"], inner] = (1 - m) ** 2
         if keep_out:
-            ubg[ROWS["sp"], inner] = -SP_MARGIN_PER_UNIT * m
+            ubg[ROWS["sp"], inner] = 0.5 * SP_TOLERANCE - SP_MARGIN_PER_UNIT * m
         a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / prm.qdd_max)
         lbg[ROWS["qdd"], -1], ubg[ROWS["qdd"], -1] = -a_end, a_end
         lbg, ubg = lbg.ravel(order="F"), ubg.ravel(order="F")

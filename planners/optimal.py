@@ -353,7 +353,11 @@ class OptimalPlanner:
         """
         if mode not in ("feasibility", "warm"):
             raise ValueError(f"mode must be one of ['feasibility', 'warm']; got {mode!r}")
-        guess = np.asarray(guess, dtype=float)
+        try:
+            guess = np.asarray(guess, dtype=float)
+        except (TypeError, ValueError) as exc:
+            msg = f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}"
+            raise ValueError(msg) from exc
         if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)):
             raise ValueError(f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}")
         if not 0 < guess[-1]:

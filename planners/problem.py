@@ -246,8 +246,10 @@ def _ro(a: np.ndarray) -> np.ndarray:
 
 def _scalar(x: Any, name: str) -> float:
     try:
+        if isinstance(x, str | bytes | bool | np.bool_):  # float() would take "0.5" and True
+            raise TypeError(f"{type(x).__name__} is not a number")
         v = float(x)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{name} must be a finite number; got {x!r}") from exc
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number; got {v!r}")

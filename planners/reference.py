@@ -33,6 +33,8 @@ ONLINE_MAX_ITER = 20
 #: errs by up to about 0.05 s in the last half second, and arriving exactly at the deadline
 #: leaves no room for the tracking error
 TIME_MARGIN = 0.1
+#: starts of the global fallback solve
+RESCUE_STARTS = 4
 #: once the button is this close to the predicted contact point (m) at the end of a
 #: motion (and until it is twice as far) ...
 SETTLE_RADIUS = 0.005
@@ -79,6 +81,9 @@ class ReferencePolicy:
         # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s)
         config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0])
         self.planner = planner or OptimalPlanner(config=config)
+        #: the same planner with the full SQP iteration limit, for the global fallback
+        full = self.planner.config.replace(max_iter=PlannerConfig().max_iter)
+        self.rescue = OptimalPlanner(self.planner.params, full)
         if predictor is None:
             self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
         else:
@@ -142,9 +147,10 @@ class ReferencePolicy:
                 self._settle_until = elapsed + SETTLE_TIME
             t_max, beta = max(self._settle_until - elapsed, TF_RANGE[0]), 0.0
         # keep the button out of the user's area SP, unless it is already there (then the
-        # constraint cannot hold at the start; the plan brings it back to the panel)
-        panel = prm.panel
-        keep_out = float(panel.normal @ (obs[st["tip"]] - panel.center)) <= 0.0
+        # constraint cannot hold at the start; the plan brings it back to the panel). SP is the
+        # env's and the verifier's one definition (PanelArea.in_prohibited): a test "d <= 0" here
+        # dropped the constraint as soon as the button touched the plane (seed 200014)
+        keep_out = not bool(prm.panel.in_prohibited(obs[st["tip"]]))
         try:
             pb = Problem.make(
                 q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm, keep_out=keep_out
@@ -159,17 +165,18 @@ class ReferencePolicy:
         late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6
         reachable = not late_running and min_time_bound(q, qc, qd, prm.qd_max, prm.qdd_max) <= t_max
         res, path = (self._refine(pb, guess) if reachable else None), "refine"
+        # the deadline cannot be met (the tracker's early tc is often short, or the arm is
+        # late): arrive as early as the limits allow (settled: with the least power), verified
+        late = pb.replace(beta=0.0 if settled else 1.0, t_max=TF_RANGE[1])
         if (res is None or not res.feasible) and t_max < TF_RANGE[1]:
-            # the deadline cannot be met (the tracker's early tc is often short, or the arm is
-            # late): arrive as early as the limits allow, still verified
-            late_beta = 0.0 if settled else 1.0
-            late = pb.replace(beta=late_beta, t_max=TF_RANGE[1])
             res, path = self._refine(late, guess), "refine-late"
-            pb = late
-        if (res is None or not res.feasible) and shifted is None:
-            res, path = self._executable(self.planner.solve(pb, starts=2)), "fallback-global"
         if res is None or not res.feasible:
-            return self._keep(shifted, "fallback", pb.replace(t_max=TF_RANGE[1]))
+            # no local solve worked: the global multi-start of the earliest arrival, with the
+            # full iteration limit (a few ms, in about 1 % of the periods). It finds a verified
+            # plan in nearly every period where the refinements fail (measured at difficulty 2)
+            res, path = self._executable(self.rescue.solve(late, starts=RESCUE_STARTS)), "fallback-global"
+        if res is None or not res.feasible:
+            return self._keep(shifted, "fallback", late)
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = (res.trajectory.coeffs[0].copy(), res.params.copy(), elapsed)
         return res.params

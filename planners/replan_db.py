@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env import _json as strict_json
 from hfm_env.model import HFMParams, default_params
 from planners import codegen
 from planners.database import (
@@ -115,7 +116,7 @@ class ReplanDatabase:
         """Write atomically to ``path`` (.npz)."""
         path = pathlib.Path(path)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        atomic_savez(path, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+        atomic_savez(path, meta=np.array(strict_json.dumps(self.meta, sort_keys=True)), **arrays)
         return path
 
 

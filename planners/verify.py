@@ -24,7 +24,7 @@ import numpy as np
 
 from hfm_env.dynamics import rnea
 from hfm_env.kinematics import forward_kinematics_casadi, jacobian_casadi
-from hfm_env.model import HFMParams, default_params
+from hfm_env.model import SP_TOLERANCE, HFMParams, default_params
 from planners import codegen
 from planners.problem import PlannerConfig, Problem
 from planners.trajectory import PolynomialTrajectory
@@ -35,9 +35,8 @@ LIMIT_KEYS = ("q", "qd", "qdd", "tau", "tf", "qdd_end", "v_ee")
 SP_KEY = "sp"
 #: rows of the dense function: tau (3), |v|^2, power^2, button position (3)
 N_DENSE_ROWS = 8
-#: SP intrusion (m) tolerated: the bound between samples, h^2/8 max|d''|, of a grid-constrained
-#: motion (d <= 0 at the NLP's 21 points) is about 0.3 mm for a 1 s motion
-SP_TOL = 1e-3
+#: SP intrusion (m) tolerated: the one definition of SP, :data:`hfm_env.model.SP_TOLERANCE`
+SP_TOL = SP_TOLERANCE
 
 
 @dataclass
@@ -282,10 +281,10 @@ class Verifier:
         power = float(np.sqrt(max(_simpson(rows[4], h), 0.0)))
         if problem.keep_out:
             # the signed distance to the panel plane is smooth: the same h^2/8 bound
-            panel = prm.panel
-            dist = panel.normal @ rows[5:8] - float(panel.normal @ panel.center)
+            # (violation: the worst distance beyond the plane minus SP_TOL, <= 0 when out of SP)
+            dist = prm.panel.signed_distance(rows[5:8].T)
             i = int(dist.argmax())
-            viol[SP_KEY] = float(dist[i] + np.abs(np.diff(dist, 2)).max() / 8.0)
+            viol[SP_KEY] = float(dist[i] + np.abs(np.diff(dist, 2)).max() / 8.0) - SP_TOL
             when[SP_KEY] = float(ts[i])
         # boundary conditions
         bc = np.concatenate(
@@ -295,7 +294,7 @@ class Verifier:
         scale = limit_scales(prm, problem.t_max, max(self.config.a_s, 1.0), q_scale=1.0)
         ok = all(viol[k] <= tol * scale[k] for k in LIMIT_KEYS) and boundary <= 1e-7 and tf > 0
         if problem.keep_out:
-            ok = ok and viol[SP_KEY] <= SP_TOL
+            ok = ok and viol[SP_KEY] <= 0.0
         keys = (*LIMIT_KEYS, SP_KEY) if problem.keep_out else LIMIT_KEYS
         return Verification(
             feasible=bool(ok),

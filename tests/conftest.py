@@ -56,3 +56,25 @@ def table5_case():
     from planners.table5 import Q0, QC
 
     return np.array(Q0), np.array(QC)
+
+
+# hypothesis profiles (tests/test_properties.py): "ci", the default, is bounded and deterministic;
+# "long" explores more, e.g. HYPOTHESIS_PROFILE=long python -m pytest tests/test_properties.py
+try:
+    from hypothesis import HealthCheck, settings
+except ImportError:  # hypothesis is a dev extra; test_properties.py skips without it
+    pass
+else:
+    import os
+
+    settings.register_profile(
+        "ci",
+        max_examples=40,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        print_blob=True,
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+    settings.register_profile("long", max_examples=500, deadline=None, database=None, print_blob=True)
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

@@ -151,6 +151,7 @@ def test_keep_out_plans_stay_in_se_and_the_verifier_catches_intrusions(planner, 
     ``keep_out`` the plan stays behind it (dense check, independent of the NLP grid), and
     the verifier refuses the unconstrained plan for a keep-out request."""
     from hfm_env.kinematics import forward_kinematics
+    from hfm_env.model import SP_TOLERANCE
     from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 
     panel = params.panel
@@ -169,10 +170,13 @@ def test_keep_out_plans_stay_in_se_and_the_verifier_catches_intrusions(planner, 
             continue
         crossing += 1
         kept = planner.solve(Problem.make(q0, qc, params=params, keep_out=True))
-        assert kept.feasible and intrusion(kept) <= 1e-3
-        assert kept.violations["sp"] <= 1e-3 and "sp" not in free.violations
+        assert kept.feasible and intrusion(kept) <= SP_TOLERANCE
+        tips = forward_kinematics(kept.trajectory.evaluate(np.linspace(0, kept.tf, 2001)), params)
+        assert not panel.in_prohibited(tips).any()
+        # violations are the amount beyond SP (<= 0 when out of it), as for every other limit
+        assert kept.violations["sp"] <= 0.0 and "sp" not in free.violations
         check = planner.verifier.check(free.trajectory, Problem.make(q0, qc, params=params, keep_out=True))
-        assert not check.feasible and check.violations["sp"] >= 0.01 - 1e-9
+        assert not check.feasible and check.violations["sp"] >= 0.01 - SP_TOLERANCE - 1e-9
         if crossing == 3:
             break
     assert crossing == 3

@@ -34,6 +34,22 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.episodes is None:  # --episodes: compare 20, soak 2000
+        args.episodes = 2000 if args.what == "soak" else 20
+    if args.what == "soak":
+        from training.bench_soak import bench_soak
+
+        res = bench_soak(
+            requests=args.requests,
+            block=args.block,
+            seed=args.seed,
+            fresh_blocks=args.fresh_blocks,
+            qpsol=args.qpsol,
+            target=args.target,
+            episodes=args.episodes,
+            out=args.out,
+        )
+        return 130 if res["interrupted"] else 0
     if args.what == "env":
         from training.rollout import bench_env
 
@@ -74,12 +90,19 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print tables (nlp: planner speed and optimality)")
     p.add_argument(
         "what",
-        choices=["nlp", "paper", "env", "compare"],
-        help="nlp: planner; paper: Tables 6-8, Figs 12-14; env: HFM-v0 steps/s; compare: every method side by side",
+        choices=["nlp", "paper", "env", "compare", "soak"],
+        help="nlp: planner; paper: Tables 6-8, Figs 12-14; env: HFM-v0 steps/s; compare: every method side by side; "
+        "soak: long runs in one process (feasibility, latency, memory, history independence)",
     )
     p.add_argument("--steps", type=int, default=3000, help="env: steps with random actions (reference: a fifth)")
     p.add_argument("--inputs", type=int, default=500, help="paper, compare: fresh inputs (default 500)")
-    p.add_argument("--episodes", type=int, default=20, help="compare: HFM-v0 episodes per policy (default 20)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="compare: HFM-v0 episodes per policy (default 20); soak --target policy: episodes (default 2000)",
+    )
+    _register_soak_options(p)
     p.add_argument(
         "--replan-episodes",
         dest="replan_episodes",
@@ -87,13 +110,41 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
         default=20,
         help="compare: held-out episodes whose re-planning requests are evaluated (default 20)",
     )
-    p.add_argument("--out", default=None, help="paper, compare: output folder (default bench_paper, bench_compare)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="paper, compare: output folder (default bench_paper, bench_compare); soak: JSON file (optional)",
+    )
     p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
     p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
-    p.add_argument("--qpsol", default=PlannerConfig().qpsol, help="QP solver inside the SQP (default %(default)s; e.g. qpoases)")
+    p.add_argument(
+        "--qpsol", default=PlannerConfig().qpsol, help="QP solver inside the SQP (default %(default)s; e.g. qpoases)"
+    )
     p.set_defaults(func=_cmd_bench)
+
+
+def _register_soak_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``hfm bench soak`` only (see :mod:`training.bench_soak`)."""
+    g = p.add_argument_group("soak")
+    g.add_argument("--requests", type=int, default=100_000, help="soak: requests, in order (default 100000)")
+    g.add_argument(
+        "--block", type=int, default=None, help="soak: requests per block (default 1000; policy: episodes, 100)"
+    )
+    g.add_argument(
+        "--fresh-blocks",
+        dest="fresh_blocks",
+        type=int,
+        default=5,
+        help="soak: blocks re-run in a fresh process (first, last, evenly between; default 5)",
+    )
+    g.add_argument(
+        "--target",
+        choices=["planner", "online", "policy", "all"],
+        default="planner",
+        help="soak: OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds 500000 + --seed on), or all",
+    )
 
 
 def _cmd_train_regressor(args: argparse.Namespace) -> int:
