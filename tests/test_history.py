@@ -1,0 +1,76 @@
+"""The planner's results do not depend on what the same instance solved before.
+
+The old defect (issue 10): casadi's ``sqpmethod`` calls its QP solver with memory 0 on
+every run, and the qpOASES interface hot-starts every QP after the first from the previous
+working set, across requests. A long run inherited a broken state and every later solve
+failed (``../shared/repro/planner-soak-3000.jsonl``: 0 feasible per 300 after about
+request 1,250). ``tests/data/qpoases_poison_8.jsonl`` holds 8 of those requests (lines
+386, 389, 390, 393-395, 556 and 557 of the repro file, found by delta debugging of its
+shortest failing prefix, 1,277 requests): after them a qpOASES planner fails the README's
+example request, which a fresh one solves. The default QP solver, DAQP, keeps no state.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from planners.cli import _request
+from planners.optimal import OptimalPlanner
+from planners.problem import PlannerConfig, Problem
+
+POISON = pathlib.Path(__file__).parent / "data" / "qpoases_poison_8.jsonl"
+PROBE = Problem.make(q0=[-0.3, -0.2, -1.7], qc=[1.3, 0.5, -0.9], beta=0.5)
+
+
+def _requests() -> list[Problem]:
+    return [_request(json.loads(line)) for line in POISON.read_text().splitlines()]
+
+
+def _same(a, b) -> bool:
+    if a.status != b.status or (a.params is None) != (b.params is None):
+        return False
+    return a.params is None or float(np.max(np.abs(a.params - b.params))) <= 1e-9
+
+
+def test_the_poison_sequence_still_trips_the_stateful_qpoases_solver():
+    """Guards the regression test below: with qpOASES the 8 requests break the instance.
+    (If an upgrade of casadi fixes its qpOASES state, this test says so.)"""
+    fresh = OptimalPlanner(config=PlannerConfig(qpsol="qpoases")).solve(PROBE)
+    assert fresh.feasible
+    planner = OptimalPlanner(config=PlannerConfig(qpsol="qpoases"))
+    for pb in _requests():
+        planner.solve(pb)
+    assert not planner.solve(PROBE).feasible
+
+
+def test_after_the_poison_sequence_the_default_planner_answers_as_a_fresh_one():
+    fresh = OptimalPlanner().solve(PROBE)
+    planner = OptimalPlanner()
+    for pb in _requests():
+        planner.solve(pb)
+    after = planner.solve(PROBE)
+    assert fresh.feasible and after.feasible
+    np.testing.assert_array_equal(after.params, fresh.params)
+
+
+@pytest.mark.parametrize("mode", ["solve", "feasibility", "warm"])
+def test_a_sequence_replayed_in_another_order_gives_the_same_results(mode):
+    """Same request, same result (parameters to 1e-9, same status) whatever came before."""
+    pbs = [*_requests(), PROBE]
+    guess = np.array([1.0, -1.0, 1.0, -1.0, 0.0, 0.5, 1.5])
+
+    def run(order):
+        planner = OptimalPlanner()
+        out = {}
+        for i in order:
+            pb = pbs[i]
+            out[i] = planner.solve(pb) if mode == "solve" else planner.refine(pb, guess, mode=mode)
+        return out
+
+    forward, backward = run(range(len(pbs))), run(reversed(range(len(pbs))))
+    bad = [i for i in forward if not _same(forward[i], backward[i])]
+    assert not bad, [(i, forward[i].status, backward[i].status) for i in bad]
