@@ -26,6 +26,8 @@ KP = 900.0  # 1/s^2
 KD = 60.0  # 1/s
 #: per-period penalty weights (each times the share of simulation steps in violation)
 PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
+#: the button counts as at rest at contact below this tip speed (m/s)
+REST_SPEED = 0.05
 #: terminal reward: +/- this at contact; it outweighs any episode's cost (F of a typical reach: about 20)
 SUCCESS_REWARD = 50.0
 
@@ -117,7 +119,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     ## Episode End
     Terminated at the true contact time. Success: the button is within
-    ``success_tolerance`` of the true contact point, slower than 0.05 m/s, and arrived
+    ``success_tolerance`` of the true contact point, slower than ``REST_SPEED`` = 0.05 m/s, and arrived
     (entered the tolerance for good) at least ``t_s`` earlier. Truncated by
     ``max_episode_steps`` (300 periods, 6 s, in the registration).
 
@@ -484,7 +486,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     def _success(self) -> bool:
         if self._arrived_at is None:
             return False
-        return self._tip_speed() <= 0.05 and self.reach.contact_time - self._arrived_at >= self.t_s - 1e-9
+        return self._tip_speed() <= REST_SPEED and self.reach.contact_time - self._arrived_at >= self.t_s - 1e-9
 
     def _obs(self) -> np.ndarray:
         d = self.data

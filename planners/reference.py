@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env.hfm_v0 import TF_RANGE, HFMEnv
+from hfm_env.hfm_v0 import C3_MAX, REST_SPEED, TF_RANGE, HFMEnv
+from hfm_env.kinematics import tip_velocity
+from planners.nlp import RawSolution
 from planners.online import OnlinePlanner
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
@@ -33,12 +35,18 @@ ONLINE_MAX_ITER = 20
 #: errs by up to about 0.05 s in the last half second, and arriving exactly at the deadline
 #: leaves no room for the tracking error
 TIME_MARGIN = 0.1
+#: durations (s) of the slow fallback motions, tried in turn
+SLOW_DURATIONS = (0.5, 1.0, 2.0, TF_RANGE[1])
+#: time stretches tried for a verified plan whose c3 the action cannot carry
+STRETCH = (1.3, 1.7)
 #: starts of the global fallback solve
 RESCUE_STARTS = 4
 #: once the button is this close to the predicted contact point (m) at the end of a
 #: motion (and until it is twice as far) ...
 SETTLE_RADIUS = 0.005
-#: ... corrections aim at the least power within windows of this length (s)
+#: ... corrections aim at the least power with this receding horizon (s)
+#: tip speed (m/s) below which the button counts as at rest (HFM-v0's success threshold)
+SETTLE_SPEED = REST_SPEED
 SETTLE_TIME = 0.3
 
 
@@ -101,7 +109,6 @@ class ReferencePolicy:
         self._plan: tuple[np.ndarray, np.ndarray, float] | None = None  # (coeffs (3, 6), C, t_start)
         self._last_elapsed = np.inf
         self._settled = False
-        self._settle_until = -np.inf
 
     def predict(
         self,
@@ -134,18 +141,23 @@ class ReferencePolicy:
         beta = self.env.beta
         shifted = self._shifted(elapsed)
         dist = float(np.linalg.norm(obs[st["tip"]] - obs[st["pc"]]))
-        if dist < SETTLE_RADIUS and (shifted is None or shifted[-1] < 2 * self.env.period):
+        # the arrival deadline tc - Ts - TIME_MARGIN is (nearly) over: with the button already
+        # near the predicted point, a deadline clipped to 0.1 s would make each small update
+        # of the prediction a fast correction (0.07-0.09 m/s at contact, measured)
+        # (a button still moving fast would overshoot with a slow plan: only when at rest)
+        slow = float(np.linalg.norm(tip_velocity(q, qd, prm))) < SETTLE_SPEED
+        ending = ttc - self.t_s - TIME_MARGIN < SETTLE_TIME and dist < 2 * SETTLE_RADIUS and slow
+        if ending or (dist < SETTLE_RADIUS and (shifted is None or shifted[-1] < 2 * self.env.period)):
             self._settled = True  # the motion to the contact point is over
         elif dist > 2 * SETTLE_RADIUS:
             self._settled = False  # the target moved away (a switch)
         settled = self._settled
         if settled:
-            # arrived: the predicted point only jitters with the sensor noise; follow it gently
-            # (least power) so that the button is at rest at contact, within windows of
-            # SETTLE_TIME: a deadline restarted every period would never be reached
-            if elapsed >= self._settle_until - 1e-9:
-                self._settle_until = elapsed + SETTLE_TIME
-            t_max, beta = max(self._settle_until - elapsed, TF_RANGE[0]), 0.0
+            # arrived: the predicted point only moves by millimetres as the tracker converges;
+            # follow it gently (least power) with a receding horizon of SETTLE_TIME, so that
+            # the button is at rest at contact. (Windows that shrank to 0.1 s made the last
+            # corrections fast: 0.07-0.09 m/s at contact, above the env's 0.05 m/s.)
+            t_max, beta = SETTLE_TIME, 0.0
         # keep the button out of the user's area SP, unless it is already there (then the
         # constraint cannot hold at the start; the plan brings it back to the panel). SP is the
         # env's and the verifier's one definition (PanelArea.in_prohibited): a test "d <= 0" here
@@ -203,8 +215,32 @@ class ReferencePolicy:
         return self._executable(self.planner.refine(pb, guess, mode=self.mode))
 
     def _executable(self, res: Any) -> Any:
-        """A verified plan counts only if the action can carry it unclipped."""
+        """A verified plan counts only if the action can carry it unclipped.
+
+        A plan beyond the action's c3 range is replaced by its clipped version (c4 and c5
+        follow from the end conditions, as in the env) when that one passes the verifier.
+        """
         if res.feasible and not self.env.representable(res.params):
+            c = res.params.copy()
+            c[1:6:2] = np.clip(c[1:6:2], -C3_MAX, C3_MAX)
+            if self.env.representable(c):
+                z = self.planner.family.from_params(c)
+                ver = self.planner.verify(res.problem, z)
+                if ver.feasible:
+                    self.paths["clipped-verified"] = self.paths.get("clipped-verified", 0) + 1
+                    raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "clipped", 0, 0.0)
+                    return self.planner.make_result(res.problem, raw, ver, res.status, res.method, {}, 0)
+            # a slower version has a smaller c3 (~ 1/tf^3): feasibility refinements of the plan
+            # stretched in time
+            for k in STRETCH:
+                g = c.copy()
+                g[0:6:2], g[1:6:2], g[6] = res.params[0:6:2] / k**2, res.params[1:6:2] / k**3, res.params[6] * k
+                if g[6] > min(res.problem.t_max, TF_RANGE[1]):
+                    break
+                r2 = self.planner.refine(res.problem, g, mode="feasibility")
+                if r2.feasible and self.env.representable(r2.params):
+                    self.paths["stretched"] = self.paths.get("stretched", 0) + 1
+                    return r2
             self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
             return None
         return res
@@ -229,12 +265,12 @@ class ReferencePolicy:
         """Answer when no plan was found: the previous plan continued, or a slow motion.
 
         Each candidate is verified against ``pb`` (the request with the longest tf)
-        when there is one; the path records ``-verified`` or ``-unverified``. A slow
-        motion is tf = 3 s with c2 = c3 = 0.
+        when there is one; the path records ``-verified`` or ``-unverified``. The slow
+        motions have c2 = c3 = 0 and tf in ``SLOW_DURATIONS``, shortest first (a 3 s one
+        from a moving state keeps drifting away from the target for a while).
         """
-        slow = np.zeros(7)
-        slow[6] = TF_RANGE[1]
-        candidates = [c for c in (shifted, slow) if c is not None]
+        slows = [np.r_[np.zeros(6), tf] for tf in SLOW_DURATIONS]
+        candidates = [c for c in (shifted, *slows) if c is not None]
         if pb is not None:
             fam = self.planner.family
             for c in candidates:
