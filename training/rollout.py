@@ -170,7 +170,12 @@ def rollout(
         "cost": float(np.mean(costs)),
         "latency_ms": (float(np.median(lat)), float(np.percentile(lat, 99))),
         "env_steps_per_s": steps / max(t_env, 1e-9),
+        # episodes with a step in violation of any kind (a step breaking two limits counts once)
+        "episodes_with_violations": int(sum(any(violations[k][i] for k in PENALTY) for i in range(episodes))),
+        "failed_seeds": [seed + i for i, ok in enumerate(success) if not ok],
     }
+    if hasattr(pol, "paths"):
+        out["paths"] = dict(sorted(pol.paths.items()))
     if not quiet:
         print(f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), difficulty {difficulty}")
         print("| figure | value |\n|---|---|")
@@ -181,6 +186,10 @@ def rollout(
         print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
         print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")
         print(f"| env steps per second (env.step only) | {out['env_steps_per_s']:.0f} |")
+        print(f"| episodes with any violation | {out['episodes_with_violations']} |")
+        if "paths" in out:
+            print(f"| planning paths (periods) | {', '.join(f'{k} {v}' for k, v in out['paths'].items())} |")
+        print(f"failed seeds: {out['failed_seeds']}")
     if video and frames:
         from PIL import Image
 
