@@ -25,3 +25,44 @@ def test_reference_policy_succeeds_on_an_easy_seed():
     assert all(v == 0 for v in info["violations"].values())
     assert len(policy.latencies) > 50 and np.median(policy.latencies) < 50.0
     env.close()
+
+
+def _episode(difficulty: int, seed: int) -> tuple[dict, dict, dict]:
+    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
+    policy = planners.ReferencePolicy(env, planner=OptimalPlanner())
+    obs, _ = env.reset(seed=seed)
+    totals = {}
+    done = False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        for k, v in info["violations"].items():
+            totals[k] = totals.get(k, 0) + v
+    env.close()
+    return info, totals, policy.paths
+
+
+def test_seed_200014_stays_out_of_sp():
+    """Issue 10: every executed plan was verified, yet the button spent 117 simulation steps
+    in SP. The policy tested "d <= 0" to keep the keep-out constraint on, the verifier allowed
+    1 mm and the env counted from 1 cm: once the button touched the plane (d = +0.002 mm) the
+    constraint was dropped and the next plans went 12 mm into SP. Now the three share
+    ``PanelArea.in_prohibited`` (1 mm)."""
+    info, totals, paths = _episode(1, 200014)
+    assert info["is_success"]
+    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}, totals
+    assert not any("unverified" in p for p in paths), paths
+
+
+def test_env_and_planner_share_one_definition_of_sp():
+    from hfm_env.model import SP_TOLERANCE
+    from planners.verify import SP_TOL
+
+    env = gym.make("hfm_env/HFM-v0").unwrapped
+    panel = env.params.panel
+    inside = panel.center + 0.999 * SP_TOLERANCE * panel.normal
+    outside = panel.center + 1.001 * SP_TOLERANCE * panel.normal
+    counts = env._safety(np.zeros((2, 3)), np.zeros((2, 3)), np.stack([inside, outside]), np.zeros((2, 3), bool))
+    assert counts["prohibited"] == 1 and SP_TOL == SP_TOLERANCE
+    assert not panel.in_prohibited(inside) and panel.in_prohibited(outside)
