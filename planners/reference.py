@@ -187,6 +187,12 @@ class ReferencePolicy:
             # full iteration limit (a few ms, in about 1 % of the periods). It finds a verified
             # plan in nearly every period where the refinements fail (measured at difficulty 2)
             res, path = self._executable(self.rescue.solve(late, starts=RESCUE_STARTS)), "fallback-global"
+            if (res is None or not res.feasible) and late.beta > 0.0:
+                # the time-optimal arrival can be out of reach of the action (c3) or of the
+                # limits near the target; the least-power one is gentle (measured: it exists
+                # in every such period at difficulty 0)
+                gentle = late.replace(beta=0.0)
+                res = self._executable(self.rescue.solve(gentle, starts=RESCUE_STARTS))
         if res is None or not res.feasible:
             return self._keep(shifted, "fallback", late)
         self.paths[path] = self.paths.get(path, 0) + 1
