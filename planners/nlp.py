@@ -321,6 +321,9 @@ class TrajectoryNLP:
         except RuntimeError:  # stats of a run that failed deep inside the QP solver
             st = {}
         z = io["x"].copy()
+        if st.get("return_status") == "Solve_Succeeded" and not st.get("success", False):
+            # casadi's final check failed: the SQP stopped at a point outside the bounds
+            st["return_status"] = "Converged_Outside_Bounds"
         raw = RawSolution(
             z=z,
             f=float(io["f"][0]),
