@@ -6,11 +6,12 @@ mid-reach target switch is the superposition of a second minimum-jerk
 displacement (Flash and Henis 1991), so the path stays smooth.
 
 The tracker sees noisy positions and fits the same model by least squares
-(for each candidate duration the end point is linear in the data), giving the
-predicted contact point ``pc`` (projected onto the control panel) and time
-``tc``. Predictions sharpen as the hand approaches. When new observations
-leave the last consistent fit (an innovation test), it declares a target
-switch and fits two superposed movements instead.
+(for each candidate duration the start and end point are linear in the data;
+the end lies on the control panel's plane), giving the predicted contact point
+``pc`` (projected onto the control panel) and time ``tc``. Predictions sharpen
+as the hand approaches. When new observations leave the last consistent fit (an
+innovation test), it declares a target switch and fits two superposed movements
+instead.
 
 Units: m, s.
 """
@@ -153,13 +154,25 @@ def sample_reach(rng: np.random.Generator, difficulty: int = 1, params: HFMParam
     return Reach(start, target, duration, t_switch, on_panel(), float(rng.uniform(0.8, 1.2) * (duration - t_switch)))
 
 
+def _min_jerk_and_rate(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`min_jerk` and :func:`min_jerk_rate` of u (clipped to [0, 1]) in one pass."""
+    u = np.minimum(np.maximum(u, 0.0), 1.0)
+    uu = u * u
+    return uu * u * (10.0 - 15.0 * u + 6.0 * uu), 30.0 * uu * (1.0 - u) ** 2
+
+
 class Tracker:
     """Least-squares minimum-jerk fit of the observed reach: predicts (pc, tc).
+
+    The fit works in the panel frame (``u_axis``, ``v_axis``, ``normal``) and assumes
+    that the hand aims at points of the panel plane: every target, the first one of a
+    switched reach included, lies on it, so a correction moves within the plane. The
+    start of the reach is a free parameter (not the first, noisy, observation).
 
     Parameters
     ----------
     panel : PanelArea
-        Predictions are projected onto this rectangle.
+        Predictions are projected onto this rectangle; its plane holds the targets.
     durations : numpy.ndarray, optional
         Candidate total durations (s) of the fit (default 1.2-4.0 s every 0.05 s).
     min_travel : float
@@ -175,15 +188,27 @@ class Tracker:
     switch_threshold : float, optional
         A target switch is declared when ``switch_count`` consecutive observations lie
         farther than this (m) from the last consistent single-movement fit; default
-        ``max(0.01, 5 noise)`` (false switches in 100 plain reaches: 0 at 2 and 3 mm of
-        noise, 5 at 4 mm). From then on the tracker
-        fits the superposition of two minimum-jerk movements (Flash and Henis 1991):
-        the first with its duration frozen at the last consistent fit, the second with
-        its onset and duration searched on grids; both displacements by least squares.
+        ``max(0.01, 5 noise)`` (false switches in 300 plain reaches: none at 2, 3 or
+        4 mm of noise). From then on the tracker fits the superposition of two
+        minimum-jerk movements (Flash and Henis 1991): a grid search (first duration
+        frozen at the last consistent fit; onset and second duration every
+        ``GRID_ONSET_STEP`` and ``GRID_DUR2_STEP``) seeds a continuous refinement of the
+        first duration, the onset and the second duration (variable projection: the
+        start and both displacements by least squares for given times), which is then
+        carried on from observation to observation.
     switch_count : int
         Consecutive outlying observations that declare a switch. Switches are looked for
         from ``SWITCH_WATCH_FROM`` s on: before, the fit leans on the duration prior and
         its extrapolation is too loose for the test.
+
+    Notes
+    -----
+    Measured on 300 reaches (``sample_reach(np.random.default_rng(seed), difficulty)``,
+    seeds 0-299; N(0, 2 mm) noise per axis, an observation every 20 ms), the median /
+    90th-percentile error of the predicted contact point went from 5.1 / 14.1 mm to
+    1.8 / 5.2 mm 0.3 s before contact at difficulty 2, and from 2.5 / 6.3 mm to
+    1.4 / 3.4 mm 0.5 s before contact at difficulty 1 (see ``_predict_two`` and
+    ``_single`` for what each change gave).
     """
 
     def __init__(
@@ -204,6 +229,8 @@ class Tracker:
         self.prior_duration = prior_duration
         # residual units (m^2) per unit of squared prior deviation (s^2)
         self._prior_weight = max(noise, 1e-4) ** 2 / prior_std**2
+        # the refinement stops when a step would lower the cost by less than this (m^2)
+        self._tolerance = 1e-3 * max(noise, 1e-4) ** 2
         if not noise >= 0 or not prior_std > 0 or not min_travel >= 0:
             raise ValueError(
                 f"noise, prior_std and min_travel must be >= 0 (prior_std > 0); got {noise!r}, {prior_std!r}, "
@@ -214,10 +241,22 @@ class Tracker:
         default = max(0.01, 5.0 * noise)
         self.switch_threshold = default if switch_threshold is None else float(switch_threshold)
         self.switch_count = int(switch_count)
+        # rows: the panel frame (orthonormal: PanelArea comes from a rotation)
+        self._frame = np.array([panel.u_axis, panel.v_axis, panel.normal], dtype=float)
         # grid of the second movement's duration (s): the generator's corrections last up to
         # 1.2 x 0.7 x 2.6 = 2.2 s
-        self._t2_grid = np.linspace(0.4, 2.4, 41)
+        self._t2_grid = np.arange(0.4, 2.4 + 1e-9, self.GRID_DUR2_STEP)
         self.reset()
+
+    #: after a switch, the grid search is repeated every this many observations (a guard
+    #: against a local minimum; on the 300 test reaches it never changed a prediction)
+    REGRID_EVERY = 10
+    #: refinement iterations per observation after a switch (more right after a grid search)
+    REFINE_ITERATIONS = 2
+    #: grid steps (s) of the onset and of the duration of the second movement: the
+    #: refinement leaves the grid, and 0.04 / 0.05 s gave the same errors as these, at 4 x the cost
+    GRID_ONSET_STEP = 0.08
+    GRID_DUR2_STEP = 0.1
 
     def reset(self) -> None:
         """Forget the observations."""
@@ -225,18 +264,25 @@ class Tracker:
         self._n = 0
         self._t_last = 0.0
         self._p0 = np.zeros(3)
-        self._rel_last = np.zeros(3)
-        # sufficient statistics of the least-squares fit, one row per candidate duration D:
-        # sum_i s_i^2 and sum_i s_i (p_i - p_0), with s_i = min_jerk(t_i / D)
+        self._h = 0.0  # height of the panel plane above p0 along the normal (m, negative)
+        self._y_last = np.zeros(3)
+        # sufficient statistics of the least-squares fits, one row per candidate duration D,
+        # with y_i = frame (p_i - p_0) and s_i = min_jerk(t_i / D): n, sum_i s_i, sum_i s_i^2,
+        # sum_i y_i and sum_i s_i y_i
+        self._s1 = np.zeros(n)
         self._ss = np.zeros(n)
+        self._sy = np.zeros(3)
         self._sr = np.zeros((n, 3))
         self._inv_d = 1.0 / self.durations
         self._prior_term = self._prior_weight * (self.durations - self.prior_duration) ** 2
-        # raw history (for the two-movement fit after a switch)
+        # raw history (for the two-movement fit after a switch), panel frame relative to p0
         self._hist_t = np.empty(512)
         self._hist_p = np.empty((512, 3))
         self._outliers = 0
-        self._first: tuple[float, np.ndarray] | None = None  # (duration, displacement) before a switch
+        # (duration, start, displacement) of the last consistent single fit (s, m, m; panel frame)
+        self._first: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._theta: np.ndarray | None = None  # (t1, onset, dur2) of the two-movement fit (s)
+        self._since_grid = 0
         #: time (s) at which a target switch was detected, None before
         self.switched_at: float | None = None
         self._prediction: tuple[np.ndarray, float] = (self.panel.center.copy(), self.prior_duration)
@@ -244,23 +290,28 @@ class Tracker:
     def observe(self, t: float, p: np.ndarray) -> None:
         """Add an observed hand position p (m) at time t (s since the reach began).
 
-        O(candidates) per observation; after a switch the two-movement fit costs
-        O(grid x observations) (about 0.04 ms median, 1 ms p99).
+        O(candidates) per observation; after a switch the refinement costs O(observations)
+        and a grid search every ``REGRID_EVERY`` observations O(grid x observations):
+        measured after a switch, about 0.3 ms median and 1.5 ms p99 (the former grid
+        search at every observation: 1.1 and 1.9 ms on the same machine).
         """
         p = np.asarray(p, dtype=float)
         if self._n == 0:
             self._p0 = p.copy()
-        rel = p - self._p0
+            self._h = float(self.panel.normal @ (self.panel.center - self._p0))
+        y = self._frame @ (p - self._p0)
         u = np.minimum(float(t) * self._inv_d, 1.0)  # t >= 0
         s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)  # min_jerk(u), inlined (hot path)
+        self._s1 += s
         self._ss += s * s
-        self._sr += s[:, None] * rel
-        self._rel_last = rel
+        self._sy += y
+        self._sr += s[:, None] * y
+        self._y_last = y
         self._t_last = float(t)
         if self._n == len(self._hist_t):
             self._hist_t = np.concatenate([self._hist_t, np.empty_like(self._hist_t)])
             self._hist_p = np.concatenate([self._hist_p, np.empty_like(self._hist_p)])
-        self._hist_t[self._n], self._hist_p[self._n] = t, rel
+        self._hist_t[self._n], self._hist_p[self._n] = t, y
         self._n += 1
         self._prediction = self._update()
 
@@ -268,28 +319,23 @@ class Tracker:
         """Predicted contact point (m, on the panel) and contact time (s since the reach began).
 
         The most probable duration D among the candidates (least squares plus the
-        Gaussian prior) and, for it, the least-squares end point; after a detected
-        target switch, the two-movement fit. Computed when an observation arrives.
+        Gaussian prior) and, for it, the least-squares start and end point; after a
+        detected target switch, the two-movement fit. Computed when an observation arrives.
         """
         pc, tc = self._prediction
         return pc.copy(), tc
 
     def _update(self) -> tuple[np.ndarray, float]:
         """The prediction after a new observation (and the switch detection)."""
-        if self._n < 3 or math.hypot(*self._rel_last) < self.min_travel:
+        if self._n < 3 or math.hypot(*self._y_last) < self.min_travel:
             return self.panel.center.copy(), max(self.prior_duration, self._t_last + 0.1)
         if self.switched_at is not None:
             return self._predict_two()
-        ss = np.maximum(self._ss, 1e-12)
-        disp = self._sr / ss[:, None]  # (D, 3): best pf - p0 for each duration
-        # residual = |rel|^2 - 2 disp . (s rel) + |disp|^2 ss, the first term common to all D
-        resid = self._prior_term - (disp * disp).sum(axis=1) * ss
-        k = int(np.argmin(resid))
-        dur, d = float(self.durations[k]), disp[k]
+        dur, start, d = self._single()
         # does the newest observation still follow the last consistent fit (an innovation test:
         # the current fit bends towards the new data and would hide a switch)?
-        ref_dur, ref_d = self._first if self._first is not None else (dur, d)
-        miss = self._rel_last - ref_d * _min_jerk_scalar(self._t_last / ref_dur)
+        ref_dur, ref_start, ref_d = self._first if self._first is not None else (dur, start, d)
+        miss = self._y_last - ref_start - ref_d * _min_jerk_scalar(self._t_last / ref_dur)
         if self._t_last >= SWITCH_WATCH_FROM and math.hypot(*miss) > self.switch_threshold:
             self._outliers += 1
             if self._outliers >= self.switch_count and self._first is not None:
@@ -297,31 +343,175 @@ class Tracker:
                 return self._predict_two()
         else:
             self._outliers = 0
-            self._first = (dur, d.copy())
-        return self._project(self._p0 + d), float(max(dur, self._t_last))
+            self._first = (dur, start, d)
+        return self._to_panel(start + d), float(max(dur, self._t_last))
+
+    def _single(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """MAP single movement ``y(t) = start + d min_jerk(t / D)`` from the statistics.
+
+        In the panel plane the start and displacement are a 2-parameter linear least
+        squares per candidate D; along the normal the end lies on the panel
+        (``start_n + d_n = h``), leaving d_n alone. Returns (D (s), start (m), d (m)),
+        panel frame relative to the first observation.
+        """
+        # Measured (300 reaches, difficulty 1, error 0.5 s before contact, median / p90):
+        # anchoring the fit at the first observation gave 2.5 / 6.3 mm, a free start
+        # 1.4 / 3.8 mm, plus the panel-plane end 1.4 / 3.4 mm (and a contact-time error
+        # 0.3 s before contact, difficulty 2, of 3 / 26 ms instead of 13 / 38 ms).
+        n, s1, ss, sy, sr, h = float(self._n), self._s1, self._ss, self._sy, self._sr, self._h
+        det = np.maximum(n * ss - s1 * s1, 1e-12)
+        sri, syi = sr[:, :2], sy[:2]
+        num = sr[:, 2] - h * s1 - sy[2] + n * h  # normal, y_n - h = d_n (s - 1): sum (s - 1)(y_n - h)
+        den = np.maximum(ss - 2.0 * s1 + n, 1e-12)  # sum (s - 1)^2
+        # residual minus the common sum |y|^2 (with y_n - h): minus the fitted part, the in-plane
+        # one (ss |sy|^2 - 2 s1 sr.sy + n |sr|^2) / det
+        fitted = (ss * float(syi @ syi) - 2.0 * s1 * (sri @ syi) + n * np.einsum("dk,dk->d", sri, sri)) / det
+        k = int(np.argmin(self._prior_term - fitted - num * num / den))
+        a, b, c = float(ss[k]), float(s1[k]), float(det[k])
+        start = (a * syi - b * sri[k]) / c
+        disp = (n * sri[k] - b * syi) / c
+        dn = float(num[k] / den[k])
+        return float(self.durations[k]), np.array([start[0], start[1], h - dn]), np.array([disp[0], disp[1], dn])
 
     def _predict_two(self) -> tuple[np.ndarray, float]:
         """Fit of two superposed minimum-jerk movements after a switch."""
-        t1, _ = self._first
+        # Measured (300 reaches, difficulty 2, share whose error stays below 5 mm from 0.3 s
+        # before contact on): 0.51 with the grid alone (first duration frozen, first
+        # observation as the start), 0.62 with a free start, 0.84 with the continuous
+        # refinement, 0.88 with both, 0.89 with the panel-plane constraint. Refining from
+        # the true parameters instead never found a cost lower by more than noise^2 (in 4470
+        # late fits) and moved the share by one reach: what is left is the information in
+        # the data, not the search.
         n = self._n
-        t, rel = self._hist_t[:n], self._hist_p[:n]
-        onsets = np.arange(max(self.switched_at - 0.8, 0.0), self.switched_at - 0.02, 0.04)
+        t, y = self._hist_t[:n], self._hist_p[:n]
+        mean = y[:, :2].mean(axis=0)
+        yc, z = y[:, :2] - mean, y[:, 2] - self._h
+        data = (t, yc, z, float(np.vdot(yc, yc)), float(z @ z))
+        best = None if self._theta is None else self._refine(data, self._theta, self.REFINE_ITERATIONS)
+        if best is None or self._since_grid + 1 >= self.REGRID_EVERY:
+            self._since_grid = 0
+            fit = self._refine(data, self._grid(t, yc), 4 * self.REFINE_ITERATIONS)
+            if best is None or fit[1] < best[1]:
+                best = fit
+        else:
+            self._since_grid += 1
+        theta, _, (d1, d2, _, m1, m2) = best
+        self._theta = theta
+        end = mean + (1.0 - m1) * d1 + (1.0 - m2) * d2  # start + d1 + d2, in the plane
+        tc = max(float(theta[0]), float(theta[1] + theta[2]), self._t_last)
+        return self._to_panel(np.array([end[0], end[1], self._h])), tc
+
+    def _grid(self, t: np.ndarray, yc: np.ndarray) -> np.ndarray:
+        """Grid search of (onset, dur2), t1 frozen at the last consistent fit.
+
+        Only the centred in-plane data yc (n, 2) enter: along the normal the fit does not
+        depend on them. Returns theta = (t1, onset, dur2) (s).
+        """
+        t1 = self._first[0]
+        onsets = np.arange(max(self.switched_at - 0.8, 0.0), self.switched_at - 0.02, self.GRID_ONSET_STEP)
         t2 = self._t2_grid
         onset, dur2 = np.repeat(onsets, len(t2)), np.tile(t2, len(onsets))  # (G,)
-        s1 = min_jerk(t / t1)  # (n,)
+        c1 = min_jerk(t / t1)
+        c1 -= c1.mean()  # the start drops out of the centred least squares
         s2 = min_jerk((t[None, :] - onset[:, None]) / dur2[:, None])  # (G, n), 0 before the onset
-        a = float(s1 @ s1)
-        b, c = s2 @ s1, np.einsum("gn,gn->g", s2, s2)
-        y1, y2 = s1 @ rel, s2 @ rel  # (3,), (G, 3)
-        det = np.maximum(a * c - b * b, 1e-12)
+        m2 = s2.mean(axis=1)
+        a = float(c1 @ c1)
+        b, c = s2 @ c1, np.einsum("gn,gn->g", s2, s2) - len(t) * m2 * m2
+        y1, y2 = c1 @ yc, s2 @ yc  # (2,), (G, 2)
+        det = np.maximum(a * c - b * b, 1e-15)
         d1 = (c[:, None] * y1 - b[:, None] * y2) / det[:, None]
         d2 = (a * y2 - b[:, None] * y1) / det[:, None]
-        resid = -(d1 @ y1 + (d2 * y2).sum(axis=1))  # residual minus the common |rel|^2
+        resid = -(d1 @ y1 + (d2 * y2).sum(axis=1))  # residual minus the common sum |yc|^2
         # prior: the correction takes about the time the first movement had left
         resid += self._prior_weight * (dur2 - np.maximum(t1 - onset, 0.4)) ** 2
         k = int(np.argmin(resid))
-        tc = max(t1, float(onset[k] + dur2[k]), self._t_last)
-        return self._project(self._p0 + d1[k] + d2[k]), tc
+        return np.array([t1, onset[k], dur2[k]])
+
+    def _refine(self, data: tuple, theta: np.ndarray, iterations: int) -> tuple[np.ndarray, float, tuple]:
+        """Levenberg-Marquardt on theta = (t1, onset, dur2) (s) by variable projection.
+
+        For given theta the in-plane start and displacements (basis 1, s1, s2) and the
+        normal displacement d1_n (basis s1 - 1: the end on the panel) are linear least
+        squares (:meth:`_evaluate`); the Jacobian of the projected residual is Kaufman's
+        approximation. The posterior adds the duration prior on t1 and the dur2 prior of
+        :meth:`_grid`. Returns (theta, cost (m^2), the linear part of :meth:`_evaluate`).
+        """
+        t, yc, z = data[0], data[1], data[2]
+        cost, fit, parts = self._evaluate(data, theta)
+        w = math.sqrt(self._prior_weight)
+        lam = 1e-3
+        for _ in range(iterations):
+            t1, onset, dur2 = theta
+            d1, d2, dn = fit[0], fit[1], fit[2]
+            s1, r1, r2, c1, c2, a, b, c, det = parts
+            g = np.empty((3, len(t)))  # derivatives of the basis: s1 by t1, s2 by onset and dur2
+            g[0] = -r1 * t / t1**2
+            g[1] = -r2 / dur2
+            g[2] = g[1] * (t - onset) / dur2
+            gs1, gs2 = g @ c1, g @ c2
+            k1, k2 = (c * gs1 - b * gs2) / det, (a * gs2 - b * gs1) / det
+            pg = g - g.mean(axis=1)[:, None] - np.outer(k1, c1) - np.outer(k2, c2)  # off span(1, s1, s2)
+            coef = np.stack([d1, d2, d2])  # (3, 2): the coefficient each derivative multiplies
+            hess = (pg @ pg.T) * (coef @ coef.T)
+            # minus the gradient of the half cost, with the residual e = yc - c1 d1 - c2 d2
+            rhs = ((g @ yc - np.outer(gs1, d1) - np.outer(gs2, d2)) * coef).sum(axis=1)
+            q = s1 - 1.0  # the normal: z = dn q
+            gn = g[0] * dn
+            pgn = gn - q * (float(q @ gn) / max(float(q @ q), 1e-12))
+            hess[0, 0] += float(pgn @ pgn) + w * w
+            rhs[0] += float(gn @ (z - dn * q)) - w * w * (t1 - self.prior_duration)
+            rho = np.array([-w, w, w]) if t1 - onset > 0.4 else np.array([0.0, 0.0, w])
+            hess += np.outer(rho, rho)
+            rhs -= rho * (w * (dur2 - max(t1 - onset, 0.4)))
+            for attempt in range(4):
+                step = np.linalg.solve(hess + lam * np.diag(np.diag(hess) + 1e-12), rhs)
+                if attempt == 0 and lam <= 1e-3 and float(step @ (2.0 * rhs - hess @ step)) < self._tolerance:
+                    return theta, cost, fit  # converged: the (nearly Gauss-Newton) step gains nothing
+                cand = theta + step
+                cand[0] = min(max(cand[0], 0.5), 2.0 * self.durations[-1])
+                cand[1] = min(max(cand[1], 0.0), self._t_last)
+                cand[2] = min(max(cand[2], 0.2), 2.0 * self._t2_grid[-1])
+                new = self._evaluate(data, cand)
+                if new[0] < cost:
+                    gain = cost - new[0]
+                    theta, (cost, fit, parts), lam = cand, new, max(0.1 * lam, 1e-9)
+                    break
+                lam *= 10.0
+            else:
+                break
+            if gain < 1e-9 * cost:
+                break
+        return theta, cost, fit
+
+    def _evaluate(self, data: tuple, theta: np.ndarray) -> tuple[float, tuple, tuple]:
+        """Posterior cost (m^2) at theta = (t1, onset, dur2) (s), its linear fit and parts.
+
+        data: (t (n,) s, centred in-plane positions (n, 2) m, normal positions minus h (n,)
+        m, their sums of squares). The in-plane start is eliminated by centring, so the
+        displacements d1, d2 are a 2 x 2 least squares. Returns (cost, (d1, d2, d1_n,
+        mean s1, mean s2), what :meth:`_refine` needs for the Jacobian).
+        """
+        t, yc, z, yy, zz = data
+        t1, onset, dur2 = theta
+        s1, r1 = _min_jerk_and_rate(t / t1)
+        s2, r2 = _min_jerk_and_rate((t - onset) / dur2)
+        m1, m2 = float(s1.mean()), float(s2.mean())
+        c1, c2 = s1 - m1, s2 - m2
+        a, b, c = float(c1 @ c1), float(c1 @ c2), float(c2 @ c2)
+        det = max(a * c - b * b, 1e-15)
+        y1, y2 = c1 @ yc, c2 @ yc
+        d1, d2 = (c * y1 - b * y2) / det, (a * y2 - b * y1) / det
+        q = s1 - 1.0
+        qz = float(q @ z)
+        dn = qz / max(float(q @ q), 1e-12)
+        prior = self._prior_weight * ((t1 - self.prior_duration) ** 2 + (dur2 - max(t1 - onset, 0.4)) ** 2)
+        cost = yy - float(d1 @ y1 + d2 @ y2) + zz - qz * dn + prior
+        return cost, (d1, d2, dn, m1, m2), (s1, r1, r2, c1, c2, a, b, c, det)
+
+    def _to_panel(self, y: np.ndarray) -> np.ndarray:
+        """A panel-frame point y (relative to the first observation) as a point of the panel
+        rectangle (m)."""
+        return self._project(self._p0 + y @ self._frame)
 
     def _project(self, p: np.ndarray) -> np.ndarray:
         """The point of the panel rectangle nearest to p (m), in scalar math (hot path)."""

@@ -58,25 +58,37 @@ def test_tracker_prior_and_bad_difficulty(params):
         sample_reach(np.random.default_rng(0), 3)
 
 
-def test_duration_prior_keeps_early_predictions_plausible(params):
-    """Early in a reach the data hardly constrain the duration: the plain least-squares fit
-    (no prior) is badly short, the posterior stays near the human range."""
+def test_early_contact_time_predictions_are_plausible(params):
+    """Early in a reach the in-plane data hardly constrain the duration; the end on the panel
+    plane pins it (a fit anchored at the first observation, without the plane, was off by
+    0.32 s here with its duration prior and 0.82 s without). With noisy observations the
+    duration prior still keeps the fit from being badly short."""
     rng = np.random.default_rng(7)
-    err_prior, err_plain = [], []
+    err = []
     for _ in range(20):
         r = sample_reach(rng, 1)
-        with_prior, plain = Tracker(params.panel), Tracker(params.panel, prior_std=1e6)
+        tr = Tracker(params.panel)
         for t in np.arange(0.0, 0.3 * r.contact_time, 0.02):
-            p = r.position(t) + rng.normal(0, 0.002, 3)
+            tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
+        err.append(abs(tr.predict()[1] - r.contact_time))
+    assert np.mean(err) < 0.05  # s (measured 0.016)
+    rng = np.random.default_rng(7)
+    err_prior, err_plain = [], []
+    for _ in range(40):
+        r = sample_reach(rng, 1)
+        with_prior, plain = Tracker(params.panel, noise=0.02), Tracker(params.panel, noise=0.02, prior_std=1e6)
+        for t in np.arange(0.0, 0.2 * r.contact_time, 0.02):
+            p = r.position(t) + rng.normal(0, 0.02, 3)
             with_prior.observe(t, p)
             plain.observe(t, p)
         err_prior.append(abs(with_prior.predict()[1] - r.contact_time))
         err_plain.append(abs(plain.predict()[1] - r.contact_time))
-    assert np.mean(err_prior) < 0.5 * np.mean(err_plain)
+    assert np.mean(err_prior) < 0.5 * np.mean(err_plain)  # measured 0.19 s and 0.51 s
 
 
 def test_tracker_statistics_equal_a_direct_fit(params):
-    """The incremental sufficient statistics give the direct least-squares end point."""
+    """The incremental sufficient statistics give the direct least-squares fit: in the panel
+    plane start and end free, along the normal the end on the panel."""
     rng = np.random.default_rng(3)
     r = sample_reach(rng, 1)
     tr = Tracker(params.panel, durations=np.array([r.duration]))
@@ -84,11 +96,18 @@ def test_tracker_statistics_equal_a_direct_fit(params):
     ps = r.position(ts) + rng.normal(0, 0.002, (len(ts), 3))
     for t, p in zip(ts, ps, strict=True):
         tr.observe(t, p)
+    panel = params.panel
+    frame = np.array([panel.u_axis, panel.v_axis, panel.normal])
+    y = (ps - ps[0]) @ frame.T
+    h = panel.normal @ (panel.center - ps[0])
     s = min_jerk(ts / r.duration)
-    disp, *_ = np.linalg.lstsq(s[:, None], ps - ps[0], rcond=None)
+    (start, disp), *_ = np.linalg.lstsq(np.stack([np.ones_like(s), s], axis=1), y[:, :2], rcond=None)
+    (dn,), *_ = np.linalg.lstsq((s - 1)[:, None], y[:, 2] - h, rcond=None)
+    end = np.array([*(start + disp), h])
     pc, tc = tr.predict()
-    np.testing.assert_allclose(pc, tr._project(ps[0] + disp[0]), atol=1e-12)
+    np.testing.assert_allclose(pc, tr._project(ps[0] + end @ frame), atol=1e-12)
     assert tc == r.duration
+    assert tr._single()[2][2] == pytest.approx(dn, abs=1e-12)
 
 
 def test_tracker_follows_a_target_switch(params):
@@ -107,6 +126,26 @@ def test_tracker_follows_a_target_switch(params):
         err_two.append(np.linalg.norm(two.predict()[0] - r.contact_point))
         err_one.append(np.linalg.norm(one.predict()[0] - r.contact_point))
     assert np.median(err_two) < 0.03 and np.median(err_two) < 0.5 * np.median(err_one)
+
+
+def test_tracker_converges_after_a_target_switch(params):
+    """After a switch the prediction settles well before contact. Measured on 300 reaches
+    (seeds 0-299): median error 0.3 s before contact 1.8 mm, share staying within 5 mm from
+    then on 0.89; the grid-only fit anchored at the first observation had 5.1 mm and 0.51.
+    Here: 1.9 mm and 0.93 (the old fit: 3.5 mm and 0.60, failing both bounds)."""
+    rng = np.random.default_rng(21)
+    late, stays = [], []
+    for _ in range(30):
+        r = sample_reach(rng, 2)
+        tr = Tracker(params.panel)
+        errs = []
+        for t in np.arange(0.0, r.contact_time, 0.02):
+            tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
+            if t >= r.contact_time - 0.3:
+                errs.append(np.linalg.norm(tr.predict()[0] - r.contact_point))
+        late.append(errs[0])
+        stays.append(max(errs) < 0.005)
+    assert np.median(late) < 0.003 and np.mean(stays) > 0.8
 
 
 def test_tracker_sees_no_switch_in_plain_reaches(params):
