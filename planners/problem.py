@@ -56,7 +56,7 @@ class PlannerConfig:
         QP solver of the SQP (a casadi conic plugin). Default ``"daqp"``: casadi sets
         DAQP up afresh for every QP, so no solver state crosses from one request to the
         next and the same request gives bit-identical results whatever the process
-        solved before. ``"qpoases"`` is about 20 % faster on cold solves but stateful:
+        solved before. ``"qpoases"`` is as fast (within this machine's noise) but stateful:
         casadi's ``sqpmethod`` always calls its QP solver with memory 0, and the
         qpOASES interface hot-starts every QP after the first one from the previous
         working set, across requests. Results then depend on history (about 1e-7), and

@@ -45,9 +45,9 @@ RESCUE_STARTS = 4
 #: motion (and until it is twice as far) ...
 SETTLE_RADIUS = 0.005
 #: ... corrections aim at the least power with this receding horizon (s)
+SETTLE_TIME = 0.3
 #: tip speed (m/s) below which the button counts as at rest (HFM-v0's success threshold)
 SETTLE_SPEED = REST_SPEED
-SETTLE_TIME = 0.3
 
 
 class ReferencePolicy:
@@ -221,35 +221,39 @@ class ReferencePolicy:
         return self._executable(self.planner.refine(pb, guess, mode=self.mode))
 
     def _executable(self, res: Any) -> Any:
-        """A verified plan counts only if the action can carry it unclipped.
-
-        A plan beyond the action's c3 range is replaced by its clipped version (c4 and c5
-        follow from the end conditions, as in the env) when that one passes the verifier.
-        """
+        """A verified plan counts only if the action can carry it unclipped (else
+        :meth:`_within_action`'s replacement, or None)."""
         if res.feasible and not self.env.representable(res.params):
-            c = res.params.copy()
-            c[1:6:2] = np.clip(c[1:6:2], -C3_MAX, C3_MAX)
-            if self.env.representable(c):
-                z = self.planner.family.from_params(c)
-                ver = self.planner.verify(res.problem, z)
-                if ver.feasible:
-                    self.paths["clipped-verified"] = self.paths.get("clipped-verified", 0) + 1
-                    raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "clipped", 0, 0.0)
-                    return self.planner.make_result(res.problem, raw, ver, res.status, res.method, {}, 0)
-            # a slower version has a smaller c3 (~ 1/tf^3): feasibility refinements of the plan
-            # stretched in time
-            for k in STRETCH:
-                g = c.copy()
-                g[0:6:2], g[1:6:2], g[6] = res.params[0:6:2] / k**2, res.params[1:6:2] / k**3, res.params[6] * k
-                if g[6] > min(res.problem.t_max, TF_RANGE[1]):
-                    break
-                r2 = self.planner.refine(res.problem, g, mode="feasibility")
-                if r2.feasible and self.env.representable(r2.params):
-                    self.paths["stretched"] = self.paths.get("stretched", 0) + 1
-                    return r2
-            self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
-            return None
+            return self._within_action(res)
         return res
+
+    def _within_action(self, res: Any) -> Any:
+        """A verified replacement, inside the action's ranges, of a plan whose c3 is beyond them.
+
+        First the plan with c3 clipped (c4 and c5 follow from the end conditions, as in the
+        env), then feasibility refinements of the plan stretched in time by ``STRETCH``
+        (c3 scales as 1/tf^3); None when none passes the verifier.
+        """
+        c = res.params.copy()
+        c[1:6:2] = np.clip(c[1:6:2], -C3_MAX, C3_MAX)
+        if self.env.representable(c):
+            z = self.planner.family.from_params(c)
+            ver = self.planner.verify(res.problem, z)
+            if ver.feasible:
+                self.paths["clipped-verified"] = self.paths.get("clipped-verified", 0) + 1
+                raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "clipped", 0, 0.0)
+                return self.planner.make_result(res.problem, raw, ver, res.status, res.method, {}, 0)
+        for k in STRETCH:
+            g = c.copy()
+            g[0:6:2], g[1:6:2], g[6] = res.params[0:6:2] / k**2, res.params[1:6:2] / k**3, res.params[6] * k
+            if g[6] > min(res.problem.t_max, TF_RANGE[1]):
+                break
+            r2 = self.planner.refine(res.problem, g, mode="feasibility")
+            if r2.feasible and self.env.representable(r2.params):
+                self.paths["stretched"] = self.paths.get("stretched", 0) + 1
+                return r2
+        self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
+        return None
 
     def _shifted(self, elapsed: float) -> np.ndarray | None:
         """The previous plan from now on, as the paper's C (None when it has ended)."""

@@ -85,9 +85,11 @@ def test_tiny_soak_is_well_formed_and_history_independent(tmp_path, capsys):
     assert "history independence: 0 failures in 20 compared requests" in text
 
 
-def test_finite_writes_strict_json():
+def test_soak_json_is_strict():
+    from hfm_env._json import dumps
+
     x = {"a": float("nan"), "b": [np.float64(np.inf), np.int64(2)], "c": np.array([1.0, np.nan]), "d": np.bool_(True)}
-    assert json.dumps(bs._finite(x), allow_nan=False) == '{"a": null, "b": [null, 2], "c": [1.0, null], "d": true}'
+    assert dumps(x) == '{"a": null, "b": [null, 2], "c": [1.0, null], "d": true}'
 
 
 def test_cli_parses_and_dispatches(monkeypatch):

@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import math
 import os
 import pathlib
 import platform
@@ -44,11 +43,13 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
+from hfm_env._json import dumps as strict_dumps
 from hfm_env.kinematics import tip_velocity
 from hfm_env.model import HFMParams, default_params
 from planners.problem import PlannerConfig, Problem
@@ -187,23 +188,6 @@ def _machine_line(m: dict[str, Any]) -> str:
         f"machine: {m['cores']} cores ({m['usable_cores']} usable, shared), {m['cpu']}, "
         f"1-min load {m['load_1min']:.2f} at start, Python {m['python']}"
     )
-
-
-def _finite(x: Any) -> Any:
-    """``x`` with every non-finite float replaced by None (strict JSON)."""
-    if isinstance(x, dict):
-        return {str(k): _finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_finite(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _finite(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, float | np.floating):
-        return float(x) if math.isfinite(x) else None
-    return x
 
 
 def _pct(a: Any, q: float) -> float:
@@ -576,6 +560,27 @@ def _request_block(
     }
 
 
+def _fresh_runs(
+    target: str,
+    seed: int,
+    qpsol: str,
+    fresh_idx: list[int],
+    blocks: list[dict[str, Any]],
+    count_key: str,
+    stop: _CtrlC,
+    progress: bool,
+) -> Iterator[tuple[int, int, int, list[dict[str, Any]]]]:
+    """Each block of ``fresh_idx`` that the long run finished, re-run in a fresh process:
+    (block index, first request or episode, count, records); stops at Ctrl-C."""
+    todo = [] if stop.requested else [b for b in fresh_idx if b < len(blocks)]
+    for b in tqdm(todo, desc="fresh-process blocks", disable=not progress, leave=False):
+        first, count = blocks[b]["first"], blocks[b][count_key]
+        recs = _run_fresh(target, seed, first, count, qpsol, stop)
+        if recs is None:  # Ctrl-C
+            return
+        yield b, first, count, recs
+
+
 def _fresh_requests(
     target: str,
     seed: int,
@@ -589,12 +594,7 @@ def _fresh_requests(
     """Re-run the blocks ``fresh_idx`` in fresh processes: (rows of the fresh table, history failures)."""
     fresh: list[dict[str, Any]] = []
     failures: list[dict[str, Any]] = []
-    todo = [] if stop.requested else [b for b in fresh_idx if b < len(blocks)]
-    for b in tqdm(todo, desc="fresh-process blocks", disable=not progress, leave=False):
-        i0, n_b = blocks[b]["first"], blocks[b]["requests"]
-        recs = _run_fresh(target, seed, i0, n_b, qpsol, stop)
-        if recs is None:  # Ctrl-C
-            break
+    for b, i0, n_b, recs in _fresh_runs(target, seed, qpsol, fresh_idx, blocks, "requests", stop, progress):
         if len(recs) != n_b:
             raise RuntimeError(f"fresh block {b + 1}: {len(recs)} records for {n_b} requests")
         block_failures, max_diff = _compare_requests(kept[b], recs, i0)
@@ -898,12 +898,7 @@ def _fresh_episodes(
     """Re-run the episode blocks ``fresh_idx`` in fresh processes: (rows of the fresh table, history failures)."""
     fresh: list[dict[str, Any]] = []
     failures: list[dict[str, Any]] = []
-    todo = [] if stop.requested else [b for b in fresh_idx if b < len(blocks)]
-    for b in tqdm(todo, desc="fresh-process blocks", disable=not progress, leave=False):
-        e0, n_b = blocks[b]["first"], blocks[b]["episodes"]
-        recs = _run_fresh("policy", first_seed, e0, n_b, qpsol, stop)
-        if recs is None:  # Ctrl-C
-            break
+    for b, e0, n_b, recs in _fresh_runs("policy", first_seed, qpsol, fresh_idx, blocks, "episodes", stop, progress):
         n_fail = 0
         for lr, fr in zip(kept[b], recs, strict=True):
             if not _same_episode(lr, fr):
@@ -1055,7 +1050,7 @@ def bench_soak(
     if out is not None:
         path = pathlib.Path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_finite(res), allow_nan=False, indent=1) + "\n")
+        path.write_text(strict_dumps(res, indent=1) + "\n")
         if not quiet:
             print(f"\nwrote {path}")
     return res
