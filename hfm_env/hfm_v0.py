@@ -113,6 +113,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
     ``w_k = 10``. At contact: +50 on success, -50 otherwise, so that succeeding outweighs
     any episode's cost (F of a typical reach is about 20).
 
+    ``info["violations"]`` counts the period's simulation steps in violation, by kind
+    (``v_ee``, ``torque``, ``joint_limit``, ``prohibited``); ``info["unsafe_steps"]`` counts
+    the steps in violation of any kind (a step that breaks two limits counts once).
+
     ## Starting State
     The hand rests on the user's side; the arm starts from a configuration drawn from
     SE at rest. The reach (duration 1.8-2.6 s, target on the panel) starts at t = 0.
@@ -462,15 +466,21 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return d.qfrc_inverse.copy()
 
     def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, saturated: np.ndarray) -> dict[str, int]:
-        """Simulation steps of the period in violation, by kind (one vectorised pass)."""
+        """Simulation steps of the period in violation, by kind (one vectorised pass).
+
+        Also sets ``self._unsafe_steps``: the steps in violation of any kind (a step
+        that breaks two limits counts once).
+        """
         prm = self.params
-        return {
-            "v_ee": int(np.count_nonzero(np.einsum("ij,ij->i", vs, vs) > prm.v_max_ee**2)),
-            "torque": int(np.count_nonzero(saturated.any(axis=1))),
-            "joint_limit": int(np.count_nonzero(((qs < self._q_lo) | (qs > self._q_hi)).any(axis=1))),
+        masks = {
+            "v_ee": np.einsum("ij,ij->i", vs, vs) > prm.v_max_ee**2,
+            "torque": saturated.any(axis=1),
+            "joint_limit": ((qs < self._q_lo) | (qs > self._q_hi)).any(axis=1),
             # = PanelArea.in_prohibited(tips), in one product
-            "prohibited": int(np.count_nonzero(tips @ prm.panel.normal > self._sp_level)),
+            "prohibited": tips @ prm.panel.normal > self._sp_level,
         }
+        self._unsafe_steps = int(np.count_nonzero(np.logical_or.reduce(list(masks.values()))))
+        return {k: int(np.count_nonzero(m)) for k, m in masks.items()}
 
     def _track_arrival(self) -> None:
         err = math.dist(self.data.site_xpos[self._site], self.reach.contact_point)
@@ -513,6 +523,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return {
             **terms,
             "violations": dict(counts or dict.fromkeys(PENALTY, 0)),
+            # simulation steps of the period in violation of any kind (each step once)
+            "unsafe_steps": int(self._unsafe_steps if counts else 0),
             "arrived": arrived,  # the button is within tolerance of the true contact point
             "arrival_margin": float(margin),  # s before contact (0 when not arrived)
             "prediction_error": math.dist(self._pc, reach.contact_point),

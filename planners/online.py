@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from planners.database import Database, load
+from planners.domain import Domain, domain_of
 from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner, PlanResult, Status, default_planner
 from planners.problem import Problem
@@ -46,6 +47,16 @@ class OnlinePlanner:
         Supplies the refinement, the verifier and the fallback global solve.
     fallback : bool
         Run the global solve when the refined prediction fails verification.
+    strict : bool
+        Refuse (``ValueError``) a request whose beta or alpha is not the one the
+        predictor's database was built for (:class:`planners.domain.Domain`). Set it
+        to False only where the mismatch is intended and stated (e.g. a soak over
+        random beta).
+
+    Attributes
+    ----------
+    domain : Domain or None
+        What the predictor was built for (``None``: it needs no database).
     """
 
     def __init__(
@@ -54,6 +65,7 @@ class OnlinePlanner:
         refine: str = "feasibility",
         planner: OptimalPlanner | None = None,
         fallback: bool = True,
+        strict: bool = True,
     ) -> None:
         if refine not in REFINE_MODES:
             raise ValueError(f"refine must be one of {list(REFINE_MODES)}; got {refine!r}")
@@ -63,6 +75,8 @@ class OnlinePlanner:
         self.refine_mode = refine
         self.planner = planner or default_planner()
         self.fallback = fallback
+        self.strict = bool(strict)
+        self.domain: Domain | None = domain_of(predictor)
 
     @classmethod
     def from_database(
@@ -71,6 +85,7 @@ class OnlinePlanner:
         method: str = "knn",
         refine: str = "feasibility",
         planner: OptimalPlanner | None = None,
+        strict: bool = True,
         **kwargs: Any,
     ) -> OnlinePlanner:
         """Load a database (default: the shipped 100 x 25), fit a predictor, wrap it.
@@ -85,13 +100,15 @@ class OnlinePlanner:
             Refinement mode.
         planner : OptimalPlanner, optional
             Refinement / verification / fallback planner.
+        strict : bool
+            See :class:`OnlinePlanner`.
         **kwargs
             ``k``, ``k0``, ``kc``, ``lam`` of :func:`planners.regression.make_predictor`.
         """
         pl = planner or default_planner()
         if not isinstance(db, Database):
             db = load(DEFAULT_DB if db is None else db, params=pl.params)
-        return cls(make_predictor(method, **kwargs).fit(db), refine=refine, planner=pl)
+        return cls(make_predictor(method, **kwargs).fit(db), refine=refine, planner=pl, strict=strict)
 
     def plan(self, problem: Problem) -> PlanResult:
         """Predict, refine, verify and, if needed, fall back.
@@ -106,7 +123,15 @@ class OnlinePlanner:
         PlanResult
             With ``timing_ms`` = ``predict``, ``refine``, ``total`` (ms) and ``path``
             set in :attr:`PlanResult.method` as ``"<method> / <path>"``.
+
+        Raises
+        ------
+        ValueError
+            With ``strict``, a request of another beta or alpha than the predictor's
+            database (naming both values).
         """
+        if self.strict and self.domain is not None:
+            self.domain.check(problem)
         t0 = time.perf_counter()
         guess = self.predictor.predict(problem.q0, problem.qc, qd0=problem.qd0, t_max=problem.t_max)
         t_pred = time.perf_counter()

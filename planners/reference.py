@@ -73,6 +73,11 @@ class ReferencePolicy:
         unclipped are not used.
     **kwargs
         ``k``, ``k0``, ``kc``, ``lam`` of the regression.
+
+    Raises
+    ------
+    ValueError
+        The env's beta or alpha is not the one the predictor's database was built for.
     """
 
     def __init__(
@@ -96,6 +101,8 @@ class ReferencePolicy:
             self.online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=self.planner, **kwargs)
         else:
             self.online = OnlinePlanner(predictor, refine=refine, planner=self.planner)
+        if self.online.domain is not None:  # the env's objective must be the database's
+            self.online.domain.check_objective(self.env.beta, self.env.alpha)
         #: the period's first (deadline) request, for logs and datasets
         self.last_problem: Problem | None = None
         self.mode = "warm" if refine == "full" else "feasibility"

@@ -1,25 +1,29 @@
 """``hfm bench compare``: every method side by side, on the same inputs and seeds.
 
-Two request sets, both with the global optimum Fa from the global solve:
+Two request sets, every request kept, each with the global optimum Fa where the
+global solve finds one:
 
-* ``paper``: fresh inputs of the paper's setting (q0 from SE, qc from SC, at
-  rest, t_max = 2 s);
-* ``re-planning``: the requests HFM-v0's reference policy makes in held-out
-  episodes (seeds from 100000; moving starts, shrinking t_max, keep-out), in the
-  env's action space (tf >= 0.1 s).
+* ``paper``: fresh inputs at the 100 x 25 database's own settings (q0 from SE,
+  qc from SC, at rest, its beta, alpha and t_max, read from its metadata);
+* ``re-planning``: all the requests HFM-v0's reference policy makes in held-out
+  episodes (seeds from :data:`training.seeds.REPLAN_TEST_SEED`; moving starts,
+  shrinking t_max, keep-out), in the env's action space (tf >= 0.1 s).
 
-Methods: the global NLP (cold multi-start, the reference of eF), CM-k-NN and
-CM-LWR on the 100 x 25 database (k and lambda: the best of our Table 7 for
-raw predictions), the neural regressors (trained on 100 x 25, and on the
-re-planning database), and the naive fixed-time minimum-jerk quintic, each with
-refinement ``none`` / ``feasibility`` / ``full``. Columns: eF mean and p95 over
-the results that pass verification, the share of raw predictions that pass
-(before refinement), the share after, and the stage times TR, TO, TT (median /
-p99, ms, single input). In the env (HFM-v0, the same ``M`` seeds for every
-policy): the reference policy built on each predictor (full refinement), the
-global NLP solved every period, the naive quintic unverified, and the
-stable-baselines3 agent: success rate, safety violations per episode (all
-kinds, simulation steps) and mean cost F of the executed motion.
+Methods: the global NLP (cold multi-start, the reference of eF; its row gives its
+own success rate and times, failures included), CM-k-NN and CM-LWR on the
+100 x 25 database (k and lambda chosen by ``hfm bench paper`` on its tuning draw),
+the neural regressors (trained on 100 x 25, and on the re-planning database), and
+the naive fixed-time minimum-jerk quintic, each with refinement ``none`` /
+``feasibility`` / ``full``. Columns: whether the requests lie inside what the
+predictor was built for, eF mean and p95 over the requests with Fa whose result
+passes verification, the share of all requests whose raw prediction passes and
+whose refined result passes, and the stage times TR, TO, TT (median / p99, ms,
+single input, every request). In the env (HFM-v0, the same held-out seeds for
+every policy, :data:`training.seeds.ENV_TEST_SEED` on): the reference policy built
+on each predictor (full refinement), the global NLP solved every period, the naive
+quintic unverified, and the stable-baselines3 agent: success rate, simulation steps
+per episode in violation of any limit (each step once) and mean cost F of the
+executed motion.
 """
 
 from __future__ import annotations
@@ -39,35 +43,35 @@ from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 from planners.regression import CMLWR, CMkNN
+from planners.domain import domain_of
 from training.bench_nlp import random_problems
-from training.bench_paper import EF
+from training.bench_paper import EF, database_domain
+from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
 
 MODES = ("none", "feasibility", "full")
-#: CM-k-NN and CM-LWR settings: the best of our Table 7 for raw predictions on 100 x 25
+#: CM-k-NN and CM-LWR settings: the best for feasibility refinement on 100 x 25 on the tuning draw of
+#: ``hfm bench paper`` (seed training.seeds.VALIDATION_SEED), never on the inputs scored here
 KNN_K, LWR_LAMBDA = 2, 0.1
-REPLAN_SEED = 100_000
 SB3_MODEL = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "ppo_hfm.zip"
 
 
-def _predict(pred: Any, pb: Problem) -> np.ndarray:
-    c = np.array(pred.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max), dtype=float)
-    if np.all(np.isfinite(c)):
-        c[-1] = min(max(c[-1], 0.05), pb.t_max)
-    return c
-
-
 def evaluate(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: str) -> dict[str, np.ndarray]:
-    """Per request: Fp (NaN unless verified), raw feasibility, and TR, TO, TT (ms)."""
+    """Per request: Fp (NaN unless verified), raw feasibility, and TR, TO, TT (ms).
+
+    The raw prediction is judged as predicted (no clipping of tf); refinement starts
+    from it, as :class:`planners.online.OnlinePlanner` does. Every request is timed,
+    failures included.
+    """
     n = len(problems)
     fp, raw_ok = np.full(n, np.nan), np.zeros(n, dtype=bool)
     tr, to = np.zeros(n), np.zeros(n)
     for i, pb in enumerate(problems):
         t0 = time.perf_counter()
-        c = _predict(pred, pb)
+        c = np.array(pred.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max), dtype=float)
         t1 = time.perf_counter()
-        if not np.all(np.isfinite(c)):
-            tr[i] = 1e3 * (t1 - t0)
-            continue
+        tr[i] = 1e3 * (t1 - t0)
+        if not np.all(np.isfinite(c)) or c[-1] <= 0:
+            continue  # no prediction: nothing to verify or refine (the online planner falls back)
         z = planner.family.from_params(c)
         if mode == "none":
             ver = planner.verify(pb, z)
@@ -81,11 +85,12 @@ def evaluate(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
             raw_ok[i] = planner.verify(pb, z).feasible  # not timed
             if res.feasible:
                 fp[i] = res.cost
-        tr[i], to[i] = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
+        to[i] = 1e3 * (t2 - t1)
     return {"fp": fp, "raw": raw_ok, "TR": tr, "TO": to, "TT": tr + to}
 
 
 def _global(planner: OptimalPlanner, problems: list[Problem]) -> tuple[np.ndarray, np.ndarray]:
+    """Fa (NaN where the global solve finds no verified optimum) and the time of every solve (ms)."""
     fa, tt = np.full(len(problems), np.nan), np.zeros(len(problems))
     for i, pb in enumerate(tqdm(problems, desc="Fa (global)", leave=False)):
         t0 = time.perf_counter()
@@ -96,7 +101,7 @@ def _global(planner: OptimalPlanner, problems: list[Problem]) -> tuple[np.ndarra
     return fa, tt
 
 
-def replanning_requests(episodes: int, seed: int = REPLAN_SEED) -> list[Problem]:
+def replanning_requests(episodes: int, seed: int = REPLAN_TEST_SEED) -> list[Problem]:
     """The reference policy's requests over held-out HFM-v0 episodes (every 4th period)."""
     from planners.replan_db import sample_requests
 
@@ -135,26 +140,59 @@ def _env_row(policy: Any, episodes: int, seed: int) -> dict[str, float]:
     from training.rollout import rollout
 
     r = rollout(policy, episodes=episodes, seed=seed, quiet=True)
-    return {
-        "success": 100.0 * r["success"],
-        "violations": float(sum(r["violations"].values())),
-        "cost": r["cost"],
-    }
+    return {"success": 100.0 * r["success"], "unsafe_steps": r["unsafe_steps"], "cost": r["cost"]}
 
 
 def _stat(x: np.ndarray) -> str:
     return f"{np.median(x):.3f} / {np.percentile(x, 99):.3f}" if len(x) else "-"
 
 
+def _domain_cell(pred: Any, problems: list[Problem]) -> str:
+    """Whether the requests are inside what the predictor was built for; refuses another beta or alpha."""
+    dom = domain_of(pred)
+    if dom is None:
+        return "no database"
+    kinds: dict[str, int] = {}
+    for pb in problems:
+        dom.check(pb)  # a predictor is never scored on another objective
+        for k in dom.outside(pb):
+            kinds[k] = kinds.get(k, 0) + 1
+    if not kinds:
+        return "inside"
+    return "outside: " + ", ".join(f"{k} ({v})" for k, v in sorted(kinds.items()))
+
+
 def bench_compare(
     inputs: int = 200,
     episodes: int = 20,
     out: str | pathlib.Path = "bench_compare",
-    seed: int = 0,
+    seed: int = TEST_SEED,
     replan_episodes: int = 20,
     sb3_model: str | pathlib.Path | None = None,
+    env_seed: int = ENV_TEST_SEED,
+    replan_seed: int = REPLAN_TEST_SEED,
 ) -> dict[str, Any]:
-    """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table."""
+    """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
+
+    Parameters
+    ----------
+    inputs : int
+        Paper-set requests (drawn with ``seed`` at the database's beta, alpha, t_max).
+    episodes : int
+        HFM-v0 episodes per policy (seeds ``env_seed ..``).
+    out : str or pathlib.Path
+        Output folder.
+    seed : int
+        Seed of the paper set (default :data:`training.seeds.TEST_SEED`).
+    replan_episodes : int
+        Held-out episodes (seeds ``replan_seed ..``) whose reference-policy requests form
+        the re-planning set.
+    sb3_model : str or pathlib.Path, optional
+        The SB3 agent (default ``checkpoints/ppo_hfm.zip`` when present).
+    env_seed, replan_seed : int
+        First seeds of the env episodes and of the re-planning episodes (defaults in
+        :mod:`training.seeds`, disjoint from every seed used to build or train).
+    """
     import gymnasium as gym
 
     import hfm_env  # noqa: F401  (registers the env)
@@ -170,6 +208,7 @@ def bench_compare(
     # re-planning requests are answered in the env's action space: tf >= 0.1 s, as the policy plans
     replan_planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0]))
     db = load(DEFAULT_DB, params=planner.params)
+    dom = database_domain({"100x25": db})
     predictors = {
         f"CM-k-NN (k={KNN_K})": CMkNN(KNN_K).fit(db),
         f"CM-LWR (lambda={LWR_LAMBDA})": CMLWR(LWR_LAMBDA).fit(db),
@@ -177,27 +216,27 @@ def bench_compare(
         "neural (re-planning)": NeuralPredictor.load(REPLAN_MODEL, planner.params),
         "min-jerk (fixed time)": MinJerkPredictor(),
     }
+    assert dom.t_max is not None
     sets = {
-        "paper": list(random_problems(inputs, seed + 1000, moving=0.0)),
-        "re-planning": replanning_requests(replan_episodes),
+        "paper": random_problems(inputs, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha),
+        "re-planning": replanning_requests(replan_episodes, seed=replan_seed),
     }
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
+    counts: dict[str, tuple[int, int]] = {}
     for set_name, problems in sets.items():
         pl = planner if set_name == "paper" else replan_planner
         fa, t_glob = _global(pl, problems)
-        ok = np.isfinite(fa)
-        problems = [p for p, k in zip(problems, ok, strict=True) if k]
-        fa, t_glob = fa[ok], t_glob[ok]
+        counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
         rows.append(
             {
                 "set": set_name,
                 "method": "global NLP (cold, 4 starts)",
                 "mode": "-",
-                "n": len(problems),
-                "ef": EF.of(fa, fa),
-                "raw": 100.0,
-                "after": 100.0,
+                "domain": "no database",
+                "ef": None,  # the reference of eF
+                "raw": np.nan,
+                "after": 100.0 * float(np.isfinite(fa).mean()),
                 "TR": np.zeros(0),
                 "TO": t_glob,
                 "TT": t_glob,
@@ -206,6 +245,7 @@ def bench_compare(
         for name, pred in predictors.items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
+            where = _domain_cell(pred, problems)
             for mode in MODES:
                 r = evaluate(pl, pred, problems, mode)
                 ef = EF.of(r["fp"], fa)
@@ -214,7 +254,7 @@ def bench_compare(
                         "set": set_name,
                         "method": name,
                         "mode": mode,
-                        "n": len(problems),
+                        "domain": where,
                         "ef": ef,
                         "raw": 100.0 * r["raw"].mean(),
                         "after": ef.feasible,
@@ -229,44 +269,68 @@ def bench_compare(
     env = gym.make("hfm_env/HFM-v0")
     env_rows: dict[str, dict[str, float]] = {}
     for name, pred in tqdm(predictors.items(), desc="env rollouts", leave=False):
-        env_rows[f"{name}|full"] = _env_row(ReferencePolicy(env, predictor=pred), episodes, seed)
-    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, seed)  # the online settings
-    env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, seed)
+        env_rows[f"{name}|full"] = _env_row(ReferencePolicy(env, predictor=pred), episodes, env_seed)
+    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, env_seed)  # the online settings
+    env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, env_seed)
     agent = pathlib.Path(sb3_model) if sb3_model else SB3_MODEL
     if agent.exists():
-        env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, seed)
+        env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, env_seed)
     env.close()
-    table = _markdown(rows, env_rows, inputs, episodes, seed)
+    head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe())
+    table = _markdown(rows, env_rows, head)
     (out / "compare.md").write_text(table + "\n")
     print(table)
     _plot(points, out / "ef_vs_tt.png")
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
-    return {"rows": rows, "env": env_rows}
+    return {"rows": rows, "env": env_rows, "counts": counts}
 
 
-def _markdown(
-    rows: list[dict[str, Any]], env_rows: dict[str, dict[str, float]], inputs: int, episodes: int, seed: int
+def _header(
+    counts: dict[str, tuple[int, int]],
+    seed: int,
+    replan_seed: int,
+    replan_episodes: int,
+    env_seed: int,
+    episodes: int,
+    domain: str,
 ) -> str:
-    head = (
-        f"eF (%) against the global optimum over the results that pass verification; paper set: {inputs} fresh "
-        f"inputs (seed {seed + 1000}), re-planning set: the reference policy's requests in held-out episodes "
-        f"(seeds {REPLAN_SEED}+); env: HFM-v0 difficulty 1, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
-        "violations = simulation steps per episode over all kinds; times in ms, median / p99, one input at a time.\n\n"
-        "| requests | method | refinement | eF mean | eF p95 | feasible raw | feasible after | TR | TO | TT "
-        "| env success | env violations / ep | env mean cost |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    (n_p, fa_p), (n_r, fa_r) = counts["paper"], counts["re-planning"]
+    return (
+        f"Paper set: {n_p} requests drawn (seed {seed}) at the database's own settings ({domain}); "
+        f"re-planning set: all {n_r} requests the reference policy made in {replan_episodes} held-out HFM-v0 "
+        f"episodes (seeds {replan_seed}..{replan_seed + replan_episodes - 1}, every 4th period), answered in "
+        f"the env's action space (tf >= 0.1 s). The global solve finds a verified optimum Fa for {fa_p} of "
+        f"{n_p} and {fa_r} of {n_r}; eF (%) is over the requests with Fa whose result passes verification. "
+        "'feasible raw' and 'feasible after' are shares of all the set's requests (for the global NLP: its "
+        "own success rate). Times: ms, median / p99 over all requests, failures included, one input at a time. "
+        "'built for': whether the requests lie inside what the predictor's database holds (outside: the "
+        "number of requests with another t_max or a start in motion; beta and alpha always match). "
+        f"k = {KNN_K} and lambda = {LWR_LAMBDA} were chosen by `hfm bench paper` on its tuning draw "
+        f"(seed {VALIDATION_SEED}), not on these inputs. Env: HFM-v0 difficulty 1, {episodes} held-out episodes "
+        f"per policy (seeds {env_seed}..{env_seed + episodes - 1}); 'unsafe steps / ep': simulation steps per "
+        "episode in violation of any limit (a step that breaks two counts once).\n\n"
     )
-    lines = [head]
+
+
+def _markdown(rows: list[dict[str, Any]], env_rows: dict[str, dict[str, float]], head: str) -> str:
+    lines = [
+        head
+        + "| requests | method | refinement | built for | eF mean | eF p95 | feasible raw | feasible after | TR | TO "
+        "| TT | env success | env unsafe steps / ep | env mean cost |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    ]
     used = set()
     for r in rows:
         key = f"{r['method']}|{r['mode']}"
         env = env_rows.get(key) if r["set"] == "re-planning" else None  # the env is re-planning
         if env is not None:
             used.add(key)
-        env_txt = f"{env['success']:.0f} % | {env['violations']:.2f} | {env['cost']:.2f}" if env else "- | - | -"
+        env_txt = f"{env['success']:.0f} % | {env['unsafe_steps']:.2f} | {env['cost']:.2f}" if env else "- | - | -"
         ef = r["ef"]
+        ef_txt = "reference | reference" if ef is None else f"{ef.mean:.2f} | {ef.p95:.2f}"
+        raw = "-" if not np.isfinite(r["raw"]) else f"{r['raw']:.1f} %"
         lines.append(
-            f"| {r['set']} ({r['n']}) | {r['method']} | {r['mode']} | {ef.mean:.2f} | {ef.p95:.2f} | {r['raw']:.1f} % "
+            f"| {r['set']} | {r['method']} | {r['mode']} | {r['domain']} | {ef_txt} | {raw} "
             f"| {r['after']:.1f} % | {_stat(r['TR'])} | {_stat(r['TO'])} | {_stat(r['TT'])} | {env_txt} |"
         )
     for key, env in env_rows.items():
@@ -274,8 +338,8 @@ def _markdown(
             continue
         method, mode = key.split("|")
         lines.append(
-            f"| env only | {method} | {mode} | - | - | - | - | - | - | - "
-            f"| {env['success']:.0f} % | {env['violations']:.2f} | {env['cost']:.2f} |"
+            f"| env only | {method} | {mode} | - | - | - | - | - | - | - | - "
+            f"| {env['success']:.0f} % | {env['unsafe_steps']:.2f} | {env['cost']:.2f} |"
         )
     return "\n".join(lines)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import pathlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,12 +22,14 @@ from tqdm import tqdm
 
 from hfm_env.figures import pyplot, save_figure
 from planners.database import Database, load
+from planners.domain import Domain, domain_of
 from planners.neural import DEFAULT_MODEL, NeuralPredictor
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
-from planners.regression import CMLWR, CMkNN, Predictor
+from planners.regression import CMLWR, CMkNN
 from training.bench_nlp import random_problems
+from training.seeds import TEST_SEED, VALIDATION_SEED
 
 SIZES = ("100x25", "60x15", "20x5")
 #: the paper's Table 7 (eF %, best k) and LWR (eF %, lambda = 0.5); Table 8 (TR ms); Table 6
@@ -36,31 +38,81 @@ PAPER_T8 = {"100x25": (0.58, 9.87), "60x15": (0.60, 2.74), "20x5": (0.49, 0.71)}
 PAPER_T6 = {"6-NN": (0.58, 12.45, 13.03), "LWR": (9.87, 12.81, 22.68)}
 LAMBDAS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0, 1.5, 2.0)
 MODES = ("none", "feasibility", "full")
+#: the paper's number of random inputs per mean (Section 6.3)
+N_PAPER = 20
+#: bootstrap draws for the spread of N_PAPER-input means
+BOOTSTRAP = 10_000
 
 
 @dataclass
 class EF:
-    """eF statistics (%) of one configuration, and the share of feasible results."""
+    """eF statistics (%) over the results that pass verification, and the share of those.
+
+    ``values``: the per-input eF (%) of the verified results, for the spread of
+    small-sample means (:meth:`spread`).
+    """
 
     mean: float
     median: float
     p95: float
     feasible: float
+    values: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     @classmethod
     def of(cls, fp: np.ndarray, fa: np.ndarray) -> EF:
-        ok = np.isfinite(fp)
+        """From Fp (NaN where not verified) and Fa of the same inputs."""
+        ok = np.isfinite(fp) & np.isfinite(fa)
         if not ok.any():
             return cls(np.nan, np.nan, np.nan, 0.0)
         e = 100.0 * np.abs(fp[ok] - fa[ok]) / fa[ok]
-        return cls(float(e.mean()), float(np.median(e)), float(np.percentile(e, 95)), float(100.0 * ok.mean()))
+        share = float(100.0 * np.isfinite(fp).mean())
+        return cls(float(e.mean()), float(np.median(e)), float(np.percentile(e, 95)), share, e)
+
+    def spread(self, n: int = N_PAPER, draws: int = BOOTSTRAP, seed: int = 0) -> tuple[float, float]:
+        """5 % and 95 % quantiles of the mean of ``n`` inputs drawn with replacement (bootstrap)."""
+        if len(self.values) == 0:
+            return (np.nan, np.nan)
+        rng = np.random.default_rng(seed)
+        means = self.values[rng.integers(0, len(self.values), (draws, n))].mean(axis=1)
+        return float(np.percentile(means, 5)), float(np.percentile(means, 95))
 
 
-def _evaluate(planner: OptimalPlanner, pred: Predictor, problems: list[Problem], mode: str) -> np.ndarray:
+def database_domain(dbs: dict[str, Database]) -> Domain:
+    """The settings the databases were built for; ``ValueError`` if they differ."""
+    doms = {size: domain_of(CMkNN(1).fit(db)) for size, db in dbs.items()}
+    first = next(iter(doms.values()))
+    assert first is not None
+    for size, d in doms.items():
+        assert d is not None
+        if (d.beta, d.alpha, d.t_max) != (first.beta, first.alpha, first.t_max):
+            raise ValueError(f"the databases differ in their settings: {first.describe()} vs {d.describe()} ({size})")
+    return first
+
+
+def draw_with_optimum(
+    planner: OptimalPlanner, n: int, seed: int, dom: Domain, desc: str
+) -> tuple[list[Problem], np.ndarray, int]:
+    """``n`` rest-to-rest requests at the databases' beta, alpha and t_max, and their global optimum Fa.
+
+    Returns the requests with a verified global optimum, their Fa and the number drawn
+    without one (dropped: eF is undefined there; the count is reported).
+    """
+    assert dom.t_max is not None
+    problems, fa = [], []
+    drawn = random_problems(n, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha)
+    for pb in tqdm(drawn, desc=desc, leave=False):
+        res = planner.solve(pb)
+        if res.feasible:
+            problems.append(pb)
+            fa.append(res.cost)
+    return problems, np.array(fa), n - len(problems)
+
+
+def _evaluate(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: str) -> np.ndarray:
     """Fp of each problem (NaN where the result is not feasible), no fallback."""
     q0 = np.array([p.q0 for p in problems])
     qc = np.array([p.qc for p in problems])
-    guesses = pred.predict(q0, qc)
+    guesses = pred.predict(q0, qc, t_max=problems[0].t_max)
     out = np.full(len(problems), np.nan)
     for n, (pb, c) in enumerate(zip(problems, guesses, strict=True)):
         if not np.all(np.isfinite(c)) or c[-1] <= 0:
@@ -77,12 +129,12 @@ def _evaluate(planner: OptimalPlanner, pred: Predictor, problems: list[Problem],
     return out
 
 
-def _timings(planner: OptimalPlanner, pred: Predictor, problems: list[Problem], mode: str) -> dict[str, np.ndarray]:
-    """Per-input TR (one prediction), TO (refinement + verification) and TT, in ms."""
+def _timings(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: str) -> dict[str, np.ndarray]:
+    """Per-input TR (one prediction), TO (refinement + verification) and TT, in ms, failures included."""
     tr, to, tt = [], [], []
     for pb in problems:
         t0 = time.perf_counter()
-        c = pred.predict(pb.q0, pb.qc)
+        c = pred.predict(pb.q0, pb.qc, t_max=pb.t_max)
         t1 = time.perf_counter()
         if mode == "none":
             planner.verify(pb, planner.family.from_params(c))
@@ -98,39 +150,71 @@ def _timings(planner: OptimalPlanner, pred: Predictor, problems: list[Problem], 
 def bench_paper(
     inputs: int = 500,
     out: str | pathlib.Path = "bench_paper",
-    seed: int = 1000,
+    seed: int = TEST_SEED,
     k_max: int = 25,
     lambdas: tuple[float, ...] = LAMBDAS,
     neural: str | pathlib.Path | None = None,
+    val_inputs: int = 200,
+    val_seed: int = VALIDATION_SEED,
 ) -> dict[str, Any]:
     """Run the evaluation; write ``out``/tables.md and figures; print the tables.
 
-    ``neural``: a neural-regressor checkpoint evaluated on the same inputs (default: the
-    shipped ``checkpoints/neural_100x25.safetensors``, when present).
+    Parameters
+    ----------
+    inputs : int
+        Test inputs (drawn with ``seed``), at the databases' own beta, alpha and t_max.
+    out : str or pathlib.Path
+        Output folder.
+    seed : int
+        Seed of the test draw (default :data:`training.seeds.TEST_SEED`).
+    k_max : int
+        Largest k of the CM-k-NN sweep.
+    lambdas : tuple of float
+        The CM-LWR sweep.
+    neural : str or pathlib.Path, optional
+        A neural-regressor checkpoint evaluated on the same inputs (default: the
+        shipped ``checkpoints/neural_100x25.safetensors``, when present); it must be
+        trained for the databases' beta and alpha.
+    val_inputs : int
+        Inputs of the tuning draw: the best k and lambda of Table 7 are chosen on it,
+        then scored on the test draw.
+    val_seed : int
+        Seed of the tuning draw (default :data:`training.seeds.VALIDATION_SEED`);
+        must differ from ``seed``.
     """
+    if val_seed == seed:
+        raise ValueError(f"val_seed must differ from seed (tuning on the test draw); got {val_seed!r} for both")
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     planner = default_planner()
     dbs: dict[str, Database] = {s: load(DEFAULT_DB.with_name(f"db_{s}.npz"), params=planner.params) for s in SIZES}
-    # fresh inputs with their global optimum Fa
-    problems, fa = [], []
-    for pb in tqdm(random_problems(inputs, seed, moving=0.0), desc="Fa (global)", leave=False):
-        res = planner.solve(pb)
-        if res.feasible:
-            problems.append(pb)
-            fa.append(res.cost)
-    fa_arr = np.array(fa)
-    results: dict[str, Any] = {"n": len(problems), "knn": {}, "lwr": {}}
+    dom = database_domain(dbs)
+    problems, fa_arr, dropped = draw_with_optimum(planner, inputs, seed, dom, "Fa (test)")
+    val_pb, fa_val, val_dropped = draw_with_optimum(planner, val_inputs, val_seed, dom, "Fa (tuning)")
+    results: dict[str, Any] = {
+        "n": len(problems),
+        "drawn": inputs,
+        "dropped": dropped,
+        "seed": seed,
+        "val": {"n": len(val_pb), "drawn": val_inputs, "dropped": val_dropped, "seed": val_seed},
+        "domain": dom.describe(),
+        "knn": {},
+        "lwr": {},
+        "knn_val": {},
+        "lwr_val": {},
+    }
     for size in SIZES:
         db = dbs[size]
         ks = list(range(1, min(k_max, min(db.shape)) + 1))
         for mode in MODES:
             for k in tqdm(ks, desc=f"{size} k-NN {mode}", leave=False):
-                fp = _evaluate(planner, CMkNN(k).fit(db), problems, mode)
-                results["knn"][size, mode, k] = EF.of(fp, fa_arr)
+                pred = CMkNN(k).fit(db)
+                results["knn"][size, mode, k] = EF.of(_evaluate(planner, pred, problems, mode), fa_arr)
+                results["knn_val"][size, mode, k] = EF.of(_evaluate(planner, pred, val_pb, mode), fa_val)
             for lam in tqdm(lambdas, desc=f"{size} LWR {mode}", leave=False):
-                fp = _evaluate(planner, CMLWR(lam).fit(db), problems, mode)
-                results["lwr"][size, mode, lam] = EF.of(fp, fa_arr)
+                pred = CMLWR(lam).fit(db)
+                results["lwr"][size, mode, lam] = EF.of(_evaluate(planner, pred, problems, mode), fa_arr)
+                results["lwr_val"][size, mode, lam] = EF.of(_evaluate(planner, pred, val_pb, mode), fa_val)
     # stage times on 100 x 25 (Table 6) and TR by size (Table 8)
     timing: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     db100 = dbs["100x25"]
@@ -140,7 +224,7 @@ def bench_paper(
     tr_size = {}
     for size in SIZES:
         db = dbs[size]
-        k_best = _best(results["knn"], size, "feasibility")[0]
+        k_best = _best(results["knn_val"], size, "feasibility")[0]
         tr_size[size] = (
             _timings(planner, CMkNN(k_best).fit(db), problems[:200], "none")["TR"],
             _timings(planner, CMLWR(0.5).fit(db), problems[:200], "none")["TR"],
@@ -151,6 +235,9 @@ def bench_paper(
     results["neural"] = {}
     if ckpt.exists():
         nn = NeuralPredictor.load(ckpt, planner.params)
+        nn_dom = domain_of(nn)
+        assert nn_dom is not None
+        nn_dom.check_objective(dom.beta, dom.alpha)  # a clear error for a network of another objective
         for mode in MODES:
             results["neural"][mode] = EF.of(_evaluate(planner, nn, problems, mode), fa_arr)
             if mode != "none":
@@ -169,29 +256,85 @@ def _best(table: dict[Any, EF], size: str, mode: str) -> tuple[Any, EF]:
     return min(rows, key=lambda r: r[1].mean)
 
 
-def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
-    lines = [f"Inputs: {r['n']} fresh seeded (q0 in SE, qc in SC, beta 0.5, t_max 2 s); Fa from the global solve.", ""]
-    lines += ["### Table 7: eF (%) by database size, best k / lambda (mean; median; p95)", ""]
+def _ef_cell(e: EF) -> str:
+    return f"{e.mean:.3f}; {e.median:.3f}; {e.p95:.3f}"
+
+
+def _spread_cell(e: EF) -> str:
+    lo, hi = e.spread()
+    return f"{lo:.2f} - {hi:.2f}"
+
+
+def _paper_lines(r: dict[str, Any]) -> list[str]:
+    """The comparison with the paper's Table 7: paper settings and tuned ones, with the 20-input spread."""
+    lines: list[str] = []
     lines += [
-        "| size | mode | k-NN ours | best k | k-NN paper (k) | LWR ours (lambda) | LWR paper (0.5) | feasible raw |",
+        f"### Comparison with the paper (Table 7, feasibility refinement; the paper averages Nr = {N_PAPER} inputs)",
+        "",
+        f"Ours: mean over all {r['n']} test inputs (median; p95); beside it the 5-95 % range of the mean of "
+        f"{N_PAPER} inputs drawn from them (bootstrap, {BOOTSTRAP} draws). Paper figures are the paper's.",
+        "",
+        f"| size | method | ours, eF mean; median; p95 (%) | {N_PAPER}-input means, 5-95 % | feasible | paper eF (%) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for size in SIZES:
+        pk, pkk, pl = PAPER_T7[size]
+        k_val = _best(r["knn_val"], size, "feasibility")[0]
+        lam_val = _best(r["lwr_val"], size, "feasibility")[0]
+        cand = [
+            (f"CM-k-NN, the paper's k = {pkk}", r["knn"].get((size, "feasibility", pkk)), f"{pk}"),
+            (f"CM-k-NN, tuned k = {k_val}", r["knn"][size, "feasibility", k_val], "-"),
+            ("CM-LWR, the paper's lambda = 0.5", r["lwr"][size, "feasibility", 0.5], f"{pl}"),
+            (f"CM-LWR, tuned lambda = {lam_val:g}", r["lwr"][size, "feasibility", lam_val], "-"),
+        ]
+        for name, e, paper in cand:
+            if e is None:
+                continue
+            lines.append(f"| {size} | {name} | {_ef_cell(e)} | {_spread_cell(e)} | {e.feasible:.1f} % | {paper} |")
+    if r.get("neural"):
+        e = r["neural"]["feasibility"]
+        lines.append(
+            f"| 100x25 | neural ({r['neural_file']}) | {_ef_cell(e)} | {_spread_cell(e)} | {e.feasible:.1f} % | - |"
+        )
+    return [*lines, ""]
+
+
+def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
+    v = r["val"]
+    lines = [
+        f"Test inputs: {r['drawn']} drawn (seed {r['seed']}; q0 in SE, qc in SC, at rest) at the databases' own "
+        f"settings ({r['domain']}); {r['n']} have a verified global optimum Fa (the reference of eF), "
+        f"{r['dropped']} without one are left out. eF is over the results that pass verification; "
+        "'feasible' is their share of the inputs. k and lambda in Table 7 are chosen on a separate tuning draw "
+        f"({v['drawn']} drawn, seed {v['seed']}, {v['n']} with Fa) and scored on the test inputs.",
+        "",
+    ]
+    lines += _paper_lines(r)
+    lines += ["", "### Table 7: eF (%) by database size, k / lambda tuned on the tuning draw (mean; median; p95)", ""]
+    lines += [
+        "| size | mode | k-NN ours | tuned k | k-NN paper (k) | LWR ours (tuned lambda) | LWR paper (0.5) | feasible |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for size in SIZES:
         for mode in MODES:
-            k, ek = _best(r["knn"], size, mode)
-            lam, el = _best(r["lwr"], size, mode)
+            k = _best(r["knn_val"], size, mode)[0]
+            lam = _best(r["lwr_val"], size, mode)[0]
+            ek, el = r["knn"][size, mode, k], r["lwr"][size, mode, lam]
             pk, pkk, pl = PAPER_T7[size]
-            feas = f"{ek.feasible:.0f} % / {el.feasible:.0f} %" if mode == "none" else "-"
             lines.append(
-                f"| {size} | {mode} | {ek.mean:.3f}; {ek.median:.3f}; {ek.p95:.3f} | {k} | {pk} ({pkk}) | "
-                f"{el.mean:.3f}; {el.median:.3f}; {el.p95:.3f} ({lam:g}) | {pl} | {feas} |"
+                f"| {size} | {mode} | {_ef_cell(ek)} | {k} | {pk} ({pkk}) | {_ef_cell(el)} ({lam:g}) | {pl} "
+                f"| {ek.feasible:.1f} % / {el.feasible:.1f} % |"
             )
     if r.get("neural"):
         lines += ["", f"### The neural regressor ({r['neural_file']}, trained on 100 x 25), same inputs", ""]
         lines += ["| mode | eF mean; median; p95 | feasible |", "|---|---|---|"]
         for mode, e in r["neural"].items():
-            lines.append(f"| {mode} | {e.mean:.3f}; {e.median:.3f}; {e.p95:.3f} | {e.feasible:.0f} % |")
-    lines += ["", "### Table 6: stage times on 100 x 25 (ms, median / p99)", ""]
+            lines.append(f"| {mode} | {_ef_cell(e)} | {e.feasible:.1f} % |")
+    lines += [
+        "",
+        "### Table 6: stage times on 100 x 25 (ms, median / p99, every input, failures included)",
+        "",
+    ]
     lines += [
         "| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |",
         "|---|---|---|---|---|---|---|---|",
@@ -200,7 +343,7 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
         p = PAPER_T6.get(name, ("-", "-", "-"))
         cells = " | ".join(f"{np.median(t[k]):.4f} / {np.percentile(t[k], 99):.4f}" for k in ("TR", "TO", "TT"))
         lines.append(f"| {name} | {mode} | {cells} | {p[0]} | {p[1]} | {p[2]} |")
-    lines += ["", "### Table 8: TR by database size (ms, median / p99)", ""]
+    lines += ["", "### Table 8: TR by database size (ms, median / p99; k tuned for feasibility refinement)", ""]
     lines += ["| size | k-NN ours (k) | k-NN paper | LWR ours (0.5) | LWR paper |", "|---|---|---|---|---|"]
     for size, (tk, tl, k) in r["tr_size"].items():
         pk, pl = PAPER_T8[size]
@@ -212,18 +355,20 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
     for key, name, xs in (("knn", "k", ks), ("lwr", "lambda", list(lambdas))):
         fig = "Fig. 13, CM-k-NN" if key == "knn" else "Fig. 14, CM-LWR"
         for mode in MODES:
-            extra = " (and the share of raw predictions that are feasible)" if mode == "none" else ""
-            lines += ["", f"### eF (%) against {name} ({fig}), refinement {mode}: mean; median; p95{extra}", ""]
+            lines += [
+                "",
+                f"### eF (%) against {name} ({fig}), test inputs, refinement {mode}: mean; median; p95 (feasible)",
+                "",
+            ]
             lines += [f"| {name} | " + " | ".join(SIZES) + " |", "|---" * (len(SIZES) + 1) + "|"]
             for x in xs:
                 cells = []
                 for size in SIZES:
-                    v = r[key].get((size, mode, x))
-                    if v is None or not np.isfinite(v.mean):
+                    e = r[key].get((size, mode, x))
+                    if e is None or not np.isfinite(e.mean):
                         cells.append("-")
                         continue
-                    cell = f"{v.mean:.3f}; {v.median:.3f}; {v.p95:.3f}"
-                    cells.append(cell + (f" ({v.feasible:.0f} %)" if mode == "none" else ""))
+                    cells.append(f"{_ef_cell(e)} ({e.feasible:.0f} %)")
                 lines.append(f"| {x:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

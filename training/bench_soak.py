@@ -268,7 +268,10 @@ def _make_solver(target: str, qpsol: str) -> Any:
     if target == "online":
         from planners.online import OnlinePlanner
 
-        online = OnlinePlanner.from_database(None, method="knn", refine="feasibility", planner=_optimal_planner(qpsol))
+        # beta ~ U[0, 1] on purpose (the header states it): not the database's own beta
+        online = OnlinePlanner.from_database(
+            None, method="knn", refine="feasibility", planner=_optimal_planner(qpsol), strict=False
+        )
         return online.plan
     raise ValueError(f"target must be 'planner' or 'online' here; got {target!r}")
 

@@ -12,6 +12,7 @@ from hfm_env import __version__
 from hfm_env import cli as env_cli
 from planners import cli as planner_cli
 from planners.problem import PlannerConfig
+from training.seeds import TEST_SEED, VALIDATION_SEED
 
 
 def info() -> dict[str, Any]:
@@ -42,7 +43,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         res = bench_soak(
             requests=args.requests,
             block=args.block,
-            seed=args.seed,
+            seed=args.seed or 0,
             fresh_blocks=args.fresh_blocks,
             qpsol=args.qpsol,
             target=args.target,
@@ -53,14 +54,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "env":
         from training.rollout import bench_env
 
-        bench_env(steps=args.steps, seed=args.seed)
+        bench_env(steps=args.steps, seed=args.seed or 0)
         return 0
     if args.what == "paper":
         from training.bench_paper import bench_paper
 
         if args.inputs < 1:
             raise ValueError(f"--inputs must be an integer in [1, inf); got {args.inputs}")
-        bench_paper(inputs=args.inputs, out=args.out or "bench_paper", seed=args.seed + 1000, k_max=args.k_max)
+        bench_paper(
+            inputs=args.inputs,
+            out=args.out or "bench_paper",
+            seed=TEST_SEED if args.seed is None else args.seed,
+            k_max=args.k_max,
+            val_inputs=args.val_inputs,
+        )
         return 0
     if args.what == "compare":
         from training.bench_compare import bench_compare
@@ -73,7 +80,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             inputs=args.inputs,
             episodes=args.episodes,
             out=args.out or "bench_compare",
-            seed=args.seed,
+            seed=TEST_SEED if args.seed is None else args.seed,
             replan_episodes=args.replan_episodes,
         )
         return 0
@@ -82,7 +89,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if args.n < 1:
             raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")
-        bench_nlp(n=args.n, seed=args.seed, slsqp=not args.no_slsqp, qpsol=args.qpsol)
+        bench_nlp(n=args.n, seed=args.seed or 0, slsqp=not args.no_slsqp, qpsol=args.qpsol)
     return 0
 
 
@@ -117,7 +124,19 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
     p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help=f"seed of the problems (paper: test draw, compare: paper set, default {TEST_SEED}; others: default 0)",
+    )
+    p.add_argument(
+        "--val-inputs",
+        dest="val_inputs",
+        type=int,
+        default=200,
+        help=f"paper: inputs of the tuning draw, seed {VALIDATION_SEED} (default 200)",
+    )
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
     p.add_argument(
         "--qpsol", default=PlannerConfig().qpsol, help="QP solver inside the SQP (default %(default)s; e.g. qpoases)"

@@ -136,6 +136,7 @@ def rollout(
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     success, margins, costs, steps = [], [], [], 0
     violations = {k: [] for k in PENALTY}
+    unsafe: list[int] = []  # per episode: simulation steps in violation of any kind
     frames: list[np.ndarray] = []
     t_env = 0.0
     for ep in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet):
@@ -143,6 +144,7 @@ def rollout(
         pol.reset()
         done, cost = False, 0.0
         counts = dict.fromkeys(PENALTY, 0)
+        n_unsafe = 0
         while not done:
             action, _ = pol.predict(obs, deterministic=True)
             t0 = time.perf_counter()
@@ -153,6 +155,7 @@ def rollout(
             cost -= info["reward_time"] + info["reward_power"]
             for k, v in info["violations"].items():
                 counts[k] += v
+            n_unsafe += info["unsafe_steps"]
             if video and ep == 0:
                 frames.append(env.render())
         success.append(bool(info["is_success"]))
@@ -161,17 +164,20 @@ def rollout(
         costs.append(cost)
         for k in PENALTY:
             violations[k].append(counts[k])
+        unsafe.append(n_unsafe)
     env.close()
     lat = np.array(pol.latencies) if pol.latencies else np.array([np.nan])
     out = {
         "success": float(np.mean(success)),
         "violations": {k: float(np.mean(v)) for k, v in violations.items()},
+        # mean simulation steps per episode in violation of any kind (each step once)
+        "unsafe_steps": float(np.mean(unsafe)),
         "arrival_margin": float(np.median(margins)) if margins else float("nan"),
         "cost": float(np.mean(costs)),
         "latency_ms": (float(np.median(lat)), float(np.percentile(lat, 99))),
         "env_steps_per_s": steps / max(t_env, 1e-9),
         # episodes with a step in violation of any kind (a step breaking two limits counts once)
-        "episodes_with_violations": int(sum(any(violations[k][i] for k in PENALTY) for i in range(episodes))),
+        "episodes_with_violations": int(np.count_nonzero(unsafe)),
         "failed_seeds": [seed + i for i, ok in enumerate(success) if not ok],
     }
     if hasattr(pol, "paths"):
@@ -182,6 +188,7 @@ def rollout(
         print(f"| success rate | {100 * out['success']:.1f} % |")
         for k, v in out["violations"].items():
             print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
+        print(f"| steps in violation of any kind per episode (each step once) | {out['unsafe_steps']:.2f} |")
         print(f"| arrival margin, median over arrivals (s) | {out['arrival_margin']:.3f} |")
         print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
         print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")

@@ -211,7 +211,12 @@ def train(
         "lr": float(lr),
         "batch": int(batch),
         "patience": int(patience),
+        # the objective (and, for rest-to-rest inputs, the bound) the database's optima are for
+        "beta": float(db.meta["beta"]),
+        "alpha": float(db.meta["alpha"]),
     }
+    if "t_max" not in inputs:
+        meta["t_max"] = float(db.meta["t_max"])
     predictor = NeuralPredictor(
         weights=weights,
         x_mean=x_mean,

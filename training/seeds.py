@@ -1,0 +1,33 @@
+"""Every seed that builds, trains, tunes or evaluates, in one place.
+
+Held-out means held out: the evaluation draws below share no seed with anything that
+built a database, trained a network or an agent, or tuned a hyper-parameter.
+``tests/test_seeds.py`` checks that the ranges are disjoint.
+
+Samplers: :func:`training.bench_nlp.random_problems` with seed ``s`` draws q0 from
+``s``, qc from ``s + 1`` and the rest from ``s + 2``; ``hfm build-db --seed s`` draws
+q0 from ``s`` and qc from ``s + 1``. Env episodes are ``env.reset(seed=s)``.
+"""
+
+from __future__ import annotations
+
+#: ``hfm build-db`` (the shipped 100 x 25, 60 x 15, 20 x 5 grids): sampler seeds 0 and 1
+GRID_DB_SEED = 0
+#: ``hfm build-replan-db``: HFM-v0 episodes 0-799 (difficulty 1)
+REPLAN_DB_EPISODES = range(0, 800)
+#: ``hfm train-rl``: 4 training envs seeded 0-3 (their later episodes continue those streams),
+#: the EvalCallback env 10000, behaviour-cloning episodes 20000-20099
+SB3_TRAIN_EPISODES = (range(0, 4), range(10_000, 10_001), range(20_000, 20_100))
+#: tuning draw of ``hfm bench paper``: k and lambda are chosen on it (sampler seeds 2000-2002)
+VALIDATION_SEED = 2000
+#: test draw of ``hfm bench paper`` and the paper set of ``hfm bench compare`` (sampler seeds 1000-1002)
+TEST_SEED = 1000
+#: held-out HFM-v0 episodes whose reference-policy requests form the re-planning set of ``hfm bench compare``
+REPLAN_TEST_SEED = 100_000
+#: held-out HFM-v0 episodes of the env columns of ``hfm bench compare``
+ENV_TEST_SEED = 900_000
+
+
+def sampler_seeds(seed: int) -> range:
+    """The sampler seeds a :func:`training.bench_nlp.random_problems` draw with ``seed`` uses."""
+    return range(seed, seed + 3)
