@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hfm_env.dynamics import dynamics
+from hfm_env.kinematics import jacobian
 from planners.optimal import OptimalPlanner, PlanResult, default_planner
 from planners.problem import Problem
 from planners.verify import limit_scales
@@ -30,6 +32,23 @@ PAPER = {
 }
 #: a constraint is reported active when within this fraction of its limit
 ACTIVE = 0.015
+#: what ``hfm calibrate`` fitted to Table 5 (planners/calibrate.py): a_s to the minimum time
+#: 1.33 s (beta 0.8, 1.0), the armature to P(1.56) / P(2) and P(1.33) / P(2) at those tf, the
+#: mass scale to P(2 s) = 23.41 (beta 0-0.4). Per beta: (tf fitted, P fitted). Held out: the
+#: tf the objective picks at beta = 0.6, and P at beta = 1 (the paper's 35.30 lies off its own
+#: P(tf) curve, see the README).
+FITTED = {
+    0.0: (False, True),
+    0.2: (False, True),
+    0.4: (False, True),
+    0.6: (False, True),
+    0.8: (True, True),
+    1.0: (True, False),
+}
+#: the case of the paper's Fig. 10 (rad); the paper shows its curves and states that every
+#: limit holds and that "a phase with approximate uniform velocity takes up a large proportion"
+FIG10_Q0 = (-0.53, -0.13, -1.71)
+FIG10_QC = (-0.23, -0.40, -1.12)
 
 
 @dataclass
@@ -111,9 +130,13 @@ def print_table5(planner: OptimalPlanner | None = None, starts: int | None = Non
         f"Table 5: q0 = {list(Q0)}, qc = {list(QC)} rad, alpha = 10, t_max = 2 s, "
         f"a_s = {cfg.a_s:g} rad/s^2, Vs = {pl.params.v_max_ee:.3f} m/s"
     )
+    print(
+        "In-sample: a_s, the armature and the mass scale were fitted to this table (hfm calibrate); "
+        "'fit' marks the cells the fit used, 'held out' the others."
+    )
     head = (
-        f"{'beta':>5} | {'tf paper':>8} {'tf ours':>8} | {'P paper':>8} {'P ours':>8} {'dP':>7} | "
-        f"{'F ours':>8} | active"
+        f"{'beta':>5} | {'tf paper':>8} {'tf ours':>8} {'tf is':>8} | {'P paper':>8} {'P ours':>8} {'dP':>7} "
+        f"{'P is':>8} | {'F ours':>8} | active"
     )
     print(head)
     print("-" * len(head))
@@ -124,10 +147,13 @@ def print_table5(planner: OptimalPlanner | None = None, starts: int | None = Non
             print(f"{r.beta:5.1f} | {r.tf_paper:8.2f} {blank} | {r.p_paper:8.2f} {blank} {'-':>7} | {res.reason}")
             continue
         dp = 100.0 * (res.power - r.p_paper) / r.p_paper
+        tf_is, p_is = ("fit" if f else "held out" for f in FITTED[r.beta])
         print(
-            f"{r.beta:5.1f} | {r.tf_paper:8.2f} {res.tf:8.4f} | {r.p_paper:8.2f} {res.power:8.3f} {dp:+6.1f}% | "
-            f"{res.cost:8.3f} | {', '.join(active_constraints(res, cfg.a_s)) or '-'}"
+            f"{r.beta:5.1f} | {r.tf_paper:8.2f} {res.tf:8.4f} {tf_is:>8} | {r.p_paper:8.2f} {res.power:8.3f} "
+            f"{dp:+6.1f}% {p_is:>8} | {res.cost:8.3f} | {', '.join(active_constraints(res, cfg.a_s)) or '-'}"
         )
+    print()
+    print_fig10(pl)
     print()
     print("Minimum motion time (beta = 1) of the same case, verified in continuous time:")
     print(f"{'limit set':<28} | {'min tf (s)':>10} | active at the optimum")
@@ -144,6 +170,57 @@ def print_table5(planner: OptimalPlanner | None = None, starts: int | None = Non
             f"The slowest-peaked quintic reaching qc in 1.33 s (all other limits kept) needs "
             f"|qd| up to {np.degrees(peak):.1f} deg/s > {np.degrees(pl.params.qd_max.max()):.0f} deg/s."
         )
+
+
+def fig10_case(planner: OptimalPlanner | None = None) -> dict[str, float]:
+    """The paper's Fig. 10 case (beta = 0.5, t_max = 2 s), a case the calibration never saw.
+
+    Returns
+    -------
+    dict
+        ``feasible`` (0 or 1), ``tf`` (s), ``P``, the largest share of each limit used
+        (``qd``, ``qdd``, ``tau``, ``v_ee``: peak / limit, on a 2,001-point grid), and
+        ``cruise``: the share of tf during which the fastest joint moves at >= 90 % of its
+        peak speed (the paper: a uniform-velocity phase "takes up a large proportion").
+    """
+    pl = planner or default_planner()
+    res = pl.solve(Problem.make(FIG10_Q0, FIG10_QC, beta=0.5, params=pl.params))
+    if not res.feasible:
+        return {"feasible": 0.0}
+    prm = pl.params
+    t = np.linspace(0.0, res.tf, 2001)
+    q, qd, qdd = res.trajectory.state(t)
+    dyn = dynamics(prm)
+    tau = np.array([np.ravel(dyn.inverse_dynamics(q[i], qd[i], qdd[i])) for i in range(0, len(t), 10)])
+    v = np.array([np.linalg.norm(jacobian(q[i]) @ qd[i]) for i in range(0, len(t), 10)])
+    j = int(np.argmax(np.abs(qd).max(axis=0)))
+    peak = np.abs(qd[:, j]).max()
+    return {
+        "feasible": 1.0,
+        "tf": float(res.tf),
+        "P": float(res.power),
+        "qd": float((np.abs(qd) / prm.qd_max).max()),
+        "qdd": float((np.abs(qdd) / prm.qdd_max).max()),
+        "tau": float((np.abs(tau) / prm.tau_max).max()),
+        "v_ee": float(v.max() / prm.v_max_ee),
+        "cruise": float(np.mean(np.abs(qd[:, j]) >= 0.9 * peak)),
+        "joint": float(j + 1),
+    }
+
+
+def print_fig10(planner: OptimalPlanner | None = None) -> None:
+    """Print the held-out Fig. 10 check."""
+    r = fig10_case(planner)
+    print(f"Held out, the paper's Fig. 10 case: q0 = {list(FIG10_Q0)}, qc = {list(FIG10_QC)} rad, beta 0.5, t_max 2 s")
+    if not r["feasible"]:
+        print("  no verified trajectory (the paper shows one)")
+        return
+    print(
+        f"  tf {r['tf']:.4f} s, P {r['P']:.3f}; peak / limit: qd {r['qd']:.2f}, qdd {r['qdd']:.2f}, "
+        f"tau {r['tau']:.2f}, tip speed {r['v_ee']:.2f} (every limit holds, as in the paper); joint "
+        f"{r['joint']:.0f} moves at >= 90 % of its peak speed for {100 * r['cruise']:.0f} % of tf "
+        "(the paper: a near-uniform-velocity phase takes up a large proportion)"
+    )
 
 
 def _peak_speed_needed(pl: OptimalPlanner, tf: float, iters: int = 14) -> float | None:

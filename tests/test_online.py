@@ -25,32 +25,48 @@ def db():
 def test_results_pass_verification(planner, db, method, refine):
     kw = {"k0": 8, "kc": 4} if method == "k0kc" else {}
     online = OnlinePlanner.from_database(db, method=method, refine=refine, planner=planner, **kw)
-    for pb in random_problems(8, seed=31, moving=0.0):
+    paths = []
+    for pb in random_problems(8, seed=31, moving=0.0, beta=0.5):  # the database's beta
         res = online.plan(pb)
-        assert res.path in {"predict", "refine", "fallback"}
+        # the path is the one the stages imply, recomputed here stage by stage
+        guess = online.predictor.predict(pb.q0, pb.qc, t_max=pb.t_max)
+        if refine == "none":
+            stage_ok = planner.verify(pb, planner.family.from_params(guess)).feasible
+        else:
+            stage_ok = planner.refine(pb, guess, mode="feasibility" if refine == "feasibility" else "warm").feasible
+        want = ("predict" if refine == "none" else "refine") if stage_ok else "fallback"
+        assert res.path == want
+        paths.append(res.path)
         assert res.feasible
         assert planner.verify(pb, res.z).feasible
         assert set(res.timing_ms) == {"predict", "refine", "total"}
         assert res.timing_ms["total"] >= res.timing_ms["predict"] + res.timing_ms["refine"] - 1e-6
+    if refine == "none":  # raw predictions pass about half the time: both paths are exercised here
+        assert paths.count("predict") >= 1 and paths.count("fallback") >= 1
+    else:  # a refinement answers nearly every request
+        assert paths.count("fallback") <= 1
 
 
 def test_full_refinement_finds_the_global_optimum(planner, db):
     online = OnlinePlanner.from_database(db, method="knn", refine="full", planner=planner)
     gaps = []
-    for pb in random_problems(20, seed=32, moving=0.0):
+    for pb in random_problems(20, seed=32, moving=0.0, beta=0.5):
         res, glob = online.plan(pb), planner.solve(pb)
+        assert res.feasible and glob.feasible
         gaps.append((res.cost - glob.cost) / glob.cost)
-    assert np.median(gaps) < 1e-6
+    assert len(gaps) == 20 and np.median(gaps) < 1e-6 and max(gaps) < 1e-3
 
 
 def test_failed_prediction_falls_back(planner, db):
     """A prediction far outside its database (here t_max shorter than every entry's tf) is never returned."""
     online = OnlinePlanner(CMkNN(6).fit(db), refine="none", planner=planner)
     pb = Problem.make([-0.3, -0.2, -1.7], [0.3, 0.2, -1.0], t_max=0.9)
+    guess = online.predictor.predict(pb.q0, pb.qc, t_max=pb.t_max)
+    assert not planner.verify(pb, planner.family.from_params(guess)).feasible  # the prediction fails
+    glob = planner.solve(pb)
     res = online.plan(pb)
-    assert res.path in {"fallback", "none"}
-    if res.feasible:
-        assert res.tf <= 0.9 + 1e-9
+    assert glob.feasible and res.path == "fallback" and res.feasible
+    assert res.tf <= 0.9 + 1e-9 and res.cost == pytest.approx(glob.cost, rel=1e-12)
     no_fb = OnlinePlanner(CMkNN(6).fit(db), refine="none", planner=planner, fallback=False).plan(pb)
     assert not no_fb.feasible and no_fb.path == "none"
 

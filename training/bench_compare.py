@@ -51,7 +51,9 @@ from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATIO
 MODES = ("none", "feasibility", "full")
 #: CM-k-NN and CM-LWR settings: the best for feasibility refinement on 100 x 25 on the tuning draw of
 #: ``hfm bench paper`` (seed training.seeds.VALIDATION_SEED), never on the inputs scored here
-KNN_K, LWR_LAMBDA = 2, 0.1
+KNN_K, LWR_LAMBDA = 3, 0.2
+#: the re-planning requests of the settle stage (beta 0)
+SETTLE_SET = "re-planning, settle"
 SB3_MODEL = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "ppo_hfm.zip"
 
 
@@ -217,10 +219,17 @@ def bench_compare(
         "min-jerk (fixed time)": MinJerkPredictor(),
     }
     assert dom.t_max is not None
+    replan = replanning_requests(replan_episodes, seed=replan_seed)
+    # the policy asks at the env's beta while it approaches, and at beta 0 (least power) once
+    # it has arrived and settles: two objectives, two sets
     sets = {
         "paper": random_problems(inputs, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha),
-        "re-planning": replanning_requests(replan_episodes, seed=replan_seed),
+        "re-planning": [pb for pb in replan if pb.beta == dom.beta],
+        SETTLE_SET: [pb for pb in replan if pb.beta == 0.0],
     }
+    if sum(len(v) for k, v in sets.items() if k != "paper") != len(replan):
+        raise ValueError(f"re-planning requests of a beta other than {dom.beta} or 0: the sets would drop some")
+    skipped: list[str] = []
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
     counts: dict[str, tuple[int, int]] = {}
@@ -245,6 +254,10 @@ def bench_compare(
         for name, pred in predictors.items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
+            pd = domain_of(pred)
+            if pd is not None and problems and pd.outside(problems[0])[:1] in (["beta"], ["alpha"]):
+                skipped.append(f"{name} on {set_name} (built for beta {pd.beta:g})")
+                continue  # never scored on another objective
             where = _domain_cell(pred, problems)
             for mode in MODES:
                 r = evaluate(pl, pred, problems, mode)
@@ -276,13 +289,13 @@ def bench_compare(
     if agent.exists():
         env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, env_seed)
     env.close()
-    head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe())
+    head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
     table = _markdown(rows, env_rows, head)
     (out / "compare.md").write_text(table + "\n")
     print(table)
     _plot(points, out / "ef_vs_tt.png")
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
-    return {"rows": rows, "env": env_rows, "counts": counts}
+    return {"rows": rows, "env": env_rows, "counts": counts, "skipped": skipped}
 
 
 def _header(
@@ -293,18 +306,22 @@ def _header(
     env_seed: int,
     episodes: int,
     domain: str,
+    skipped: list[str],
 ) -> str:
-    (n_p, fa_p), (n_r, fa_r) = counts["paper"], counts["re-planning"]
+    (n_p, fa_p), (n_r, fa_r), (n_s, fa_s) = counts["paper"], counts["re-planning"], counts[SETTLE_SET]
+    not_scored = "; ".join(skipped) if skipped else "none"
     return (
-        f"Paper set: {n_p} requests drawn (seed {seed}) at the database's own settings ({domain}); "
-        f"re-planning set: all {n_r} requests the reference policy made in {replan_episodes} held-out HFM-v0 "
+        f"Paper set: {n_p} requests drawn (seed {seed}) at the database's own settings ({domain}). "
+        f"Re-planning: all {n_r + n_s} requests the reference policy made in {replan_episodes} held-out HFM-v0 "
         f"episodes (seeds {replan_seed}..{replan_seed + replan_episodes - 1}, every 4th period), answered in "
-        f"the env's action space (tf >= 0.1 s). The global solve finds a verified optimum Fa for {fa_p} of "
-        f"{n_p} and {fa_r} of {n_r}; eF (%) is over the requests with Fa whose result passes verification. "
-        "'feasible raw' and 'feasible after' are shares of all the set's requests (for the global NLP: its "
-        "own success rate). Times: ms, median / p99 over all requests, failures included, one input at a time. "
-        "'built for': whether the requests lie inside what the predictor's database holds (outside: the "
-        "number of requests with another t_max or a start in motion; beta and alpha always match). "
+        f"the env's action space (tf >= 0.1 s): {n_r} while approaching, at the env's beta ('re-planning'), and "
+        f"{n_s} once arrived, at beta 0 (least power, t_max 0.3 s: '{SETTLE_SET}'). The global solve finds a "
+        f"verified optimum Fa for {fa_p} of {n_p}, {fa_r} of {n_r} and {fa_s} of {n_s}; eF (%) is over the "
+        "requests with Fa whose result passes verification. 'feasible raw' and 'feasible after' are shares of "
+        "all the set's requests (for the global NLP: its own success rate). Times: ms, median / p99 over all "
+        "requests, failures included, one input at a time. 'built for': whether the requests lie inside what the "
+        "predictor's database holds (outside: the number of requests with another t_max or a start in motion). "
+        f"Not scored, because built for another objective: {not_scored}. "
         f"k = {KNN_K} and lambda = {LWR_LAMBDA} were chosen by `hfm bench paper` on its tuning draw "
         f"(seed {VALIDATION_SEED}), not on these inputs. Env: HFM-v0 difficulty 1, {episodes} held-out episodes "
         f"per policy (seeds {env_seed}..{env_seed + episodes - 1}); 'unsafe steps / ep': simulation steps per "
@@ -322,7 +339,7 @@ def _markdown(rows: list[dict[str, Any]], env_rows: dict[str, dict[str, float]],
     used = set()
     for r in rows:
         key = f"{r['method']}|{r['mode']}"
-        env = env_rows.get(key) if r["set"] == "re-planning" else None  # the env is re-planning
+        env = env_rows.get(key) if r["set"] == "re-planning" else None  # the env is re-planning (its beta)
         if env is not None:
             used.add(key)
         env_txt = f"{env['success']:.0f} % | {env['unsafe_steps']:.2f} | {env['cost']:.2f}" if env else "- | - | -"

@@ -154,25 +154,10 @@ def _neighbour(problem: Problem, rng: np.random.Generator, scale: float = 0.05) 
     return problem.replace(qc=qc)
 
 
-def _draw_feasible(planner: OptimalPlanner, n: int, seed: int) -> tuple[list[Problem], list[PlanResult], int]:
-    """The first ``n`` seeded requests with a feasible global optimum, and how many were drawn."""
-    problems: list[Problem] = []
-    glob: list[PlanResult] = []
-    drawn = 0
-    batch_seed = seed
-    with tqdm(total=n, desc="global solves", leave=False) as bar:
-        while len(problems) < n:
-            for pb in random_problems(n, batch_seed):
-                drawn += 1
-                res = planner.solve(pb)
-                if res.feasible:
-                    problems.append(pb)
-                    glob.append(res)
-                    bar.update(1)
-                    if len(problems) == n:
-                        break
-            batch_seed += 1000
-    return problems, glob, drawn
+def _draw(planner: OptimalPlanner, n: int, seed: int) -> tuple[list[Problem], list[PlanResult]]:
+    """``n`` seeded requests, every one kept, and the global solve of each (timed, failures included)."""
+    problems = random_problems(n, seed)
+    return problems, [planner.solve(pb) for pb in tqdm(problems, desc="global solves", leave=False)]
 
 
 def _start_study(
@@ -232,18 +217,21 @@ def _refinements(
 
 
 def _print_row(name: str, results: list[PlanResult | None], ref_cost: np.ndarray) -> None:
+    """One row: times over every attempt (failures included), success over every problem."""
     ok = [r for r in results if r is not None and r.feasible]
-    st = Stats.of([r.timing_ms["total"] for r in ok])
+    st = Stats.of([r.timing_ms["total"] for r in results if r is not None])
     it = np.mean([r.iterations for r in ok]) if ok else float("nan")
     nlp_ms = np.median([r.timing_ms["nlp"] for r in ok]) if ok else float("nan")
     ver_ms = np.median([r.timing_ms["verify"] for r in ok]) if ok else float("nan")
     gaps = np.array(
         [(r.cost - c) / c if (r is not None and r.feasible) else np.nan for r, c in zip(results, ref_cost, strict=True)]
     )
-    miss = np.nanmean(gaps > GAP_TOL) * 100
+    fin = np.isfinite(gaps)  # feasible results of problems with a reference optimum
+    miss = 100.0 * float(np.mean(gaps[fin] > GAP_TOL)) if fin.any() else float("nan")
+    gap_med = 100.0 * float(np.median(gaps[fin])) if fin.any() else float("nan")
     print(
         f"{name:<34} {st.median:8.3f} {st.p90:8.3f} {st.p99:8.3f} {nlp_ms:7.3f} {ver_ms:7.3f} "
-        f"{100 * len(ok) / len(results):7.1f} % {it:6.1f} {miss:7.1f} % {np.nanmedian(gaps) * 100:9.4f} %"
+        f"{100 * len(ok) / len(results):7.1f} % {it:6.1f} {miss:7.1f} % {gap_med:9.4f} %"
     )
 
 
@@ -293,7 +281,7 @@ def bench_nlp(
     Parameters
     ----------
     n : int
-        Number of feasible problems (more are drawn if some are infeasible).
+        Number of problems drawn; every one is kept (the failures count, with their times).
     seed : int
         Seed of the problems.
     slsqp : bool
@@ -317,19 +305,28 @@ def bench_nlp(
         f"planner: sqpmethod + {qpsol}, {'compiled C' if planner.nlp.compiled else 'casadi VM'}; "
         f"grid {cfg.n_grid}, quadrature {cfg.n_quad}, margin {cfg.margin:g}; set-up {build_s:.2f} s"
     )
-    problems, glob, drawn = _draw_feasible(planner, n, seed)
+    problems, glob = _draw(planner, n, seed)
     single = [planner.solve(pb, starts=1) for pb in tqdm(problems, desc="single start", leave=False)]
     n_random = 16
-    costs, ref = _start_study(planner, problems, glob, max_starts, n_random, seed)
+    # the start study needs a reference optimum: the problems the global solve solved
+    solved = [i for i, g in enumerate(glob) if g.feasible]
+    costs, ref_solved = _start_study(
+        planner, [problems[i] for i in solved], [glob[i] for i in solved], max_starts, n_random, seed
+    )
+    ref = np.full(n, np.nan)
+    ref[solved] = ref_solved
     warm, feas = _refinements(planner, problems, seed)
     dense = Verifier(planner.params, planner.config, n_dense=20001)
     marked = [r for r in glob + single + warm + feas if r is not None and r.feasible]
     dense_ok = sum(dense.check(r.trajectory, r.problem).feasible for r in marked)
 
     moving = sum(bool(np.any(pb.qd0 != 0)) for pb in problems)
+    no_nb = sum(r is None for r in warm)
     print(
-        f"\nproblems: {n} feasible of {drawn} drawn ({drawn - n} without a feasible trajectory), seed {seed}; "
-        f"{moving} start in motion (qd0 != 0)"
+        f"\nproblems: {n} drawn (seed {seed}), every one in every row; the global solve finds a verified optimum "
+        f"for {len(solved)} ({n - len(solved)} without); {moving} start in motion (qd0 != 0). Times over every "
+        f"attempt, failures included; success over all {n}. Refinements start from a solved neighbour "
+        f"(qc + N(0, 0.05 rad)); {no_nb} problems had none in 5 tries and count as failures."
     )
     print(
         f"{'method (ms, verification included)':<34} {'median':>8} {'p90':>8} {'p99':>8} {'nlp':>7} {'verify':>7} "
@@ -339,14 +336,17 @@ def bench_nlp(
     _print_row(f"multi-start x{DEFAULT_STARTS} (global)", glob, ref)
     _print_row("warm refine (full objective)", warm, ref)
     _print_row("feasibility-only refine (Eq. 27)", feas, ref)
-    print("(missed / gap: cost above the best of all starts by more than 1e-4, relative)")
+    print(
+        f"(missed / gap: cost above the best of all starts by more than 1e-4, relative; over the {len(solved)} "
+        "problems with a global optimum)"
+    )
     print(
         f"\nresults marked feasible that pass a 20,001-point verifier: {dense_ok} / {len(marked)} "
         f"({100.0 * dense_ok / max(len(marked), 1):.1f} %)"
     )
     print(
         f"\nstarts k | best of the first k deterministic starts misses the best of {max_starts} deterministic"
-        f" + {n_random} random starts by > {GAP_TOL:g} (share of problems)"
+        f" + {n_random} random starts by > {GAP_TOL:g} (share of the {len(solved)} problems with a global optimum)"
     )
     miss_rates = {}
     for k in range(1, min(max_starts, 8) + 1):

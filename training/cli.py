@@ -123,7 +123,7 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
         help="paper, compare: output folder (default bench_paper, bench_compare); soak: JSON file (optional)",
     )
     p.add_argument("--k-max", dest="k_max", type=int, default=25, help="paper: largest k (default 25)")
-    p.add_argument("--n", type=int, default=200, help="number of feasible problems (default 200)")
+    p.add_argument("--n", type=int, default=200, help="nlp: problems drawn, every one kept (default 200)")
     p.add_argument(
         "--seed",
         type=int,

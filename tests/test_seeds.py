@@ -1,0 +1,43 @@
+"""Evaluation seeds never touch a seed that built, trained or tuned anything."""
+
+from __future__ import annotations
+
+from training import seeds
+
+
+def _sampler(seed: int, n: int = 3) -> set[int]:
+    return set(range(seed, seed + n))
+
+
+def test_request_draws_are_disjoint():
+    build = _sampler(seeds.GRID_DB_SEED, 2)  # hfm build-db: q0 from s, qc from s + 1
+    tune = set(seeds.sampler_seeds(seeds.VALIDATION_SEED))
+    test = set(seeds.sampler_seeds(seeds.TEST_SEED))
+    assert tune == {2000, 2001, 2002} and test == {1000, 1001, 1002}
+    assert not build & tune and not build & test and not tune & test
+
+
+def test_env_episode_ranges_are_disjoint():
+    used = set(seeds.REPLAN_DB_EPISODES)
+    for r in seeds.SB3_TRAIN_EPISODES:
+        used |= set(r)
+    assert len(used) == 800 + 4 + 1 + 100 - 4  # SB3's envs 0-3 lie inside the replan database's 0-799
+    evaluation = set(range(seeds.REPLAN_TEST_SEED, seeds.REPLAN_TEST_SEED + 1000)) | set(
+        range(seeds.ENV_TEST_SEED, seeds.ENV_TEST_SEED + 10_000)
+    )
+    assert not used & evaluation
+
+
+def test_benches_default_to_the_held_out_seeds():
+    import inspect
+
+    from training.bench_compare import bench_compare, replanning_requests
+    from training.bench_paper import bench_paper
+
+    sig_p, sig_c = inspect.signature(bench_paper), inspect.signature(bench_compare)
+    assert sig_p.parameters["seed"].default == seeds.TEST_SEED
+    assert sig_p.parameters["val_seed"].default == seeds.VALIDATION_SEED
+    assert sig_c.parameters["seed"].default == seeds.TEST_SEED
+    assert sig_c.parameters["env_seed"].default == seeds.ENV_TEST_SEED
+    assert sig_c.parameters["replan_seed"].default == seeds.REPLAN_TEST_SEED
+    assert inspect.signature(replanning_requests).parameters["seed"].default == seeds.REPLAN_TEST_SEED
