@@ -14,12 +14,22 @@ from training.cli import main
 
 
 def test_help_lists_subcommands(capsys):
+    import argparse
+
+    from training.cli import build_parser
+
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    for cmd in ("info", "sample", "workspace"):
-        assert cmd in out
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    commands = set(sub.choices)
+    assert commands == {
+        "info", "sample", "workspace", "solve", "build-db", "plan", "table5", "calibrate", "curves",
+        "bench", "rollout", "train-regressor", "train-rl",
+    }  # fmt: skip
+    listed = {line.split()[0] for line in out.splitlines() if line.startswith("    ") and line.split()}
+    assert commands <= listed  # each command has its own help line
 
 
 def test_info_json_fields(capsys, params):
@@ -40,9 +50,23 @@ def test_info_json_fields(capsys, params):
     assert mujoco.MjModel.from_xml_path(info["scene"]).nsite == 2
 
 
-def test_info_text(capsys):
+def test_info_text(capsys, params):
     assert main(["info"]) == 0
-    assert "v_max_ee" in capsys.readouterr().out
+    lines = {ln.split()[0]: ln.split()[1:] for ln in capsys.readouterr().out.splitlines() if ln.strip()}
+    assert float(lines["v_max_ee"][0]) == pytest.approx(params.v_max_ee, abs=5e-5)
+    for j, name in enumerate(("waist", "shoulder", "elbow")):
+        lo, hi, speed, accel, torque = (float(v) for v in lines[name] if v != "..")
+        np.testing.assert_allclose(
+            [lo, hi, speed, accel, torque],
+            [
+                np.degrees(params.q_min[j]),
+                np.degrees(params.q_max[j]),
+                np.degrees(params.qd_max[j]),
+                np.degrees(params.qdd_max[j]),
+                params.tau_max[j],
+            ],
+            atol=0.05,
+        )
 
 
 def test_sample_json_is_seeded_and_valid(capsys, params):

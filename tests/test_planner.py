@@ -58,12 +58,15 @@ def test_beta_one_tie_break_gives_least_power(planner):
     res = planner.solve(pb)
     assert res.feasible and "tie-break" in res.method
     # any other minimum-time start found by the NLP alone has at least this power
+    compared = 0
     for z0 in planner.start_guesses(pb, 6):
         raw = planner.nlp.solve(pb, z0)
         if raw.success and abs(raw.z[-1] - res.tf) < 1e-6 * res.tf:
             ver = planner.verify(pb, raw.z)
             if ver.feasible:
+                compared += 1
                 assert res.power <= ver.power + 1e-6
+    assert compared >= 1, "no start reached the minimum time: nothing was compared"
 
 
 def test_single_start_and_moving_start(planner):

@@ -60,8 +60,14 @@ def test_solve_single_start_and_initial_speed(capsys, planner):
 
 
 def test_solve_text(capsys, planner):
+    from planners.problem import Problem
+
     assert main(["solve", "--q0", Q0, "--qc", QC]) == 0
-    assert "tf" in capsys.readouterr().out
+    rows = {ln.split()[0]: ln.split()[1:] for ln in capsys.readouterr().out.splitlines() if ln.strip()}
+    ref = planner.solve(Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9]))
+    assert rows["status"] == ["optimal"]
+    assert rows["tf"] == [f"{ref.tf:.4f}", "s"] and rows["P"] == [f"{ref.power:.4f}"]
+    np.testing.assert_allclose([float(c.rstrip(",")) for c in rows["C"]], ref.params, rtol=1e-5)
 
 
 def test_solve_infeasible_exits_non_zero(capsys, planner):
@@ -120,10 +126,21 @@ def test_info_has_planner_fields(capsys):
 
 
 def test_table5_prints(capsys, planner):
+    from planners.table5 import FITTED, fig10_case, table5
+
     assert main(["table5"]) == 0
     out = capsys.readouterr().out
-    assert "tf paper" in out and "Minimum motion time" in out
-    assert out.count("|") > 30
+    assert out.startswith("Table 5:") and "In-sample: a_s, the armature and the mass scale were fitted" in out
+    rows = {float(ln.split("|")[0]): ln for ln in out.splitlines() if ln[:5].strip().replace(".", "").isdigit()}
+    for r in table5(planner):
+        cells = rows[r.beta].split("|")
+        tf_cell, p_cell = cells[1].split(), cells[2].split()
+        assert tf_cell[1] == f"{r.result.tf:.4f}" and p_cell[1] == f"{r.result.power:.3f}"
+        want = ["fit" if f else "held" for f in FITTED[r.beta]]
+        assert [tf_cell[2], p_cell[3]] == want
+    fig = fig10_case(planner)
+    assert f"tf {fig['tf']:.4f} s, P {fig['P']:.3f}" in out and fig["qd"] < 1 and fig["tau"] < 1
+    assert "Requesting t_max = 1.33 s (the paper's beta = 1 time) under all limits: feasible" in out
 
 
 def test_curves_writes_png(tmp_path, capsys, planner):
@@ -133,7 +150,15 @@ def test_curves_writes_png(tmp_path, capsys, planner):
 
 
 def test_bench_nlp_runs_small(capsys, planner):
+    from training.bench_nlp import random_problems
+
     assert main(["bench", "nlp", "--n", "3", "--seed", "5"]) == 0
     out = capsys.readouterr().out
-    for text in ("cold single start", "multi-start", "warm refine", "feasibility-only", "SLSQP", "speed-up"):
-        assert text in out
+    solved = sum(planner.solve(pb).feasible for pb in random_problems(3, 5))
+    head = f"problems: 3 drawn (seed 5), every one in every row; the global solve finds a verified optimum for {solved}"
+    assert head in out
+    rows = {ln[:34].strip(): ln[34:].split() for ln in out.splitlines() if len(ln) > 40}
+    assert rows["multi-start x4 (global)"][5:7] == [f"{100 * solved / 3:.1f}", "%"]
+    for name in ("cold single start", "warm refine (full objective)", "feasibility-only refine (Eq. 27)"):
+        assert float(rows[name][0]) > 0  # median time (ms)
+    assert "SLSQP + finite differences" in rows and "speed-up: ratio of medians" in out

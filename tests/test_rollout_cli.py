@@ -9,13 +9,28 @@ import pytest
 from training.cli import main
 
 
+def _table(out: str) -> dict[str, str]:
+    return {c[1].strip(): c[2].strip() for c in (ln.split("|") for ln in out.splitlines()) if len(c) == 4}
+
+
 def test_rollout_reference_and_random(capsys):
+    from training.rollout import rollout
+
     assert main(["rollout", "--policy", "reference", "--episodes", "1", "--seed", "1", "--difficulty", "0"]) == 0
-    out = capsys.readouterr().out
-    for text in ("success rate", "v_ee violations", "planning latency", "env steps per second"):
-        assert text in out
+    t = _table(capsys.readouterr().out)
+    ref = rollout("reference", episodes=1, seed=1, difficulty=0, quiet=True)  # the same episode again
+    assert t["success rate"] == f"{100 * ref['success']:.1f} %" == "100.0 %"
+    assert t["steps in violation of any kind per episode (each step once)"] == "0.00"
+    assert t["v_ee violations per episode (simulation steps)"] == "0.00"
+    assert t["mean cost F of the executed motion"] == f"{ref['cost']:.3f}"
+    assert float(t["env steps per second (env.step only)"]) > 0
     assert main(["rollout", "--policy", "random", "--episodes", "1"]) == 0
-    assert "success rate" in capsys.readouterr().out
+    t = _table(capsys.readouterr().out)
+    rnd = rollout("random", episodes=1, seed=0, quiet=True)
+    assert t["success rate"] == f"{100 * rnd['success']:.1f} %"
+    assert t["steps in violation of any kind per episode (each step once)"] == f"{rnd['unsafe_steps']:.2f}"
+    # a step that breaks two limits counts once: the union is at most the per-kind sum, at least its max
+    assert max(rnd["violations"].values()) <= rnd["unsafe_steps"] <= sum(rnd["violations"].values())
 
 
 def test_rollout_video(tmp_path, capsys):
@@ -28,8 +43,8 @@ def test_rollout_video(tmp_path, capsys):
 
 def test_bench_env(capsys):
     assert main(["bench", "env", "--steps", "50"]) == 0
-    out = capsys.readouterr().out
-    assert "| random |" in out and "| reference |" in out
+    t = _table(capsys.readouterr().out)
+    assert float(t["random"]) > 0 and float(t["reference"]) > 0
 
 
 def test_learned_baseline_commands(tmp_path, capsys):
