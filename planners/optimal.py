@@ -36,7 +36,7 @@ class Status(str, enum.Enum):
     """Outcome of a planning call."""
 
     OPTIMAL = "optimal"  #: converged optimum (global multi-start or warm refine), verified
-    FEASIBLE = "feasible"  #: verified feasible trajectory (feasibility-only refinement)
+    FEASIBLE = "feasible"  #: verified, not a converged optimum (feasibility refinement, or a stopped warm one)
     INFEASIBLE = "infeasible"  #: no verified trajectory was found
     INVALID = "invalid"  #: the request itself was rejected
 
@@ -381,7 +381,9 @@ class OptimalPlanner:
                 break
             z0, lam_g, lam_x = raw.z, None, None
         raw, ver = last
-        status = Status.OPTIMAL if objective else Status.FEASIBLE
+        # optimal only when the full objective converged; a verified iterate at the iteration
+        # limit is feasible, not optimal (measured: beta-0 settle requests from a min-jerk start)
+        status = Status.OPTIMAL if objective and raw.success else Status.FEASIBLE
         timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
         res = self.make_result(problem, raw, ver, status, f"refine ({mode})", timing, iters)
         if not raw.success and res.feasible:

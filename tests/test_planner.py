@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners.optimal import Status
+from planners.optimal import OptimalPlanner, Status
 from planners.problem import Problem
 from planners.table5 import PAPER, table5
 from training.bench_nlp import random_problems
@@ -173,3 +173,28 @@ def test_keep_out_flag_is_validated_and_kept_by_replace(params):
     assert pb.keep_out and pb.replace(beta=1.0).keep_out and pb.as_dict()["keep_out"] is True
     with pytest.raises(ValueError, match="keep_out must be True or False"):
         Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9], keep_out="yes")
+
+
+def test_stopped_warm_refinement_is_feasible_not_optimal():
+    """A warm refinement at the iteration limit whose iterate passes verification is not an optimum.
+
+    A settle request of the reference policy (beta 0, 0.3 s horizon, the button nearly at rest)
+    from a minimum-jerk start: the SQP stops at its iteration limit at tf = 0.1 s, 13x the
+    global optimum's cost (it was labelled optimal before).
+    """
+    from planners.baseline import MinJerkPredictor
+    from planners.problem import PlannerConfig
+
+    pl = OptimalPlanner(config=PlannerConfig(tf_min=0.1))
+    pb = Problem.make(
+        [-0.4587887227535248, 0.15423861145973206, -1.2467305660247803],
+        [-0.45836493372917175, 0.15388064086437225, -1.2470275163650513],
+        qd0=[0.009572913870215416, -0.003435242222622037, -0.002043715212494135],
+        beta=0.0,
+        t_max=0.3,
+        keep_out=True,
+    )
+    c = MinJerkPredictor().predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max)
+    warm, glob = pl.refine(pb, c, mode="warm"), pl.solve(pb)
+    assert warm.feasible and warm.status is Status.FEASIBLE and "Maximum_Iterations_Exceeded" in warm.method
+    assert glob.status is Status.OPTIMAL and warm.cost > 5 * glob.cost
