@@ -92,12 +92,22 @@ def test_random_actions_never_crash_and_bad_actions_raise():
     env = gym.make("hfm_env/HFM-v0")
     env.reset(seed=5)
     rng = np.random.default_rng(0)
+    clipped, episodes = 0, 0
     for _ in range(200):
-        obs, r, term, trunc, info = env.step(rng.uniform(-3, 3, 7).astype(np.float32))
+        action = rng.uniform(-3, 3, 7).astype(np.float32)
+        obs, r, term, trunc, info = env.step(action)
+        clipped += int(np.abs(action).max() > 1.0)
         assert np.isfinite(r) and env.observation_space.contains(obs)
+        assert info["actions_clipped"] == clipped  # counted per episode
         if term or trunc:
             env.reset()
-    assert info["actions_clipped"] > 0
+            clipped, episodes = 0, episodes + 1
+    assert info["actions_clipped"] == 94 and episodes == 1
+    env.reset(seed=5)
+    _, _, _, _, info = env.step(np.full(7, 0.5, np.float32))
+    assert info["actions_clipped"] == 0
+    _, _, _, _, info = env.step(np.r_[np.zeros(6), 1.0 + 1e-6].astype(np.float32))
+    assert info["actions_clipped"] == 1
     with pytest.raises(ValueError, match="7 finite numbers"):
         env.step(np.full(7, np.nan))
     with pytest.raises(ValueError, match="7 finite numbers"):
@@ -131,7 +141,13 @@ def test_rgb_array_frame():
     frame = env.render()
     assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
     assert frame.std() > 0  # not a blank image
+    renderer = env.unwrapped._renderer
+    env.step(np.zeros(7, np.float32))
+    assert env.render().shape == (64, 96, 3) and env.unwrapped._renderer is renderer  # built once
+    assert not np.array_equal(env.render(), np.zeros_like(frame))
     env.close()
+    assert env.unwrapped._renderer is None
+    assert HFMEnv().render() is None  # no render mode: nothing
     env.close()
 
 
@@ -187,3 +203,96 @@ def test_representable_matches_the_action_ranges():
         c = ok.copy()
         c[i] = bad
         assert not HFMEnv.representable(c)
+
+
+def test_action_mapping_exact_values():
+    lo = HFMEnv.params_from_action(-np.ones(7))
+    hi = HFMEnv.params_from_action(np.ones(7))
+    mid = HFMEnv.params_from_action(np.zeros(7))
+    np.testing.assert_allclose(lo, [-7.5, -100, -7.5, -100, -7.5, -100, 0.1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(hi, [7.5, 100, 7.5, 100, 7.5, 100, 3.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mid, [0, 0, 0, 0, 0, 0, 1.55], rtol=0, atol=1e-12)
+    a = HFMEnv.action_from_params(np.array([3.75, -50.0, -7.5, 100.0, 0.0, 25.0, 0.1]))
+    assert a.dtype == np.float32
+    np.testing.assert_allclose(a, [0.5, -0.5, -1, 1, 0, 0.25, -1], rtol=0, atol=1e-7)
+    beyond = HFMEnv.action_from_params(np.array([15.0, -200.0, 0.0, 0.0, 0.0, 0.0, 6.0]))
+    np.testing.assert_array_equal(beyond, np.array([1, -1, 0, 0, 0, 0, 1], np.float32))
+    edge = np.array([7.5, -100.0, -7.5, 100.0, 0.0, 0.0, 0.1])
+    assert HFMEnv.representable(edge) and HFMEnv.representable(np.r_[edge[:6], 3.0])
+    for i, bad in ((2, -7.5001), (3, 100.001), (5, -100.001), (4, 7.5001)):
+        c = edge.copy()
+        c[i] = bad
+        assert not HFMEnv.representable(c)
+
+
+def test_observation_bounds_are_the_documented_ones():
+    env = HFMEnv()
+    prm = env.params
+    low, high = env.observation_space.low, env.observation_space.high
+    st = env.observation_structure
+    f32 = np.float32
+    np.testing.assert_array_equal(low[st["q"]], (prm.q_min - 0.5).astype(f32))
+    np.testing.assert_array_equal(high[st["q"]], (prm.q_max + 0.5).astype(f32))
+    np.testing.assert_array_equal(high[st["qd"]], (3 * prm.qd_max).astype(f32))
+    np.testing.assert_array_equal(low[st["qd"]], (-3 * prm.qd_max).astype(f32))
+    for name, lo, hi in (("hand_velocity", -5, 5), ("time_to_contact", -1, 5), ("elapsed", 0, 10)):
+        assert np.all(low[st[name]] == lo) and np.all(high[st[name]] == hi), name
+    np.testing.assert_array_equal(low[st["q_target"]], prm.q_min.astype(f32))
+    np.testing.assert_array_equal(high[st["q_target"]], prm.q_max.astype(f32))
+    for name in ("tip", "hand", "pc"):
+        assert np.all(low[st[name]] == -2) and np.all(high[st[name]] == 2), name
+    assert env.action_space.shape == (7,) and np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    assert env.metadata["render_fps"] == 50 and HFMEnv(period=0.04).metadata["render_fps"] == 25
+    assert env.frame_skip == 10 and HFMEnv(timestep=0.001).frame_skip == 20
+
+
+def test_reset_observation_and_info():
+    env = HFMEnv(difficulty=0)
+    obs, info = env.reset(seed=2)
+    st = env.observation_structure
+    assert obs.dtype == np.float32 and obs.shape == (OBS_DIM,)
+    np.testing.assert_array_equal(obs[st["qd"]], 0)
+    assert obs[st["elapsed"]][0] == 0 and obs[st["time_to_contact"]][0] == pytest.approx(env._tc, abs=1e-6)
+    np.testing.assert_allclose(obs[st["pc"]], env._pc, atol=1e-6)
+    np.testing.assert_allclose(obs[st["q_target"]], env._q_target, atol=1e-6)
+    np.testing.assert_array_equal(obs[st["hand_velocity"]], 0)
+    assert info["violations"] == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert info["arrived"] is False and info["arrival_margin"] == 0.0 and info["is_success"] is False
+    assert info["actions_clipped"] == 0
+    assert info["contact_error"] == pytest.approx(
+        np.linalg.norm(env.data.site_xpos[env._site] - env.reach.contact_point)
+    )
+    assert info["prediction_error"] == pytest.approx(np.linalg.norm(env._pc - env.reach.contact_point))
+    np.testing.assert_array_equal(info["predicted_contact_point"], env._pc)
+    assert info["predicted_contact_time"] == float(env._tc)
+    obs, *_ = env.step(np.zeros(7, np.float32))
+    assert obs[st["elapsed"]][0] == pytest.approx(0.02, abs=1e-7)
+
+    assert np.all(np.isfinite(obs))
+
+
+def test_bad_calls_raise_with_their_messages():
+    env = HFMEnv()
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros(7))
+    with pytest.raises(ValueError, match=r"beta must be in \[0, 1\]"):
+        HFMEnv(beta=1.5)
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        HFMEnv(render_mode="svg")
+    with pytest.raises(ValueError, match="period must be a positive multiple"):
+        HFMEnv(period=-0.02)
+    with pytest.raises(ValueError, match="timestep must be in"):
+        HFMEnv(timestep=0.0)
+    HFMEnv(timestep=0.002, period=0.002, beta=0.0)
+    HFMEnv(beta=1.0, difficulty=2)
+    with pytest.raises(ValueError, match="options must be a dict or None"):
+        env.reset(seed=0, options=[1])
+    with pytest.raises(ValueError, match=r"options has unknown keys 'x'; accepted: none"):
+        env.reset(seed=0, options={"x": 1})
+    env.reset(seed=0, options={})
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step(np.zeros((7, 2)))
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step("abc")
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step(np.r_[np.zeros(6), np.inf])

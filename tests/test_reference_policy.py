@@ -14,16 +14,28 @@ def test_reference_policy_succeeds_on_an_easy_seed():
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
     policy = planners.ReferencePolicy(env, planner=OptimalPlanner())  # a fresh solver: reproducible
     obs, _ = env.reset(seed=1)
-    done = False
+    done, periods, totals = False, 0, {}
     while not done:
         action, state = policy.predict(obs, deterministic=True)
         assert state is None and action.dtype == np.float32 and env.action_space.contains(action)
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
-    assert terminated and info["is_success"], info
+        periods += 1
+        for k, v in info["violations"].items():
+            totals[k] = totals.get(k, 0) + v
+    assert terminated and not truncated and info["is_success"], info
     assert info["contact_error"] < 0.01
-    assert all(v == 0 for v in info["violations"].values())
-    assert len(policy.latencies) > 50 and np.median(policy.latencies) < 50.0
+    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}, totals
+    assert periods == 107 and len(policy.latencies) == periods
+    assert np.median(policy.latencies) < 50.0
+    # the stages of this seed's episode (every executed plan verified; golden counts of this seed)
+    assert policy.paths == {
+        "refine": 93,
+        "stretched": 8,
+        "not-representable": 29,
+        "fallback-global": 12,
+        "refine-late": 2,
+    }, policy.paths
     env.close()
 
 
@@ -53,6 +65,7 @@ def test_seed_200014_stays_out_of_sp():
     assert info["is_success"]
     assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}, totals
     assert not any("unverified" in p for p in paths), paths
+    assert paths == {"refine": 125, "not-representable": 12, "fallback-global": 4, "stretched": 16}, paths
 
 
 def test_env_and_planner_share_one_definition_of_sp():

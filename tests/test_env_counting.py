@@ -1,0 +1,340 @@
+"""HFM-v0's safety counting, reward terms and success criterion, against independent computations.
+
+Each violation kind is provoked on purpose by a plan chosen for it (too fast, too strong,
+beyond a joint limit, into SP). The expected counts come from an independent replay of the
+documented controller (own quintic by a linear solve, own inverse dynamics feed-forward,
+own PD gains from the dense inertia matrix, ``mj_step`` one step at a time) with the
+closed-form kinematics of :mod:`hfm_env.kinematics` and ``PanelArea.signed_distance`` for
+the thresholds; the replay must reproduce the env's final state. Every replayed value is
+required to be clear of its threshold, so the expected count is well defined.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from hfm_env.hand import Reach
+from hfm_env.hfm_v0 import PENALTY, REST_SPEED, SUCCESS_REWARD, HFMEnv, hand_model
+from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian, tip_velocity
+from hfm_env.model import SP_TOLERANCE, default_params
+
+PRM = default_params()
+P = np.polynomial.polynomial
+#: the env's slack on the joint range (rad)
+Q_SLACK = 1e-6
+
+
+class Replay:
+    """An independent re-simulation of one HFM-v0 period (the docstring's controller)."""
+
+    def __init__(self, env: HFMEnv) -> None:
+        m = hand_model()
+        m.opt.timestep = env.model.opt.timestep
+        m.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
+        m.actuator_ctrllimited[:] = 0
+        m.actuator_forcelimited[:] = 1
+        m.actuator_forcerange[:] = np.stack([-PRM.tau_max, PRM.tau_max], axis=1)
+        self.m, self.d, self.inv = m, mujoco.MjData(m), mujoco.MjData(m)
+        self.dt = m.opt.timestep
+        self.n = round(env.period / self.dt)
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.p2 = 0.0  # running integral of sum (qd tau)^2, as the env's P
+
+    def quintic(self, q0, qd0, qc, c):
+        tf = c[6]
+        a = np.array([[tf**4, tf**5], [4 * tf**3, 5 * tf**4]])
+        co = np.zeros((6, 3))
+        for j in range(3):
+            c2, c3 = c[2 * j], c[2 * j + 1]
+            rhs = [qc[j] - q0[j] - qd0[j] * tf - c2 * tf**2 - c3 * tf**3, -qd0[j] - 2 * c2 * tf - 3 * c3 * tf**2]
+            co[:, j] = [q0[j], qd0[j], c2, c3, *np.linalg.solve(a, rhs)]
+        return co, tf
+
+    @staticmethod
+    def ref(co, tf, s):
+        if s >= tf:
+            return P.polyval(tf, co), np.zeros(3), np.zeros(3)
+        return P.polyval(s, co), P.polyval(s, P.polyder(co)), P.polyval(s, P.polyder(co, 2))
+
+    def period(self, env: HFMEnv, action) -> dict:
+        """Simulate the period that ``env.step(action)`` is about to run."""
+        m, d = self.m, self.d
+        st = np.empty(mujoco.mj_stateSize(env.model, self.spec))
+        mujoco.mj_getState(env.model, env.data, st, self.spec)
+        mujoco.mj_setState(m, d, st, self.spec)
+        mujoco.mj_forward(m, d)
+        c = HFMEnv.params_from_action(np.clip(np.asarray(action, float), -1, 1))
+        co, tf = self.quintic(d.qpos.copy(), d.qvel.copy(), env._q_target.copy(), c)
+        mass = np.zeros((3, 3))
+        mujoco.mj_fullM(m, d, mass)
+        kp, kd = 900.0 * np.diag(mass), 60.0 * np.diag(mass)
+        m.actuator_biasprm[:, 1], m.actuator_biasprm[:, 2] = -kp, -kd
+        ffs = []
+        for s in (0.0, self.n * self.dt):
+            self.inv.qpos[:], self.inv.qvel[:], self.inv.qacc[:] = self.ref(co, tf, s)
+            mujoco.mj_inverse(m, self.inv)
+            ffs.append(self.inv.qfrc_inverse.copy())
+        qs, qds, cmds = [], [], []
+        for k in range(self.n):
+            q_r, qd_r, _ = self.ref(co, tf, k * self.dt)
+            w = k / self.n
+            ctrl = (1 - w) * ffs[0] + w * ffs[1] + kp * q_r + kd * qd_r
+            qs.append(d.qpos.copy())
+            qds.append(d.qvel.copy())
+            cmds.append(ctrl - kp * d.qpos - kd * d.qvel)
+            d.ctrl[:] = ctrl
+            mujoco.mj_step(m, d)
+        q, qd, cmd = np.array(qs), np.array(qds), np.array(cmds)
+        speed = np.linalg.norm(tip_velocity(q, qd, PRM), axis=1)
+        dist = PRM.panel.signed_distance(forward_kinematics(q, PRM))
+        lo, hi = PRM.q_min - Q_SLACK, PRM.q_max + Q_SLACK
+        # the expected counts are well defined only away from the thresholds
+        assert np.abs(speed - PRM.v_max_ee).min() > 1e-6
+        assert np.abs(np.abs(cmd) - PRM.tau_max).min() > 1e-6
+        assert min(np.abs(q - lo).min(), np.abs(q - hi).min()) > 1e-9
+        assert np.abs(dist - SP_TOLERANCE).min() > 1e-7
+        counts = {
+            "v_ee": int(np.sum(speed > PRM.v_max_ee)),
+            "torque": int(np.sum(np.any(np.abs(cmd) > PRM.tau_max, axis=1))),
+            "joint_limit": int(np.sum(np.any((q < lo) | (q > hi), axis=1))),
+            "prohibited": int(np.sum(dist > SP_TOLERANCE)),
+        }
+        power = qd * np.clip(cmd, -PRM.tau_max, PRM.tau_max)
+        p_before = math.sqrt(self.p2)
+        self.p2 += float(np.sum(power**2)) * self.dt
+        moving = np.abs(d.qpos - q[0]).max() > 1e-4
+        sat_joints = np.flatnonzero(np.any(np.abs(cmd) > PRM.tau_max, axis=0)).tolist()
+        return {
+            "counts": counts,
+            "sat_joints": sat_joints,
+            "q_end": d.qpos.copy(),
+            "d_p": math.sqrt(self.p2) - p_before,
+            "moving": moving,
+        }
+
+
+def _drive(env: HFMEnv, action, periods: int) -> list[dict]:
+    """Step ``env`` with ``action``; check each period's counts and reward terms against the replay."""
+    replay, totals, per_period = Replay(env), dict.fromkeys(PENALTY, 0), []
+    n = replay.n
+    action = np.asarray(action, np.float32)
+    for _ in range(periods):
+        exp = replay.period(env, action)
+        _, reward, terminated, truncated, info = env.step(action)
+        assert not (terminated or truncated)
+        np.testing.assert_allclose(env.data.qpos, exp["q_end"], atol=1e-12, rtol=0)
+        assert info["violations"] == exp["counts"]
+        penalty = sum(PENALTY[k] * v for k, v in exp["counts"].items()) / n
+        time_term = env.beta * env.alpha * env.period * exp["moving"]
+        power_term = (1.0 - env.beta) * exp["d_p"]
+        assert info["reward_safety"] == pytest.approx(-penalty, abs=1e-12)
+        assert info["reward_time"] == pytest.approx(-time_term, abs=1e-12)
+        assert info["reward_power"] == pytest.approx(-power_term, rel=1e-9, abs=1e-12)
+        assert reward == pytest.approx(-(time_term + power_term) - penalty, rel=1e-9, abs=1e-12)
+        for k, v in exp["counts"].items():
+            totals[k] += v
+        per_period.append({**exp["counts"], "sat_joints": exp["sat_joints"]})
+    return totals, per_period
+
+
+def test_penalty_weights_and_constants_are_the_documented_ones():
+    assert PENALTY == {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
+    assert SUCCESS_REWARD == 50.0 and REST_SPEED == 0.05
+
+
+def test_too_fast_counts_tip_speed_steps():
+    """The shoulder accelerating at qdd_max: the tip passes Vs = 1.87 m/s in period 14, step 10."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=0)
+    totals, per_period = _drive(env, [0, 0, 1, 0, 0, 0, 1], 16)
+    assert totals == {"v_ee": 21, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert [c["v_ee"] for c in per_period[12:]] == [0, 1, 10, 10]
+
+
+def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
+    """The shoulder driven into its lower limit: the limit holds it, the motors saturate."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=0)
+    totals, per_period = _drive(env, [0, 0, -1, 0, 0, 0, 1], 8)
+    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 13, "prohibited": 0}
+    assert [c["joint_limit"] for c in per_period[5:]] == [0, 3, 10]
+    assert [c["torque"] for c in per_period[5:]] == [0, 9, 10]
+
+
+def test_too_strong_counts_saturated_steps_of_one_joint():
+    """Only the waist saturates (into its upper limit): a step counts once, not per joint."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=0)
+    totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
+    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 13, "prohibited": 0}
+    assert per_period[10] == {"v_ee": 0, "torque": 9, "joint_limit": 3, "prohibited": 0, "sat_joints": [0]}
+    assert per_period[11]["sat_joints"] == [0]
+
+
+def test_into_sp_counts_prohibited_steps():
+    """From 1 cm behind the panel centre, accelerating along its normal at 2 m/s^2."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=0)
+    panel = PRM.panel
+    q = inverse_kinematics(panel.center - 0.01 * panel.normal, PRM)
+    env.data.qpos[:], env.data.qvel[:] = q, 0.0
+    mujoco.mj_forward(env.model, env.data)
+    c2 = np.linalg.pinv(jacobian(q, PRM)) @ (2.0 * panel.normal) / 2.0
+    action = np.zeros(7)
+    action[0:6:2], action[6] = c2 / 7.5, 1.0
+    totals, per_period = _drive(env, action, 8)
+    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 25}
+    assert [c["prohibited"] for c in per_period[4:]] == [0, 5, 10, 10]
+
+
+def test_safety_counts_each_kind_at_its_threshold():
+    """``_safety`` on hand-made steps: strict thresholds, a step counts once whatever the joints."""
+    env = HFMEnv()
+    v, tau = PRM.v_max_ee, PRM.tau_max
+    q_in = (PRM.q_min + PRM.q_max) / 2
+    n = 6
+    qs = np.tile(q_in, (n, 1))
+    vs = np.zeros((n, 3))
+    tips = np.tile(PRM.panel.center, (n, 1))
+    sat = np.zeros((n, 3), bool)
+    vs[0] = [v, 0, 0]  # at Vs: not above
+    vs[1] = [0, v * (1 + 1e-9), 0]
+    vs[2] = [v, v, v]  # norm, not a component
+    qs[3, 2] = PRM.q_max[2] + 0.5 * Q_SLACK  # within the slack
+    qs[4, 0] = PRM.q_min[0] - 2 * Q_SLACK
+    qs[5, 1] = PRM.q_max[1] + 2 * Q_SLACK
+    qs[5, 2] = PRM.q_min[2] - 2 * Q_SLACK  # two joints beyond: still one step
+    sat[1, 0] = True
+    sat[3] = True  # every joint: one step
+    sat[5, 2] = True
+    tips[0] = PRM.panel.center + 0.999 * SP_TOLERANCE * PRM.panel.normal
+    tips[2] = PRM.panel.center + 1.001 * SP_TOLERANCE * PRM.panel.normal
+    tips[4] = PRM.panel.center + 0.5 * PRM.panel.u_axis + 0.05 * PRM.panel.normal  # off the rectangle: still SP
+    tips[5] = PRM.panel.center - 0.3 * PRM.panel.normal
+    counts = env._safety(qs, vs, tips, sat)
+    assert counts == {"v_ee": 2, "torque": 3, "joint_limit": 2, "prohibited": 2}
+    assert np.array_equal(PRM.panel.in_prohibited(tips), [False, False, True, False, True, False])
+    assert tau[0] == 180.0
+
+
+# ------------------------------------------------------------------ success criterion
+def _hold_episode(offset: float, duration: float, t_s: float = 0.1, tolerance: float = 0.01):
+    """The arm held still (the plan's target is the current configuration) while the hand
+    reaches a contact point ``offset`` (m) from the button in ``duration`` (s)."""
+    env = HFMEnv(difficulty=0, t_s=t_s, success_tolerance=tolerance)
+    env.reset(seed=3)
+    tip = env.data.site_xpos[env._site].copy()
+    panel = PRM.panel
+    env.reach = Reach(start=tip + 0.3 * panel.normal, target=tip + offset * panel.u_axis, duration=duration)
+    q_hold = env.data.qpos.copy()
+    rewards, infos, terminated = [], [], False
+    while not terminated:
+        env._q_target = q_hold.copy()
+        _, reward, terminated, truncated, info = env.step(np.array([0, 0, 0, 0, 0, 0, 1], np.float32))
+        assert not truncated
+        rewards.append(reward)
+        infos.append(info)
+        assert len(rewards) <= 20
+    return env, rewards, infos
+
+
+def test_success_within_tolerance_at_rest_and_early():
+    _, rewards, infos = _hold_episode(0.009, 0.2)
+    assert len(rewards) == 10  # terminated at the contact time t = 0.2 s, not a period later
+    last = infos[-1]
+    assert last["is_success"] and last["arrived"]
+    assert last["arrival_margin"] == pytest.approx(0.18, abs=1e-12)
+    assert last["contact_error"] == pytest.approx(0.009, abs=1e-5)
+    assert rewards[-1] == pytest.approx(SUCCESS_REWARD, abs=1e-3)
+    assert all(r == pytest.approx(0.0, abs=1e-3) for r in rewards[:-1])  # at rest: no time term
+    assert not any(i["is_success"] for i in infos[:-1])
+    assert all(v == 0 for i in infos for v in i["violations"].values())
+
+
+def test_failure_outside_the_position_tolerance():
+    _, rewards, infos = _hold_episode(0.011, 0.2)
+    assert len(rewards) == 10
+    assert not infos[-1]["is_success"] and not infos[-1]["arrived"]
+    assert infos[-1]["arrival_margin"] == 0.0
+    assert rewards[-1] == pytest.approx(-SUCCESS_REWARD, abs=1e-3)
+
+
+def test_arrival_margin_boundary():
+    """Arrived after the first period (t = 0.02 s): a 0.12 s reach leaves exactly t_s = 0.1 s."""
+    _, rewards, infos = _hold_episode(0.005, 0.12)
+    assert len(rewards) == 6 and infos[-1]["is_success"]
+    assert rewards[-1] == pytest.approx(SUCCESS_REWARD, abs=1e-3)
+    _, rewards, infos = _hold_episode(0.005, 0.1)
+    assert len(rewards) == 5 and infos[-1]["arrived"] and not infos[-1]["is_success"]
+    assert infos[-1]["arrival_margin"] == pytest.approx(0.08, abs=1e-12)
+    assert rewards[-1] == pytest.approx(-SUCCESS_REWARD, abs=1e-3)
+    _, _, infos = _hold_episode(0.005, 0.2, t_s=0.19)  # margin 0.18 < 0.19
+    assert infos[-1]["arrived"] and not infos[-1]["is_success"]
+
+
+def test_success_needs_the_button_at_rest():
+    """``_success`` directly: within tolerance and early, with the tip at 0.049 / 0.051 m/s."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    tip = env.data.site_xpos[env._site].copy()
+    env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip.copy(), duration=0.5)
+    env.t = 0.5
+    env._arrived_at = 0.3
+    direction = np.linalg.pinv(jacobian(env.data.qpos, PRM)) @ PRM.panel.u_axis
+    outcomes = []
+    for speed in (0.0, 0.049, 0.051, 0.2):
+        env.data.qvel[:] = direction * speed
+        mujoco.mj_forward(env.model, env.data)
+        assert env._tip_speed() == pytest.approx(speed, abs=1e-9)
+        outcomes.append(env._success())
+    assert outcomes == [True, True, False, False]
+    env.data.qvel[:] = 0.0
+    mujoco.mj_forward(env.model, env.data)
+    env._arrived_at = None
+    assert env._success() is False
+    env._arrived_at = 0.5 - 0.1 + 0.5e-9  # margin short of t_s by less than the 1e-9 slack
+    assert env._success() is True
+    env._arrived_at = 0.5 - 0.1 + 2e-9
+    assert env._success() is False
+
+
+def test_arrival_is_tracked_and_forgotten():
+    env = HFMEnv(difficulty=0, success_tolerance=0.01)
+    env.reset(seed=3)
+    tip = env.data.site_xpos[env._site].copy()
+    u = PRM.panel.u_axis
+    outcomes = []
+    for t, offset in ((0.1, 0.0099), (0.2, 0.0), (0.3, 0.0101), (0.4, 0.0)):
+        env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip + offset * u, duration=1.0)
+        env.t = t
+        env._track_arrival()
+        outcomes.append(env._arrived_at)
+    assert outcomes == [0.1, 0.1, None, 0.4]
+
+
+def test_success_thresholds_are_inclusive():
+    """Exactly at the rest speed, and exactly t_s - 1e-9 before contact: still a success."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    tip = env.data.site_xpos[env._site].copy()
+    env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip.copy(), duration=0.5)
+    adr = env._vel_adr
+    env._arrived_at = 0.3
+    env.data.sensordata[adr : adr + 3] = [REST_SPEED, 0.0, 0.0]
+    assert env._tip_speed() == REST_SPEED and env._success() is True
+    env.data.sensordata[adr : adr + 3] = [np.nextafter(REST_SPEED, 1.0), 0.0, 0.0]
+    assert env._success() is False
+    env.data.sensordata[adr : adr + 3] = 0.0
+    target = env.t_s - 1e-9
+    arrived = 0.5 - target
+    for _ in range(64):  # the float whose margin is exactly t_s - 1e-9
+        if 0.5 - arrived == target:
+            break
+        arrived = np.nextafter(arrived, -np.inf if 0.5 - arrived < target else np.inf)
+    assert 0.5 - arrived == target
+    env._arrived_at = float(arrived)
+    assert env._success() is True

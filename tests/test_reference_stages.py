@@ -1,0 +1,529 @@
+"""The reference policy's stages, each forced on purpose.
+
+A scripted planner (the real one, with chosen calls made to fail) and stub predictors
+force each stage; hand-made observations place the arm near or far from the predicted
+contact point. Each test asserts the recorded ``paths`` (exact stage names and counts),
+the requests the policy made (deadline, weight) and that what it executes is verified.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hfm_env  # noqa: F401  (registers the env)
+import planners.reference as reference
+from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian
+from hfm_env.model import default_params
+from planners.optimal import OptimalPlanner, PlanResult, Status
+from planners.reference import ReferencePolicy
+
+PRM = default_params()
+PANEL = PRM.panel
+#: what a failing stub "plans": far beyond every limit, and reported unverified
+GARBAGE = np.r_[np.full(6, 7.0), 0.1]
+
+
+class Scripted:
+    """The real planner, with the calls that ``fail(kind, problem)`` selects made to fail
+    (an unverified result carrying a dangerous plan). Records every refine / solve request."""
+
+    def __init__(self, real, fail=None):
+        self.real, self.fail, self.calls = real, fail or (lambda kind, pb: False), []
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def _bad(self, pb):
+        return PlanResult(Status.INFEASIBLE, False, pb, params=GARBAGE.copy(), reason="scripted failure")
+
+    def refine(self, pb, guess, mode="feasibility"):
+        self.calls.append(("refine", round(pb.t_max, 4), pb.beta, mode))
+        if self.fail("refine", pb):
+            return self._bad(pb)
+        return self.real.refine(pb, guess, mode=mode)
+
+    def solve(self, pb, starts=None):
+        self.calls.append(("solve", round(pb.t_max, 4), pb.beta, starts))
+        if self.fail("solve", pb):
+            return self._bad(pb)
+        return self.real.solve(pb, starts=starts)
+
+
+class NaNPredictor:
+    fitted, name = True, "nan"
+
+    def predict(self, q0, qc, qd0=None, t_max=None):
+        return np.full(7, np.nan)
+
+
+def _policy(fail=None, rescue_fail=None, difficulty=0, predictor=None, **kw):
+    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, **kw)
+    policy = ReferencePolicy(env, planner=Scripted(OptimalPlanner(), fail), predictor=predictor)
+    policy.rescue = Scripted(policy.rescue, rescue_fail or fail)
+    return env, policy
+
+
+def _c(policy, action):
+    return policy.env.params_from_action(action)
+
+
+def _verified(policy, pb, c):
+    return policy.env.representable(c) and policy.planner.verify(pb, policy.planner.family.from_params(c)).feasible
+
+
+def _obs(policy, pc, dist, qd=None, ttc=1.5, elapsed=0.5, side=-1.0):
+    """An observation with the button ``dist`` (m) from ``pc`` along the panel normal."""
+    st = policy.env.observation_structure
+    q = inverse_kinematics(pc + side * dist * PANEL.normal, PRM)
+    obs = np.zeros(23)
+    obs[st["q"]], obs[st["qd"]] = q, np.zeros(3) if qd is None else qd
+    obs[st["tip"]], obs[st["pc"]] = forward_kinematics(q, PRM), pc
+    obs[st["hand"]] = pc + 0.1 * PANEL.normal
+    obs[st["time_to_contact"]], obs[st["q_target"]], obs[st["elapsed"]] = ttc, inverse_kinematics(pc, PRM), elapsed
+    return obs
+
+
+PC = PANEL.center + 0.05 * PANEL.u_axis
+
+
+def _late(policy):
+    return policy.last_problem.replace(beta=1.0, t_max=3.0)
+
+
+# ------------------------------------------------------------------ the main stages
+def test_refine_stage_executes_the_verified_refinement():
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"refine": 1}
+    pb = policy.last_problem
+    st = env.unwrapped.observation_structure
+    assert pb.t_max == pytest.approx(float(obs[st["time_to_contact"]][0]) - 0.1 - 0.1, abs=1e-12)
+    assert pb.beta == 0.5 and pb.keep_out is True
+    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "warm")] and policy.rescue.calls == []
+    assert _verified(policy, pb, _c(policy, action))
+    assert len(policy.latencies) == 1 and policy.latencies[0] > 0
+
+
+def test_refine_late_when_the_deadline_fails():
+    env, policy = _policy(fail=lambda kind, pb: kind == "refine" and pb.t_max < 3.0)
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    pb = policy.last_problem
+    assert policy.paths == {"refine-late": 1}
+    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "warm"), ("refine", 3.0, 1.0, "warm")]
+    c = _c(policy, action)
+    assert _verified(policy, _late(policy), c) and not np.allclose(c, GARBAGE, atol=1e-3)
+
+
+def test_global_fallback_when_every_refinement_fails():
+    env, policy = _policy(fail=lambda kind, pb: kind == "refine")
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"fallback-global": 1}
+    assert policy.rescue.calls == [("solve", 3.0, 1.0, reference.RESCUE_STARTS)]
+    assert _verified(policy, _late(policy), _c(policy, action))
+
+
+def test_gentle_global_fallback_when_the_earliest_arrival_fails():
+    env, policy = _policy(
+        fail=lambda kind, pb: kind == "refine", rescue_fail=lambda kind, pb: kind == "solve" and pb.beta == 1.0
+    )
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"fallback-global": 1}
+    assert policy.rescue.calls == [("solve", 3.0, 1.0, 4), ("solve", 3.0, 0.0, 4)]
+    assert _verified(policy, _late(policy).replace(beta=0.0), _c(policy, action))
+
+
+def test_an_unverified_plan_is_never_executed():
+    """Every planner call fails with a dangerous plan: the first slow motion that verifies."""
+    fails = {"on": False}
+    env, policy = _policy(fail=lambda kind, pb: fails["on"])
+    obs, _ = env.reset(seed=1)
+    first, _ = policy.predict(obs)
+    obs, *_ = env.step(first)
+    fails["on"] = True
+    shifted = policy._shifted(0.02)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"refine": 1, "fallback-verified": 1}
+    assert [k for k, *_ in policy.rescue.calls] == ["solve", "solve"]
+    late = _late(policy)
+    c = _c(policy, action)
+    # the previous plan ends at the old target (the prediction moved): it does not verify
+    assert not _verified(policy, late, shifted)
+    assert [_verified(policy, late, np.r_[np.zeros(6), tf]) for tf in reference.SLOW_DURATIONS] == [
+        False,
+        False,
+        False,
+        True,
+    ]
+    np.testing.assert_allclose(c, np.r_[np.zeros(6), 3.0], atol=1e-6)
+    assert policy._plan is None  # the slow motion replaces the stored plan
+
+
+def _following(policy, obs, s):
+    """``obs`` moved on by ``s`` along the stored plan (the arm tracked it exactly)."""
+    st = policy.env.observation_structure
+    coeffs, _, t0 = policy._plan
+    poly = np.polynomial.polynomial
+    q = np.array([poly.polyval(s, coeffs[j]) for j in range(3)])
+    qd = np.array([poly.polyval(s, poly.polyder(coeffs[j])) for j in range(3)])
+    out = obs.copy()
+    out[st["q"]], out[st["qd"]], out[st["tip"]] = q, qd, forward_kinematics(q, PRM)
+    out[st["elapsed"]] = t0 + s
+    out[st["time_to_contact"]] -= s
+    return out
+
+
+def test_fallback_continues_the_verified_previous_plan():
+    fails = {"on": False}
+    env, policy = _policy(fail=lambda kind, pb: fails["on"])
+    env.reset(seed=1)
+    obs = _obs(policy, PC, 0.1, ttc=1.5)
+    policy.predict(obs)
+    coeffs, c_first, t0 = policy._plan
+    fails["on"] = True
+    s = 0.02
+    action, _ = policy.predict(_following(policy, obs, s))
+    assert policy.paths == {"refine": 1, "fallback-verified": 1}
+    c = _c(policy, action)
+    # the first plan continued: its (qdd / 2, jerk / 6) one period later, tf shortened by T
+    poly = np.polynomial.polynomial
+    expected = np.empty(7)
+    for j in range(3):
+        expected[2 * j] = poly.polyval(s, poly.polyder(coeffs[j], 2)) / 2
+        expected[2 * j + 1] = poly.polyval(s, poly.polyder(coeffs[j], 3)) / 6
+    expected[6] = c_first[6] - s
+    np.testing.assert_allclose(c, expected, rtol=1e-5, atol=1e-5)
+    assert _verified(policy, _late(policy), c)
+    assert policy._plan is not None and policy._plan[2] == t0  # kept: the answer continues it
+
+
+def test_slow_motion_fallback_is_verified_or_reported():
+    """Nothing to continue, every solve fails: the shortest slow motion that verifies."""
+    env, policy = _policy(fail=lambda kind, pb: True)
+    env.reset(seed=1)
+    action, _ = policy.predict(_obs(policy, PC, 0.004))
+    assert policy.paths == {"fallback-verified": 1}
+    c = _c(policy, action)
+    np.testing.assert_allclose(c, np.r_[np.zeros(6), 0.5], atol=1e-6)
+    assert _verified(policy, _late(policy), c) and policy._plan is None
+    # far from the target, with the plan crossing SP: none verifies; recorded as such
+    env, policy = _policy(fail=lambda kind, pb: True)
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"fallback-unverified": 1}
+    np.testing.assert_allclose(_c(policy, action), np.r_[np.zeros(6), 0.5], atol=1e-6)
+    assert policy._plan is None
+    obs, *_ = env.step(action)
+    policy.predict(obs)
+    assert policy.paths == {"fallback-unverified": 2}
+    assert not any(_verified(policy, _late(policy), np.r_[np.zeros(6), tf]) for tf in reference.SLOW_DURATIONS)
+
+
+def test_nan_predictor_goes_straight_to_the_global_solve():
+    env, policy = _policy(predictor=NaNPredictor())
+    obs, _ = env.reset(seed=1)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"fallback-global": 1}
+    assert policy.planner.calls == [] and policy.rescue.calls == [("solve", 3.0, 1.0, 4)]
+    assert _verified(policy, _late(policy), _c(policy, action))
+
+
+def test_invalid_state_keeps_a_slow_motion():
+    """Joint speeds whose tip speed exceeds Vs: the request is invalid, nothing is solved."""
+    env, policy = _policy()
+    env.reset(seed=1)
+    st = policy.env.observation_structure
+    q = np.array([0.0, 0.3, -0.3])  # the arm nearly stretched
+    signs = [np.array([a, b, c]) for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]
+    qd = max((PRM.qd_max * sg for sg in signs), key=lambda v: np.linalg.norm(jacobian(q, PRM) @ v))
+    assert np.linalg.norm(jacobian(q, PRM) @ qd) > PRM.v_max_ee
+    obs = _obs(policy, PC, 0.1)
+    obs[st["q"]], obs[st["qd"]], obs[st["tip"]] = q, qd, forward_kinematics(q, PRM)
+    action, _ = policy.predict(obs)
+    assert policy.paths == {"invalid-state-unverified": 1} and policy.last_problem is None
+    assert policy.planner.calls == []
+    np.testing.assert_allclose(_c(policy, action), np.r_[np.zeros(6), 0.5], atol=1e-6)
+
+
+# ------------------------------------------------------------------ deadlines and settling
+def _first_call(policy, obs):
+    policy.planner.calls.clear()
+    policy.predict(obs)
+    return policy.planner.calls[0]
+
+
+def test_deadline_is_clipped_and_a_hopeless_one_is_skipped():
+    env, policy = _policy(fail=lambda kind, pb: kind == "refine")
+    env.reset(seed=1)
+    policy.predict(_obs(policy, PC, 0.1, ttc=5.0))
+    # t_max clipped to 3 s: no separate late refinement
+    assert policy.planner.calls == [("refine", 3.0, 0.5, "warm")] and policy.paths == {"fallback-global": 1}
+    env, policy = _policy()
+    env.reset(seed=1)
+    policy.predict(_obs(policy, PC, 0.1, ttc=0.15))
+    # t_max = 0.1 s, below the bang-bang bound: only the late (earliest arrival) refinement
+    assert policy.planner.calls == [("refine", 3.0, 1.0, "warm")] and policy.paths == {"fallback-global": 1}
+    assert policy.rescue.calls == [("solve", 3.0, 1.0, 4)]
+    assert policy.last_problem.t_max == 0.1
+
+
+def test_a_late_running_plan_skips_the_deadline():
+    env, policy = _policy()
+    env.reset(seed=1)
+    policy.predict(_obs(policy, PC, 0.1, ttc=2.0, elapsed=0.5))
+    tf = policy._plan[1][6]
+    assert tf > 0.8
+    # the next deadline is shorter than what remains of the running plan
+    call = _first_call(policy, _obs(policy, PC, 0.1, ttc=tf - 0.05, elapsed=0.52))
+    assert call == ("refine", 3.0, 1.0, "warm")
+    assert policy.paths == {"refine": 1, "refine-late": 1}
+
+
+def test_settling_hysteresis_and_target_switch():
+    env, policy = _policy()
+    env.reset(seed=1)
+    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.5)) == ("refine", 1.3, 0.5, "warm")
+    assert not policy._settled
+    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.52)) == ("refine", 1.3, 0.5, "warm")
+    assert not policy._settled  # the plan towards pc is still running
+    policy.reset()
+    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.54)) == ("refine", 0.3, 0.0, "warm")
+    assert policy._settled  # arrived: least power, receding horizon SETTLE_TIME
+    policy._plan = None
+    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.56)) == ("refine", 0.3, 0.0, "warm")
+    assert policy._settled  # hysteresis: up to twice SETTLE_RADIUS
+    policy._plan = None
+    assert _first_call(policy, _obs(policy, PC, 0.0101, elapsed=0.58)) == ("refine", 1.3, 0.5, "warm")
+    assert not policy._settled  # the target moved away (a switch)
+
+
+@pytest.mark.parametrize(
+    ("ttc", "dist", "speed", "settled"),
+    [
+        (0.49, 0.0099, 0.0, True),  # the deadline is nearly over, near and at rest
+        (0.51, 0.0099, 0.0, False),
+        (0.49, 0.0101, 0.0, False),
+        (0.49, 0.0099, 0.04, True),
+        (0.49, 0.0099, 0.06, False),  # still moving fast: it would overshoot
+    ],
+)
+def test_ending_settles_only_near_and_at_rest(ttc, dist, speed, settled):
+    env, policy = _policy()
+    env.reset(seed=1)
+    q = inverse_kinematics(PC - dist * PANEL.normal, PRM)
+    qd = np.linalg.pinv(jacobian(q, PRM)) @ (speed * PANEL.u_axis)
+    call = _first_call(policy, _obs(policy, PC, dist, qd=qd, ttc=ttc))
+    expected = ("refine", 0.3, 0.0, "warm") if settled else ("refine", round(max(ttc - 0.2, 0.1), 4), 0.5, "warm")
+    assert call == expected and policy._settled is settled
+
+
+def test_keep_out_is_dropped_only_inside_sp():
+    env, policy = _policy()
+    env.reset(seed=1)
+    policy.predict(_obs(policy, PC, 0.0005, side=1.0))  # within the 1 mm tolerance
+    assert policy.last_problem.keep_out is True
+    policy.reset()
+    policy.predict(_obs(policy, PC, 0.005, side=1.0))
+    assert policy.last_problem.keep_out is False
+
+
+# ------------------------------------------------------------------ pieces
+def test_better_guess_prefers_the_smaller_violation_and_keeps_ties():
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    policy.predict(obs)
+    pb = policy.last_problem
+    good = policy._plan[1].copy()
+    assert policy._better_guess(pb, None, np.full(7, np.nan), GARBAGE, good) is not None
+    np.testing.assert_array_equal(policy._better_guess(pb, GARBAGE, good), good)
+    np.testing.assert_array_equal(policy._better_guess(pb, good, GARBAGE), good)
+    assert policy._better_guess(pb, None, np.full(7, np.nan)) is None
+    long = good.copy()
+    long[6] = 9.0
+    out = policy._better_guess(pb, long)
+    assert out[6] == pytest.approx(pb.t_max) and long[6] == 9.0  # tf clipped, the input untouched
+    short = good.copy()
+    short[6] = 0.01
+    assert policy._better_guess(pb, short)[6] == 0.1
+    twin = good.copy()
+    assert policy._better_guess(pb, good, twin) is not twin  # a tie keeps the first (a copy)
+    np.testing.assert_array_equal(policy._better_guess(pb, good, twin), good)
+
+
+def test_shifted_plan_and_its_end():
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    policy.predict(obs)
+    coeffs, c, t0 = policy._plan
+    poly = np.polynomial.polynomial
+    for s in (0.0, 0.3):
+        out = policy._shifted(t0 + s)
+        for j in range(3):
+            assert out[2 * j] == pytest.approx(poly.polyval(s, poly.polyder(coeffs[j], 2)) / 2, abs=1e-9)
+            assert out[2 * j + 1] == pytest.approx(poly.polyval(s, poly.polyder(coeffs[j], 3)) / 6, abs=1e-9)
+        assert out[6] == pytest.approx(c[6] - s, abs=1e-12)
+    assert policy._shifted(t0 + c[6] - 0.06) is not None
+    assert policy._shifted(t0 + c[6] - 0.04) is None
+    policy.reset()
+    assert policy._shifted(t0) is None
+
+
+def _fake(res, params):
+    return PlanResult(res.status, True, res.problem, res.trajectory, params, method="fake")
+
+
+def _tilted_obs(policy):
+    """Starting 5 cm above the target on the panel: the largest c3 of the plan is negative."""
+    st = policy.env.observation_structure
+    obs = _obs(policy, PC, 0.05)
+    q = inverse_kinematics(PC - 0.05 * PANEL.normal + 0.05 * PANEL.v_axis, PRM)
+    obs[st["q"]], obs[st["tip"]] = q, forward_kinematics(q, PRM)
+    return obs
+
+
+@pytest.mark.parametrize("tilted", [False, True])
+def test_within_action_clips_a_verified_plan(monkeypatch, tilted):
+    """c3 beyond the action: clipped back onto a verified plan (the clip bound made that plan's)."""
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    policy.predict(_tilted_obs(policy) if tilted else obs)
+    res = policy.planner.refine(policy.last_problem, policy._plan[1], mode="warm")
+    assert res.feasible
+    j = int(np.argmax(np.abs(res.params[1:6:2])))
+    sign = np.sign(res.params[1 + 2 * j])
+    assert sign == (-1.0 if tilted else 1.0)
+    monkeypatch.setattr(reference, "C3_MAX", float(abs(res.params[1 + 2 * j])))
+    bad = res.params.copy()
+    bad[1 + 2 * j] = sign * 150.0
+    for count in (1, 2):
+        out = policy._executable(_fake(res, bad))
+        assert policy.paths == {"refine": 1, "clipped-verified": count}
+        assert out.feasible and out.method == "fake" and out.status == res.status
+        np.testing.assert_allclose(out.params, res.params, rtol=1e-9, atol=1e-9)
+        assert out.lam_g.shape == (0,) and out.lam_x.shape == (0,) and out.iterations == 0
+        assert out.timing_ms == {}
+        assert bad[1 + 2 * j] == sign * 150.0  # the input is not modified
+
+
+def test_invalid_state_continues_the_running_plan_unverified():
+    env, policy = _policy()
+    env.reset(seed=1)
+    obs = _obs(policy, PC, 0.1, ttc=1.5)
+    policy.predict(obs)
+    t0 = policy._plan[2]
+    st = policy.env.observation_structure
+    for k in (1, 2):
+        bad = _following(policy, obs, 0.02 * k)
+        bad[st["q_target"]] = PRM.q_max + 0.1  # outside the joint range: the request is invalid
+        shifted = policy._shifted(t0 + 0.02 * k)
+        action, _ = policy.predict(bad)
+        assert policy.paths == {"refine": 1, "invalid-state-unverified": k}
+        np.testing.assert_allclose(_c(policy, action), shifted, rtol=1e-5, atol=1e-5)
+        assert policy._plan is not None and policy._plan[2] == t0  # continued, so kept
+
+
+def test_within_action_stretches_or_gives_up():
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    policy.predict(obs)
+    pb = policy.last_problem
+    res = policy.planner.refine(pb, policy._plan[1], mode="warm")
+    bad = res.params.copy()
+    bad[1] = 150.0  # clipped to 100: far from the plan, fails verification; stretched 1.3x: c3 = 68
+    out = policy._executable(_fake(res, bad))
+    assert policy.paths == {"refine": 1, "stretched": 1}
+    assert out.feasible and policy.env.representable(out.params)
+    assert ("refine", round(pb.t_max, 4), 0.5, "feasibility") == policy.planner.calls[-1]
+    # too long to stretch within t_max: given up
+    bad[6] = pb.t_max / 1.2
+    assert policy._executable(_fake(res, bad)) is None
+    assert policy.paths == {"refine": 1, "stretched": 1, "not-representable": 1}
+    # representable and verified: untouched
+    assert policy._executable(res) is res
+
+
+# ------------------------------------------------------------------ episodes
+def _run(seed, periods, difficulty=1):
+    env, policy = _policy(difficulty=difficulty)
+    obs, _ = env.reset(seed=seed)
+    actions = []
+    for _ in range(periods):
+        action, _ = policy.predict(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    return np.array(actions), dict(policy.paths)
+
+
+def test_same_seed_same_actions():
+    a1, p1 = _run(5, 25)
+    a2, p2 = _run(5, 25)
+    assert a1.shape == (25, 7)
+    np.testing.assert_array_equal(a1, a2)
+    assert p1 == p2 and sum(p1.values()) >= 25
+
+
+def test_reset_on_a_new_episode_forgets_the_plan():
+    env, policy = _policy(fail=lambda kind, pb: policy.paths.get("refine", 0) > 0)
+    env.reset(seed=1)
+    obs = _obs(policy, PC, 0.004, elapsed=0.5)
+    policy.predict(_obs(policy, PC, 0.05, elapsed=0.48))
+    assert policy._plan is not None
+    # elapsed went back: a new episode, the old plan is not continued (slow motion instead)
+    action, _ = policy.predict(_obs(policy, PC, 0.004, elapsed=0.1))
+    np.testing.assert_allclose(_c(policy, action), np.r_[np.zeros(6), 0.5], atol=1e-6)
+    env2, policy2 = _policy(fail=lambda kind, pb: policy2.paths.get("refine", 0) > 0)
+    env2.reset(seed=1)
+    policy2.predict(_obs(policy2, PC, 0.05, elapsed=0.48))
+    action, _ = policy2.predict(obs, episode_start=np.array([True]))
+    np.testing.assert_allclose(_c(policy2, action), np.r_[np.zeros(6), 0.5], atol=1e-6)
+    action, _ = policy2.predict(obs, episode_start=np.array([False]))
+    assert policy2.paths["fallback-verified"] == 2
+
+
+def test_target_switch_episode():
+    """Difficulty 2, seed 1: the predicted contact point jumps 0.31 m in period 64; the policy
+    re-plans to the new target (every executed plan verified) and succeeds."""
+    env = gym.make("hfm_env/HFM-v0", difficulty=2)
+    policy = ReferencePolicy(env, planner=OptimalPlanner())
+    obs, _ = env.reset(seed=1)
+    st = env.unwrapped.observation_structure
+    pcs, done = [], False
+    while not done:
+        action, _ = policy.predict(obs)
+        pcs.append(obs[st["pc"]].astype(float))
+        np.testing.assert_allclose(policy.last_problem.qc, obs[st["q_target"]], atol=1e-12)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    jumps = np.linalg.norm(np.diff(pcs, axis=0), axis=1)
+    assert int(np.argmax(jumps)) == 63 and jumps.max() == pytest.approx(0.31, abs=0.005)
+    assert terminated and info["is_success"] and len(pcs) == 107
+    assert policy.paths == {
+        "refine": 93,
+        "refine-late": 12,
+        "not-representable": 7,
+        "stretched": 4,
+        "fallback-global": 2,
+    }
+
+
+def test_default_planners_and_predictor():
+    from planners.problem import PlannerConfig
+    from planners.regression import make_predictor
+
+    env = gym.make("hfm_env/HFM-v0")
+    policy = ReferencePolicy(env, method="lwr")
+    assert policy.planner.config.max_iter == reference.ONLINE_MAX_ITER == 20
+    assert policy.planner.config.tf_min == 0.1
+    assert policy.rescue.config == policy.planner.config.replace(max_iter=PlannerConfig().max_iter)
+    assert policy.rescue.params is policy.planner.params
+    assert policy.online.predictor.name == make_predictor("lwr").name != make_predictor("knn").name
+    assert policy.mode == "warm" and ReferencePolicy(env, planner=policy.planner, refine="feasibility").mode == (
+        "feasibility"
+    )
