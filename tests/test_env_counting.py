@@ -338,3 +338,100 @@ def test_success_thresholds_are_inclusive():
     assert 0.5 - arrived == target
     env._arrived_at = float(arrived)
     assert env._success() is True
+
+
+# ------------------------------------------------------------------ boundaries and action handling
+def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    n = 5
+    qs = np.tile(inverse_kinematics(PRM.panel.center - 0.05 * PRM.panel.normal, PRM), (n, 1))
+    vs, sat = np.zeros((n, 3)), np.zeros((n, 3), bool)
+    tips = np.tile(PRM.panel.center - 0.05 * PRM.panel.normal, (n, 1))
+    qs[0, 0] = env._q_lo[0]  # exactly on the slackened limits: allowed
+    qs[1, 1] = env._q_hi[1]
+    tips[2] = PRM.panel.center + 0.01 * PRM.panel.normal
+    level = env._sp_level
+    env._sp_level = float(tips[2] @ PRM.panel.normal)  # exactly on the SP level: allowed
+    assert env._safety(qs, vs, tips, sat) == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert env._unsafe_steps == 0
+    env._sp_level = level  # the real SP level again
+    qs[3, 2] = PRM.q_max[2] + 0.01  # step 3: joint limit, SP and saturation at once
+    tips[3] = PRM.panel.center + 0.01 * PRM.panel.normal
+    sat[3, 0] = True
+    vs[4] = [0.0, 0.0, 2 * PRM.v_max_ee]  # step 4: tip speed only
+    counts = env._safety(qs, vs, tips, sat)
+    assert counts == {"v_ee": 1, "torque": 1, "joint_limit": 1, "prohibited": 2}  # tips[2] is in SP now
+    assert env._unsafe_steps == 3  # steps 2, 3, 4: the triple breach of step 3 counts once
+
+
+def test_info_reports_the_period_unsafe_steps():
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    info = env._info({}, None)
+    assert info["unsafe_steps"] == 0
+    env._unsafe_steps = 7
+    assert env._info({}, {"v_ee": 7, "torque": 7, "joint_limit": 0, "prohibited": 0})["unsafe_steps"] == 7
+
+
+def test_arrival_at_exactly_the_tolerance_counts():
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    env.tolerance = math.dist(env.data.site_xpos[env._site], env.reach.contact_point)
+    env._arrived_at = None
+    env._track_arrival()
+    assert env._arrived_at == env.t
+
+
+def test_step_before_reset_is_refused():
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        HFMEnv().step(np.zeros(7))
+
+
+def _first_step(action):
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=5)
+    obs, reward, _, _, info = env.step(action)
+    return obs, reward, info["actions_clipped"]
+
+
+def test_out_of_range_actions_are_clipped_to_the_bounds():
+    a = np.array([0.3, -3.0, 2.0, 0.1, -0.2, 0.4, 0.5])
+    o1, r1, n1 = _first_step(a)
+    o2, r2, n2 = _first_step(np.clip(a, -1.0, 1.0))
+    np.testing.assert_array_equal(o1, o2)
+    assert r1 == r2 and (n1, n2) == (1, 0)
+    _, _, n_edge = _first_step(np.array([1.0, -1.0, 1.0, -1.0, 0.0, 0.0, 1.0]))
+    assert n_edge == 0  # the bounds themselves are in range
+
+
+def test_any_real_sequence_of_seven_is_an_action():
+    from decimal import Decimal
+
+    a = [0.3, -0.2, 0.1, 0.1, -0.2, 0.4, 0.5]
+    o1, r1, _ = _first_step(np.array(a))
+    o2, r2, _ = _first_step(np.array([a]))  # shape (1, 7), as a batch of one
+    o3, r3, _ = _first_step([Decimal(str(x)) for x in a])
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(o1, o3)
+    assert r1 == r2 == r3
+
+
+def test_reference_holds_the_end_state_from_tf_on():
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=3)
+    rng = np.random.default_rng(8)
+    coeffs = rng.normal(0.0, 1.0, (6, 3))
+    s = env._s
+    for tf in (s[5], 0.5 * (s[-2] + s[-1])):  # on a simulation instant; inside the last step
+        env._plan = (coeffs, tf)
+        q, qd, qdd = env._reference()
+        t = np.minimum(s, tf)
+        want_q = np.stack([P.polyval(t, coeffs[:, j]) for j in range(3)], axis=1)
+        want_qd = np.stack([P.polyval(t, P.polyder(coeffs[:, j])) for j in range(3)], axis=1)
+        want_qdd = np.stack([P.polyval(t, P.polyder(coeffs[:, j], 2)) for j in range(3)], axis=1)
+        held = s >= tf
+        want_qd[held], want_qdd[held] = 0.0, 0.0
+        np.testing.assert_allclose(q, want_q, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(qd, want_qd, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(qdd, want_qdd, rtol=1e-12, atol=1e-12)

@@ -527,3 +527,119 @@ def test_default_planners_and_predictor():
     assert policy.mode == "warm" and ReferencePolicy(env, planner=policy.planner, refine="feasibility").mode == (
         "feasibility"
     )
+
+
+def test_database_and_regression_settings_reach_the_predictor():
+    from planners.online import DEFAULT_DB
+
+    env = gym.make("hfm_env/HFM-v0")
+    policy = ReferencePolicy(env, db=DEFAULT_DB.with_name("db_20x5.npz"), method="knn", k=2)
+    assert policy.last_problem is None and policy.paths == {} and policy.latencies == []
+    assert policy.online.domain.source == "db_20x5.npz" and policy.online.predictor.db.shape == (20, 5)
+    assert policy.online.predictor.k == 2
+    lwr = ReferencePolicy(env, method="lwr", lam=0.3)
+    assert lwr.online.predictor.lam == 0.3 and lwr.online.domain.source == "db_100x25.npz"
+
+
+def test_observation_precision_does_not_change_the_action():
+    """float32 observations (as the env returns them) are planned in float64: same action as a float64 copy."""
+    env, policy = _policy()
+    obs32, _ = env.reset(seed=3)
+    assert obs32.dtype == np.float32
+    a32, _ = policy.predict(obs32)
+    policy.reset()
+    a64, _ = policy.predict(obs32.astype(np.float64))
+    np.testing.assert_array_equal(a32, a64)
+
+
+def _settled_obs(policy):
+    """After a reset: the button 4 mm from pc, at rest, no plan running (the policy settles)."""
+    policy.env.reset(seed=1)
+    return _obs(policy, PC, 0.004, elapsed=0.54)
+
+
+def test_settled_late_request_keeps_least_power():
+    _, policy = _policy(fail=lambda kind, pb: kind == "refine" and pb.t_max < 3.0)
+    policy.predict(_settled_obs(policy))
+    assert policy._settled and policy.paths == {"refine-late": 1}
+    assert policy.planner.calls == [("refine", 0.3, 0.0, "warm"), ("refine", 3.0, 0.0, "warm")]
+
+
+def test_settled_global_fallback_is_not_repeated():
+    """Settled, every solve fails: one least-power global solve, no 'gentle' repeat of the same request."""
+    _, policy = _policy(fail=lambda kind, pb: True)
+    policy.predict(_settled_obs(policy))
+    assert policy.rescue.calls == [("solve", 3.0, 0.0, reference.RESCUE_STARTS)]
+
+
+class Recording:
+    """A predictor without a database that records what it is asked (and predicts nothing)."""
+
+    fitted, name = True, "recording"
+
+    def __init__(self):
+        self.asked = []
+
+    def predict(self, q0, qc, qd0=None, t_max=None):
+        self.asked.append((np.array(q0), np.array(qc), None if qd0 is None else np.array(qd0), t_max))
+        return np.full(7, np.nan)
+
+
+def test_request_is_clipped_to_the_limits_and_reaches_the_predictor_whole():
+    rec = Recording()
+    env, policy = _policy(predictor=rec, alpha=5.0)  # no database: any objective
+    env.reset(seed=1)
+    st = env.unwrapped.observation_structure
+    obs = _obs(policy, PC, 0.05, ttc=1.0)
+    obs[st["q"]] = [PRM.q_max[0] + 0.2, PRM.q_min[1] - 0.2, -1.0]
+    obs[st["qd"]] = [PRM.qd_max[0] * 2, -PRM.qd_max[1] * 2, 0.1]
+    policy.predict(obs)
+    pb = policy.last_problem
+    np.testing.assert_array_equal(pb.q0, [PRM.q_max[0], PRM.q_min[1], -1.0])
+    np.testing.assert_array_equal(pb.qd0, [PRM.qd_max[0], -PRM.qd_max[1], 0.1])
+    assert pb.alpha == 5.0 and pb.t_max == pytest.approx(0.8, abs=1e-12)
+    ((q0, qc, qd0, t_max),) = rec.asked
+    np.testing.assert_array_equal(q0, pb.q0)
+    np.testing.assert_array_equal(qd0, pb.qd0)
+    np.testing.assert_array_equal(qc, pb.qc)
+    assert t_max == pb.t_max
+
+
+def test_new_episode_detection(monkeypatch):
+    """A reset when time goes back or SB3 flags an episode start, and only then."""
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+    st = env.unwrapped.observation_structure
+    resets = []
+    real = policy.reset
+    monkeypatch.setattr(policy, "reset", lambda: (resets.append(1), real())[1])
+
+    def at(t, **kw):
+        o = obs.copy()
+        o[st["elapsed"]] = t
+        policy.predict(o, **kw)
+        return len(resets)
+
+    assert at(0.10) == 1  # the first call: no elapsed time seen yet (inf), so it starts an episode
+    resets.clear()
+    assert at(0.12) == 0
+    assert at(0.12) == 0  # the same instant again: not a new episode
+    assert at(0.14, episode_start=np.array([False])) == 0
+    assert at(0.16, episode_start=None) == 0
+    assert at(0.18, episode_start=np.array([True])) == 1
+    assert at(0.10) == 2  # time went back
+
+
+def test_latency_is_the_predict_wall_time_in_ms(monkeypatch):
+    ticks = iter([10.0, 10.0025])
+    env, policy = _policy()
+    obs, _ = env.reset(seed=1)
+
+    class Clock:
+        @staticmethod
+        def perf_counter():
+            return next(ticks)
+
+    monkeypatch.setattr(reference, "time", Clock)
+    policy.predict(obs)
+    assert policy.latencies == [pytest.approx(2.5, abs=1e-9)]
