@@ -435,3 +435,28 @@ def test_reference_holds_the_end_state_from_tf_on():
         np.testing.assert_allclose(q, want_q, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(qd, want_qd, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(qdd, want_qdd, rtol=1e-12, atol=1e-12)
+
+
+def test_hand_is_a_visual_mocap_sphere():
+    m = hand_model()
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "hand")
+    assert m.body_mocapid[b] == 0
+    np.testing.assert_array_equal(m.body_pos[b], [0.8, 0.0, 1.0])
+    (g,) = [i for i in range(m.ngeom) if m.geom_bodyid[i] == b]
+    assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_size[g][0] == pytest.approx(0.04)
+    assert (m.geom_contype[g], m.geom_conaffinity[g]) == (0, 0)  # never touches the arm or the panel
+    np.testing.assert_allclose(m.geom_rgba[g], [0.95, 0.75, 0.6, 1.0], rtol=1e-6)
+
+
+def test_observed_hand_velocity_is_the_finite_difference_of_the_observed_positions():
+    env = HFMEnv(difficulty=1)
+    obs, _ = env.reset(seed=4)
+    st = env.observation_structure
+    np.testing.assert_array_equal(obs[st["hand_velocity"]], 0.0)  # no previous observation yet
+    prev = obs[st["hand"]].astype(float)
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(7))
+        want = (env._hand_obs - prev) / env.period
+        np.testing.assert_allclose(obs[st["hand_velocity"]], want, rtol=1e-6, atol=1e-4)
+        assert np.linalg.norm(want) > 0.01  # the hand is moving: a zero would not pass
+        prev = env._hand_obs.copy()
