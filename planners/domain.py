@@ -26,6 +26,10 @@ from planners.problem import Problem
 _TOL = 1e-9
 
 
+def _same(a: float, b: float) -> bool:
+    return math.isclose(float(a), float(b), rel_tol=0.0, abs_tol=_TOL)
+
+
 @dataclass(frozen=True)
 class Domain:
     """The requests a database-backed predictor was built for.
@@ -74,7 +78,7 @@ class Domain:
     def check_objective(self, beta: float, alpha: float) -> None:
         """:meth:`check` for an objective given by its weights (beta: -, alpha: 1/s)."""
         for name, got, want in (("beta", float(beta), self.beta), ("alpha", float(alpha), self.alpha)):
-            if not math.isclose(got, want, rel_tol=0.0, abs_tol=_TOL):
+            if not _same(got, want):
                 raise ValueError(
                     f"{name} = {got!r} is outside what the predictor was built for: {self.describe()} "
                     f"(allowed {name}: {want!r}); use a predictor built for {name} = {got!r}, or "
@@ -95,12 +99,8 @@ class Domain:
             Among ``"beta"``, ``"alpha"``, ``"t_max"`` (a bound other than the database's
             own) and ``"qd0"`` (a start in motion for a rest-to-rest database).
         """
-        out = [
-            name
-            for name, want in (("beta", self.beta), ("alpha", self.alpha))
-            if not math.isclose(float(getattr(problem, name)), want, rel_tol=0.0, abs_tol=_TOL)
-        ]
-        if self.t_max is not None and not math.isclose(problem.t_max, self.t_max, rel_tol=0.0, abs_tol=_TOL):
+        out = [name for name in ("beta", "alpha") if not _same(getattr(problem, name), getattr(self, name))]
+        if self.t_max is not None and not _same(problem.t_max, self.t_max):
             out.append("t_max")
         if not self.moving and np.any(np.asarray(problem.qd0) != 0.0):
             out.append("qd0")
