@@ -347,7 +347,13 @@ def build(
     tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {list(EXECUTORS)}; got {executor!r}")
-    bar = tqdm(total=n0 * nc, initial=(n0 - len(todo)) * nc, desc=f"build {n0}x{nc}", unit="pb", disable=not progress)
+    # fmt: off
+    # (progress display only; its mutants hang mutmut's forked workers, see README "Mutation testing")
+    bar = tqdm(  # pragma: no mutate
+        total=n0 * nc, initial=(n0 - len(todo)) * nc, unit="pb",  # pragma: no mutate
+        desc=f"build {n0}x{nc}", disable=not progress,  # pragma: no mutate
+    )
+    # fmt: on
     try:
         if executor == "ray":
             results = _ray_map(tasks, cfg, DEFAULT_STARTS, address, max(1, int(batch)))

@@ -39,6 +39,8 @@ def test_objective_and_power_equal_dense_quadrature(planner, rng):
         f, p_nlp = nlp.objective(pb, z)
         assert p_nlp == pytest.approx(ref, rel=1e-4)  # the NLP's 10-node Gauss-Legendre rule
         assert f == pytest.approx(pb.beta * 10.0 * z[-1] + (1 - pb.beta) * p_nlp, rel=1e-12)
+        # F of Eq. (8) from the independent quadrature (not from the NLP's own P)
+        assert f == pytest.approx(pb.beta * pb.alpha * tr.tf + (1 - pb.beta) * ref, rel=1e-4)
         ver = planner.verifier.check(tr, pb)
         assert ver.power == pytest.approx(ref, rel=1e-6)  # the verifier's dense Simpson rule
 
@@ -127,6 +129,11 @@ def test_merit_is_zero_violation_for_an_optimum_and_positive_for_a_bad_guess(pla
     pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
     res = planner.solve(pb)
     viol, f = planner.nlp.merit(pb, res.z)
-    assert viol == 0.0 and f == pytest.approx(planner.nlp.objective(pb, res.z)[0])
+    assert viol == 0.0
+    # F of Eq. (8), beta alpha tf + (1 - beta) P, with P by independent adaptive quadrature
+    # (the NLP's 10-node Gauss-Legendre rule agrees to ~1e-4), not the NLP's objective again
+    p_ref = _reference_power(res.trajectory, pb.params)
+    assert f == pytest.approx(pb.beta * pb.alpha * res.tf + (1 - pb.beta) * p_ref, rel=1e-4)
+    assert f == planner.nlp.objective(pb, res.z)[0]  # merit and objective report the same F
     fast = planner.family.from_params(np.r_[0, 0, 0, 0, 0, 0, 0.3])  # far too fast for the limits
     assert planner.nlp.merit(pb, fast)[0] > 0.5

@@ -233,6 +233,7 @@ def test_problem_make_rejects_with_the_argument_name_or_returns_a_valid_problem(
 #: motion-time bounds of planner requests: the extremes, and the useful range (the paper's 2 s inside)
 PLAN_T_MAX = st.one_of(st.sampled_from([1e-6, 1e6, 2.0, 3.0]), st.floats(0.05, 3.0), st.floats(1.0, 3.0))
 
+
 @given(
     q0=CONFIG,
     qc=CONFIG,
