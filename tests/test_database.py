@@ -572,3 +572,18 @@ def test_ray_executor_default_batch_and_missing_ray(tmp_path, fake, monkeypatch)
     msg = r"^the ray executor needs Ray: pip install -e '\.\[distributed\]'$"
     with pytest.raises(ValueError, match=msg):
         dbm.build(tmp_path / "n.npz", 1, 1, executor="ray", progress=False)
+
+
+def test_pool_workers_use_the_build_settings():
+    """Rows solved in a worker pool use the build's PlannerConfig, not the default one."""
+    from planners.database import _local_map
+
+    q0 = np.array([[-0.3, -0.2, -1.7]])
+    qc = np.array([[1.3, 0.5, -0.9], [0.3, 0.2, -1.0]])
+    tasks = [(0, q0[0], qc, 1.0, 10.0, 2.0)]  # beta = 1: the minimum time, set by a_s and the speed limit
+    slow = PlannerConfig(a_s=1.0)
+    pooled = dict(_local_map(tasks, slow, DEFAULT_STARTS, workers=2))[0]
+    here = dict(_local_map(tasks, slow, DEFAULT_STARTS, workers=1))[0]
+    default = dict(_local_map(tasks, PlannerConfig(), DEFAULT_STARTS, workers=1))[0]
+    np.testing.assert_array_equal(pooled["params"], here["params"])
+    assert pooled["tf"][0] > default["tf"][0] + 0.1  # a_s = 1 rad/s^2 makes the first pair clearly slower

@@ -414,3 +414,16 @@ def test_shipped_checkpoints():
     assert REPLAN_MODEL.name == "neural_replan.safetensors" and REPLAN_MODEL.parent == DEFAULT_MODEL.parent
     assert NeuralPredictor.load(DEFAULT_MODEL).inputs == "q0,qc"
     assert NeuralPredictor.load(str(REPLAN_MODEL)).inputs == "q0,qd0,qc,t_max"
+
+
+def test_float32_weights_are_computed_in_float64():
+    """Weights handed over as float32 (as safetensors stores them) give the same network as float64 copies."""
+    nn = NeuralPredictor.load(DEFAULT_MODEL)
+    w32 = [(w.astype(np.float32), b.astype(np.float32)) for w, b in nn.weights]
+    w64 = [(w.astype(np.float64), b.astype(np.float64)) for w, b in w32]
+    kw = {"x_mean": nn.x_mean, "x_std": nn.x_std, "y_mean": nn.y_mean, "y_std": nn.y_std, "inputs": nn.inputs}
+    a, b = NeuralPredictor(weights=w32, **kw), NeuralPredictor(weights=w64, **kw)
+    assert all(w.dtype == np.float64 for w, _ in a._layers)
+    q0 = np.array([[-0.3, -0.2, -1.7], [0.2, 0.1, -1.2]])
+    qc = np.array([[0.3, 0.2, -1.0], [-0.4, 0.3, -0.8]])
+    np.testing.assert_array_equal(a.predict(q0, qc), b.predict(q0, qc))

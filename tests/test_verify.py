@@ -621,3 +621,35 @@ def test_uncompiled_verifier_compiles_nothing(params, monkeypatch, tmp_path):
     ver = Verifier(params, compile=False)
     assert list(tmp_path.iterdir()) == []
     assert ver._dense.name() == "hfm_dense"
+
+
+def test_dense_code_is_cached_under_what_shapes_it(monkeypatch, params, tmp_path, planner):
+    """The compiled dense evaluator's cache key covers the model, the grid and the row layout;
+    without a compiled library the verifier falls back to casadi's VM with the same rows."""
+    from planners import codegen
+    from planners import verify as vmod
+
+    seen = []
+
+    def fake_compile(name, key, write_c, flags="-O2"):
+        seen.append((name, key))
+        write_c(tmp_path / f"{name}.c")
+        return None  # no compiler: the VM function is used
+
+    monkeypatch.setattr(codegen, "compile_cached", fake_compile)
+    vm = Verifier(params, planner.config)
+    want = codegen.cache_key(model=params.digest, n_dense=1001, what="dense", rows=vmod.N_DENSE_ROWS)
+    assert seen == [("hfm_dense", want)]
+    assert "hfm_dense" in (tmp_path / "hfm_dense.c").read_text()
+    assert want != codegen.cache_key(model=params.digest, n_dense=1003, what="dense", rows=vmod.N_DENSE_ROWS)
+    assert want != codegen.cache_key(model="another", n_dense=1001, what="dense", rows=vmod.N_DENSE_ROWS)
+    assert vm._dense.name() == "hfm_dense" and vm._dense.class_name() != "External"
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
+    res = planner.solve(pb)
+    monkeypatch.undo()
+    real = planner.verifier  # the compiled library from the cache
+    assert real._dense.class_name() == "External"
+    a, b = vm.check(res.trajectory, pb), real.check(res.trajectory, pb)
+    assert a.feasible and b.feasible
+    for k in a.violations:
+        assert a.violations[k] == pytest.approx(b.violations[k], rel=1e-9, abs=1e-12), k
