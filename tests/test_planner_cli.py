@@ -162,3 +162,13 @@ def test_bench_nlp_runs_small(capsys, planner):
     for name in ("cold single start", "warm refine (full objective)", "feasibility-only refine (Eq. 27)"):
         assert float(rows[name][0]) > 0  # median time (ms)
     assert "SLSQP + finite differences" in rows and "speed-up: ratio of medians" in out
+
+
+def test_bench_nlp_counts_an_unsolved_problem(capsys, planner):
+    """Seed 35 draws one problem without a verified trajectory: it stays in every row as a failure."""
+    assert main(["bench", "nlp", "--n", "2", "--seed", "35", "--no-slsqp"]) == 0
+    out = capsys.readouterr().out
+    assert "the global solve finds a verified optimum for 1 (1 without)" in out
+    rows = {ln[:34].strip(): ln[34:].split() for ln in out.splitlines() if len(ln) > 40}
+    assert rows["multi-start x4 (global)"][5:7] == ["50.0", "%"]
+    assert "share of the 1 problems with a global optimum" in out

@@ -351,7 +351,7 @@ def bench_nlp(
     miss_rates = {}
     for k in range(1, min(max_starts, 8) + 1):
         best_k = costs[:, :k].min(axis=1)
-        miss_rates[k] = float(np.mean(~(best_k <= ref * (1 + GAP_TOL))) * 100)
+        miss_rates[k] = float(np.mean(~(best_k <= ref_solved * (1 + GAP_TOL))) * 100)
         print(f"{k:8d} | {miss_rates[k]:6.1f} %")
     out: dict[str, Any] = {"single": single, "global": glob, "warm": warm, "feas": feas, "miss": miss_rates}
     if slsqp:
