@@ -384,7 +384,7 @@ def test_arrival_at_exactly_the_tolerance_counts():
 
 
 def test_step_before_reset_is_refused():
-    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)$"):
         HFMEnv().step(np.zeros(7))
 
 
@@ -460,3 +460,29 @@ def test_observed_hand_velocity_is_the_finite_difference_of_the_observed_positio
         np.testing.assert_allclose(obs[st["hand_velocity"]], want, rtol=1e-6, atol=1e-4)
         assert np.linalg.norm(want) > 0.01  # the hand is moving: a zero would not pass
         prev = env._hand_obs.copy()
+
+
+def test_reward_is_the_sum_of_its_terms_plus_the_contact_bonus():
+    """Every step: reward = time + power + safety terms, and +-SUCCESS_REWARD on top at contact."""
+    env = HFMEnv(difficulty=0)
+    env.reset(seed=11)
+    env.action_space.seed(11)
+    terminated, last = False, None
+    while not terminated:
+        _, reward, terminated, _, info = env.step(env.action_space.sample())
+        terms = info["reward_time"] + info["reward_power"] + info["reward_safety"]
+        bonus = (SUCCESS_REWARD if info["is_success"] else -SUCCESS_REWARD) if terminated else 0.0
+        assert reward == pytest.approx(terms + bonus, rel=1e-12, abs=1e-12)
+        last = terms
+    assert abs(last) > 1e-3  # the contact period has its own cost, kept beside the bonus
+
+
+def test_pickled_env_keeps_its_arguments():
+    import pickle
+
+    env = HFMEnv(difficulty=2, success_tolerance=0.02, render_mode="rgb_array", width=320, height=240, t_s=0.15)
+    copy = pickle.loads(pickle.dumps(env))
+    got = (copy.difficulty, copy.tolerance, copy.render_mode, copy.width, copy.height, copy.t_s)
+    assert got == (2, 0.02, "rgb_array", 320, 240, 0.15)
+    default = HFMEnv()
+    assert (default.tolerance, default.width, default.height, default.render_mode) == (0.01, 480, 480, None)
