@@ -25,10 +25,9 @@ from planners.database import Database, load
 from planners.domain import Domain, domain_of
 from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner, PlanResult, Status, default_planner
-from planners.problem import Problem
+from planners.problem import REFINE_MODES, Problem
 from planners.regression import Predictor, make_predictor
 
-REFINE_MODES = ("none", "feasibility", "full")
 #: the shipped default database
 DEFAULT_DB = pathlib.Path(__file__).resolve().parents[1] / "checkpoints" / "db_100x25.npz"
 
@@ -143,8 +142,7 @@ class OnlinePlanner:
             raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "prediction", 0, 0.0)
             res = pl.make_result(problem, raw, pl.verify(problem, z), Status.FEASIBLE, "prediction", {}, 0)
         else:
-            mode = "feasibility" if self.refine_mode == "feasibility" else "warm"
-            res = pl.refine(problem, guess, mode=mode)
+            res = pl.refine(problem, guess, mode=self.refine_mode)
         t_ref = time.perf_counter()
         path = "predict" if self.refine_mode == "none" else "refine"
         if res is None or not res.feasible:

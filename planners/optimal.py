@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import enum
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from hfm_env.model import HFMParams, default_params
 from planners.nlp import RawSolution, TrajectoryNLP
-from planners.problem import PlannerConfig, Problem
+from planners.problem import REFINE_MODES, PlannerConfig, Problem
 from planners.trajectory import PolynomialTrajectory
 from planners.verify import LIMIT_KEYS, Verification, Verifier
 
@@ -340,10 +341,14 @@ class OptimalPlanner:
             The request.
         guess : array_like
             Initial guess: the paper's C (7 numbers, SI), e.g. a regression's prediction.
-        mode : {"feasibility", "warm"}
+        mode : {"feasibility", "full"}
             ``"feasibility"``: the paper's Eq. (27), objective removed (result
-            ``FEASIBLE``); ``"warm"``: the full objective from the guess (result
-            ``OPTIMAL``, a local optimum).
+            ``FEASIBLE``); ``"full"``: the full objective, warm-started from the guess
+            (result ``OPTIMAL``, a local optimum, or ``FEASIBLE`` if the SQP stopped
+            early). The project's one vocabulary of refinements is
+            :data:`planners.problem.REFINE_MODES` (``"none"`` means no solve at all);
+            ``"warm"``, the earlier name of ``"full"``, is accepted with a
+            ``DeprecationWarning``.
         lam_g, lam_x : numpy.ndarray, optional
             Previous multipliers (e.g. of the neighbouring database entry).
 
@@ -351,8 +356,11 @@ class OptimalPlanner:
         -------
         PlanResult
         """
-        if mode not in ("feasibility", "warm"):
-            raise ValueError(f"mode must be one of ['feasibility', 'warm']; got {mode!r}")
+        if mode == "warm":
+            warnings.warn('refine(mode="warm") is now mode="full"', DeprecationWarning, stacklevel=2)
+            mode = "full"
+        if mode not in REFINE_MODES[1:]:
+            raise ValueError(f"mode must be one of {list(REFINE_MODES[1:])}; got {mode!r}")
         try:
             guess = np.asarray(guess, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -364,7 +372,7 @@ class OptimalPlanner:
             raise ValueError(f"guess tf = {float(guess[-1])!r} s must be in (0, inf)")
         t0 = time.perf_counter()
         z0 = self.family.from_params(guess)
-        objective = mode == "warm"
+        objective = mode == "full"
         t_nlp = t_ver = 0.0
         iters = 0
         last = None

@@ -16,6 +16,9 @@ from hfm_env._validate import as_vectors
 from hfm_env.kinematics import check_configuration, tip_velocity
 from hfm_env.model import HFMParams, default_params
 
+#: refinements of a predicted C, everywhere in the project: none (verify it as predicted),
+#: feasibility (the paper's Eq. 27, objective removed), full (the full objective, warm-started)
+REFINE_MODES = ("none", "feasibility", "full")
 #: weight making the time term comparable to the power term (paper: alpha = 10)
 ALPHA = 10.0
 #: default time/power weight (paper's default; Table 5 calls it mu)

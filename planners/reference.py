@@ -90,6 +90,8 @@ class ReferencePolicy:
         predictor: Any = None,
         **kwargs: Any,
     ) -> None:
+        if refine not in ("feasibility", "full"):
+            raise ValueError(f"refine must be one of ['feasibility', 'full']; got {refine!r}")
         self.env: HFMEnv = env.unwrapped
         # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s)
         config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0])
@@ -105,7 +107,7 @@ class ReferencePolicy:
             self.online.domain.check_objective(self.env.beta, self.env.alpha)
         #: the period's first (deadline) request, for logs and datasets
         self.last_problem: Problem | None = None
-        self.mode = "warm" if refine == "full" else "feasibility"
+        self.mode = refine  # "full" (warm-started full objective) or "feasibility"
         self.t_s = self.env.t_s
         self.latencies: list[float] = []
         self.paths: dict[str, int] = {}

@@ -57,7 +57,7 @@ def test_after_the_poison_sequence_the_default_planner_answers_as_a_fresh_one():
     np.testing.assert_array_equal(after.params, fresh.params)
 
 
-@pytest.mark.parametrize("mode", ["solve", "feasibility", "warm"])
+@pytest.mark.parametrize("mode", ["solve", "feasibility", "full"])
 def test_a_sequence_replayed_in_another_order_gives_the_same_results(mode):
     """Same request, same result (parameters to 1e-9, same status) whatever came before."""
     pbs = [*_requests(), PROBE]

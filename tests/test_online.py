@@ -33,7 +33,7 @@ def test_results_pass_verification(planner, db, method, refine):
         if refine == "none":
             stage_ok = planner.verify(pb, planner.family.from_params(guess)).feasible
         else:
-            stage_ok = planner.refine(pb, guess, mode="feasibility" if refine == "feasibility" else "warm").feasible
+            stage_ok = planner.refine(pb, guess, mode=refine).feasible
         want = ("predict" if refine == "none" else "refine") if stage_ok else "fallback"
         assert res.path == want
         paths.append(res.path)

@@ -83,12 +83,12 @@ def test_refinement_from_a_neighbour(planner):
     nb = planner.solve(pb.replace(qc=[1.25, 0.45, -0.95]))
     glob = planner.solve(pb)
     feas = planner.refine(pb, nb.params, mode="feasibility", lam_g=nb.lam_g, lam_x=nb.lam_x)
-    warm = planner.refine(pb, nb.params, mode="warm", lam_g=nb.lam_g, lam_x=nb.lam_x)
+    warm = planner.refine(pb, nb.params, mode="full", lam_g=nb.lam_g, lam_x=nb.lam_x)
     assert feas.feasible and feas.status is Status.FEASIBLE
     assert warm.feasible and warm.status is Status.OPTIMAL
     assert warm.cost == pytest.approx(glob.cost, rel=1e-6)
     assert feas.cost >= glob.cost - 1e-9  # a feasible point is no better than the optimum
-    cold = planner.refine(pb, nb.params, mode="warm")  # multipliers are optional
+    cold = planner.refine(pb, nb.params, mode="full")  # multipliers are optional
     assert cold.cost == pytest.approx(glob.cost, rel=1e-6)
 
 
@@ -195,6 +195,22 @@ def test_stopped_warm_refinement_is_feasible_not_optimal():
         keep_out=True,
     )
     c = MinJerkPredictor().predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max)
-    warm, glob = pl.refine(pb, c, mode="warm"), pl.solve(pb)
+    warm, glob = pl.refine(pb, c, mode="full"), pl.solve(pb)
     assert warm.feasible and warm.status is Status.FEASIBLE and "Maximum_Iterations_Exceeded" in warm.method
     assert glob.status is Status.OPTIMAL and warm.cost > 5 * glob.cost
+
+
+def test_one_refinement_vocabulary(planner):
+    """refine(mode=...) takes the project's words; "warm", the old name of "full", still works with a warning."""
+    from planners.problem import REFINE_MODES
+
+    assert REFINE_MODES == ("none", "feasibility", "full")
+    pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
+    guess = planner.solve(pb.replace(qc=[1.25, 0.45, -0.95])).params
+    full = planner.refine(pb, guess, mode="full")
+    with pytest.warns(DeprecationWarning, match='mode="full"'):
+        old = planner.refine(pb, guess, mode="warm")
+    np.testing.assert_array_equal(old.params, full.params)
+    assert full.method == "refine (full)" and full.status is Status.OPTIMAL
+    with pytest.raises(ValueError, match=r"mode must be one of \['feasibility', 'full'\]; got 'none'"):
+        planner.refine(pb, guess, mode="none")

@@ -262,7 +262,7 @@ GUESS = st.tuples(C2, C3, C2, C3, C2, C3, TF).map(list)
     beta=BETA,
     t_max=PLAN_T_MAX,
     guess=st.one_of(GUESS, st.just("min-jerk"), st.floats(-0.5, 0.5).map(lambda e: ("optimum", e))),
-    mode=st.sampled_from(["feasibility", "warm"]),
+    mode=st.sampled_from(["feasibility", "full"]),
 )
 def test_refine_feasible_results_pass_a_20x_denser_check(planner, q0, qc, qd0, beta, t_max, guess, mode):
     """Random guesses, the min-jerk one, and the optimum scaled by 1 + e (what predictors give)."""
@@ -290,7 +290,7 @@ BAD_GUESS = st.one_of(
 )
 
 
-@given(q0=CONFIG, qc=CONFIG, guess=BAD_GUESS, mode=st.sampled_from(["feasibility", "warm"]))
+@given(q0=CONFIG, qc=CONFIG, guess=BAD_GUESS, mode=st.sampled_from(["feasibility", "full"]))
 def test_refine_rejects_bad_guesses_naming_guess(planner, q0, qc, guess, mode):
     pb = Problem.make(q0, qc)
     with pytest.raises(ValueError, match=r"\bguess\b"):

@@ -102,7 +102,7 @@ def test_refine_stage_executes_the_verified_refinement():
     st = env.unwrapped.observation_structure
     assert pb.t_max == pytest.approx(float(obs[st["time_to_contact"]][0]) - 0.1 - 0.1, abs=1e-12)
     assert pb.beta == 0.5 and pb.keep_out is True
-    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "warm")] and policy.rescue.calls == []
+    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "full")] and policy.rescue.calls == []
     assert _verified(policy, pb, _c(policy, action))
     assert len(policy.latencies) == 1 and policy.latencies[0] > 0
 
@@ -113,7 +113,7 @@ def test_refine_late_when_the_deadline_fails():
     action, _ = policy.predict(obs)
     pb = policy.last_problem
     assert policy.paths == {"refine-late": 1}
-    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "warm"), ("refine", 3.0, 1.0, "warm")]
+    assert policy.planner.calls == [("refine", round(pb.t_max, 4), 0.5, "full"), ("refine", 3.0, 1.0, "full")]
     c = _c(policy, action)
     assert _verified(policy, _late(policy), c) and not np.allclose(c, GARBAGE, atol=1e-3)
 
@@ -262,12 +262,12 @@ def test_deadline_is_clipped_and_a_hopeless_one_is_skipped():
     env.reset(seed=1)
     policy.predict(_obs(policy, PC, 0.1, ttc=5.0))
     # t_max clipped to 3 s: no separate late refinement
-    assert policy.planner.calls == [("refine", 3.0, 0.5, "warm")] and policy.paths == {"fallback-global": 1}
+    assert policy.planner.calls == [("refine", 3.0, 0.5, "full")] and policy.paths == {"fallback-global": 1}
     env, policy = _policy()
     env.reset(seed=1)
     policy.predict(_obs(policy, PC, 0.1, ttc=0.15))
     # t_max = 0.1 s, below the bang-bang bound: only the late (earliest arrival) refinement
-    assert policy.planner.calls == [("refine", 3.0, 1.0, "warm")] and policy.paths == {"fallback-global": 1}
+    assert policy.planner.calls == [("refine", 3.0, 1.0, "full")] and policy.paths == {"fallback-global": 1}
     assert policy.rescue.calls == [("solve", 3.0, 1.0, 4)]
     assert policy.last_problem.t_max == 0.1
 
@@ -280,25 +280,25 @@ def test_a_late_running_plan_skips_the_deadline():
     assert tf > 0.8
     # the next deadline is shorter than what remains of the running plan
     call = _first_call(policy, _obs(policy, PC, 0.1, ttc=tf - 0.05, elapsed=0.52))
-    assert call == ("refine", 3.0, 1.0, "warm")
+    assert call == ("refine", 3.0, 1.0, "full")
     assert policy.paths == {"refine": 1, "refine-late": 1}
 
 
 def test_settling_hysteresis_and_target_switch():
     env, policy = _policy()
     env.reset(seed=1)
-    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.5)) == ("refine", 1.3, 0.5, "warm")
+    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.5)) == ("refine", 1.3, 0.5, "full")
     assert not policy._settled
-    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.52)) == ("refine", 1.3, 0.5, "warm")
+    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.52)) == ("refine", 1.3, 0.5, "full")
     assert not policy._settled  # the plan towards pc is still running
     policy.reset()
-    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.54)) == ("refine", 0.3, 0.0, "warm")
+    assert _first_call(policy, _obs(policy, PC, 0.004, elapsed=0.54)) == ("refine", 0.3, 0.0, "full")
     assert policy._settled  # arrived: least power, receding horizon SETTLE_TIME
     policy._plan = None
-    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.56)) == ("refine", 0.3, 0.0, "warm")
+    assert _first_call(policy, _obs(policy, PC, 0.007, elapsed=0.56)) == ("refine", 0.3, 0.0, "full")
     assert policy._settled  # hysteresis: up to twice SETTLE_RADIUS
     policy._plan = None
-    assert _first_call(policy, _obs(policy, PC, 0.0101, elapsed=0.58)) == ("refine", 1.3, 0.5, "warm")
+    assert _first_call(policy, _obs(policy, PC, 0.0101, elapsed=0.58)) == ("refine", 1.3, 0.5, "full")
     assert not policy._settled  # the target moved away (a switch)
 
 
@@ -318,7 +318,7 @@ def test_ending_settles_only_near_and_at_rest(ttc, dist, speed, settled):
     q = inverse_kinematics(PC - dist * PANEL.normal, PRM)
     qd = np.linalg.pinv(jacobian(q, PRM)) @ (speed * PANEL.u_axis)
     call = _first_call(policy, _obs(policy, PC, dist, qd=qd, ttc=ttc))
-    expected = ("refine", 0.3, 0.0, "warm") if settled else ("refine", round(max(ttc - 0.2, 0.1), 4), 0.5, "warm")
+    expected = ("refine", 0.3, 0.0, "full") if settled else ("refine", round(max(ttc - 0.2, 0.1), 4), 0.5, "full")
     assert call == expected and policy._settled is settled
 
 
@@ -392,7 +392,7 @@ def test_within_action_clips_a_verified_plan(monkeypatch, tilted):
     env, policy = _policy()
     obs, _ = env.reset(seed=1)
     policy.predict(_tilted_obs(policy) if tilted else obs)
-    res = policy.planner.refine(policy.last_problem, policy._plan[1], mode="warm")
+    res = policy.planner.refine(policy.last_problem, policy._plan[1], mode="full")
     assert res.feasible
     j = int(np.argmax(np.abs(res.params[1:6:2])))
     sign = np.sign(res.params[1 + 2 * j])
@@ -432,7 +432,7 @@ def test_within_action_stretches_or_gives_up():
     obs, _ = env.reset(seed=1)
     policy.predict(obs)
     pb = policy.last_problem
-    res = policy.planner.refine(pb, policy._plan[1], mode="warm")
+    res = policy.planner.refine(pb, policy._plan[1], mode="full")
     bad = res.params.copy()
     bad[1] = 150.0  # clipped to 100: far from the plan, fails verification; stretched 1.3x: c3 = 68
     out = policy._executable(_fake(res, bad))
@@ -524,7 +524,7 @@ def test_default_planners_and_predictor():
     assert policy.rescue.config == policy.planner.config.replace(max_iter=PlannerConfig().max_iter)
     assert policy.rescue.params is policy.planner.params
     assert policy.online.predictor.name == make_predictor("lwr").name != make_predictor("knn").name
-    assert policy.mode == "warm" and ReferencePolicy(env, planner=policy.planner, refine="feasibility").mode == (
+    assert policy.mode == "full" and ReferencePolicy(env, planner=policy.planner, refine="feasibility").mode == (
         "feasibility"
     )
 
@@ -562,7 +562,7 @@ def test_settled_late_request_keeps_least_power():
     _, policy = _policy(fail=lambda kind, pb: kind == "refine" and pb.t_max < 3.0)
     policy.predict(_settled_obs(policy))
     assert policy._settled and policy.paths == {"refine-late": 1}
-    assert policy.planner.calls == [("refine", 0.3, 0.0, "warm"), ("refine", 3.0, 0.0, "warm")]
+    assert policy.planner.calls == [("refine", 0.3, 0.0, "full"), ("refine", 3.0, 0.0, "full")]
 
 
 def test_settled_global_fallback_is_not_repeated():
@@ -643,3 +643,9 @@ def test_latency_is_the_predict_wall_time_in_ms(monkeypatch):
     monkeypatch.setattr(reference, "time", Clock)
     policy.predict(obs)
     assert policy.latencies == [pytest.approx(2.5, abs=1e-9)]
+
+
+def test_refinement_mode_is_checked():
+    env = gym.make("hfm_env/HFM-v0")
+    with pytest.raises(ValueError, match=r"refine must be one of \['feasibility', 'full'\]; got 'none'"):
+        ReferencePolicy(env, refine="none")

@@ -82,7 +82,7 @@ def evaluate(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
             if ver.feasible:
                 fp[i] = pb.beta * pb.alpha * z[-1] + (1 - pb.beta) * ver.power
         else:
-            res = planner.refine(pb, c, mode="feasibility" if mode == "feasibility" else "warm")
+            res = planner.refine(pb, c, mode=mode)
             t2 = time.perf_counter()
             raw_ok[i] = planner.verify(pb, z).feasible  # not timed
             if res.feasible:

@@ -211,7 +211,7 @@ def _refinements(
             warm.append(None)
             feas.append(None)
             continue
-        warm.append(planner.refine(pb, nb.params, mode="warm", lam_g=nb.lam_g, lam_x=nb.lam_x))
+        warm.append(planner.refine(pb, nb.params, mode="full", lam_g=nb.lam_g, lam_x=nb.lam_x))
         feas.append(planner.refine(pb, nb.params, mode="feasibility", lam_g=nb.lam_g, lam_x=nb.lam_x))
     return warm, feas
 

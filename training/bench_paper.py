@@ -123,7 +123,7 @@ def _evaluate(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode:
             if ver.feasible:
                 out[n] = pb.beta * pb.alpha * z[-1] + (1 - pb.beta) * ver.power
             continue
-        res = planner.refine(pb, c, mode="feasibility" if mode == "feasibility" else "warm")
+        res = planner.refine(pb, c, mode=mode)
         if res.feasible:
             out[n] = res.cost
     return out
@@ -139,7 +139,7 @@ def _timings(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
         if mode == "none":
             planner.verify(pb, planner.family.from_params(c))
         else:
-            planner.refine(pb, c, mode="feasibility" if mode == "feasibility" else "warm")
+            planner.refine(pb, c, mode=mode)
         t2 = time.perf_counter()
         tr.append(1e3 * (t1 - t0))
         to.append(1e3 * (t2 - t1))
