@@ -124,15 +124,24 @@ def domain_of(predictor: Any) -> Domain | None:
     """
     db = getattr(predictor, "db", None)
     if db is not None:  # a classified regression: the grid database's own settings
-        meta, source = db.meta, getattr(db.path, "name", None) or "database"
-        moving = False
-        t_max = meta.get("t_max")
-    elif hasattr(predictor, "meta") and hasattr(predictor, "inputs"):  # a neural regressor
-        meta, source = predictor.meta, str(predictor.meta.get("database", "checkpoint"))
-        moving = "qd0" in predictor.inputs
-        t_max = None if "t_max" in predictor.inputs else meta.get("t_max")
-    else:
-        return None
+        return domain_of_database(db)
+    if hasattr(predictor, "meta") and hasattr(predictor, "inputs"):  # a neural regressor
+        meta, inputs = predictor.meta, predictor.inputs
+        return _from_meta(
+            meta,
+            str(meta.get("database", "checkpoint")),
+            None if "t_max" in inputs else meta.get("t_max"),
+            "qd0" in inputs,
+        )
+    return None
+
+
+def domain_of_database(db: Any) -> Domain:
+    """The domain of a grid database (:class:`planners.database.Database`): its beta, alpha, t_max, at rest."""
+    return _from_meta(db.meta, getattr(db.path, "name", None) or "database", db.meta.get("t_max"), False)
+
+
+def _from_meta(meta: dict[str, Any], source: str, t_max: Any, moving: bool) -> Domain:
     missing = [k for k in ("beta", "alpha") if meta.get(k) is None]
     if missing:
         raise ValueError(f"{source} does not record {', '.join(missing)}; rebuild or retrain it with this version")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -78,3 +80,11 @@ else:
     )
     settings.register_profile("long", max_examples=500, deadline=None, database=None, print_blob=True)
     settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture()
+def umask_022():
+    """The usual umask 022 while a test writes files (their permissions must then be 0644)."""
+    old = os.umask(0o022)
+    yield
+    os.umask(old)

@@ -357,15 +357,11 @@ def _small_db(**over):
     return dbm.Database(**arrays, meta=dbm.make_meta(2, 3, 0))
 
 
-def test_save_load_round_trip_is_read_only_and_atomic(tmp_path):
+def test_save_load_round_trip_is_read_only_and_atomic(tmp_path, umask_022):
     db = _small_db()
     assert db.shape == (2, 3) and isinstance(db.shape[0], int)
     assert db.valid.tolist() == [[True, False, True], [True, True, False]]
-    umask = os.umask(0o022)
-    try:
-        path = db.save(tmp_path / "sub" / "dir" / "d.npz")
-    finally:
-        os.umask(umask)
+    path = db.save(tmp_path / "sub" / "dir" / "d.npz")
     assert path == tmp_path / "sub" / "dir" / "d.npz"
     assert (path.stat().st_mode & 0o777) == 0o644
     assert sorted(p.name for p in path.parent.iterdir()) == ["d.npz"]

@@ -189,7 +189,6 @@ def test_train_rl_smoke(tmp_path):
 # Hand-built networks against an independent forward pass; checkpoint format checks (issue 11)
 # ---------------------------------------------------------------------------------------------
 import itertools  # noqa: E402
-import os  # noqa: E402
 
 from planners.database import limits_hash  # noqa: E402
 from planners.neural import CHECKPOINT_FORMAT, INPUTS, TF_MIN  # noqa: E402
@@ -333,15 +332,11 @@ def test_bad_networks_and_inputs_are_refused():
     net.predict([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], qd0=[0.0, 0.0])  # ignored by a q0,qc network
 
 
-def test_checkpoint_header_permissions_and_round_trip(tmp_path):
+def test_checkpoint_header_permissions_and_round_trip(tmp_path, umask_022):
     from safetensors import safe_open
 
     net = _net(inputs="q0,qd0,qc,t_max", activation="silu", seed=9)
-    umask = os.umask(0o022)
-    try:
-        path = net.save(tmp_path / "sub" / "dir" / "n.safetensors")
-    finally:
-        os.umask(umask)
+    path = net.save(tmp_path / "sub" / "dir" / "n.safetensors")
     assert path == tmp_path / "sub" / "dir" / "n.safetensors"
     assert (path.stat().st_mode & 0o777) == 0o644
     assert sorted(p.name for p in path.parent.iterdir()) == ["n.safetensors"]

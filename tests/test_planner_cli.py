@@ -155,8 +155,12 @@ def test_bench_nlp_runs_small(capsys, planner):
     assert main(["bench", "nlp", "--n", "3", "--seed", "5"]) == 0
     out = capsys.readouterr().out
     solved = sum(planner.solve(pb).feasible for pb in random_problems(3, 5))
-    head = f"problems: 3 drawn (seed 5), every one in every row; the global solve finds a verified optimum for {solved}"
-    assert head in out
+    head = (
+        "problems: 3 drawn (seed 5; q0 from SE, qc from SC, beta ~ U[0, 1], t_max 2 s, alpha 10; each starts in "
+        "motion with probability 0.5, qd0 ~ U[-0.5, 0.5] x the speed limit, scaled down if the tip would pass Vs), "
+        f"every one in every row; the global solve finds a verified optimum for {solved}"
+    )
+    assert head in " ".join(out.split())
     rows = {ln[:34].strip(): ln[34:].split() for ln in out.splitlines() if len(ln) > 40}
     assert rows["multi-start x4 (global)"][5:7] == [f"{100 * solved / 3:.1f}", "%"]
     for name in ("cold single start", "warm refine (full objective)", "feasibility-only refine (Eq. 27)"):

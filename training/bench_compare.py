@@ -149,16 +149,21 @@ def _stat(x: np.ndarray) -> str:
     return f"{np.median(x):.3f} / {np.percentile(x, 99):.3f}" if len(x) else "-"
 
 
-def _domain_cell(pred: Any, problems: list[Problem]) -> str:
-    """Whether the requests are inside what the predictor was built for; refuses another beta or alpha."""
+def _outside(pred: Any, problems: list[Problem]) -> dict[str, int] | None:
+    """Per input kind, how many requests lie outside the predictor's database (None: it has none)."""
     dom = domain_of(pred)
     if dom is None:
-        return "no database"
+        return None
     kinds: dict[str, int] = {}
     for pb in problems:
-        dom.check(pb)  # a predictor is never scored on another objective
         for k in dom.outside(pb):
             kinds[k] = kinds.get(k, 0) + 1
+    return kinds
+
+
+def _domain_cell(kinds: dict[str, int] | None) -> str:
+    if kinds is None:
+        return "no database"
     if not kinds:
         return "inside"
     return "outside: " + ", ".join(f"{k} ({v})" for k, v in sorted(kinds.items()))
@@ -254,11 +259,11 @@ def bench_compare(
         for name, pred in predictors.items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
-            pd = domain_of(pred)
-            if pd is not None and problems and pd.outside(problems[0])[:1] in (["beta"], ["alpha"]):
-                skipped.append(f"{name} on {set_name} (built for beta {pd.beta:g})")
+            kinds = _outside(pred, problems)
+            if kinds is not None and ("beta" in kinds or "alpha" in kinds):
+                skipped.append(f"{name} on {set_name} (built for beta {domain_of(pred).beta:g})")
                 continue  # never scored on another objective
-            where = _domain_cell(pred, problems)
+            where = _domain_cell(kinds)
             for mode in MODES:
                 r = evaluate(pl, pred, problems, mode)
                 ef = EF.of(r["fp"], fa)

@@ -323,7 +323,10 @@ def bench_nlp(
     moving = sum(bool(np.any(pb.qd0 != 0)) for pb in problems)
     no_nb = sum(r is None for r in warm)
     print(
-        f"\nproblems: {n} drawn (seed {seed}), every one in every row; the global solve finds a verified optimum "
+        f"\nproblems: {n} drawn (seed {seed}; q0 from SE, qc from SC, beta ~ U[0, 1], t_max 2 s, alpha 10; "
+        "each starts in motion with probability 0.5, qd0 ~ U[-0.5, 0.5] x the speed limit, scaled down if the tip "
+        "would pass Vs), every one in every "
+        "row; the global solve finds a verified optimum "
         f"for {len(solved)} ({n - len(solved)} without); {moving} start in motion (qd0 != 0). Times over every "
         f"attempt, failures included; success over all {n}. Refinements start from a solved neighbour "
         f"(qc + N(0, 0.05 rad)); {no_nb} problems had none in 5 tries and count as failures."

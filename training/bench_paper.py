@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from hfm_env.figures import pyplot, save_figure
 from planners.database import Database, load
-from planners.domain import Domain, domain_of
+from planners.domain import Domain, domain_of, domain_of_database
 from planners.neural import DEFAULT_MODEL, NeuralPredictor
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
@@ -79,11 +79,9 @@ class EF:
 
 def database_domain(dbs: dict[str, Database]) -> Domain:
     """The settings the databases were built for; ``ValueError`` if they differ."""
-    doms = {size: domain_of(CMkNN(1).fit(db)) for size, db in dbs.items()}
+    doms = {size: domain_of_database(db) for size, db in dbs.items()}
     first = next(iter(doms.values()))
-    assert first is not None
     for size, d in doms.items():
-        assert d is not None
         if (d.beta, d.alpha, d.t_max) != (first.beta, first.alpha, first.t_max):
             raise ValueError(f"the databases differ in their settings: {first.describe()} vs {d.describe()} ({size})")
     return first
