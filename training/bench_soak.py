@@ -629,7 +629,9 @@ def _print_requests(r: dict[str, Any]) -> None:
     )
     print(
         f"\nhfm bench soak, target {r['target']}: {r['requests_done']} of {r['requests']} requests of "
-        f"soak_requests(seed {r['seed']}) (shared/repro/README.md distribution), solved in order in one process by "
+        f"soak_requests(seed {r['seed']}) (q0, qc uniform in the joint box, {ON_LIMIT_SHARE:.0%} with a q0 joint on "
+        f"its limit; beta ~ U[0, 1], t_max ~ U[0.3, 3] s; {MOVING_SHARE:.0%} start in motion), solved in order in "
+        "one process by "
         f"{what}; blocks of {r['block']} requests; QP solver {r['qpsol']}; RSS = VmRSS at block end"
     )
     print(_machine_line(r["machine"]))
