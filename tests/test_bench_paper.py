@@ -116,8 +116,14 @@ def test_bench_paper_refuses_tuning_on_the_test_draw(tmp_path):
 def test_bench_compare_keeps_every_request(tmp_path, planner):
     from training.bench.compare import SETTLE_SET, bench_compare, replanning_requests
 
-    res = bench_compare(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc")
+    res = bench_compare(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc", toppra_inputs=1)
     text = (tmp_path / "bc" / "compare.md").read_text()
+    # the peers' rows, on both approach sets (Ruckig and both families everywhere, TOPP-RA at rest only)
+    peer = {(r["set"], r["method"]) for r in res["peers"]}
+    for method in ("quintic, global", "spline, global", "Ruckig, limits scaled until verified"):
+        assert ("paper", method) in peer and ("re-planning", method) in peer
+        assert f"| paper | {method} |" in text
+    assert ("paper", "TOPP-RA, straight joint path") in peer
     req = replanning_requests(1)
     n_replan = len(req)
     assert res["counts"]["paper"][0] == 3

@@ -150,3 +150,31 @@ def test_bench_time_prints_every_row(capsys):
     for row in ("quintic, global", "spline, global", "spline, warm full refine", "Ruckig", "TOPP-RA, straight"):
         assert f"| {row}" in out
     assert "spline worse on 0" in out  # F at beta 0.5: never worse than the quintic
+
+
+def test_bench_compare_peer_rows(planner):
+    """Every peer row of ``hfm bench compare`` runs, through the verifier, on the same requests."""
+    from planners.optimal import OptimalPlanner
+    from training.bench import peer_rows
+
+    spline = OptimalPlanner(config=planner.config.replace(family="spline"))
+    pbs = [pb.replace(beta=0.5) for pb in REQUESTS]
+    fa = np.array([planner.solve(pb).cost for pb in pbs])
+    rows = {r["method"]: r for r in peer_rows.score("set", pbs, fa, planner, spline, toppra_inputs=5)}
+    assert set(rows) == set(peer_rows.METHODS)
+    for name in (peer_rows.QUINTIC, peer_rows.SPLINE, peer_rows.RUCKIG, peer_rows.RUCKIG_SCALED):
+        assert rows[name]["n"] == len(pbs)  # Ruckig handles the moving start
+    for name in (peer_rows.TOPPRA_STRAIGHT, peer_rows.TOPPRA_QUINTIC):
+        assert rows[name]["n"] == 2  # rest to rest only: the moving request is left out
+    assert all(rows[peer_rows.RUCKIG_SCALED]["verified"])
+    # the same request gives the same answer: the quintic's own F against Fa is exactly 0
+    assert rows[peer_rows.QUINTIC]["rel_f"] == [0.0] * len(pbs)
+    assert max(rows[peer_rows.SPLINE]["rel_f"]) <= 1e-9  # the spline contains the quintic
+    lbs = [peers.lower_bound(pb.replace(beta=1.0)) for pb in pbs]
+    for r in rows.values():
+        assert len(r["ratio"]) == sum(r["verified"])
+        assert min(r["ratio"]) >= 1.0 - 1e-9 and len(r["ms"]) == r["n"]
+    assert min(lbs) > 0
+    text = peer_rows.markdown(list(rows.values()), 5)
+    for name in peer_rows.METHODS:
+        assert f"| set | {name} |" in text

@@ -46,6 +46,7 @@ from planners.problem import Problem
 from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
+from training.bench import peer_rows
 from training.bench.nlp import random_problems
 from training.bench.paper import EF, database_domain
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
@@ -146,6 +147,7 @@ def bench_compare(
     sb3_model: str | pathlib.Path | None = None,
     env_seed: int = ENV_TEST_SEED,
     replan_seed: int = REPLAN_TEST_SEED,
+    toppra_inputs: int = 100,
 ) -> dict[str, Any]:
     """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
 
@@ -167,6 +169,9 @@ def bench_compare(
     env_seed, replan_seed : int
         First seeds of the env episodes and of the re-planning episodes (defaults in
         :mod:`training.seeds`, disjoint from every seed used to build or train).
+    toppra_inputs : int
+        The peers' table (:mod:`training.bench.peer_rows`): TOPP-RA on the first this many
+        rest-to-rest requests of each set; -1 leaves the peers' table out.
     """
     import gymnasium as gym
 
@@ -206,9 +211,11 @@ def bench_compare(
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
     counts: dict[str, tuple[int, int]] = {}
+    fas: dict[str, np.ndarray] = {}
     for set_name, problems in sets.items():
         pl = planner if set_name == "paper" else replan_planner
         fa, t_glob = _global(pl, problems)
+        fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
         rows.append(
             {
@@ -251,6 +258,13 @@ def bench_compare(
                 )
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
+    # the peers (time-optimal: the approach sets only, not the least-power settle set)
+    peer_table: list[dict[str, Any]] = []
+    if toppra_inputs >= 0:
+        for set_name in ("paper", "re-planning"):
+            pl = planner if set_name == "paper" else replan_planner
+            spline = OptimalPlanner(config=pl.config.replace(family="spline"))
+            peer_table += peer_rows.score(set_name, sets[set_name], fas[set_name], pl, spline, toppra_inputs)
     # the env
     env = gym.make("hfm_env/HFM-v0")
     env_rows: dict[str, dict[str, float]] = {}
@@ -264,11 +278,13 @@ def bench_compare(
     env.close()
     head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
     table = _markdown(rows, env_rows, head)
+    if peer_table:
+        table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs)
     (out / "compare.md").write_text(table + "\n")
     print(table)
     _plot(points, out / "ef_vs_tt.png")
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
-    return {"rows": rows, "env": env_rows, "counts": counts, "skipped": skipped}
+    return {"rows": rows, "env": env_rows, "counts": counts, "skipped": skipped, "peers": peer_table}
 
 
 def _header(

@@ -42,6 +42,8 @@ from planners.verify import Verification
 
 #: Ruckig results that carry a trajectory
 _RUCKIG_OK = (ruckig.Result.Working, ruckig.Result.Finished)
+#: Ruckig's jerk limit (rad/s^3) in the benchmarks: the peer's own setting (the planner's families have none)
+JERK_MAX = 1000.0
 #: breaks closer than this (s) are merged
 _BREAK_TOL = 1e-12
 #: toppra's logger warns on every failed parameterization; the caller gets None instead
@@ -510,7 +512,7 @@ def lower_bound(problem: Problem, params: HFMParams | None = None) -> float:
 
 
 # ------------------------------------------------------------ measurement ---
-def measure(n: int = 20, seed: int = 0, jerk_max: float = 1000.0) -> dict[str, dict[str, float]]:
+def measure(n: int = 20, seed: int = 0, jerk_max: float = JERK_MAX) -> dict[str, dict[str, float]]:
     """Peers side by side on ``n`` seeded rest-to-rest requests (SE -> SC) at beta = 1.
 
     For each method: the median duration ratio to :func:`lower_bound` (over the requests where it

@@ -33,10 +33,9 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import PlannerConfig, Problem
 from training.bench import peers
+from training.bench.peers import JERK_MAX
 from training.seeds import TIME_SEED
 
-#: Ruckig's jerk limit (rad/s^3): the peer's own setting (the quintic has no jerk limit)
-JERK_MAX = 1000.0
 #: the motion-time bound of the requests (s): long enough for every time-optimal motion
 T_MAX = 3.0
 

@@ -35,7 +35,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from training.bench.compare import bench_compare
 
     positive(args, "inputs", "episodes")
-    bench_compare(**pick(args, "inputs", "episodes", "out", "seed", "replan_episodes"))
+    bench_compare(**pick(args, "inputs", "episodes", "out", "seed", "replan_episodes", "toppra_inputs"))
     return 0
 
 
@@ -112,6 +112,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="held-out episodes whose re-planning requests are evaluated (default 20)",
     )
     p.add_argument("--out", default="bench_compare", help="output folder (default bench_compare)")
+    p.add_argument(
+        "--toppra-inputs",
+        dest="toppra_inputs",
+        type=int,
+        default=100,
+        help="peers' table: TOPP-RA on the first N rest-to-rest requests of each set; -1 drops the table (default 100)",
+    )
 
     p = _add(benches, "time", "time-optimal motions: quintic, spline, Ruckig, TOPP-RA, the lower bound", _cmd_time)
     p.add_argument("--inputs", type=int, default=500, help="rest-to-rest SE -> SC requests (default 500)")
