@@ -144,6 +144,17 @@ REST_SPREAD = 0.10  # m: rest point spread in the panel plane
 SWITCH_WATCH_FROM = 0.5  # s: the tracker looks for target switches from then on
 
 
+def tracker_time_scale(difficulty: int) -> float:
+    """The tracker's time scale for the reaches of ``difficulty`` (dimensionless).
+
+    1 at difficulties 0-2; at difficulty 3 the ratio of the Fitts durations' mid-range to the
+    deliberate reaches' mid-range, ``mean(FITTS_DURATION_RANGE) / mean(DURATION_RANGE)``.
+    """
+    if difficulty not in DIFFICULTIES:
+        raise ValueError(f"difficulty must be one of {list(DIFFICULTIES)}; got {difficulty!r}")
+    return float(np.mean(FITTS_DURATION_RANGE) / np.mean(DURATION_RANGE)) if difficulty == 3 else 1.0
+
+
 def fitts_duration(distance: float, width: float = BUTTON_WIDTH) -> float:
     """Movement time (s) of a reach over ``distance`` (m) to a target of ``width`` (m) by Fitts' law.
 
@@ -244,6 +255,12 @@ class Tracker:
         Consecutive outlying observations that declare a switch. Switches are looked for
         from ``SWITCH_WATCH_FROM`` s on: before, the fit leans on the duration prior and
         its extrapolation is too loose for the test.
+    time_scale : float
+        Scales every time of the tracker (dimensionless, > 0): the default candidate
+        durations, ``prior_duration``, ``prior_std``, the switch watch, the grids and the
+        fit's least durations. 1 for the deliberate reaches of difficulties 0-2;
+        :func:`tracker_time_scale` gives difficulty 3's, whose reaches are difficulty 2's
+        geometry and switch fractions on a shorter time scale.
 
     Notes
     -----
@@ -265,14 +282,23 @@ class Tracker:
         noise: float = 0.002,
         switch_threshold: float | None = None,
         switch_count: int = 3,
+        time_scale: float = 1.0,
     ) -> None:
+        if not time_scale > 0:
+            raise ValueError(f"time_scale must be > 0; got {time_scale!r}")
+        k = self.time_scale = float(time_scale)
         self.panel = panel
         # candidate durations: the plausible human range around the generator's, every 0.05 s
-        self.durations = np.linspace(1.2, 4.0, 57) if durations is None else np.asarray(durations, dtype=float)
+        self.durations = k * np.linspace(1.2, 4.0, 57) if durations is None else np.asarray(durations, dtype=float)
         self.min_travel = min_travel
-        self.prior_duration = prior_duration
+        self.prior_duration = k * prior_duration
         # residual units (m^2) per unit of squared prior deviation (s^2)
-        self._prior_weight = max(noise, 1e-4) ** 2 / prior_std**2
+        self._prior_weight = max(noise, 1e-4) ** 2 / (k * prior_std) ** 2
+        # the fit's other times (s), scaled with the reaches: switch watch, least correction,
+        # least first duration and grid steps
+        self._watch_from = k * SWITCH_WATCH_FROM
+        self._min_dur2, self._min_t1, self._min_dur2_fit = k * 0.4, k * 0.5, k * 0.2
+        self._onset_step, self._onset_window = k * self.GRID_ONSET_STEP, k * 0.8
         # the refinement stops when a step would lower the cost by less than this (m^2)
         self._tolerance = 1e-3 * max(noise, 1e-4) ** 2
         if not noise >= 0 or not prior_std > 0 or not min_travel >= 0:
@@ -289,7 +315,7 @@ class Tracker:
         self._frame = np.array([panel.u_axis, panel.v_axis, panel.normal], dtype=float)
         # grid of the second movement's duration (s): the generator's corrections last up to
         # 1.2 x 0.7 x 2.6 = 2.2 s
-        self._t2_grid = np.arange(0.4, 2.4 + 1e-9, self.GRID_DUR2_STEP)
+        self._t2_grid = k * np.arange(0.4, 2.4 + 1e-9, self.GRID_DUR2_STEP)
         self.reset()
 
     #: after a switch, the grid search is repeated every this many observations (a guard
@@ -372,7 +398,7 @@ class Tracker:
     def _update(self) -> tuple[np.ndarray, float]:
         """The prediction after a new observation (and the switch detection)."""
         if self._n < 3 or math.hypot(*self._y_last) < self.min_travel:
-            return self.panel.center.copy(), max(self.prior_duration, self._t_last + 0.1)
+            return self.panel.center.copy(), max(self.prior_duration, self._t_last + 0.1 * self.time_scale)
         if self.switched_at is not None:
             return self._predict_two()
         dur, start, d = self._single()
@@ -380,7 +406,7 @@ class Tracker:
         # the current fit bends towards the new data and would hide a switch)?
         ref_dur, ref_start, ref_d = self._first if self._first is not None else (dur, start, d)
         miss = self._y_last - ref_start - ref_d * _min_jerk_scalar(self._t_last / ref_dur)
-        if self._t_last >= SWITCH_WATCH_FROM and math.hypot(*miss) > self.switch_threshold:
+        if self._t_last >= self._watch_from and math.hypot(*miss) > self.switch_threshold:
             self._outliers += 1
             if self._outliers >= self.switch_count and self._first is not None:
                 self.switched_at = self._t_last
@@ -452,7 +478,7 @@ class Tracker:
         depend on them. Returns theta = (t1, onset, dur2) (s).
         """
         t1 = self._first[0]
-        onsets = np.arange(max(self.switched_at - 0.8, 0.0), self.switched_at - 0.02, self.GRID_ONSET_STEP)
+        onsets = np.arange(max(self.switched_at - self._onset_window, 0.0), self.switched_at - 0.02, self._onset_step)
         t2 = self._t2_grid
         onset, dur2 = np.repeat(onsets, len(t2)), np.tile(t2, len(onsets))  # (G,)
         c1 = min_jerk(t / t1)
@@ -467,7 +493,7 @@ class Tracker:
         d2 = (a * y2 - b[:, None] * y1) / det[:, None]
         resid = -(d1 @ y1 + (d2 * y2).sum(axis=1))  # residual minus the common sum |yc|^2
         # prior: the correction takes about the time the first movement had left
-        resid += self._prior_weight * (dur2 - np.maximum(t1 - onset, 0.4)) ** 2
+        resid += self._prior_weight * (dur2 - np.maximum(t1 - onset, self._min_dur2)) ** 2
         k = int(np.argmin(resid))
         return np.array([t1, onset[k], dur2[k]])
 
@@ -504,17 +530,17 @@ class Tracker:
             pgn = gn - q * (float(q @ gn) / max(float(q @ q), 1e-12))
             hess[0, 0] += float(pgn @ pgn) + w * w
             rhs[0] += float(gn @ (z - dn * q)) - w * w * (t1 - self.prior_duration)
-            rho = np.array([-w, w, w]) if t1 - onset > 0.4 else np.array([0.0, 0.0, w])
+            rho = np.array([-w, w, w]) if t1 - onset > self._min_dur2 else np.array([0.0, 0.0, w])
             hess += np.outer(rho, rho)
-            rhs -= rho * (w * (dur2 - max(t1 - onset, 0.4)))
+            rhs -= rho * (w * (dur2 - max(t1 - onset, self._min_dur2)))
             for attempt in range(4):
                 step = np.linalg.solve(hess + lam * np.diag(np.diag(hess) + 1e-12), rhs)
                 if attempt == 0 and lam <= 1e-3 and float(step @ (2.0 * rhs - hess @ step)) < self._tolerance:
                     return theta, cost, fit  # converged: the (nearly Gauss-Newton) step gains nothing
                 cand = theta + step
-                cand[0] = min(max(cand[0], 0.5), 2.0 * self.durations[-1])
+                cand[0] = min(max(cand[0], self._min_t1), 2.0 * self.durations[-1])
                 cand[1] = min(max(cand[1], 0.0), self._t_last)
-                cand[2] = min(max(cand[2], 0.2), 2.0 * self._t2_grid[-1])
+                cand[2] = min(max(cand[2], self._min_dur2_fit), 2.0 * self._t2_grid[-1])
                 new = self._evaluate(data, cand)
                 if new[0] < cost:
                     gain = cost - new[0]
@@ -548,7 +574,7 @@ class Tracker:
         q = s1 - 1.0
         qz = float(q @ z)
         dn = qz / max(float(q @ q), 1e-12)
-        prior = self._prior_weight * ((t1 - self.prior_duration) ** 2 + (dur2 - max(t1 - onset, 0.4)) ** 2)
+        prior = self._prior_weight * ((t1 - self.prior_duration) ** 2 + (dur2 - max(t1 - onset, self._min_dur2)) ** 2)
         cost = yy - float(d1 @ y1 + d2 @ y2) + zz - qz * dn + prior
         return cost, (d1, d2, dn, m1, m2), (s1, r1, r2, c1, c2, a, b, c, det)
 

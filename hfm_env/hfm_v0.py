@@ -11,7 +11,7 @@ import mujoco.rollout
 import numpy as np
 from gymnasium import spaces, utils
 
-from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach
+from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach, tracker_time_scale
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import SCENE_XML, SP_TOLERANCE, TIP_SITE, HFMParams, default_params
 from hfm_env.spec import ALPHA, BETA, C2_MAX, C3_MAX, PERIOD, REST_SPEED, SPLINE_CONTROL_MARGIN, T_S, TF_RANGE
@@ -258,7 +258,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         low, high = low.astype(np.float32).astype(float), high.astype(np.float32).astype(float)
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
-        self.tracker = Tracker(prm.panel, noise=self.hand_noise)
+        self.tracker = Tracker(prm.panel, noise=self.hand_noise, time_scale=tracker_time_scale(self.difficulty))
         self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6
         # the button is in SP beyond SP_TOLERANCE (PanelArea.in_prohibited, the planner's definition too)
         self._sp_level = float(prm.panel.center @ prm.panel.normal) + SP_TOLERANCE

@@ -525,6 +525,14 @@ class QuinticSpline(TrajectoryFamily):
         a = np.stack(Quintic.scaled_coeffs(zq, np.asarray(q0, float), np.asarray(qd0, float), np.asarray(qc, float)))
         return self.from_polynomial(a, float(zq[-1]))
 
+    def quintic_shadow(self, z: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
+        """The paper's C of the quintic that starts as the spline ``z`` does (its q, qd, qdd and jerk
+        at t = 0) and has its tf; for a spline that is a quintic (:meth:`from_quintic`) that quintic.
+        """
+        traj = self.trajectory(z, q0, qd0, qc)
+        c2, c3 = traj.evaluate(0.0, 2) / 2.0, traj.evaluate(0.0, 3) / 6.0
+        return Quintic.join(c2, c3, float(traj.tf))
+
     def adopt(self, params: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
         """A spline parameter vector as it is, or the paper's C (7 numbers) as the same motion."""
         c = np.asarray(params, dtype=float)

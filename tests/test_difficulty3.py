@@ -109,3 +109,36 @@ def test_cli_accepts_difficulty_3(capsys):
         assert build_parser().parse_args(argv).difficulty == 3
     with pytest.raises(SystemExit):
         build_parser().parse_args(["rollout", "--difficulty", "4"])
+
+
+def test_the_tracker_runs_on_the_reaches_time_scale():
+    """At difficulty 3 the env's tracker has every time scaled to the Fitts reaches. Measured on 300
+    reaches (seeds 0-299): the contact-point error 0.3 s before contact drops from 47 to 31 mm
+    (median), the contact-time error from 31 to 12 ms."""
+    from hfm_env.hand import Tracker, tracker_time_scale
+
+    k = tracker_time_scale(3)
+    assert [tracker_time_scale(d) for d in (0, 1, 2)] == [1.0, 1.0, 1.0]
+    assert k == pytest.approx(np.mean(FITTS_DURATION_RANGE) / 2.2, rel=1e-12)
+    assert gym.make("hfm_env/HFM-v0", difficulty=3).unwrapped.tracker.time_scale == k
+    assert gym.make("hfm_env/HFM-v0", difficulty=2).unwrapped.tracker.time_scale == 1.0
+    panel = HFMEnv().params.panel
+    errors: dict[float, list[float]] = {1.0: [], k: []}
+    tc_errors: dict[float, list[float]] = {1.0: [], k: []}
+    for seed in range(30):
+        r = sample_reach(np.random.default_rng(seed), 3)
+        for scale, errs in errors.items():
+            noise = np.random.default_rng(10_000 + seed)
+            tr = Tracker(panel, time_scale=scale)
+            for t in np.arange(0.0, r.contact_time - 0.3, 0.02):
+                tr.observe(t, r.position(t) + noise.normal(0, 0.002, 3))
+            pc, tc = tr.predict()
+            errs.append(float(np.linalg.norm(pc - r.contact_point)))
+            tc_errors[scale].append(abs(tc - r.contact_time))
+    # here (30 reaches): mean point error 0.61 x, median time error 0.30 x the unscaled tracker's
+    assert np.mean(errors[k]) < 0.75 * np.mean(errors[1.0])
+    assert np.median(tc_errors[k]) < 0.5 * np.median(tc_errors[1.0])
+    with pytest.raises(ValueError, match="time_scale must be > 0"):
+        Tracker(panel, time_scale=0.0)
+    with pytest.raises(ValueError, match="difficulty must be one of"):
+        tracker_time_scale(4)

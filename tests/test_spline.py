@@ -194,3 +194,43 @@ def test_a_quintic_prediction_is_refined_as_the_same_spline_motion(spline_planne
     np.testing.assert_allclose(as_is.trajectory.evaluate(t), quintic.evaluate(t), atol=1e-11)
     full = refine_prediction(spline_planner, pb, c, "full")
     assert full.feasible and full.cost <= as_is.cost + 1e-9
+
+
+def test_the_quintic_shadow_of_an_adopted_quintic_is_that_quintic():
+    fam = make_family("spline")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q0, qc, qd0 = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(-0.5, 0.5, 3)
+        c = np.r_[rng.uniform(-5, 5, 6), rng.uniform(0.2, 2.5)]
+        shadow = fam.quintic_shadow(fam.from_params(fam.adopt(c, q0, qd0, qc)), q0, qd0, qc)
+        np.testing.assert_allclose(shadow, c, rtol=1e-9, atol=1e-9)
+
+
+# a re-planning request (HFM-v0, difficulty 2) on which the spline's own SQP, warm-started from the
+# predictor's quintic exactly represented, diverges (tf and q far off) while the quintic's converges
+DIVERGING = {
+    "q0": [0.594473659992218, -0.2882142961025238, -1.3365519046783447],
+    "qd0": [-0.45417508482933044, 0.02941828779876232, 0.42495566606521606],
+    "qc": [0.582714319229126, -0.30955222249031067, -1.2306647300720215],
+    "t_max": 1.040000009536743,
+    "guess": [-1.0865255862, 2.2635350278, 1.1531976885, -2.5351044206, -0.0921133537, 0.5809433213, 0.9319387158],
+}
+
+
+def test_a_diverging_spline_refinement_falls_back_on_the_quintic_refinement():
+    from planners.optimal import OptimalPlanner
+
+    d = DIVERGING
+    pb = Problem.make(d["q0"], d["qc"], qd0=d["qd0"], t_max=d["t_max"], beta=0.5, keep_out=True)
+    spline = OptimalPlanner(config=PlannerConfig(max_iter=20, tf_min=0.1, family="spline"))
+    quintic = OptimalPlanner(config=PlannerConfig(max_iter=20, tf_min=0.1))
+    guess = spline.family.adopt(np.array(d["guess"]), pb.q0, pb.qd0, pb.qc)
+    own = spline.nlp.solve(pb, spline.family.from_params(guess), objective=True)
+    assert not spline.verify(pb, own.z).feasible  # the spline's own SQP alone fails here
+    res = spline.refine(pb, guess, mode="full")
+    rq = quintic.refine(pb, np.array(d["guess"]), mode="full")
+    assert res.feasible and rq.feasible and "the quintic's refine (full)" in res.method
+    assert Verifier().check(res.trajectory, pb).feasible  # verified in continuous time, independently
+    assert res.cost == pytest.approx(rq.cost, rel=1e-9)  # the same motion as the quintic's result
+    t = np.linspace(0.0, rq.tf, 101)
+    np.testing.assert_allclose(res.trajectory.evaluate(t), rq.trajectory.evaluate(t), atol=1e-9)
