@@ -70,3 +70,29 @@ def test_learned_baseline_commands(tmp_path, capsys):
     assert "success rate" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["train-regressor", "--db", str(db)])  # --out is required
+
+
+def test_rollout_json_is_strict_json(capsys):
+    import json
+
+    from training.rollout import rollout
+
+    def refuse(token):
+        raise ValueError(f"not strict JSON: {token}")
+
+    assert main(["rollout", "--policy", "random", "--episodes", "2", "--seed", "5", "--json"]) == 0
+    out = capsys.readouterr().out
+    doc = json.loads(out, parse_constant=refuse)  # NaN / Infinity are refused
+    ref = rollout("random", episodes=2, seed=5, quiet=True)  # the same episodes again
+    assert doc["success_rate"] == ref["success"] and 0.0 <= doc["success_rate"] <= 1.0
+    assert set(doc["violations"]) == {"v_ee", "torque", "joint_limit", "prohibited"}
+    assert doc["violations"] == ref["violations"] and doc["unsafe_steps"] == ref["unsafe_steps"]
+    assert doc["mean_cost"] == pytest.approx(ref["cost"], rel=1e-12)
+    assert set(doc["latency_ms"]) == {"median", "p99"} and doc["steps_per_s"] > 0
+    assert doc["episodes"] == 2 and doc["seeds"] == [5, 6] and doc["policy"] == "random"
+    assert doc["difficulty"] == 1 and doc["trajectory"] == "quintic"
+    assert doc["paths"] is None  # the random policy has no planning paths
+    main(["rollout", "--policy", "reference", "--episodes", "1", "--seed", "1", "--difficulty", "0", "--json"])
+    doc = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert doc["success_rate"] == 1.0 and sum(doc["paths"].values()) > 0
+    assert doc["latency_ms"]["median"] > 0

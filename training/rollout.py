@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import sys
 import time
 from typing import Any
 
@@ -212,5 +213,5 @@ def rollout(
         path = pathlib.Path(video)
         path.parent.mkdir(parents=True, exist_ok=True)
         images[0].save(path, save_all=True, append_images=images[1:], duration=40, loop=0)
-        print(f"wrote {path} ({len(images)} frames)")
+        print(f"wrote {path} ({len(images)} frames)", file=sys.stderr if quiet else sys.stdout)
     return out

@@ -12,8 +12,42 @@ from training.cli.options import pick
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from training.rollout import rollout
 
-    rollout(args.policy, **pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory"))
+    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory")
+    out = rollout(args.policy, quiet=args.json, **opts)
+    if args.json:
+        from hfm_env.strict_json import dumps
+
+        print(dumps(summary_json(out, args.policy, **opts)))
     return 0
+
+
+def summary_json(out: dict, policy: str, episodes: int, seed: int, **settings: object) -> dict:
+    """The JSON object of ``hfm rollout --json`` from :func:`training.rollout.rollout`'s figures.
+
+    Keys: ``success_rate`` (0-1), ``violations`` (mean simulation steps per episode in violation
+    of ``v_ee``, ``torque``, ``joint_limit``, ``prohibited``), ``unsafe_steps`` (of any kind, each
+    step once), ``episodes_with_violations``, ``mean_cost``, ``arrival_margin_s`` (median over
+    arrivals, null when none), ``latency_ms`` {``median``, ``p99``}, ``steps_per_s`` (env.step
+    only), ``episodes``, ``seeds`` (the list), ``failed_seeds``, ``paths`` (the reference
+    policy's periods by planning path, else null) and the settings (``policy``, ``difficulty``,
+    ``trajectory``, ``model``).
+    """
+    return {
+        "success_rate": out["success"],
+        "violations": out["violations"],
+        "unsafe_steps": out["unsafe_steps"],
+        "episodes_with_violations": out["episodes_with_violations"],
+        "mean_cost": out["cost"],
+        "arrival_margin_s": out["arrival_margin"],
+        "latency_ms": {"median": out["latency_ms"][0], "p99": out["latency_ms"][1]},
+        "steps_per_s": out["env_steps_per_s"],
+        "episodes": episodes,
+        "seeds": list(range(seed, seed + episodes)),
+        "failed_seeds": out["failed_seeds"],
+        "paths": out.get("paths"),
+        "policy": policy,
+        **{k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in settings.items() if k != "video"},
+    }
 
 
 def _cmd_train_regressor(args: argparse.Namespace) -> int:
@@ -87,4 +121,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--video", help="write the first episode as an animated GIF (headless: MUJOCO_GL=egl)")
     p.add_argument("--trajectory", choices=["quintic", "spline"], default="quintic", help="the env's trajectory family")
+    p.add_argument("--json", action="store_true", help="print one strict JSON object instead of the table")
     p.set_defaults(func=_cmd_rollout)
