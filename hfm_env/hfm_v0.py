@@ -27,6 +27,10 @@ PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0
 #: terminal reward: +/- this at contact; it outweighs any episode's cost (F of a typical reach: about 20)
 SUCCESS_REWARD = 50.0
 
+#: where a motion ends: ``"target"``, IK(pc) (the paper's action); ``"action"``, an end configuration the
+#: action carries (three more numbers), so that a policy can continue or stop a motion away from a target
+#: that has just moved
+END_MODES = ("target", "action")
 #: the action's scale per entry of C: |c2| <= C2_MAX, |c3| <= C3_MAX (tf maps affinely onto TF_RANGE)
 ACTION_SCALE = QUINTIC.join(np.full(3, C2_MAX), np.full(3, C3_MAX), 1.0)
 
@@ -142,6 +146,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     | ``render_mode`` | None | ``"rgb_array"`` or ``"human"`` |
     | ``width``, ``height`` | 480, 480 | rgb_array size |
     | ``trajectory`` | ``"quintic"`` | the action's family: ``"quintic"`` (the table above) or ``"spline"`` |
+    | ``end`` | ``"target"`` | where the motion ends: ``"target"``, IK(pc); ``"action"``, three more action numbers |
 
     With ``trajectory="spline"`` the action is ``Box(-1, 1, (16,))``: the 5 free control
     points of each joint's quintic B-spline (:class:`hfm_env.trajectory.QuinticSpline`, 4
@@ -149,6 +154,12 @@ class HFMEnv(gym.Env, utils.EzPickle):
     its joint (``SPLINE_CONTROL_MARGIN``), then tf in [0.1, 3] s. The first and last two
     control points follow from the current state and from IK(pc) at rest, as c0, c1, c4 and
     c5 do for the quintic.
+
+    With ``end="action"`` three numbers follow the family's: the motion's end configuration,
+    each mapped linearly from [-1, 1] onto [q_min, q_max] of its joint (``HFMEnv.to_end``),
+    instead of IK(pc). A policy can then continue a verified motion to where it was going, or
+    stop, when the target moves and no verified motion to the new IK(pc) exists (the reference
+    policy does; ``ReferencePolicy``).
 
     ## Version History
     * v0: initial version.
@@ -170,6 +181,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         width: int = 480,
         height: int = 480,
         trajectory: str = "quintic",
+        end: str = "target",
     ) -> None:
         utils.EzPickle.__init__(
             self,
@@ -185,7 +197,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
             width,
             height,
             trajectory,
+            end,
         )
+        if end not in END_MODES:
+            raise ValueError(f"end must be one of {list(END_MODES)}; got {end!r}")
         if not 0 < timestep <= 0.002:
             raise ValueError(f"timestep must be in (0, 0.002] s; got {timestep!r}")
         steps = period / timestep
@@ -206,6 +221,12 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
         self.model = hand_model()
         self.model.opt.timestep = timestep
+        # semi-implicit Euler, not the MJCF's implicitfast: the tracking controller (inverse-dynamics
+        # feed-forward plus PD in the actuators' affine bias) then gets the acceleration its feed-forward
+        # asks for. implicitfast treats the velocity gain implicitly, (M + h Kd) qdd = force, and gave
+        # 1 / (1 + h KD) = 89 % of it: the arm lagged a hard-braking verified plan by 0.02 rad/s per
+        # period, enough to leave no verified plan one period later (0.0005 rad/s with Euler)
+        self.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
         self.data = mujoco.MjData(self.model)
         self._site = self.model.site(TIP_SITE).id
         self._mocap = int(self.model.body("hand").mocapid[0])
@@ -242,7 +263,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
         mid, half = (prm.q_min + prm.q_max) / 2, (prm.q_max - prm.q_min) / 2 + SPLINE_CONTROL_MARGIN
         m = self.family.n_vars // 3  # free control points of each joint, joint after joint
         self._ctrl_mid, self._ctrl_half = np.repeat(mid, m), np.repeat(half, m)  # the spline's action map
-        self.action_space = spaces.Box(-1.0, 1.0, (self.family.n_vars,), np.float32)
+        self.end = end
+        self._end_mid, self._end_half = (prm.q_min + prm.q_max) / 2, (prm.q_max - prm.q_min) / 2
+        self._n_action = self.family.n_vars + (3 if end == "action" else 0)
+        self.action_space = spaces.Box(-1.0, 1.0, (self._n_action,), np.float32)
         low = np.full(OBS_DIM, -2.0)
         high = np.full(OBS_DIM, 2.0)
         for name, lo, hi in (
@@ -295,24 +319,44 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
     def to_params(self, action: np.ndarray) -> np.ndarray:
-        """The family's parameter vector (SI) of an action in [-1, 1]^n (the quintic's: :meth:`params_from_action`)."""
+        """The family's parameter vector (SI) of an action in [-1, 1]^n (the quintic's: :meth:`params_from_action`).
+
+        With ``end="action"`` the action's last three numbers (the end, :meth:`to_end`) are not part of it.
+        """
+        a = np.asarray(action, dtype=float)[: self.family.n_vars]
         if self.family.name == "quintic":
-            return self.params_from_action(action)
-        a = np.asarray(action, dtype=float)
+            return self.params_from_action(a)
         c = np.empty(a.shape)
         c[:-1] = self._ctrl_mid + a[:-1] * self._ctrl_half
         c[-1] = TF_RANGE[0] + 0.5 * (a[-1] + 1.0) * (TF_RANGE[1] - TF_RANGE[0])
         return c
 
-    def to_action(self, params: np.ndarray) -> np.ndarray:
-        """The action (float32, clipped) of the family's parameters (quintic: :meth:`action_from_params`)."""
+    def to_action(self, params: np.ndarray, end: np.ndarray | None = None) -> np.ndarray:
+        """The action (float32, clipped) of the family's parameters (quintic: :meth:`action_from_params`).
+
+        With ``end="action"`` the motion's end configuration ``end`` (rad; default the current
+        IK(pc)) follows, mapped linearly from [q_min, q_max] onto [-1, 1].
+        """
         if self.family.name == "quintic":
-            return self.action_from_params(params)
-        c = np.asarray(params, dtype=float)
-        a = np.empty(c.shape)
-        a[:-1] = (c[:-1] - self._ctrl_mid) / self._ctrl_half
-        a[-1] = 2.0 * (c[-1] - TF_RANGE[0]) / (TF_RANGE[1] - TF_RANGE[0]) - 1.0
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+            a = self.action_from_params(params)
+        else:
+            c = np.asarray(params, dtype=float)
+            a = np.empty(c.shape)
+            a[:-1] = (c[:-1] - self._ctrl_mid) / self._ctrl_half
+            a[-1] = 2.0 * (c[-1] - TF_RANGE[0]) / (TF_RANGE[1] - TF_RANGE[0]) - 1.0
+            a = np.clip(a, -1.0, 1.0).astype(np.float32)
+        if self.end == "action":
+            q_end = self._q_target if end is None else np.asarray(end, dtype=float)
+            a_end = np.clip((q_end - self._end_mid) / self._end_half, -1.0, 1.0).astype(np.float32)
+            a = np.concatenate([a, a_end])
+        return a
+
+    def to_end(self, action: np.ndarray) -> np.ndarray:
+        """The motion's end configuration (rad) of an action: IK(pc), or with ``end="action"`` its
+        last three numbers mapped from [-1, 1] onto [q_min, q_max]."""
+        if self.end != "action":
+            return self._q_target.copy()
+        return self._end_mid + np.asarray(action, dtype=float)[-3:] * self._end_half
 
     def carries(self, params: np.ndarray) -> bool:
         """Whether the action can carry the family's parameter vector unclipped (quintic: :meth:`representable`)."""
@@ -349,7 +393,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.reach is None:
             raise RuntimeError("call reset() before step()")
-        self._start_plan(self._action_params(action))
+        self._start_plan(self._action_params(action), self._q_end)
         q_ref, qd_ref, qdd_ref = self._reference()  # at the n + 1 simulation instants of the period
         qs, vs, tips, saturated, power = self._simulate_period(q_ref, qd_ref, qdd_ref)
         d_p = self._add_power(power)
@@ -421,7 +465,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         ValueError
             The action is not 7 numbers or not finite; the message shows it.
         """
-        n = self.family.n_vars
+        n = self._n_action
         try:
             a = np.asarray(action, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:
@@ -433,19 +477,21 @@ class HFMEnv(gym.Env, utils.EzPickle):
                 raise ValueError(f"action must be {n} finite numbers in [-1, 1]; got {action!r}")
             self._clipped += 1
             a = np.clip(a, -1.0, 1.0)
+        self._q_end = self.to_end(a)
         return self.to_params(a)
 
-    def _start_plan(self, c: np.ndarray) -> None:
-        """The motion from the current state to IK(pc) with the action's free parameters.
+    def _start_plan(self, c: np.ndarray, end: np.ndarray | None = None) -> None:
+        """The motion from the current state to ``end`` (default IK(pc)) with the action's free parameters.
 
         Only its first period is ever run (the next action re-plans); a spline's first piece
         lasts at least ``TF_RANGE[0] / 4`` (0.025 s), longer than a period, so the first piece's
         coefficients hold for the whole period, as the quintic's do.
         """
+        end = self._q_target if end is None else end
         if self.family.name == "quintic":
-            coeffs = QUINTIC.coefficients_of_params(c, self.data.qpos, self.data.qvel, self._q_target)
+            coeffs = QUINTIC.coefficients_of_params(c, self.data.qpos, self.data.qvel, end)
         else:
-            traj = self.family.trajectory(self.family.from_params(c), self.data.qpos, self.data.qvel, self._q_target)
+            traj = self.family.trajectory(self.family.from_params(c), self.data.qpos, self.data.qvel, end)
             coeffs = traj.coeffs[0]
         self._plan = (coeffs.T, float(c[-1]))  # ascending powers x joints
 
@@ -471,9 +517,12 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
         Tracking controller, run inside MuJoCo: inverse-dynamics feed-forward of the reference
         plus PD feedback, ``tau = ff + Kp (q_ref - q) + Kd (qd_ref - qd)``, ``Kp = KP M_jj``,
-        ``Kd = KD M_jj``, gains scheduled on the inertia at the period's start, ``ff`` exact at
-        the period's ends and linear between them. Each actuator is affine
-        (force = ctrl - Kp q - Kd qd) and saturates at +-tau_max.
+        ``Kd = KD M_jj``, gains scheduled on the inertia at the period's start, ``ff`` MuJoCo's
+        inverse dynamics of the reference at the period's ends, with the acceleration of the
+        middle of the adjacent simulation step, and linear between them. Each actuator is affine
+        (force = ctrl - Kp q - Kd qd) and saturates at +-tau_max. MuJoCo integrates with
+        semi-implicit Euler (set in ``__init__``), so the feed-forward's acceleration is the
+        one the arm gets.
 
         Parameters
         ----------
@@ -502,9 +551,11 @@ class HFMEnv(gym.Env, utils.EzPickle):
         kp, kd = KP * m_diag, KD * m_diag
         bias = model.actuator_biasprm
         bias[:, 1], bias[:, 2] = -kp, -kd
+        # each simulation step holds its feed-forward for h: the acceleration it asks for is the
+        # reference's at the step's middle (left-end values lag by h/2 the change of qdd)
         ff0, ff1 = (
-            self._inverse_dynamics(q_ref[0], qd_ref[0], qdd_ref[0]),
-            self._inverse_dynamics(q_ref[n], qd_ref[n], qdd_ref[n]),
+            self._inverse_dynamics(q_ref[0], qd_ref[0], 0.5 * (qdd_ref[0] + qdd_ref[1])),
+            self._inverse_dynamics(q_ref[n], qd_ref[n], 1.5 * qdd_ref[n] - 0.5 * qdd_ref[n - 1]),
         )
         ctrl = self._w0 * ff0 + self._w1 * ff1 + kp * q_ref[:n] + kd * qd_ref[:n]
         state0, states, sensors = self._state0, self._states, self._sensors

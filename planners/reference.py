@@ -56,8 +56,8 @@ SETTLE_TIME = 0.3
 #: tip speed (m/s) below which the button counts as at rest (HFM-v0's success threshold)
 SETTLE_SPEED = REST_SPEED
 
-#: a stored plan: (coefficients (3, 6) of the joint quintics, the paper's C (7,), start time (s))
-Plan = tuple[np.ndarray, np.ndarray, float]
+#: a stored plan: (the family's plan coefficients, its parameters, start time (s), end configuration (rad))
+Plan = tuple[np.ndarray, np.ndarray, float, np.ndarray]
 
 
 class Phase(enum.Enum):
@@ -156,11 +156,14 @@ class Answer:
         The plan to store from now on (coefficients, C, start time in s); None forgets it.
     result : PlanResult or None
         The verified result it comes from (None for a kept plan or a slow motion).
+    end : numpy.ndarray or None
+        Where the motion ends (rad), for an env with ``end="action"``; None: the env's IK(pc).
     """
 
     params: np.ndarray
     plan: Plan | None
     result: Any = None
+    end: np.ndarray | None = None
 
 
 class ReferencePolicy:
@@ -223,13 +226,16 @@ class ReferencePolicy:
         self.last_problem: Problem | None = None
         self.mode = refine  # "full" (warm-started full objective) or "feasibility"
         self.t_s = self.env.t_s
+        #: whether the env's action carries the motion's end (``HFMEnv(end="action")``)
+        self._free_end = getattr(self.env, "end", "target") == "action"
         self.latencies: list[float] = []
         self.paths: dict[str, int] = {}
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan (call at the start of each episode)."""
-        self._plan: Plan | None = None  # (the family's plan_coeffs, C, t_start)
+        self._plan: Plan | None = None  # (the family's plan_coeffs, C, t_start, end)
+        self._end: np.ndarray | None = None  # where the period's motion ends (None: the env's IK(pc))
         self._last_elapsed = np.inf
         self._phase = Phase.APPROACH
 
@@ -254,8 +260,9 @@ class ReferencePolicy:
             self.reset()
         self._last_elapsed = elapsed
         c = self._plan_params(obs, st, elapsed)
+        action = self.env.to_action(c, end=self._end) if self._free_end else self.env.to_action(c)
         self.latencies.append(1e3 * (time.perf_counter() - t0))
-        return self.env.to_action(c), state
+        return action, state
 
     # ------------------------------------------------------------------ the driver
     def _plan_params(self, obs: np.ndarray, st: dict[str, slice], elapsed: float) -> np.ndarray:
@@ -286,15 +293,16 @@ class ReferencePolicy:
         answer, path = self._first_answer(req)
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = answer.plan
+        self._end = answer.end
         return answer.params
 
     def _first_answer(self, req: Request) -> tuple[Answer, str]:
         """The first stage's answer that is a verified executable plan, else :meth:`_stage_keep`'s.
 
         Stages, in order: :meth:`_stage_refine`, :meth:`_stage_refine_late`,
-        :meth:`_stage_global`; each returns ``(answer or None, path name)``.
+        :meth:`_stage_global`, :meth:`_stage_continue`; each returns ``(answer or None, path name)``.
         """
-        for stage in (self._stage_refine, self._stage_refine_late, self._stage_global):
+        for stage in (self._stage_refine, self._stage_refine_late, self._stage_global, self._stage_continue):
             answer, path = stage(req)
             if answer is not None:
                 return answer, path
@@ -462,6 +470,47 @@ class ReferencePolicy:
             res = self._executable(self.rescue.solve(gentle, starts=RESCUE_STARTS))
         return self._answer(res, req), "fallback-global"
 
+    def _stage_continue(self, req: Request) -> tuple[Answer | None, str]:
+        """Stage 4 (an env with ``end="action"`` only): no verified motion reaches IK(pc), typically
+        just after the target moved while the button approaches the panel fast. Go on to where the
+        stored plan was going: its continuation when it verifies from the measured state, else the
+        refinement of that continuation, else the global solve, each to the plan's end, at rest, with
+        the least power (beta 0), tf up to ``TF_RANGE[1]``, every limit and the keep-out included.
+
+        Returns
+        -------
+        (Answer or None, "continue")
+        """
+        plan, inp = req.inp.plan, req.inp
+        if not self._free_end or plan is None:
+            return None, "continue"
+        end = plan[3]
+        try:
+            pb = Problem.make(
+                inp.q,
+                end,
+                qd0=inp.qd,
+                beta=0.0,
+                alpha=self.env.alpha,
+                t_max=TF_RANGE[1],
+                params=self.planner.params,
+                keep_out=inp.keep_out,
+            )
+        except ValueError:
+            return None, "continue"
+        fam, shifted = self.planner.family, inp.shifted
+        if (
+            shifted is not None
+            and self.env.carries(shifted)
+            and self.planner.verify(pb, fam.from_params(shifted)).feasible
+        ):
+            return Answer(shifted, plan, None, end.copy()), "continue"
+        guess = shifted if shifted is not None else fam.slow(inp.q, inp.qd, end, SLOW_DURATIONS[0])
+        res = self._refine(pb, guess)
+        if res is None or not res.feasible:
+            res = self._executable(self.rescue.solve(pb, starts=RESCUE_STARTS))
+        return self._answer(res, req), "continue"
+
     def _stage_keep(self, req: Request) -> tuple[Answer, str]:
         """Stage 4, the answer when no plan was found: the previous plan continued, or a slow motion.
 
@@ -494,8 +543,9 @@ class ReferencePolicy:
         """A verified executable result as the answer (stored as the plan from now on), else None."""
         if res is None or not res.feasible:
             return None
-        plan = (self.planner.family.plan_coeffs(res.trajectory), res.params.copy(), req.inp.elapsed)
-        return Answer(res.params, plan, res)
+        end = np.asarray(res.problem.qc, dtype=float).copy()
+        plan = (self.planner.family.plan_coeffs(res.trajectory), res.params.copy(), req.inp.elapsed, end)
+        return Answer(res.params, plan, res, end)
 
     # ------------------------------------------------------------------ pieces
     def _better_guess(self, pb: Problem, *guesses: np.ndarray | None) -> np.ndarray | None:
@@ -575,5 +625,5 @@ class ReferencePolicy:
         """The previous plan from now on, as the paper's C (None when it has ended)."""
         if self._plan is None:
             return None
-        coeffs, c, t0 = self._plan
+        coeffs, c, t0, _ = self._plan
         return self.planner.family.remaining(coeffs, c, elapsed - t0)

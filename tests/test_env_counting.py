@@ -34,6 +34,7 @@ class Replay:
     def __init__(self, env: HFMEnv) -> None:
         m = hand_model()
         m.opt.timestep = env.model.opt.timestep
+        m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER  # the docstring's: semi-implicit Euler
         m.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
         m.actuator_ctrllimited[:] = 0
         m.actuator_forcelimited[:] = 1
@@ -74,8 +75,15 @@ class Replay:
         kp, kd = 900.0 * np.diag(mass), 60.0 * np.diag(mass)
         m.actuator_biasprm[:, 1], m.actuator_biasprm[:, 2] = -kp, -kd
         ffs = []
-        for s in (0.0, self.n * self.dt):
-            self.inv.qpos[:], self.inv.qvel[:], self.inv.qacc[:] = self.ref(co, tf, s)
+        h, end = self.dt, self.n * self.dt
+        # at each end: the acceleration of the middle of the adjacent step (its mean over the first
+        # step, extrapolated over the last), as the docstring says
+        for s, qdd_mid in (
+            (0.0, 0.5 * (self.ref(co, tf, 0.0)[2] + self.ref(co, tf, h)[2])),
+            (end, 1.5 * self.ref(co, tf, end)[2] - 0.5 * self.ref(co, tf, end - h)[2]),
+        ):
+            q_r, qd_r, _ = self.ref(co, tf, s)
+            self.inv.qpos[:], self.inv.qvel[:], self.inv.qacc[:] = q_r, qd_r, qdd_mid
             mujoco.mj_inverse(m, self.inv)
             ffs.append(self.inv.qfrc_inverse.copy())
         qs, qds, cmds = [], [], []
@@ -147,12 +155,12 @@ def test_penalty_weights_and_constants_are_the_documented_ones():
 
 
 def test_too_fast_counts_tip_speed_steps():
-    """The shoulder accelerating at qdd_max: the tip passes Vs = 1.87 m/s in period 14, step 10."""
+    """The shoulder accelerating at qdd_max: the tip passes Vs = 1.87 m/s in period 14, step 2."""
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0, 0, 1, 0, 0, 0, 1], 16)
-    assert totals == {"v_ee": 21, "torque": 0, "joint_limit": 0, "prohibited": 0}
-    assert [c["v_ee"] for c in per_period[12:]] == [0, 1, 10, 10]
+    assert totals == {"v_ee": 29, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert [c["v_ee"] for c in per_period[12:]] == [0, 9, 10, 10]
 
 
 def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
@@ -160,8 +168,8 @@ def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0, 0, -1, 0, 0, 0, 1], 8)
-    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 13, "prohibited": 0}
-    assert [c["joint_limit"] for c in per_period[5:]] == [0, 3, 10]
+    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 15, "prohibited": 0}
+    assert [c["joint_limit"] for c in per_period[5:]] == [0, 5, 10]
     assert [c["torque"] for c in per_period[5:]] == [0, 9, 10]
 
 
@@ -170,8 +178,8 @@ def test_too_strong_counts_saturated_steps_of_one_joint():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
-    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 13, "prohibited": 0}
-    assert per_period[10] == {"v_ee": 0, "torque": 9, "joint_limit": 3, "prohibited": 0, "sat_joints": [0]}
+    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 16, "prohibited": 0}
+    assert per_period[10] == {"v_ee": 0, "torque": 9, "joint_limit": 6, "prohibited": 0, "sat_joints": [0]}
     assert per_period[11]["sat_joints"] == [0]
 
 
@@ -187,8 +195,8 @@ def test_into_sp_counts_prohibited_steps():
     action = np.zeros(7)
     action[0:6:2], action[6] = c2 / 7.5, 1.0
     totals, per_period = _drive(env, action, 8)
-    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 25}
-    assert [c["prohibited"] for c in per_period[4:]] == [0, 5, 10, 10]
+    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 27}
+    assert [c["prohibited"] for c in per_period[4:]] == [0, 7, 10, 10]
 
 
 def test_safety_counts_each_kind_at_its_threshold():
@@ -486,3 +494,27 @@ def test_pickled_env_keeps_its_arguments():
     assert got == (2, 0.02, "rgb_array", 320, 240, 0.15)
     default = HFMEnv()
     assert (default.tolerance, default.width, default.height, default.render_mode) == (0.01, 480, 480, None)
+
+
+def test_the_arm_follows_a_hard_braking_plan():
+    """A verified stop from 1.35 rad/s in 0.14 s (peak |qdd| 12.3 of 15 rad/s^2) is executed to within
+    2.5e-3 rad/s and 2.5e-4 rad after one period (here 1.6e-3 rad/s): the feed-forward's acceleration
+    is the one the arm gets. With the MJCF's implicitfast integrator the arm reached 89 % of it (a lag
+    of 0.019 rad/s in such a period); with the left-end accelerations of each step, 2.9e-3 rad/s."""
+    from planners.optimal import OptimalPlanner
+    from planners.problem import PlannerConfig, Problem
+
+    env = HFMEnv()
+    env.reset(seed=3)
+    q0, qd0 = np.array([0.08, 0.05, -1.54]), np.array([-0.76, 0.31, 1.35])
+    env.data.qpos[:], env.data.qvel[:] = q0, qd0
+    mujoco.mj_forward(env.model, env.data)
+    env._q_target = q0 + np.array([-0.05, 0.03, 0.1])
+    pb = Problem.make(q0, env._q_target, qd0=qd0, beta=0.5, t_max=0.2)
+    res = OptimalPlanner(config=PlannerConfig(tf_min=0.1)).solve(pb)
+    assert res.feasible and HFMEnv.representable(res.params)  # the action carries it unclipped
+    qdd = res.trajectory.evaluate(np.linspace(0.0, res.tf, 201), 2)
+    assert np.abs(qdd).max() > 0.8 * PRM.qdd_max.max()  # rad/s^2: braking hard
+    env.step(HFMEnv.action_from_params(res.params))
+    np.testing.assert_allclose(env.data.qvel[:3], res.trajectory.evaluate(env.period, 1), atol=2.5e-3)
+    np.testing.assert_allclose(env.data.qpos[:3], res.trajectory.evaluate(env.period), atol=2.5e-4)

@@ -157,7 +157,10 @@ def test_simulate_period_advances_one_period_and_returns_per_step_arrays(env):
     assert saturated.dtype == bool
     np.testing.assert_array_equal(qs[0], q0)  # each row: the state at the step's start
     assert not np.array_equal(env.data.qpos, q0)
-    np.testing.assert_allclose(env.data.qpos, q_ref[n], atol=1e-4)  # it tracks the reference
+    # it tracks the reference, up to semi-implicit Euler's position bias: q_{i+1} = q_i + h qd_{i+1}
+    # runs ahead by h / 2 of the period's change of speed
+    bias = 0.5 * dt * np.abs(qd_ref[n] - qd_ref[0])
+    assert np.all(np.abs(env.data.qpos - q_ref[n]) <= bias + 2e-5)
     assert np.all(np.isfinite(power)) and np.abs(power).max() > 0
 
 

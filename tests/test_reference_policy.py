@@ -30,11 +30,12 @@ def test_reference_policy_succeeds_on_an_easy_seed():
     assert np.median(policy.latencies) < 50.0
     # the stages of this seed's episode (every executed plan verified; golden counts of this seed)
     assert policy.paths == {
-        "refine": 93,
-        "stretched": 8,
-        "not-representable": 29,
-        "fallback-global": 12,
+        "refine": 92,
+        "stretched": 9,
+        "not-representable": 31,
+        "fallback-global": 13,
         "refine-late": 2,
+        "clipped-verified": 1,
     }, policy.paths
     env.close()
 

@@ -154,22 +154,23 @@ def test_an_unverified_plan_is_never_executed():
     assert [k for k, *_ in policy.rescue.calls] == ["solve", "solve"]
     late = _late(policy)
     c = _c(policy, action)
-    # the previous plan ends at the old target (the prediction moved): it does not verify
-    assert not _verified(policy, late, shifted)
-    assert [_verified(policy, late, np.r_[np.zeros(6), tf]) for tf in reference.SLOW_DURATIONS] == [
-        False,
-        False,
-        False,
-        True,
-    ]
-    np.testing.assert_allclose(c, np.r_[np.zeros(6), 3.0], atol=1e-6)
-    assert policy._plan is None  # the slow motion replaces the stored plan
+    # the first candidate that verifies is executed: the previous plan continued (with the moved
+    # prediction as its end), else the slow motions, shortest first
+    slows = [np.r_[np.zeros(6), tf] for tf in reference.SLOW_DURATIONS]
+    flags = [_verified(policy, late, x) for x in (shifted, *slows)]
+    assert any(flags)
+    chosen = (shifted, *slows)[flags.index(True)]
+    np.testing.assert_allclose(c, chosen, atol=1e-6)
+    if flags[0]:
+        assert policy._plan is not None  # the continued plan is kept
+    else:
+        assert policy._plan is None  # a slow motion replaces the stored plan
 
 
 def _following(policy, obs, s):
     """``obs`` moved on by ``s`` along the stored plan (the arm tracked it exactly)."""
     st = policy.env.observation_structure
-    coeffs, _, t0 = policy._plan
+    coeffs, _, t0, _ = policy._plan
     poly = np.polynomial.polynomial
     q = np.array([poly.polyval(s, coeffs[j]) for j in range(3)])
     qd = np.array([poly.polyval(s, poly.polyder(coeffs[j])) for j in range(3)])
@@ -186,7 +187,7 @@ def test_fallback_continues_the_verified_previous_plan():
     env.reset(seed=1)
     obs = _obs(policy, PC, 0.1, ttc=1.5)
     policy.predict(obs)
-    coeffs, c_first, t0 = policy._plan
+    coeffs, c_first, t0, _ = policy._plan
     fails["on"] = True
     s = 0.02
     action, _ = policy.predict(_following(policy, obs, s))
@@ -361,7 +362,7 @@ def test_shifted_plan_and_its_end():
     env, policy = _policy()
     obs, _ = env.reset(seed=1)
     policy.predict(obs)
-    coeffs, c, t0 = policy._plan
+    coeffs, c, t0, _ = policy._plan
     poly = np.polynomial.polynomial
     for s in (0.0, 0.3):
         out = policy._shifted(t0 + s)
@@ -507,11 +508,11 @@ def test_target_switch_episode():
     assert int(np.argmax(jumps)) == 63 and jumps.max() == pytest.approx(0.31, abs=0.005)
     assert terminated and info["is_success"] and len(pcs) == 107
     assert policy.paths == {
-        "refine": 93,
-        "refine-late": 12,
+        "refine": 92,
+        "refine-late": 14,
         "not-representable": 7,
-        "stretched": 4,
-        "fallback-global": 2,
+        "stretched": 5,
+        "fallback-global": 1,
     }
 
 
@@ -745,8 +746,9 @@ def test_stage_refine_answers_a_verified_plan_and_changes_nothing():
     assert policy.planner.calls == [("refine", 1.3, 0.5, "full")]
     assert answer.result.feasible and answer.params is answer.result.params
     assert _verified(policy, req.problem, answer.params)
-    coeffs, c, t0 = answer.plan
+    coeffs, c, t0, end = answer.plan
     assert t0 == 0.5 and c is not answer.params
+    np.testing.assert_array_equal(end, req.problem.qc)  # where the plan goes: the request's IK(pc)
     np.testing.assert_array_equal(c, answer.params)
     np.testing.assert_array_equal(coeffs, answer.result.trajectory.coeffs[0])
 
@@ -805,7 +807,7 @@ def test_driver_stops_at_the_first_answer_and_records_its_path(monkeypatch):
     env, policy = _policy()
     env.reset(seed=1)
     tried = []
-    plan = (np.zeros((3, 6)), np.r_[np.zeros(6), 0.06], 0.5)  # ended by the next period
+    plan = (np.zeros((3, 6)), np.r_[np.zeros(6), 0.06], 0.5, np.zeros(3))  # ended by the next period
     answer = Answer(np.r_[np.zeros(6), 1.0], plan)
 
     def stage(name, out):
@@ -830,3 +832,68 @@ def test_driver_stops_at_the_first_answer_and_records_its_path(monkeypatch):
     assert [name for name, _ in tried] == ["refine", "refine-late", "fallback-global", "fallback-verified"]
     assert {phase for _, phase in tried} == {Phase.SETTLED} and policy._settled
     assert policy.paths == {"refine-late": 1, "fallback-verified": 1} and policy._plan is None
+
+
+# ------------------------------------------------------------------ a free end (HFMEnv(end="action"))
+def test_free_end_action_maps_and_ends_the_motion_there():
+    from gymnasium.utils.env_checker import check_env
+
+    for family, n in (("quintic", 7), ("spline", 16)):
+        env = gym.make("hfm_env/HFM-v0", trajectory=family, end="action")
+        u = env.unwrapped
+        assert env.action_space.shape == (n + 3,)
+        check_env(u, skip_render_check=True)
+        u.reset(seed=2)
+        end = u.data.qpos[:3] + np.array([0.05, -0.04, 0.03])
+        params = u.family.to_params(u.family.slow(u.data.qpos[:3], np.zeros(3), end, 0.3))
+        a = u.to_action(params, end=end)
+        assert a.shape == (n + 3,) and a.dtype == np.float32
+        np.testing.assert_allclose(u.to_end(a), end, atol=1e-6)  # float32 of [-1, 1]
+        np.testing.assert_allclose(u.to_params(a), params, atol=1e-5)
+        q0, qd0 = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
+        to_end = u.family.trajectory(u.family.from_params(u.to_params(a)), q0, qd0, u.to_end(a))
+        to_target = u.family.trajectory(u.family.from_params(u.to_params(a)), q0, qd0, u._q_target)
+        u._start_plan(u._action_params(a), u._q_end)  # what step does first
+        q_ref = u._reference()[0]  # the period's commanded angles: the motion to ``end``, not to IK(pc)
+        np.testing.assert_allclose(q_ref, to_end.evaluate(u._s), atol=1e-12)
+        if family == "quintic":  # (a spline's end moves only its last pieces: the first one is the same)
+            assert np.abs(q_ref - to_target.evaluate(u._s)).max() > 1e-9
+        u.step(a)
+        np.testing.assert_allclose(u.to_end(u.to_action(params)), u._q_target, atol=1e-6)  # default: IK(pc)
+    with pytest.raises(ValueError, match="end must be one of"):
+        gym.make("hfm_env/HFM-v0", end="free")
+
+
+def test_continue_stage_goes_on_to_the_plans_end_when_no_motion_reaches_the_new_target():
+    """The target moved and every request to it fails (scripted): with a free end the policy continues
+    to where its verified plan was going, verified; the env's default end has no such stage."""
+    new_target = {"qc": None}
+
+    def fail(kind, pb):  # every request to the new IK(pc) fails
+        return new_target["qc"] is not None and np.allclose(pb.qc, new_target["qc"])
+
+    env, policy = _policy(fail=fail, end="action")
+    obs, _ = env.reset(seed=1)
+    first, _ = policy.predict(obs)
+    assert policy.paths == {"refine": 1}
+    plan_end = policy._plan[3].copy()
+    obs, *_ = env.step(first)
+    st = env.unwrapped.observation_structure
+    moved = obs.copy()
+    moved[st["pc"]] = obs[st["pc"]] + 0.05 * PANEL.u_axis
+    moved[st["q_target"]] = inverse_kinematics(moved[st["pc"]].astype(float), PRM)
+    new_target["qc"] = moved[st["q_target"]].astype(float)
+    action, _ = policy.predict(moved)
+    assert policy.paths == {"refine": 1, "continue": 1}
+    u = env.unwrapped
+    np.testing.assert_allclose(u.to_end(action), plan_end, atol=1e-6)  # the motion goes where the plan went
+    q, qd = moved[st["q"]].astype(float), moved[st["qd"]].astype(float)
+    pb = reference.Problem.make(q, plan_end, qd0=qd, beta=0.0, t_max=3.0, keep_out=True)
+    c = u.to_params(action)
+    assert u.carries(c) and policy.planner.verify(pb, policy.planner.family.from_params(c)).feasible
+    # with the env's default end the same situation has no verified motion to offer: the keep stage
+    env2, policy2 = _policy(fail=fail)
+    obs2, _ = env2.reset(seed=1)
+    obs2, *_ = env2.step(policy2.predict(obs2)[0])
+    policy2.predict(moved)
+    assert "continue" not in policy2.paths and sum(policy2.paths.values()) == 2

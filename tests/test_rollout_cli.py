@@ -90,7 +90,7 @@ def test_rollout_json_is_strict_json(capsys):
     assert doc["mean_cost"] == pytest.approx(ref["cost"], rel=1e-12)
     assert set(doc["latency_ms"]) == {"median", "p99"} and doc["steps_per_s"] > 0
     assert doc["episodes"] == 2 and doc["seeds"] == [5, 6] and doc["policy"] == "random"
-    assert doc["difficulty"] == 1 and doc["trajectory"] == "quintic"
+    assert doc["difficulty"] == 1 and doc["trajectory"] == "quintic" and doc["end"] == "target"
     assert doc["paths"] is None  # the random policy has no planning paths
     main(["rollout", "--policy", "reference", "--episodes", "1", "--seed", "1", "--difficulty", "0", "--json"])
     doc = json.loads(capsys.readouterr().out, parse_constant=refuse)

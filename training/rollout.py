@@ -110,6 +110,7 @@ def rollout(
     model: str | pathlib.Path | None = None,
     quiet: bool = False,
     trajectory: str = "quintic",
+    end: str = "target",
 ) -> dict[str, Any]:
     """Run episodes and print the table; return the figures.
 
@@ -131,13 +132,19 @@ def rollout(
         Do not print the table.
     trajectory : {"quintic", "spline"}
         The env's trajectory family (the reference policy follows it; the other policies are quintic-only).
+    end : {"target", "action"}
+        Where the env's motions end (``HFMEnv(end=...)``): IK(pc), or an end the action carries
+        (the reference policy only).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
-    if trajectory != "quintic" and policy != "reference":
-        raise ValueError(f"policy {policy!r} acts with the quintic; with trajectory {trajectory!r} use 'reference'")
+    if (trajectory != "quintic" or end != "target") and policy != "reference":
+        raise ValueError(
+            f"policy {policy!r} acts with the quintic to IK(pc); with trajectory {trajectory!r} and end {end!r} "
+            "use 'reference'"
+        )
     mode = "rgb_array" if video else None
-    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, render_mode=mode, trajectory=trajectory)
+    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, render_mode=mode, trajectory=trajectory, end=end)
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     success, margins, costs, steps = [], [], [], 0
@@ -191,7 +198,7 @@ def rollout(
     if not quiet:
         print(
             f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), difficulty {difficulty}, "
-            f"trajectory {trajectory}"
+            f"trajectory {trajectory}, end {end}"
         )
         print("| figure | value |\n|---|---|")
         print(f"| success rate | {100 * out['success']:.1f} % |")

@@ -12,7 +12,7 @@ from training.cli.options import pick
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from training.rollout import rollout
 
-    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory")
+    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end")
     out = rollout(args.policy, quiet=args.json, **opts)
     if args.json:
         from hfm_env.strict_json import dumps
@@ -30,7 +30,7 @@ def summary_json(out: dict, policy: str, episodes: int, seed: int, **settings: o
     arrivals, null when none), ``latency_ms`` {``median``, ``p99``}, ``steps_per_s`` (env.step
     only), ``episodes``, ``seeds`` (the list), ``failed_seeds``, ``paths`` (the reference
     policy's periods by planning path, else null) and the settings (``policy``, ``difficulty``,
-    ``trajectory``, ``model``).
+    ``trajectory``, ``end``, ``model``).
     """
     return {
         "success_rate": out["success"],
@@ -121,5 +121,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--video", help="write the first episode as an animated GIF (headless: MUJOCO_GL=egl)")
     p.add_argument("--trajectory", choices=["quintic", "spline"], default="quintic", help="the env's trajectory family")
+    p.add_argument(
+        "--end",
+        choices=["target", "action"],
+        default="target",
+        help="where the env's motions end: IK(pc) (default) or an end the action carries (reference policy)",
+    )
     p.add_argument("--json", action="store_true", help="print one strict JSON object instead of the table")
     p.set_defaults(func=_cmd_rollout)
