@@ -178,3 +178,15 @@ def test_bench_compare_peer_rows(planner):
     text = peer_rows.markdown(list(rows.values()), 5)
     for name in peer_rows.METHODS:
         assert f"| set | {name} |" in text
+
+
+def test_bench_reach_bounds_are_ordered(capsys):
+    """Nothing beats the bang-bang bound, and the spline (which contains the quintic) fits at least as often."""
+    from training.bench.reach import bench_reach
+
+    out = bench_reach(episodes=3, seed=600000, difficulties=(3,))
+    text = capsys.readouterr().out
+    assert "| bang-bang time" in text and "| spline, verified time-optimal" in text
+    bb, q, s = (out[(3, r)] for r in ("bang-bang", "quintic", "spline"))
+    assert bb["ok"] >= s["ok"] >= q["ok"]
+    assert bb["slack"] >= s["slack"] - 1e-9 and s["slack"] >= q["slack"] - 1e-9

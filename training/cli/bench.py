@@ -47,6 +47,14 @@ def _cmd_time(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reach(args: argparse.Namespace) -> int:
+    from training.bench.reach import bench_reach
+
+    positive(args, "episodes")
+    bench_reach(**pick(args, "episodes", "seed"), difficulties=tuple(args.difficulties))
+    return 0
+
+
 def _cmd_env(args: argparse.Namespace) -> int:
     from training.bench.env import bench_env
 
@@ -78,7 +86,7 @@ def _qpsol(p: argparse.ArgumentParser) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its sub-commands to the ``hfm`` sub-parsers."""
-    bench = sub.add_parser("bench", help="benchmarks that print tables: nlp, paper, compare, time, env, soak")
+    bench = sub.add_parser("bench", help="benchmarks that print tables: nlp, paper, compare, time, reach, env, soak")
     benches = bench.add_subparsers(dest="what", metavar="BENCH", required=True)
 
     p = _add(benches, "nlp", "planner speed and optimality: compiled SQP, multi-start, SLSQP peer", _cmd_nlp)
@@ -125,6 +133,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=TIME_SEED, help=f"seed of the requests (default {TIME_SEED})")
     p.add_argument(
         "--toppra-inputs", dest="toppra_inputs", type=int, default=100, help="TOPP-RA on the first N (default 100)"
+    )
+
+    p = _add(benches, "reach", "upper bounds on HFM-v0 success: can the arm make each reach at all?", _cmd_reach)
+    p.add_argument("--episodes", type=int, default=200, help="episodes per difficulty (default 200)")
+    p.add_argument("--seed", type=int, default=600000, help="first seed (default 600000)")
+    p.add_argument(
+        "--difficulties", type=int, nargs="+", choices=[0, 1, 2, 3], default=[2, 3], help="difficulties (default 2 3)"
     )
 
     p = _add(benches, "env", "HFM-v0 steps per second, random actions and the reference policy", _cmd_env)
