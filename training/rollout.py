@@ -111,6 +111,7 @@ def rollout(
     quiet: bool = False,
     trajectory: str = "quintic",
     end: str = "target",
+    shield: bool = False,
 ) -> dict[str, Any]:
     """Run episodes and print the table; return the figures.
 
@@ -135,6 +136,9 @@ def rollout(
     end : {"target", "action"}
         Where the env's motions end (``HFMEnv(end=...)``): IK(pc), or an end the action carries
         (the reference policy only).
+    shield : bool
+        Run the policy through :class:`training.shield.SafetyShield`: every action verified, an
+        unsafe one replaced; the figures add the interventions per episode.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
@@ -145,6 +149,11 @@ def rollout(
         )
     mode = "rgb_array" if video else None
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, render_mode=mode, trajectory=trajectory, end=end)
+    if shield:
+        from training.shield import SafetyShield
+
+        env = SafetyShield(env)
+    interventions: list[dict[str, int]] = []
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     success, margins, costs, steps = [], [], [], 0
@@ -172,6 +181,8 @@ def rollout(
             if video and ep == 0:
                 frames.append(env.render())
         success.append(bool(info["is_success"]))
+        if shield:
+            interventions.append({k: v for k, v in info["shield"].items() if k != "intervention"})
         if info["arrived"]:
             margins.append(info["arrival_margin"])
         costs.append(cost)
@@ -195,24 +206,15 @@ def rollout(
     }
     if hasattr(pol, "paths"):
         out["paths"] = dict(sorted(pol.paths.items()))
+    if shield:
+        out["interventions"] = {k: float(np.mean([i[k] for i in interventions])) for k in interventions[0]}
     if not quiet:
-        print(
-            f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), difficulty {difficulty}, "
-            f"trajectory {trajectory}, end {end}"
+        _print_table(
+            out,
+            f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
+            f"difficulty {difficulty}, trajectory {trajectory}, end {end}"
+            + (", through the safety shield" if shield else ""),
         )
-        print("| figure | value |\n|---|---|")
-        print(f"| success rate | {100 * out['success']:.1f} % |")
-        for k, v in out["violations"].items():
-            print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
-        print(f"| steps in violation of any kind per episode (each step once) | {out['unsafe_steps']:.2f} |")
-        print(f"| arrival margin, median over arrivals (s) | {out['arrival_margin']:.3f} |")
-        print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
-        print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")
-        print(f"| env steps per second (env.step only) | {out['env_steps_per_s']:.0f} |")
-        print(f"| episodes with any violation | {out['episodes_with_violations']} |")
-        if "paths" in out:
-            print(f"| planning paths (periods) | {', '.join(f'{k} {v}' for k, v in out['paths'].items())} |")
-        print(f"failed seeds: {out['failed_seeds']}")
     if video and frames:
         from PIL import Image
 
@@ -222,3 +224,24 @@ def rollout(
         images[0].save(path, save_all=True, append_images=images[1:], duration=40, loop=0)
         print(f"wrote {path} ({len(images)} frames)", file=sys.stderr if quiet else sys.stdout)
     return out
+
+
+def _print_table(out: dict[str, Any], title: str) -> None:
+    """Print :func:`rollout`'s figures as a markdown table under ``title``."""
+    print(title)
+    print("| figure | value |\n|---|---|")
+    print(f"| success rate | {100 * out['success']:.1f} % |")
+    for k, v in out["violations"].items():
+        print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
+    print(f"| steps in violation of any kind per episode (each step once) | {out['unsafe_steps']:.2f} |")
+    print(f"| arrival margin, median over arrivals (s) | {out['arrival_margin']:.3f} |")
+    print(f"| mean cost F of the executed motion | {out['cost']:.3f} |")
+    print(f"| planning latency median / p99 (ms) | {out['latency_ms'][0]:.3f} / {out['latency_ms'][1]:.3f} |")
+    print(f"| env steps per second (env.step only) | {out['env_steps_per_s']:.0f} |")
+    print(f"| episodes with any violation | {out['episodes_with_violations']} |")
+    if "interventions" in out:
+        kinds = ", ".join(f"{k} {v:.2f}" for k, v in out["interventions"].items())
+        print(f"| shield interventions per episode (periods) | {kinds} |")
+    if "paths" in out:
+        print(f"| planning paths (periods) | {', '.join(f'{k} {v}' for k, v in out['paths'].items())} |")
+    print(f"failed seeds: {out['failed_seeds']}")

@@ -12,7 +12,7 @@ from training.cli.options import pick
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from training.rollout import rollout
 
-    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end")
+    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end", "shield")
     out = rollout(args.policy, quiet=args.json, **opts)
     if args.json:
         from hfm_env.strict_json import dumps
@@ -29,7 +29,8 @@ def summary_json(out: dict, policy: str, episodes: int, seed: int, **settings: o
     step once), ``episodes_with_violations``, ``mean_cost``, ``arrival_margin_s`` (median over
     arrivals, null when none), ``latency_ms`` {``median``, ``p99``}, ``steps_per_s`` (env.step
     only), ``episodes``, ``seeds`` (the list), ``failed_seeds``, ``paths`` (the reference
-    policy's periods by planning path, else null) and the settings (``policy``, ``difficulty``,
+    policy's periods by planning path, else null), ``interventions`` (with ``--shield``: the
+    shield's interventions per episode by kind, else null) and the settings (``policy``, ``difficulty``,
     ``trajectory``, ``end``, ``model``).
     """
     return {
@@ -45,6 +46,7 @@ def summary_json(out: dict, policy: str, episodes: int, seed: int, **settings: o
         "seeds": list(range(seed, seed + episodes)),
         "failed_seeds": out["failed_seeds"],
         "paths": out.get("paths"),
+        "interventions": out.get("interventions"),
         "policy": policy,
         **{k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in settings.items() if k != "video"},
     }
@@ -126,6 +128,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["target", "action"],
         default="target",
         help="where the env's motions end: IK(pc) (default) or an end the action carries (reference policy)",
+    )
+    p.add_argument(
+        "--shield", action="store_true", help="run the policy through the safety shield (training/shield.py)"
     )
     p.add_argument("--json", action="store_true", help="print one strict JSON object instead of the table")
     p.set_defaults(func=_cmd_rollout)

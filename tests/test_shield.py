@@ -1,0 +1,95 @@
+"""The safety shield (training/shield.py): unsafe actions are replaced by verified motions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hfm_env  # noqa: F401  (registers the env)
+from planners.reference import ReferencePolicy
+from training.shield import INTERVENTIONS, SafetyShield
+
+
+def _executed_is_verified(shield: SafetyShield, state: tuple[np.ndarray, np.ndarray, np.ndarray], executed) -> bool:
+    """Re-check, independently of the shield's decision, the motion it executed from ``state``."""
+    u = shield.env.unwrapped
+    q, qd, end = state
+    pb = shield.request(end)
+    assert pb is not None and np.allclose(pb.q0, q) and np.allclose(pb.qd0, qd)
+    params = u.to_params(executed)
+    return (
+        u.carries(params)
+        and shield.planner.verifier.check(
+            shield.planner.family.trajectory(shield.planner.family.from_params(params), pb.q0, pb.qd0, pb.qc), pb
+        ).feasible
+    )
+
+
+@pytest.mark.parametrize("family", ["quintic", "spline"])
+def test_the_shield_replaces_an_unsafe_action_by_a_verified_motion(family):
+    env = SafetyShield(gym.make("hfm_env/HFM-v0", trajectory=family))
+    _, info = env.reset(seed=4)
+    assert info["shield"] == {"intervention": None, **dict.fromkeys(INTERVENTIONS, 0)}
+    u = env.unwrapped
+    bad = np.ones(env.action_space.shape, np.float32)  # far beyond the limits
+    bad[-1] = -1.0  # in the shortest time
+    q, qd = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
+    pb = env.request(u.to_end(bad))
+    assert not env.verified(pb, u.to_params(bad))  # the agent's motion breaks a limit
+    _, _, _, _, info = env.step(bad)
+    kind = info["shield"]["intervention"]
+    assert kind in ("refined", "fallback") and info["shield"][kind] == 1
+    assert not np.allclose(env.last_executed, bad)
+    env2 = SafetyShield(gym.make("hfm_env/HFM-v0", trajectory=family))
+    env2.reset(seed=4)
+    assert _executed_is_verified(env2, (q, qd, u.to_end(bad)), env.last_executed)
+    assert info["violations"] == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+
+
+def test_a_verified_action_passes_unchanged_and_an_episode_stays_safe():
+    env = SafetyShield(gym.make("hfm_env/HFM-v0", difficulty=1))
+    obs, _ = env.reset(seed=2)
+    ref = ReferencePolicy(env)
+    action, _ = ref.predict(obs)
+    assert ref.paths == {"refine": 1}  # a verified plan
+    _, _, _, _, info = env.step(action)
+    assert info["shield"]["intervention"] is None
+    np.testing.assert_array_equal(env.last_executed, action)
+    rng = np.random.default_rng(0)
+    unsafe, done = 0, False
+    while not done:  # random actions, shielded: nothing unverified is executed
+        obs, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        unsafe += info["unsafe_steps"]
+        done = terminated or truncated
+        assert info["shield"]["unverified"] == 0
+    assert unsafe == 0 and info["shield"]["refined"] + info["shield"]["fallback"] > 0
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_the_shield_passes_the_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = SafetyShield(gym.make("hfm_env/HFM-v0"))
+    check_env(env.unwrapped, skip_render_check=True)
+    check_env(env, skip_render_check=True)
+    sb3_check_env(env, warn=True)
+
+
+def test_rollout_through_the_shield_reports_its_interventions(capsys):
+    import json
+
+    from hfm_checkpoints import path as checkpoint
+
+    from training.cli import main
+
+    args = ["rollout", "--policy", "sb3", "--model", str(checkpoint("ppo_hfm.zip")), "--episodes", "1", "--seed", "3"]
+    assert main([*args, "--shield", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["interventions"]) == set(INTERVENTIONS) and doc["episodes"] == 1
+    assert doc["interventions"]["unverified"] == 0.0
+    assert doc["unsafe_steps"] == 0.0  # the agent alone breaks limits on this seed; shielded it does not
+    assert main([*args, "--json"]) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert alone["interventions"] is None and alone["unsafe_steps"] > 0

@@ -1,0 +1,143 @@
+"""A safety shield for HFM-v0: every action passes through the planner's verifier first.
+
+:class:`SafetyShield` wraps ``hfm_env/HFM-v0`` (either trajectory family, either end mode).
+Before each step it builds the motion the action commands, from the arm's measured state
+(joint angles clipped to their range, speeds to their limit) to the action's end (IK(pc), or
+the action's own end with ``end="action"``), and checks it in continuous time against every
+limit: joint range, speed, acceleration, torque, ISO tip speed, |qdd(tf)| <= a_s, tf <= 3 s
+and the keep-out of SP (unless the button already is in SP), with the verifier of
+:class:`planners.optimal.OptimalPlanner`. Then:
+
+* the motion verifies: the action is executed unchanged;
+* it does not: the feasibility refinement of that same action (one local solve from it,
+  objective removed, paper Eq. 27), executed when it verifies and the action carries it
+  (``refined``);
+* else the reference policy's answer for the observation (:class:`planners.reference.ReferencePolicy`,
+  which tries refinements, the global solve, continuations and slow motions, each verified)
+  (``fallback``). If even that is unverified, the step counts as ``unverified``.
+
+``info["shield"]`` holds the step's intervention (``None``, ``"refined"``, ``"fallback"`` or
+``"unverified"``) and the episode's counts so far. The shield is a ``gymnasium.Wrapper``, so
+stable-baselines3 trains through it like through the env; its work is the planner's, about
+0.3 ms a step when the action verifies and a few ms when it refines.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hfm_env.model import TIP_SITE
+from hfm_env.spec import TF_RANGE
+from planners.optimal import OptimalPlanner
+from planners.problem import PlannerConfig, Problem
+from planners.reference import ONLINE_MAX_ITER, ReferencePolicy
+
+#: the interventions, in the order they are tried
+INTERVENTIONS = ("refined", "fallback", "unverified")
+
+
+class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Verify every action of an HFM-v0 env; replace one that fails by a verified motion.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        ``hfm_env/HFM-v0`` (possibly wrapped).
+    planner : OptimalPlanner, optional
+        Its verifier and refinement; default the reference policy's settings in the env's
+        family (SQP iteration limit 20, tf >= 0.1 s).
+    fallback : ReferencePolicy, optional
+        The verified fallback; default a reference policy on the same env and planner.
+    """
+
+    def __init__(self, env: gym.Env, planner: OptimalPlanner | None = None, fallback: Any = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # a re-created shield takes the default planner
+        gym.Wrapper.__init__(self, env)
+        u = env.unwrapped
+        family = getattr(u, "trajectory", "quintic")
+        self.planner = planner or OptimalPlanner(
+            config=PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=family)
+        )
+        self.fallback = fallback or ReferencePolicy(env, planner=self.planner)
+        self.counts = dict.fromkeys(INTERVENTIONS, 0)
+        self._obs: np.ndarray | None = None
+        self._tip_site = u.model.site(TIP_SITE).id
+        #: the action the last step executed (float32, in [-1, 1])
+        self.last_executed: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._obs = obs
+        self.fallback.reset()
+        self.counts = dict.fromkeys(INTERVENTIONS, 0)
+        info["shield"] = {"intervention": None, **self.counts}
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        executed, kind = self.shielded(action)
+        self.last_executed = np.asarray(executed, dtype=np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        self._obs = obs
+        if kind is not None:
+            self.counts[kind] += 1
+        info["shield"] = {"intervention": kind, **self.counts}
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ the check
+    def request(self, end: np.ndarray) -> Problem | None:
+        """The request the commanded motion must satisfy: from the measured state to ``end``
+        (rad), tf <= ``TF_RANGE[1]``, the env's beta and alpha, the keep-out unless the button
+        is already in SP; None when the state is not a valid request."""
+        u = self.env.unwrapped
+        prm = self.planner.params
+        q = np.clip(u.data.qpos[:3], prm.q_min, prm.q_max)
+        qd = np.clip(u.data.qvel[:3], -prm.qd_max, prm.qd_max)
+        tip = u.data.site_xpos[self._tip_site]
+        try:
+            return Problem.make(
+                q,
+                end,
+                qd0=qd,
+                beta=u.beta,
+                alpha=u.alpha,
+                t_max=TF_RANGE[1],
+                params=prm,
+                keep_out=not bool(prm.panel.in_prohibited(tip)),
+            )
+        except ValueError:
+            return None
+
+    def verified(self, pb: Problem | None, params: np.ndarray) -> bool:
+        """Whether the action carries ``params`` unclipped and their motion passes the verifier."""
+        u = self.env.unwrapped
+        if pb is None or not u.carries(params):
+            return False
+        return bool(self.planner.verify(pb, self.planner.family.from_params(params)).feasible)
+
+    def shielded(self, action: Any) -> tuple[np.ndarray, str | None]:
+        """The action to execute instead of ``action`` and the intervention (None: unchanged)."""
+        u = self.env.unwrapped
+        a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
+            return np.asarray(action), None  # the env raises its ValueError naming the action
+        params, end = u.to_params(a), u.to_end(a)
+        pb = self.request(end)
+        if self.verified(pb, params):
+            return a, None
+        if pb is not None:
+            guess = params.copy()
+            guess[-1] = min(max(guess[-1], TF_RANGE[0]), TF_RANGE[1])
+            res = self.planner.refine(pb, guess, mode="feasibility")
+            if res.feasible and self.verified(pb, res.params):
+                return self._action(res.params, end), "refined"
+        paths = dict(self.fallback.paths)
+        fb, _ = self.fallback.predict(self._obs)
+        path = next((k for k, v in self.fallback.paths.items() if v != paths.get(k, 0)), "")
+        return np.asarray(fb), "unverified" if path.endswith("-unverified") else "fallback"
+
+    def _action(self, params: np.ndarray, end: np.ndarray) -> np.ndarray:
+        u = self.env.unwrapped
+        return u.to_action(params, end=end) if getattr(u, "end", "target") == "action" else u.to_action(params)
