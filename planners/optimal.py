@@ -453,6 +453,38 @@ class OptimalPlanner:
             res = self._refine_as_quintic(problem, self.family.from_params(guess), mode, res, t0)
         return res
 
+    def refine_as_quintic(self, problem: Problem, guess: Any, mode: str = "feasibility") -> PlanResult:
+        """Refine within the quintic: for a family that contains it, the quintic's refinement of
+        the guess's quintic shadow, as this family's parameters (verified); :meth:`refine` otherwise.
+
+        The reference policy settles this way: a least-power receding-horizon request (beta 0,
+        0.3 s) in the spline's own space let the optimum postpone its motion, so that the button
+        still moved faster than 0.05 m/s at contact (seeds 600003 and 600027, difficulty 2).
+
+        Parameters
+        ----------
+        problem : Problem
+            The request.
+        guess : array_like
+            This family's parameter vector.
+        mode : {"feasibility", "full"}
+            As for :meth:`refine`.
+        """
+        if not hasattr(self.family, "quintic_shadow"):
+            return self.refine(problem, guess, mode=mode)
+        guess = np.asarray(guess, dtype=float)
+        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)) or not guess[-1] > 0:
+            raise ValueError(f"guess must be {self.family.n_vars} finite numbers with tf > 0; got {guess!r}")
+        failed = PlanResult(
+            status=Status.INFEASIBLE,
+            feasible=False,
+            problem=problem,
+            method="quintic shadow",
+            reason="the quintic's refinement of the guess's quintic shadow is not verified",
+            family=self.family.name,
+        )
+        return self._refine_as_quintic(problem, self.family.from_params(guess), mode, failed, time.perf_counter())
+
     def _refine_as_quintic(
         self, problem: Problem, z0: np.ndarray, mode: str, failed: PlanResult, t0: float
     ) -> PlanResult:

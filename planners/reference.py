@@ -568,7 +568,11 @@ class ReferencePolicy:
             return None
         guess = guess.copy()
         guess[-1] = min(max(guess[-1], TF_MIN), pb.t_max)
-        return self._executable(self.planner.refine(pb, guess, mode=self.mode))
+        # settling (least power, receding horizon): within the quintic, which a containing family
+        # represents exactly (OptimalPlanner.refine_as_quintic says why)
+        settle_as_quintic = self._settled and self.planner.family.name != QUINTIC.name
+        refine = self.planner.refine_as_quintic if settle_as_quintic else self.planner.refine
+        return self._executable(refine(pb, guess, mode=self.mode))
 
     def _executable(self, res: Any) -> Any:
         """A verified plan counts only if the action can carry it unclipped (else

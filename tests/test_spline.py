@@ -234,3 +234,23 @@ def test_a_diverging_spline_refinement_falls_back_on_the_quintic_refinement():
     assert res.cost == pytest.approx(rq.cost, rel=1e-9)  # the same motion as the quintic's result
     t = np.linspace(0.0, rq.tf, 101)
     np.testing.assert_allclose(res.trajectory.evaluate(t), rq.trajectory.evaluate(t), atol=1e-9)
+
+
+def test_refine_as_quintic_is_the_quintics_refinement_in_spline_parameters():
+    from planners.optimal import OptimalPlanner
+
+    d = DIVERGING
+    pb = Problem.make(d["q0"], d["qc"], qd0=d["qd0"], t_max=0.3, beta=0.0, keep_out=True)  # a settle request
+    spline = OptimalPlanner(config=PlannerConfig(max_iter=20, tf_min=0.1, family="spline"))
+    quintic = OptimalPlanner(config=PlannerConfig(max_iter=20, tf_min=0.1))
+    c = np.array(d["guess"])
+    c[-1] = 0.3
+    res = spline.refine_as_quintic(pb, spline.family.adopt(c, pb.q0, pb.qd0, pb.qc), mode="full")
+    rq = quintic.refine(pb, c, mode="full")
+    assert res.feasible and rq.feasible and res.params.shape == (16,)
+    t = np.linspace(0.0, rq.tf, 51)
+    np.testing.assert_allclose(res.trajectory.evaluate(t), rq.trajectory.evaluate(t), atol=1e-9)
+    same = quintic.refine_as_quintic(pb, c, mode="full")  # the quintic itself: its refinement
+    np.testing.assert_array_equal(same.params, rq.params)
+    with pytest.raises(ValueError, match="guess must be 16 finite numbers"):
+        spline.refine_as_quintic(pb, c)
