@@ -12,6 +12,11 @@ file                            what
 ``db_replan.npz``               re-planning optima of HFM-v0 (moving starts)
 ``neural_100x25.safetensors``   MLP regressor fitted to ``db_100x25.npz``
 ``neural_replan.safetensors``   MLP regressor fitted to ``db_replan.npz``
+``neural_beta.safetensors``     MLP regressor for every beta in [0, 1] (inputs q0, qd0, qc,
+                                t_max, beta), fitted to the database of
+                                ``hfm build-beta-db --n 50000 --workers 1 --out beta_50k.npz``
+                                (seed 5000; 6.7 MB, not shipped: rebuild it with that command)
+                                by ``hfm train-regressor --hidden 128,128,128 --epochs 2000``
 ``ppo_hfm.zip``                 stable-baselines3 PPO agent on HFM-v0
 ==============================  ====================================================
 """

@@ -236,6 +236,11 @@ class Quintic(TrajectoryFamily):
     def __init__(self, n_joints: int = 3) -> None:
         self.n_joints = n_joints
         self.n_vars = 2 * n_joints + 1
+        powers = np.zeros(self.n_vars)
+        powers[0:-1:2], powers[1:-1:2] = 2.0, 3.0
+        powers.setflags(write=False)
+        #: the power of tf in each entry of the scaled vector, z = C tf^k (2 for c2, 3 for c3, 0 for tf)
+        self.tf_powers = powers
 
     @staticmethod
     def scaled_coeffs(z: Any, q0: Any, qd0: Any, qc: Any, xp: Any = np) -> list[Any]:

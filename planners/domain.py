@@ -5,7 +5,10 @@ one objective, F = beta alpha tf + (1 - beta) P (paper Eq. 8-9), for one beta an
 alpha, and either one bound t_max with starts at rest (the paper's grid) or t_max
 and qd0 as inputs (the re-planning database). A predictor built on it (the
 classified regressions, a neural regressor trained on it) predicts optima of that
-objective only. :func:`domain_of` reads the settings back; :meth:`Domain.check`
+objective only. A database sampled over beta (:mod:`training.data.beta`) holds every
+beta in [0, 1] of one alpha: a network trained on it takes beta as an input
+(:attr:`Domain.beta` ``None``) and serves any beta in its range
+(:attr:`Domain.beta_range`). :func:`domain_of` reads the settings back; :meth:`Domain.check`
 raises a ``ValueError`` for a request of another objective (beta or alpha), and
 :meth:`Domain.outside` names the request inputs the database never held (a t_max
 other than its own, a start in motion), which a benchmark must state beside its
@@ -44,8 +47,9 @@ class Domain:
     ----------
     source : str
         Where the settings were read (a database or checkpoint file name).
-    beta : float
-        Weight of the time term (-).
+    beta : float or None
+        Weight of the time term (-); ``None``: beta is an input of the predictor, which then
+        accepts any beta in :attr:`beta_range`.
     alpha : float
         Time-term scale (1/s).
     t_max : float or None
@@ -55,24 +59,51 @@ class Domain:
     family : str
         Trajectory family of the predictions (:data:`hfm_env.trajectory.FAMILIES`; the
         database's ``meta["planner"]["family"]``, ``"quintic"`` where absent).
+    beta_range : (float, float) or None
+        Where beta is an input: the interval of beta (-) the database was sampled over
+        (``None``: [0, 1]).
+    t_max_range : (float, float) or None
+        Where t_max is an input and the database recorded it: the interval of t_max (s) it was
+        sampled over (a bound outside it is named by :meth:`outside`, not refused).
     """
 
     source: str
-    beta: float
+    beta: float | None
     alpha: float
     t_max: float | None
     moving: bool
     family: str = "quintic"
+    beta_range: tuple[float, float] | None = None
+    t_max_range: tuple[float, float] | None = None
+
+    @property
+    def betas(self) -> tuple[float, float]:
+        """The interval of beta (-) the predictor accepts: ``(beta, beta)``, or :attr:`beta_range` (default [0, 1])."""
+        if self.beta is not None:
+            return (self.beta, self.beta)
+        return self.beta_range or (0.0, 1.0)
 
     def describe(self) -> str:
         """One line for table headers, e.g. ``db_100x25.npz: beta 0.5, alpha 10, t_max 2 s, at rest``.
 
-        A family other than the quintic is named at the end (``..., at rest, spline family``).
+        A family other than the quintic is named at the end (``..., at rest, spline family``);
+        inputs are named with their ranges where recorded (``beta an input in [0, 1], ...,
+        t_max an input in [2, 3] s``).
         """
-        t = "t_max an input" if self.t_max is None else f"t_max {self.t_max:g} s"
+        if self.beta is None:
+            lo, hi = self.betas
+            b = f"beta an input in [{lo:g}, {hi:g}]"
+        else:
+            b = f"beta {self.beta:g}"
+        if self.t_max is not None:
+            t = f"t_max {self.t_max:g} s"
+        elif self.t_max_range is not None:
+            t = f"t_max an input in [{self.t_max_range[0]:g}, {self.t_max_range[1]:g}] s"
+        else:
+            t = "t_max an input"
         start = "moving starts" if self.moving else "at rest"
         family = "" if self.family == "quintic" else f", {self.family} family"
-        return f"{self.source}: beta {self.beta:g}, alpha {self.alpha:g}, {t}, {start}{family}"
+        return f"{self.source}: {b}, alpha {self.alpha:g}, {t}, {start}{family}"
 
     def check_planner(self, planner: Any) -> None:
         """Raise ``ValueError`` if ``planner`` cannot take the predictor's parameters.
@@ -110,19 +141,37 @@ class Domain:
         Raises
         ------
         ValueError
-            ``beta`` or ``alpha`` differs from the database's (naming both values).
+            ``beta`` or ``alpha`` differs from the database's (naming both values); for a
+            predictor that takes beta as an input, a beta outside :attr:`betas` (naming the range).
         """
         self.check_objective(problem.beta, problem.alpha)
 
     def check_objective(self, beta: float, alpha: float) -> None:
         """:meth:`check` for an objective given by its weights (beta: -, alpha: 1/s)."""
-        for name, got, want in (("beta", float(beta), self.beta), ("alpha", float(alpha), self.alpha)):
+        got_beta = float(beta)
+        if self.beta is None:
+            lo, hi = self.betas
+            if not lo - _TOL <= got_beta <= hi + _TOL:  # NaN is refused too
+                raise ValueError(
+                    f"beta = {got_beta!r} is outside what the predictor was built for: {self.describe()} "
+                    f"(allowed beta: [{lo!r}, {hi!r}])"
+                )
+        checks = [("alpha", float(alpha), self.alpha)]
+        if self.beta is not None:
+            checks.insert(0, ("beta", got_beta, self.beta))
+        for name, got, want in checks:
             if not _same(got, want):
                 raise ValueError(
                     f"{name} = {got!r} is outside what the predictor was built for: {self.describe()} "
                     f"(allowed {name}: {want!r}); use a predictor built for {name} = {got!r}, or "
                     "evaluate it at its own setting"
                 )
+
+    def _outside_beta(self, beta: float) -> bool:
+        lo, hi = self.betas
+        if self.beta is not None:
+            return not _same(beta, self.beta)
+        return not lo - _TOL <= float(beta) <= hi + _TOL
 
     def outside(self, problem: Problem) -> list[str]:
         """The request inputs the database never held (empty when the request is inside).
@@ -135,12 +184,20 @@ class Domain:
         Returns
         -------
         list of str
-            Among ``"beta"``, ``"alpha"``, ``"t_max"`` (a bound other than the database's
-            own) and ``"qd0"`` (a start in motion for a rest-to-rest database).
+            Among ``"beta"`` (another beta, or one outside :attr:`beta_range` where beta is an
+            input), ``"alpha"``, ``"t_max"`` (a bound other than the database's own, or one
+            outside :attr:`t_max_range` where t_max is an input) and ``"qd0"`` (a start in
+            motion for a rest-to-rest database).
         """
-        out = [name for name in ("beta", "alpha") if not _same(getattr(problem, name), getattr(self, name))]
+        out = ["beta"] if self._outside_beta(problem.beta) else []
+        if not _same(problem.alpha, self.alpha):
+            out.append("alpha")
         if self.t_max is not None and not _same(problem.t_max, self.t_max):
             out.append("t_max")
+        elif self.t_max is None and self.t_max_range is not None:
+            lo, hi = self.t_max_range
+            if not lo - _TOL <= float(problem.t_max) <= hi + _TOL:
+                out.append("t_max")
         if not self.moving and np.any(np.asarray(problem.qd0) != 0.0):
             out.append("qd0")
         return out
@@ -154,7 +211,9 @@ def domain_of(predictor: Any) -> Domain | None:
     predictor : Predictor or NeuralPredictor
         A fitted classified regression (its database's ``meta``) or a neural regressor
         (its checkpoint's metadata: ``beta``, ``alpha`` and, for inputs ``"q0,qc"``,
-        ``t_max`` of the database it was trained on).
+        ``t_max`` of the database it was trained on; for inputs that hold beta, no ``beta``
+        but ``beta_range`` and ``t_max_range``, the intervals its database was sampled over;
+        ``moving``: False where qd0 is an input but the database's starts were all at rest).
 
     Raises
     ------
@@ -166,12 +225,14 @@ def domain_of(predictor: Any) -> Domain | None:
         return domain_of_database(db)
     if hasattr(predictor, "meta") and hasattr(predictor, "inputs"):  # a neural regressor
         meta, inputs = predictor.meta, predictor.inputs
+        features = str(inputs).split(",")
         return _from_meta(
             meta,
             str(meta.get("database", "checkpoint")),
-            None if "t_max" in inputs else meta.get("t_max"),
-            "qd0" in inputs,
+            None if "t_max" in features else meta.get("t_max"),
+            "qd0" in features and bool(meta.get("moving", True)),  # a database of rest starts records False
             str(meta.get("family", "quintic")),
+            beta_input="beta" in features,
         )
     return None
 
@@ -182,15 +243,35 @@ def domain_of_database(db: Any) -> Domain:
     return _from_meta(db.meta, source, db.meta.get("t_max"), False, str(getattr(db, "family", "quintic")))
 
 
-def _from_meta(meta: dict[str, Any], source: str, t_max: Any, moving: bool, family: str = "quintic") -> Domain:
-    missing = [k for k in ("beta", "alpha") if meta.get(k) is None]
+def _interval(meta: dict[str, Any], key: str, source: str) -> tuple[float, float] | None:
+    value = meta.get(key)
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source} records {key} = {value!r}; expected [low, high]") from exc
+    return lo, hi
+
+
+def _from_meta(
+    meta: dict[str, Any],
+    source: str,
+    t_max: Any,
+    moving: bool,
+    family: str = "quintic",
+    beta_input: bool = False,
+) -> Domain:
+    missing = [k for k in (("alpha",) if beta_input else ("beta", "alpha")) if meta.get(k) is None]
     if missing:
         raise ValueError(f"{source} does not record {', '.join(missing)}; rebuild or retrain it with this version")
     return Domain(
         source=source,
-        beta=float(meta["beta"]),
+        beta=None if beta_input else float(meta["beta"]),
         alpha=float(meta["alpha"]),
         t_max=None if t_max is None else float(t_max),
         moving=moving,
         family=family,
+        beta_range=_interval(meta, "beta_range", source) if beta_input else None,
+        t_max_range=_interval(meta, "t_max_range", source) if t_max is None else None,
     )

@@ -135,12 +135,13 @@ def evaluate(
             np.array([p.qc for p in problems]),
             qd0=np.array([p.qd0 for p in problems]),
             t_max=np.array([p.t_max for p in problems]),
+            beta=np.array([p.beta for p in problems]),
         )
         tr[:] = 1e3 * (time.perf_counter() - t0) / n
     for i, pb in enumerate(problems):
         t0 = time.perf_counter()
         if guesses is None:
-            c = np.asarray(predictor.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max), dtype=float)
+            c = np.asarray(predictor.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max, beta=pb.beta), dtype=float)
             tr[i] = 1e3 * (time.perf_counter() - t0)
         else:
             c = np.asarray(guesses[i], dtype=float)

@@ -181,7 +181,7 @@ class ReferencePolicy:
     refine : {"feasibility", "full"}
         Refinement each period (``"full"``: warm-started full objective).
     predictor : optional
-        A fitted predictor with ``predict(q0, qc, qd0=, t_max=)`` (CMR or
+        A fitted predictor with ``predict(q0, qc, qd0=, t_max=, beta=)`` (CMR or
         :class:`planners.predictors.neural.NeuralPredictor`); default: ``method`` fitted on ``db``.
     planner : OptimalPlanner, optional
         Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER`` and
@@ -413,7 +413,7 @@ class ReferencePolicy:
             )
         except ValueError:
             return Request(inp, phase, t_max, beta, None, None, None, False)
-        predicted = np.asarray(self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max), dtype=float)
+        predicted = np.asarray(self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max, beta=beta), dtype=float)
         guess = self._better_guess(pb, shifted, predicted)
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
         # (and a late plan, time-optimal, still running longer than the deadline says the same)

@@ -25,8 +25,8 @@ def test_help_lists_subcommands(capsys):
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     commands = set(sub.choices)
     assert commands == {
-        "info", "sample", "workspace", "solve", "build-db", "build-replan-db", "plan", "table5", "calibrate",
-        "curves", "bench", "rollout", "train-regressor", "train-rl",
+        "info", "sample", "workspace", "solve", "build-db", "build-replan-db", "build-beta-db", "plan", "table5",
+        "calibrate", "curves", "bench", "rollout", "train-regressor", "train-rl",
     }  # fmt: skip
     listed = {line.split()[0] for line in out.splitlines() if line.startswith("    ") and line.split()}
     assert commands <= listed  # each command has its own help line
@@ -107,7 +107,7 @@ def test_each_bench_is_a_subcommand_with_its_own_options(capsys):
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     bench = sub.choices["bench"]
     benches = next(a for a in bench._actions if isinstance(a, argparse._SubParsersAction)).choices
-    assert set(benches) == {"nlp", "paper", "compare", "time", "reach", "env", "soak"}
+    assert set(benches) == {"nlp", "paper", "compare", "time", "reach", "env", "soak", "beta"}
     options = {name: {o for a in p._actions for o in a.option_strings} for name, p in benches.items()}
     assert "--inputs" in options["paper"] and "--inputs" not in options["nlp"]
     assert "--requests" in options["soak"] and not any("--requests" in options[b] for b in ("nlp", "paper", "env"))

@@ -288,7 +288,9 @@ def dataclasses_replace_y(net, tf_mean):
 
 def test_bad_networks_and_inputs_are_refused():
     w = [(np.zeros((6, 7)), np.zeros(7))]
-    with pytest.raises(ValueError, match=r"^inputs must be one of \['q0,qc', 'q0,qd0,qc,t_max'\]; got 'q'$"):
+    with pytest.raises(
+        ValueError, match=r"^inputs must be one of \['q0,qc', 'q0,qd0,qc,t_max', 'q0,qd0,qc,t_max,beta'\]; got 'q'$"
+    ):
         NeuralPredictor(w, 0, 1, 0, 1, inputs="q")
     with pytest.raises(ValueError, match=r"^activation must be one of \['tanh', 'silu'\]; got 'relu'$"):
         NeuralPredictor(w, 0, 1, 0, 1, activation="relu")

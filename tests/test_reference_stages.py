@@ -56,7 +56,7 @@ class Scripted:
 class NaNPredictor:
     fitted, name = True, "nan"
 
-    def predict(self, q0, qc, qd0=None, t_max=None):
+    def predict(self, q0, qc, qd0=None, t_max=None, beta=None):
         return np.full(7, np.nan)
 
 
@@ -583,7 +583,7 @@ class Recording:
     def __init__(self):
         self.asked = []
 
-    def predict(self, q0, qc, qd0=None, t_max=None):
+    def predict(self, q0, qc, qd0=None, t_max=None, beta=None):
         self.asked.append((np.array(q0), np.array(qc), None if qd0 is None else np.array(qd0), t_max))
         return np.full(7, np.nan)
 

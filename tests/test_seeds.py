@@ -19,6 +19,13 @@ def test_request_draws_are_disjoint():
     assert not spline_tuning & (tune | test)
     assert tune == {2000, 2001, 2002} and test == {1000, 1001, 1002}
     assert not build & tune and not build & test and not tune & test
+    # the beta database (q0, qc, beta and t_max) and the test draw of hfm bench beta (q0, qc, t_max)
+    beta_build = set(seeds.sampler_seeds(seeds.BETA_DB_SEED))
+    beta_test = set(seeds.sampler_seeds(seeds.BETA_TEST_SEED))
+    beta_tune = set(seeds.sampler_seeds(seeds.BETA_TUNING_SEED))
+    others = build | tune | test | timing | spline_tuning
+    assert not beta_build & (others | beta_test | beta_tune) and not beta_test & (others | beta_tune)
+    assert not beta_tune & others
 
 
 def test_env_episode_ranges_are_disjoint():
@@ -45,3 +52,9 @@ def test_benches_default_to_the_held_out_seeds():
     assert sig_c.parameters["env_seed"].default == seeds.ENV_TEST_SEED
     assert sig_c.parameters["replan_seed"].default == seeds.REPLAN_TEST_SEED
     assert inspect.signature(replanning_requests).parameters["seed"].default == seeds.REPLAN_TEST_SEED
+    from training.bench.beta import bench_beta
+    from training.data.beta import build, sample_requests
+
+    assert inspect.signature(bench_beta).parameters["seed"].default == seeds.BETA_TEST_SEED
+    assert inspect.signature(build).parameters["seed"].default == seeds.BETA_DB_SEED
+    assert inspect.signature(sample_requests).parameters["seed"].default == seeds.BETA_DB_SEED

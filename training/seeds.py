@@ -13,6 +13,8 @@ from __future__ import annotations
 
 #: ``hfm build-db`` (the shipped 100 x 25, 60 x 15, 20 x 5 grids): sampler seeds 0 and 1
 GRID_DB_SEED = 0
+#: ``hfm build-beta-db`` (:mod:`training.data.beta`): q0 from 5000, qc from 5001, beta and t_max from 5002
+BETA_DB_SEED = 5000
 #: ``hfm build-replan-db``: HFM-v0 episodes 0-799 (difficulty 1)
 REPLAN_DB_EPISODES = range(0, 800)
 #: ``hfm train-rl``: 4 training envs seeded 0-3 (their later episodes continue those streams),
@@ -26,6 +28,11 @@ TEST_SEED = 1000
 TIME_SEED = 3000
 #: the draw on which the spline's number of pieces was chosen (30 pairs, sampler seeds 4100-4101)
 SPLINE_TUNING_SEED = 4100
+#: test draw of ``hfm bench beta`` (sampler seeds 6000-6002: q0, qc, t_max)
+BETA_TEST_SEED = 6000
+#: the draw on which the beta network's size and training were chosen (``hfm bench beta --seed 7000``;
+#: sampler seeds 7000-7002), never the test draw
+BETA_TUNING_SEED = 7000
 #: held-out HFM-v0 episodes whose reference-policy requests form the re-planning set of ``hfm bench compare``
 REPLAN_TEST_SEED = 100_000
 #: held-out HFM-v0 episodes of the env columns of ``hfm bench compare``

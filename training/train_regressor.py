@@ -1,9 +1,11 @@
 """``hfm train-regressor``: fit the neural regressor (PyTorch MLP) to a database of optima.
 
 Data: the verified entries of a paper database (``hfm build-db``; features
-(q0, qc)) or of a re-planning database (``training.data.replan``; features
-(q0, qd0, qc, t_max)). Features and outputs (the optima's parameters in the
-database's trajectory family: the paper's C for the quintic) are standardised;
+(q0, qc)), of a re-planning database (``training.data.replan``; features
+(q0, qd0, qc, t_max)) or of a database sampled over beta (``hfm build-beta-db``,
+``training.data.beta``; features (q0, qd0, qc, t_max, beta): one network for every
+beta). Features and outputs (the optima's parameters in the database's
+trajectory family: the paper's C for the quintic) are standardised;
 the loss is the mean squared error of the standardised outputs. A seeded
 split holds out ``val_frac`` of the entries; Adam with mini-batches, early
 stopping on the validation loss (the best epoch's weights are kept). On the
@@ -22,18 +24,80 @@ from typing import Any
 import numpy as np
 
 from hfm_env.model import limits_hash
+from hfm_env.trajectory import QUINTIC
 from planners.database import Database, ReplanDatabase, load_any
-from planners.predictors.neural import NeuralPredictor
+from planners.predictors.neural import OUTPUTS, NeuralPredictor
+
+
+def samples_beta(db: Database | ReplanDatabase) -> bool:
+    """Whether the database's beta varies by design: it was sampled over beta (``meta["kind"] == "beta"``).
+
+    Only such a database teaches a network the dependence on beta. The re-planning database
+    also holds two betas (the env's, and 0 for the settle requests), but its network is built
+    for the env's beta and keeps the features (q0, qd0, qc, t_max).
+    """
+    from training.data.beta import is_beta_database
+
+    return isinstance(db, ReplanDatabase) and is_beta_database(db)
 
 
 def dataset(db: Database | ReplanDatabase) -> tuple[np.ndarray, np.ndarray, str]:
-    """Features X (N, d), outputs Y (N, n) of the verified entries (n: the family's length), and the feature set."""
+    """Features X (N, d), outputs Y (N, n) of the verified entries (n: the family's length), and the feature set.
+
+    The feature set: ``"q0,qd0,qc,t_max,beta"`` (11) for a database sampled over beta
+    (:func:`samples_beta`), ``"q0,qd0,qc,t_max"`` (10) for a re-planning database,
+    ``"q0,qc"`` (6) for the paper's grid.
+    """
     if isinstance(db, ReplanDatabase):
         ok = db.valid
+        if samples_beta(db):
+            x = np.hstack([db.q0, db.qd0, db.qc, db.t_max[:, None], db.beta[:, None]])[ok]
+            return x, db.params[ok], "q0,qd0,qc,t_max,beta"
         x = np.hstack([db.q0, db.qd0, db.qc, db.t_max[:, None]])[ok]
         return x, db.params[ok], "q0,qd0,qc,t_max"
     i, j = np.nonzero(db.valid)
     return np.hstack([db.q0[i], db.qc[j]]), db.params[i, j], "q0,qc"
+
+
+def time_scale(params: np.ndarray) -> np.ndarray:
+    """Quintic C (N, 7) -> the ``"time-scaled"`` outputs z = (c2_j tf^2, c3_j tf^3, tf) (rad, rad, s).
+
+    The quintic's scaled vector (:meth:`hfm_env.trajectory.Quintic.from_params`).
+    """
+    return QUINTIC.from_params(params)
+
+
+def _outputs(db: Database | ReplanDatabase, outputs: str | None, y: np.ndarray) -> tuple[str, np.ndarray]:
+    """The outputs setting of :func:`train` (its default resolved) and the training targets for it."""
+    if outputs is None:
+        outputs = "time-scaled" if samples_beta(db) and db.family == "quintic" else "params"
+    if outputs not in OUTPUTS:
+        raise ValueError(f"outputs must be one of {list(OUTPUTS)}; got {outputs!r}")
+    if outputs == "params":
+        return outputs, y
+    if db.family != "quintic":
+        raise ValueError(f"time-scaled outputs are the quintic's C; the database's family is {db.family!r}")
+    return outputs, time_scale(y)
+
+
+def _objective_meta(db: Database | ReplanDatabase, inputs: str) -> dict[str, Any]:
+    """The objective (and, for rest-to-rest inputs, the bound) the database's optima are for.
+
+    A network of one beta records ``beta``; one with beta among its inputs records the
+    intervals its database was sampled over (``beta_range``, ``t_max_range``) and whether its
+    starts move (``moving``); ``t_max`` where it is not an input.
+    """
+    out: dict[str, Any] = {}
+    if "beta" in inputs.split(","):
+        assert isinstance(db, ReplanDatabase)
+        out["beta_range"] = [float(v) for v in db.meta["beta_range"]]
+        out["t_max_range"] = [float(v) for v in db.meta["t_max_range"]]
+        out["moving"] = bool(np.any(db.qd0 != 0.0))
+    else:
+        out["beta"] = float(db.meta["beta"])
+    if "t_max" not in inputs:
+        out["t_max"] = float(db.meta["t_max"])
+    return out
 
 
 def file_hash(path: str | pathlib.Path) -> str:
@@ -54,6 +118,7 @@ def train(
     val_frac: float = 0.1,
     weight_decay: float = 0.0,
     progress: bool = True,
+    outputs: str | None = None,
 ) -> tuple[NeuralPredictor, dict[str, Any]]:
     """Train the regressor; write ``out`` if given.
 
@@ -83,6 +148,12 @@ def train(
         Adam weight decay.
     progress : bool
         Show a tqdm progress bar.
+    outputs : {"params", "time-scaled"}, optional
+        What the network learns (:data:`planners.predictors.neural.OUTPUTS`): the parameters,
+        or (quintic only) C with c2_j scaled by tf^2 and c3_j by tf^3 (the motion's shape in
+        normalised time). Default: ``"time-scaled"`` for a database sampled over beta (its tf
+        spans 0.25-3 s, so C spans two orders of magnitude while the shape varies little),
+        ``"params"`` otherwise (the shipped networks of one beta).
 
     Returns
     -------
@@ -101,6 +172,7 @@ def train(
         raise ValueError(f"activation must be one of ['tanh', 'silu']; got {activation!r}")
     db = load_any(db_path)
     x, y, inputs = dataset(db)
+    outputs, y = _outputs(db, outputs, y)
     n = len(x)
     if n < 10:
         raise ValueError(f"database {str(db_path)!r} has {n} verified entries; training needs at least 10")
@@ -108,7 +180,9 @@ def train(
     perm = rng.permutation(n)
     n_val = max(1, round(val_frac * n))
     val, tr = perm[:n_val], perm[n_val:]
-    x_mean, x_std = x[tr].mean(axis=0), x[tr].std(axis=0) + 1e-8
+    x_mean, x_sd = x[tr].mean(axis=0), x[tr].std(axis=0)
+    # a constant feature (qd0 of a database of rest starts) is centred, not scaled: its weights stay finite
+    x_std = np.where(x_sd > 0.0, x_sd + 1e-8, 1.0)
     y_mean, y_std = y[tr].mean(axis=0), y[tr].std(axis=0) + 1e-8
 
     threads = torch.get_num_threads()
@@ -196,14 +270,13 @@ def train(
         "lr": float(lr),
         "batch": int(batch),
         "patience": int(patience),
-        # the objective (and, for rest-to-rest inputs, the bound) the database's optima are for
-        "beta": float(db.meta["beta"]),
         "alpha": float(db.meta["alpha"]),
         # the trajectory family of the outputs
         "family": db.family,
     }
-    if "t_max" not in inputs:
-        meta["t_max"] = float(db.meta["t_max"])
+    if outputs != "params":
+        meta["outputs"] = outputs
+    meta.update(_objective_meta(db, inputs))
     predictor = NeuralPredictor(
         weights=weights,
         x_mean=x_mean,

@@ -1,6 +1,7 @@
 """The contract every predictor of the optimal C meets.
 
-A predictor maps a request (q0, qc, and for the re-planning ones qd0 and t_max) to the
+A predictor maps a request (q0, qc, and for the re-planning ones qd0 and t_max; for one
+trained over the objective's weight, beta) to the
 paper's C = (c2_1, c3_1, ..., c2_3, c3_3, tf) in SI units, for one request ((3,) inputs,
 (7,) output) or a batch ((N, 3) inputs, (N, 7) output); a predictor built on a database of
 another trajectory family (``hfm build-db --family``) gives that family's parameter vector
@@ -39,7 +40,7 @@ class Predictor(Protocol):
         """Whether :meth:`predict` may be called."""
         ...
 
-    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
         """The paper's C (SI) of one request, (7,), or of a batch, (N, 7).
 
         Parameters
@@ -50,6 +51,10 @@ class Predictor(Protocol):
             Initial joint speeds (rad/s); predictors built from rest ignore it.
         t_max : float or array_like, optional
             Bound on tf (s); predictors built for one t_max ignore it or clip tf to it.
+        beta : float or array_like, optional
+            The objective's weight of the time term (-, in [0, 1]; one number, or (N,) for a
+            batch). Predictors built for one beta ignore it (their
+            :func:`planners.domain.domain_of` names it); those trained over beta need it.
         """
         ...
 
@@ -58,7 +63,7 @@ def check_predictor(predictor: Any) -> Predictor:
     """``predictor`` if it satisfies :class:`Predictor` and is fitted (ValueError otherwise)."""
     if not isinstance(predictor, Predictor):
         raise ValueError(
-            f"predictor must have name, fitted and predict(q0, qc, qd0=, t_max=); got {type(predictor).__name__}"
+            f"predictor must have name, fitted and predict(q0, qc, qd0=, t_max=, beta=); got {type(predictor).__name__}"
         )
     if not predictor.fitted:
         raise ValueError("the predictor must be fitted on a database first")

@@ -20,7 +20,7 @@ from hfm_env.validate import as_vectors, positive_array, positive_scalar
 
 
 class MinJerkPredictor:
-    """Fixed-time minimum-jerk quintic in the predictor interface (``predict(q0, qc, qd0=, t_max=)``).
+    """Fixed-time minimum-jerk quintic in the predictor interface (``predict(q0, qc, qd0=, t_max=, beta=)``).
 
     Parameters
     ----------
@@ -34,11 +34,12 @@ class MinJerkPredictor:
     def __init__(self, t_fixed: float | None = None) -> None:
         self.t_fixed = None if t_fixed is None else positive_scalar(t_fixed, "t_fixed", "s")
 
-    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
         """The paper's C (SI) of the minimum-jerk quintic, (7,) or (N, 7) (see :class:`.base.Predictor`).
 
-        ``qd0`` is ignored (the shape is the rest-to-rest one); ``t_max`` (s, default
-        :data:`hfm_env.spec.T_MAX`) is the motion time when ``t_fixed`` is not set.
+        ``qd0`` and ``beta`` are ignored (the shape is the rest-to-rest one, whatever the
+        objective); ``t_max`` (s, default :data:`hfm_env.spec.T_MAX`) is the motion time when
+        ``t_fixed`` is not set.
         """
         a, c = as_vectors(q0, "q0"), as_vectors(qc, "qc")
         if a.shape != c.shape:

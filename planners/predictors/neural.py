@@ -14,18 +14,25 @@ arrays, and one input costs a few matrix-vector products.
 Inputs (features, in this order):
 
 * ``"q0,qc"``: (q0, qc), rad, as the paper's database;
-* ``"q0,qd0,qc,t_max"``: also the initial speeds (rad/s) and the bound on tf (s).
+* ``"q0,qd0,qc,t_max"``: also the initial speeds (rad/s) and the bound on tf (s);
+* ``"q0,qd0,qc,t_max,beta"``: also the objective's weight beta (-), for a network trained
+  on a database sampled over beta (:mod:`training.data.beta`): one network for every beta
+  in [0, 1]; :meth:`NeuralPredictor.predict` then needs ``beta``.
 
 Outputs: the parameters of the trajectory family of the database it was trained on
 (the checkpoint's ``meta["family"]``, ``"quintic"`` where absent, as in the shipped
 checkpoints): the paper's C (c2_1, c3_1, c2_2, c3_2, c2_3, c3_3, tf) for the quintic,
 that family's parameter vector otherwise (e.g. 16 numbers for ``"spline"``), SI, with tf
-(the last) clipped to [``TF_MIN``, t_max].
+(the last) clipped to [``TF_MIN``, t_max]. A network whose ``meta["outputs"]`` is
+``"time-scaled"`` (:data:`OUTPUTS`; the beta network) gives (c2_j tf^2, c3_j tf^3, tf): the
+motion's shape in normalised time and its duration; :meth:`NeuralPredictor.predict` returns C,
+dividing by the clipped tf (a tf clipped to t_max keeps the predicted shape).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import pathlib
 from dataclasses import dataclass, field
@@ -38,10 +45,17 @@ from hfm_env import strict_json
 from hfm_env.spec import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
-from hfm_env.trajectory import make_family
+from hfm_env.trajectory import QUINTIC, make_family
 
 #: feature sets and their sizes
-INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10}
+INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10, "q0,qd0,qc,t_max,beta": 11}
+#: the feature sets that hold beta (-): predict() needs it
+BETA_INPUTS = ("q0,qd0,qc,t_max,beta",)
+#: what the network's last layer gives (checkpoint ``meta["outputs"]``): ``"params"``, the parameters
+#: themselves; ``"time-scaled"`` (quintic only), the quintic's scaled vector z = (c2_j tf^2, c3_j tf^3, tf)
+#: (:meth:`hfm_env.trajectory.Quintic.from_params`; rad: the motion's shape in normalised time
+#: s = t / tf, which varies little with tf), and tf
+OUTPUTS = ("params", "time-scaled")
 #: hidden-layer activations
 ACTIVATIONS = ("tanh", "silu")
 #: format of the checkpoint metadata
@@ -49,6 +63,8 @@ CHECKPOINT_FORMAT = 1
 #: the shipped checkpoints: trained on the 100 x 25 database, and on the re-planning one
 DEFAULT_MODEL = checkpoint("neural_100x25.safetensors")
 REPLAN_MODEL = checkpoint("neural_replan.safetensors")
+#: the shipped checkpoint trained on the database sampled over beta and t_max (``hfm build-beta-db``)
+BETA_MODEL = checkpoint("neural_beta.safetensors")
 
 
 def _silu(x: np.ndarray) -> np.ndarray:
@@ -97,6 +113,12 @@ class NeuralPredictor:
                 f"the network maps {self.weights[0][0].shape[0]} features to {self.weights[-1][0].shape[1]} "
                 f"outputs; inputs {self.inputs!r} need {INPUTS[self.inputs]} features to {n_out} outputs{family}"
             )
+        if self.outputs not in OUTPUTS:
+            raise ValueError(f"outputs must be one of {list(OUTPUTS)}; got {self.outputs!r}")
+        if self.outputs == "time-scaled" and self.family != "quintic":
+            raise ValueError(f"time-scaled outputs are the quintic's C; the network's family is {self.family!r}")
+        self._time_scaled = self.outputs == "time-scaled"
+        self._tf_powers = QUINTIC.tf_powers[:-1]  # z_i = C_i tf^k_i: C from z divides by tf^k_i
         self._act = np.tanh if self.activation == "tanh" else _silu
         # fold the input normalisation into the first layer and the output one into the last
         # C order first: the folding products must not depend on how the arrays were made
@@ -117,9 +139,19 @@ class NeuralPredictor:
         """The trajectory family of the outputs (``meta["family"]``; ``"quintic"`` where absent)."""
         return str(self.meta.get("family", "quintic"))
 
+    @property
+    def outputs(self) -> str:
+        """What the network's outputs are (``meta["outputs"]``, a key of :data:`OUTPUTS`; ``"params"`` where absent)."""
+        return str(self.meta.get("outputs", "params"))
+
     # ------------------------------------------------------------------ inference
-    def features(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
-        """The feature matrix (N, n_features) of requests (rad, rad/s, s)."""
+    @property
+    def uses_beta(self) -> bool:
+        """Whether beta is an input (:data:`BETA_INPUTS`): then :meth:`predict` needs ``beta``."""
+        return self.inputs in BETA_INPUTS
+
+    def features(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
+        """The feature matrix (N, n_features) of requests (rad, rad/s, s, -)."""
         a = np.atleast_2d(as_vectors(q0, "q0"))
         c = np.atleast_2d(as_vectors(qc, "qc"))
         if a.shape != c.shape:
@@ -128,9 +160,33 @@ class NeuralPredictor:
             return np.hstack([a, c])
         v = np.zeros_like(a) if qd0 is None else np.broadcast_to(np.atleast_2d(as_vectors(qd0, "qd0")), a.shape)
         t = np.broadcast_to(np.asarray(T_MAX if t_max is None else t_max, dtype=float).reshape(-1, 1), (len(a), 1))
-        return np.hstack([a, v, c, t])
+        if not self.uses_beta:
+            return np.hstack([a, v, c, t])
+        b = np.asarray(self._beta(beta), dtype=float)
+        if b.ndim == 1 and len(b) != len(a):
+            raise ValueError(f"beta must be one number or one per request ({len(a)}); got {len(b)} values")
+        return np.hstack([a, v, c, t, np.broadcast_to(b.reshape(-1, 1), (len(a), 1))])
 
-    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+    def _beta(self, beta: Any) -> Any:
+        """``beta`` as a float (one number) or a float array ((N,)), each in [0, 1]; ValueError naming it otherwise."""
+        if isinstance(beta, float | int) and 0.0 <= beta <= 1.0:  # the hot path: one request's beta
+            return float(beta)
+        if beta is None:
+            raise ValueError(
+                f"beta is an input of this network (inputs {self.inputs!r}): pass beta, a number in [0, 1] "
+                "or one per request (e.g. beta=problem.beta)"
+            )
+        try:
+            if isinstance(beta, str | bytes):
+                raise TypeError("a string is not a number")
+            b = np.asarray(beta, dtype=float)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"beta must be a number in [0, 1] or an (N,) array of them; got {beta!r}") from exc
+        if b.ndim > 1 or b.size == 0 or not (np.isfinite(b).all() and (b >= 0.0).all() and (b <= 1.0).all()):
+            raise ValueError(f"beta must be a number in [0, 1] or an (N,) array of them; got {beta!r}")
+        return b
+
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
         """Predicted parameters of one input, (n,), or of a batch, (N, n), tf last.
 
         See :class:`~planners.predictors.base.Predictor`; n is the length of :attr:`family`
@@ -138,17 +194,23 @@ class NeuralPredictor:
 
         ``qd0`` (rad/s, default zero) and ``t_max`` (s, default :data:`hfm_env.spec.T_MAX`)
         are inputs of the re-planning networks; ``t_max`` also clips tf to [``TF_MIN``, t_max].
+        ``beta`` (-, in [0, 1]; one number, or (N,) for a batch) is an input of the networks
+        trained over beta (:attr:`uses_beta`), which raise ``ValueError`` without it; the
+        others ignore it (they predict for their database's beta only, see
+        :func:`planners.domain.domain_of`).
         """
-        if t_max is not None:
+        if t_max is not None and not (isinstance(t_max, float) and 0.0 < t_max < math.inf):  # one number: valid
             t_max = positive_array(t_max, "t_max", "s")
+        if self.uses_beta:
+            beta = self._beta(beta)
         try:
             one = np.ndim(q0) == 1
         except ValueError:  # a ragged sequence: features() names it
             one = False
         if one:  # the hot path: no validation beyond shapes, no allocation of batches
-            x = self._one_features(q0, qc, qd0, t_max)
+            x = self._one_features(q0, qc, qd0, t_max, beta)
         else:
-            x = self.features(q0, qc, qd0, t_max)
+            x = self.features(q0, qc, qd0, t_max, beta)
         h = x
         last = len(self._layers) - 1
         for k, (w, b) in enumerate(self._layers):
@@ -158,25 +220,36 @@ class NeuralPredictor:
         hi = T_MAX if t_max is None else t_max
         if one:
             h[-1] = min(max(h[-1], TF_MIN), float(hi))
+            if self._time_scaled:  # Quintic.to_params in fewer array operations
+                h[:-1] /= h[-1] ** self._tf_powers
             return h
         h[:, -1] = np.clip(h[:, -1], TF_MIN, np.broadcast_to(np.asarray(hi, dtype=float), (len(h),)))
+        if self._time_scaled:
+            h[:, :-1] /= h[:, -1:] ** self._tf_powers
         return h
 
-    def _one_features(self, q0: Any, qc: Any, qd0: Any, t_max: Any) -> np.ndarray:
+    def _one_features(self, q0: Any, qc: Any, qd0: Any, t_max: Any, beta: Any = None) -> np.ndarray:
         replan = self.inputs != "q0,qc"
         try:
             a, c = np.asarray(q0, dtype=float), np.asarray(qc, dtype=float)
             v = np.asarray(qd0, dtype=float) if replan and qd0 is not None else np.zeros(3)
         except (TypeError, ValueError, OverflowError):
-            self.features(q0, qc, qd0, t_max)  # raises, naming the argument
+            self.features(q0, qc, qd0, t_max, beta)  # raises, naming the argument
             raise
         if a.shape != (3,) or c.shape != (3,):
             raise ValueError(f"q0 and qc must have shape (3,); got {a.shape} and {c.shape}")
         if v.shape != (3,):
             raise ValueError(f"qd0 must have shape (3,); got {v.shape}")
-        x = np.concatenate([a, v, c, [T_MAX if t_max is None else float(t_max)]]) if replan else np.concatenate([a, c])
+        if not replan:
+            x = np.concatenate([a, c])
+        elif self.uses_beta:
+            if np.ndim(beta) != 0:
+                raise ValueError(f"beta of one request must be one number in [0, 1]; got shape {np.shape(beta)}")
+            x = np.concatenate([a, v, c, [T_MAX if t_max is None else float(t_max), float(beta)]])
+        else:
+            x = np.concatenate([a, v, c, [T_MAX if t_max is None else float(t_max)]])
         if not np.isfinite(x).all():
-            self.features(q0, qc, qd0, t_max)  # raises, naming the non-finite argument
+            self.features(q0, qc, qd0, t_max, beta)  # raises, naming the non-finite argument
             raise ValueError(f"q0, qc and qd0 must be finite; got {q0!r}, {qc!r}, {qd0!r}")
         return x
 

@@ -82,16 +82,17 @@ class RegressionPredictor(abc.ABC):
         """The trajectory family of the predictions: the database's (``"quintic"`` before :meth:`fit`)."""
         return self.db.family if hasattr(self, "db") else "quintic"
 
-    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None) -> np.ndarray:
+    def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
         """Predicted parameters for one input (shape (n,)) or a batch ((N, n)); n = 7 for the quintic.
 
         Parameters
         ----------
         q0, qc : array_like
             Initial and objective joint angles (rad), (3,) or (N, 3).
-        qd0, t_max : optional
+        qd0, t_max, beta : optional
             Accepted for a common interface with :class:`planners.predictors.neural.NeuralPredictor`
-            and ignored: the database regression knows only (q0, qc).
+            and ignored: the database regression knows only (q0, qc), at its database's beta
+            (:func:`planners.domain.domain_of`).
 
         Returns
         -------

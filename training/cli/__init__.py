@@ -5,8 +5,8 @@ module                     sub-commands
 =========================  ==========================================================
 :mod:`training.cli.robot`     ``info``, ``sample``, ``workspace``
 :mod:`training.cli.planning`  ``solve``, ``plan``, ``build-db``, ``build-replan-db``,
-                              ``table5``, ``calibrate``, ``curves``
-:mod:`training.cli.bench`     ``bench nlp | paper | compare | env | soak``
+                              ``build-beta-db``, ``table5``, ``calibrate``, ``curves``
+:mod:`training.cli.bench`     ``bench nlp | paper | compare | time | reach | env | soak | beta``
 :mod:`training.cli.learning`  ``train-regressor``, ``train-rl``, ``rollout``
 =========================  ==========================================================
 """

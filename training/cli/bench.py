@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 from planners.problem import PlannerConfig
 from training.cli.options import add_report, pick, positive
-from training.seeds import TEST_SEED, TIME_SEED, VALIDATION_SEED
+from training.seeds import BETA_TEST_SEED, TEST_SEED, TIME_SEED, VALIDATION_SEED
 
 
 def _cmd_nlp(args: argparse.Namespace) -> int:
@@ -63,6 +63,14 @@ def _cmd_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_beta(args: argparse.Namespace) -> int:
+    from training.bench.beta import bench_beta
+
+    positive(args, "inputs")
+    bench_beta(**pick(args, "inputs", "seed", "model"), compare=not args.no_compare)
+    return 0
+
+
 def _cmd_soak(args: argparse.Namespace) -> int:
     from training.bench.soak import bench_soak
 
@@ -86,7 +94,9 @@ def _qpsol(p: argparse.ArgumentParser) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its sub-commands to the ``hfm`` sub-parsers."""
-    bench = sub.add_parser("bench", help="benchmarks that print tables: nlp, paper, compare, time, reach, env, soak")
+    bench = sub.add_parser(
+        "bench", help="benchmarks that print tables: nlp, paper, compare, time, reach, env, soak, beta"
+    )
     benches = bench.add_subparsers(dest="what", metavar="BENCH", required=True)
 
     p = _add(benches, "nlp", "planner speed and optimality: compiled SQP, multi-start, SLSQP peer", _cmd_nlp)
@@ -145,6 +155,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = _add(benches, "env", "HFM-v0 steps per second, random actions and the reference policy", _cmd_env)
     p.add_argument("--steps", type=int, default=3000, help="steps with random actions (reference: a fifth)")
     p.add_argument("--seed", type=int, default=0, help="env seed (default 0)")
+
+    p = _add(benches, "beta", "one neural regressor for every beta: eF against the global optimum by beta", _cmd_beta)
+    p.add_argument("--inputs", type=int, default=200, help="fresh inputs, the same at every beta (default 200)")
+    p.add_argument(
+        "--seed", type=int, default=BETA_TEST_SEED, help=f"seed of the inputs (default {BETA_TEST_SEED}: held out)"
+    )
+    p.add_argument("--model", default=None, help="checkpoint (default: checkpoints/neural_beta.safetensors)")
+    p.add_argument(
+        "--no-compare",
+        dest="no_compare",
+        action="store_true",
+        help="leave out the rows at beta 0.5, t_max 2 s with neural_100x25 and CM-k-NN",
+    )
 
     p = _add(
         benches,

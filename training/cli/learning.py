@@ -86,7 +86,7 @@ def _cmd_train_rl(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``train-regressor``, ``train-rl`` and ``rollout`` to the ``hfm`` sub-parsers."""
     p = sub.add_parser("train-regressor", help="fit the neural regressor (PyTorch MLP) to a database of optima")
-    p.add_argument("--db", required=True, help="database (.npz from hfm build-db or hfm build-replan-db)")
+    p.add_argument("--db", required=True, help="database (.npz from hfm build-db, build-replan-db or build-beta-db)")
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
     p.add_argument("--epochs", type=int, default=3000, help="largest number of epochs (default 3000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and batches (default 0)")

@@ -1,4 +1,4 @@
-"""``hfm solve``, ``plan``, ``build-db``, ``build-replan-db``, ``table5``, ``calibrate``, ``curves``.
+"""``hfm solve``, ``plan``, ``build-db``, ``build-replan-db``, ``build-beta-db``, ``table5``, ``calibrate``, ``curves``.
 
 Planning requests on the command line (one from the options, or a JSON Lines batch),
 the databases of optima, and the paper's experiments.
@@ -154,6 +154,21 @@ def _cmd_build_replan_db(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_build_beta_db(args: argparse.Namespace) -> int:
+    from training.data import beta
+
+    if args.n < 1:
+        raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")
+    bdb = beta.build(args.out, args.n, **pick(args, "seed", "workers"))
+    lo, hi = bdb.meta["t_max_range"]
+    print(
+        f"wrote {args.out}: {len(bdb)} rest-to-rest requests (beta in [0, 1], t_max in [{lo:g}, {hi:g}] s, "
+        f"seed {bdb.meta['seed']}), {int(bdb.valid.sum())} verified optima, median solve "
+        f"{np.median(bdb.solve_ms):.2f} ms"
+    )
+    return 0
+
+
 def _cmd_build_db(args: argparse.Namespace) -> int:
     from training.data.grid import build
 
@@ -241,7 +256,8 @@ def _family_option(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``solve``, ``plan``, ``build-db``, ``build-replan-db``, ``table5``, ``calibrate``, ``curves``."""
+    """Add ``solve``, ``plan``, ``build-db``, ``build-replan-db``, ``build-beta-db``, ``table5``, ``calibrate``,
+    ``curves``."""
     p = sub.add_parser("solve", help="optimal verified trajectory for one request (or a batch file)")
     p.add_argument("--q0", type=_vec, help="initial joint angles a,b,c (rad)")
     p.add_argument("--qc", type=_vec, help="objective joint angles a,b,c (rad)")
@@ -280,9 +296,36 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.set_defaults(func=_cmd_build_replan_db)
 
+    from training.data.beta import BETA_RANGE, T_MAX_RANGE
+    from training.seeds import BETA_DB_SEED
+
+    p = sub.add_parser(
+        "build-beta-db",
+        help="database of optima over beta and t_max: one neural regressor for every beta (parallel, resumable)",
+        description=(
+            f"N rest-to-rest requests, q0 from SE, qc from SC, beta uniform in [{BETA_RANGE[0]:g}, "
+            f"{BETA_RANGE[1]:g}], t_max uniform in [{T_MAX_RANGE[0]:g}, {T_MAX_RANGE[1]:g}] s, each solved "
+            "globally; train the network on it with hfm train-regressor"
+        ),
+    )
+    p.add_argument("--n", type=int, required=True, help="number of requests")
+    p.add_argument("--out", required=True, help="output .npz")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=BETA_DB_SEED,
+        help=f"sampler seed: q0 from S, qc from S + 1, beta and t_max from S + 2 (default {BETA_DB_SEED})",
+    )
+    p.set_defaults(func=_cmd_build_beta_db)
+
     p = sub.add_parser("plan", help="the online planner: predict from the database, refine, verify")
     p.add_argument("--method", choices=["knn", "k0kc", "lwr", "neural", "nlp"], default="knn")
-    p.add_argument("--model", help="--method neural: checkpoint (default: checkpoints/neural_100x25.safetensors)")
+    p.add_argument(
+        "--model",
+        help="--method neural: checkpoint (default: checkpoints/neural_100x25.safetensors, beta 0.5; "
+        "checkpoints/neural_beta.safetensors: any --beta in [0, 1])",
+    )
     p.add_argument("--k", type=int, default=6, help="CM-k-NN neighbours per class (default 6)")
     p.add_argument("--k0", type=int, help="k0-kc-NN initial neighbours")
     p.add_argument("--kc", type=int, help="k0-kc-NN objective neighbours")

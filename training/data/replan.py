@@ -23,6 +23,7 @@ import os
 import pathlib
 import shutil
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -161,14 +162,11 @@ def build(
     -------
     ReplanDatabase
     """
-    from tqdm import tqdm
-
     from planners.optimal import DEFAULT_STARTS
 
     from hfm_env.spec import TF_RANGE
 
     cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
-    out = pathlib.Path(out)
     meta = {
         "format": REPLAN_FORMAT,
         "code": codegen.CODE_VERSION,
@@ -182,13 +180,77 @@ def build(
         "starts": int(DEFAULT_STARTS),
         "planner": dataclasses.asdict(cfg),
     }
+    return solve_requests(
+        out,
+        meta,
+        lambda: sample_requests(episodes, seed, stride, difficulty, beta=beta),
+        alpha=alpha,
+        config=cfg,
+        workers=workers,
+        progress=progress,
+        desc="re-planning optima",
+    )
+
+
+def solve_requests(
+    out: str | pathlib.Path,
+    meta: dict[str, Any],
+    sample: Callable[[], dict[str, np.ndarray]],
+    alpha: float,
+    config: PlannerConfig,
+    workers: int | None = None,
+    progress: bool = True,
+    desc: str = "optima",
+) -> ReplanDatabase:
+    """Solve sampled requests globally (parallel, resumable) and write them as a :class:`ReplanDatabase`.
+
+    The machinery shared by every sampler of requests (:func:`build` here, and
+    :func:`training.data.beta.build`): the requests are drawn once by ``sample`` and kept in
+    ``<out>.parts/requests.npz``; chunks of :data:`CHUNK` requests are solved (in this
+    process or in ``workers`` processes) and written atomically to ``<out>.parts/c#####.npz``.
+    A re-run with the same ``meta`` skips the finished chunks (the solves are
+    deterministic: every array but ``solve_ms`` is then an uninterrupted run's); another
+    ``meta`` is refused (:func:`training.data.grid.open_parts`). At the end the database
+    is written atomically to ``out`` and ``<out>.parts/`` is removed.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output ``.npz``.
+    meta : dict
+        The settings that identify the database (format :data:`planners.database.REPLAN_FORMAT`,
+        model hash, sampling, planner), stored in it and in ``<out>.parts/meta.json``.
+    sample : callable
+        ``sample()`` draws the requests: ``q0``, ``qd0``, ``qc`` (N, 3; rad, rad/s, rad),
+        ``t_max`` (N,; s), ``beta`` (N,; -), ``keep_out`` (N,; bool). Called only when
+        ``<out>.parts/`` holds no requests yet.
+    alpha : float
+        Time-term scale of every request (1/s).
+    config : PlannerConfig
+        Planner settings of the global solves (:data:`planners.optimal.DEFAULT_STARTS` starts).
+    workers : int, optional
+        Worker processes (default: all cores); 1 runs in this process.
+    progress : bool
+        Show a tqdm progress bar.
+    desc : str
+        What the progress bar says it solves.
+
+    Returns
+    -------
+    ReplanDatabase
+    """
+    from tqdm import tqdm
+
+    from planners.optimal import DEFAULT_STARTS
+
+    out = pathlib.Path(out)
     parts = open_parts(out, meta)
     req_file = parts / "requests.npz"
     if req_file.exists():
         with np.load(req_file, allow_pickle=False) as f:
             req = {k: f[k] for k in f.files}
     else:
-        req = sample_requests(episodes, seed, stride, difficulty, beta=beta)
+        req = sample()
         atomic_savez(req_file, **req)
     n = len(req["t_max"])
     chunks = [(k, slice(k * CHUNK, min(n, (k + 1) * CHUNK))) for k in range((n + CHUNK - 1) // CHUNK)]
@@ -197,16 +259,16 @@ def build(
     ]
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     done = n - sum(len(t[1]["t_max"]) for t in todo)
-    bar = tqdm(total=n, initial=done, desc=f"re-planning optima ({n} requests)", unit="pb", disable=not progress)
+    bar = tqdm(total=n, initial=done, desc=f"{desc} ({n} requests)", unit="pb", disable=not progress)
     try:
         if workers == 1:
-            init_worker(cfg, DEFAULT_STARTS)
+            init_worker(config, DEFAULT_STARTS)
             results: Any = map(_solve_chunk, todo)
             for k, part in results:
                 atomic_savez(parts / f"c{k:05d}.npz", **part)
                 bar.update(len(part["tf"]))
         else:
-            with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(cfg, DEFAULT_STARTS)) as pool:
+            with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(config, DEFAULT_STARTS)) as pool:
                 for k, part in pool.map(_solve_chunk, todo):
                     atomic_savez(parts / f"c{k:05d}.npz", **part)
                     bar.update(len(part["tf"]))

@@ -1,0 +1,272 @@
+"""``hfm bench beta``: one neural regressor for every beta, against the global optimum.
+
+The network trained on the database sampled over beta and t_max (``hfm build-beta-db``,
+:mod:`training.data.beta`; shipped as ``checkpoints/neural_beta.safetensors``) is scored on
+fresh seeded rest-to-rest inputs (q0 from SE, seed ``seed``; qc from SC, seed ``seed + 1``;
+t_max uniform in the network's trained range, seed ``seed + 2``; default
+:data:`training.seeds.BETA_TEST_SEED`, disjoint from every seed that built or trained
+anything), the same inputs at each beta of :data:`BETAS`. Fa is the global optimum
+(:func:`planners.optimal.default_planner`, the same request); eF = |Fp - Fa| / Fa (%) over
+the requests with Fa whose result passes verification.
+
+Columns: eF mean, median and p95 of the raw prediction (verified as predicted), the share of
+all requests whose raw prediction passes verification, eF mean and the verified share after
+the feasibility refinement (the paper's Eq. 27), and TR, the time of one single-input
+prediction (median and p99 over every call of both runs, microseconds; each call sits between
+refinements and verifications, as on-line), and TR warm (the median of back-to-back calls on one
+request).
+
+A comparison at beta 0.5: the per-beta network ``neural_100x25.safetensors`` and CM-k-NN
+(k = :data:`training.bench.compare.KNN_K`) on ``db_100x25.npz`` are built for beta 0.5,
+t_max = 2 s and starts at rest, and a predictor is scored only on the requests it was
+built for: the comparison rows are the beta-0.5 inputs (the same q0, qc) at t_max = 2 s
+(their database's bound), with the beta network on the same requests.
+
+Targets of each beta row (:data:`TARGETS`; the last column names the missed ones): raw eF
+mean <= 1 %, raw feasibility >= 70 %, 100 % verified after the feasibility refinement with
+eF mean <= 1 %, single-input TR median <= 30 us.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
+from planners.database import load
+from planners.domain import Domain, domain_of
+from planners.evaluate import evaluate
+from planners.online import DEFAULT_DB
+from planners.optimal import OptimalPlanner, default_planner
+from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, NeuralPredictor
+from planners.predictors.regression import CMkNN
+from planners.problem import Problem
+from training.bench.paper import EF
+from training.seeds import BETA_TEST_SEED
+
+#: the betas of the table (-)
+BETAS = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: the beta of the comparison with the per-beta predictors (their database's)
+COMPARE_BETA = 0.5
+#: targets: raw eF mean (%, at most), raw feasible (%, at least), feasible after (%, at least),
+#: eF mean after (%, at most), TR median (us, at most)
+TARGETS = {"ef_raw": 1.0, "raw": 70.0, "after": 100.0, "ef_after": 1.0, "tr_us": 30.0}
+
+
+def draw(n: int, seed: int, t_max_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` seeded inputs: q0 (N, 3) from SE (seed), qc (N, 3) from SC (seed + 1), t_max (N,; s) uniform (seed + 2)."""
+    q0 = sample_initial_configurations(n, seed)
+    qc = sample_objective_configurations(n, seed + 1)
+    t_max = np.random.default_rng(seed + 2).uniform(t_max_range[0], t_max_range[1], n)
+    return q0, qc, t_max
+
+
+def _fa(planner: OptimalPlanner, problems: list[Problem], desc: str) -> np.ndarray:
+    """The global optimum F of each request (NaN where the global solve finds none verified)."""
+    fa = np.full(len(problems), np.nan)
+    for i, pb in enumerate(tqdm(problems, desc=desc, leave=False)):
+        res = planner.solve(pb)
+        if res.feasible:
+            fa[i] = res.cost
+    return fa
+
+
+#: repeated single-input calls of the warm TR
+WARM_CALLS = 2000
+
+
+def warm_tr_us(pred: Any, pb: Problem, calls: int = WARM_CALLS) -> float:
+    """Median time (us) of ``calls`` back-to-back single-input predictions of one request (warm caches)."""
+    ts = np.empty(calls)
+    for k in range(calls):
+        t0 = time.perf_counter()
+        pred.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max, beta=pb.beta)
+        ts[k] = time.perf_counter() - t0
+    return float(1e6 * np.median(ts))
+
+
+def score(planner: OptimalPlanner, pred: Any, problems: list[Problem], fa: np.ndarray) -> dict[str, Any]:
+    """eF raw and after the feasibility refinement, the feasible shares (%) and TR (us) of ``pred``.
+
+    ``tr_median`` and ``tr_p99``: each request's one prediction inside the evaluation loop
+    (between refinements and verifications, as on-line); ``tr_warm``: :func:`warm_tr_us`.
+    """
+    raw = evaluate(planner, pred, problems, "none")
+    ref = evaluate(planner, pred, problems, "feasibility", raw=True)
+    tr_us = 1e3 * np.concatenate([raw.predict_ms, ref.predict_ms])
+    return {
+        "raw": EF.of(raw.cost, fa),
+        "after": EF.of(ref.cost, fa),
+        "tr_median": float(np.median(tr_us)),
+        "tr_p99": float(np.percentile(tr_us, 99)),
+        "tr_warm": warm_tr_us(pred, problems[0]),
+    }
+
+
+def missed(row: dict[str, Any]) -> list[str]:
+    """The :data:`TARGETS` a row misses, each with its figure."""
+    raw, after, out = row["raw"], row["after"], []
+    if not raw.mean <= TARGETS["ef_raw"]:
+        out.append(f"raw eF {raw.mean:.2f} % > {TARGETS['ef_raw']:g} %")
+    if not raw.feasible >= TARGETS["raw"]:
+        out.append(f"raw feasible {raw.feasible:.1f} % < {TARGETS['raw']:g} %")
+    if not after.feasible >= TARGETS["after"]:
+        out.append(f"feasible after {after.feasible:.1f} % < {TARGETS['after']:g} %")
+    if not after.mean <= TARGETS["ef_after"]:
+        out.append(f"eF after {after.mean:.2f} % > {TARGETS['ef_after']:g} %")
+    if not row["tr_median"] <= TARGETS["tr_us"]:
+        out.append(f"TR {row['tr_median']:.1f} us > {TARGETS['tr_us']:g} us")
+    return out
+
+
+def _inside(pred: Any, problems: list[Problem], name: str) -> Domain:
+    dom = domain_of(pred)
+    assert dom is not None
+    kinds = sorted({k for pb in problems for k in dom.outside(pb)})
+    if kinds:
+        raise ValueError(f"{name} ({dom.describe()}) would be scored outside what it was built for: {kinds}")
+    return dom
+
+
+def bench_beta(
+    inputs: int = 200,
+    seed: int = BETA_TEST_SEED,
+    model: str | pathlib.Path | None = None,
+    betas: tuple[float, ...] = BETAS,
+    compare: bool = True,
+) -> dict[str, Any]:
+    """Score the beta network at each beta (and the comparison at beta 0.5); print the markdown table.
+
+    Parameters
+    ----------
+    inputs : int
+        Fresh inputs (q0, qc, t_max), the same at every beta.
+    seed : int
+        Seed of the draw (default :data:`training.seeds.BETA_TEST_SEED`).
+    model : str or pathlib.Path, optional
+        Checkpoint of a network with beta among its inputs (default
+        ``checkpoints/neural_beta.safetensors``).
+    betas : tuple of float
+        The betas of the table (-), each in [0, 1].
+    compare : bool
+        Add the comparison rows at beta 0.5, t_max = 2 s (the per-beta network and CM-k-NN).
+
+    Returns
+    -------
+    dict
+        ``rows`` (per row: ``set``, ``method``, ``beta``, ``raw`` and ``after`` (:class:`EF`),
+        ``tr_median``, ``tr_p99`` (us), ``missed``), ``counts`` (requests, with Fa) and ``table``.
+    """
+    from training.bench.compare import KNN_K
+
+    if inputs < 1:
+        raise ValueError(f"inputs must be an integer in [1, inf); got {inputs}")
+    planner = default_planner()
+    path = pathlib.Path(model) if model is not None else BETA_MODEL
+    pred = NeuralPredictor.load(path, planner.params)
+    dom = domain_of(pred)
+    if dom is None or dom.beta is not None:
+        raise ValueError(
+            f"{str(path)!r} is a network for one beta ({pred.inputs!r}); hfm bench beta needs beta as an input"
+        )
+    for b in betas:
+        dom.check_objective(b, dom.alpha)
+    t_range = dom.t_max_range or (2.0, 3.0)
+    q0, qc, t_max = draw(inputs, seed, t_range)
+    rows: list[dict[str, Any]] = []
+    counts: dict[str, tuple[int, int]] = {}
+    name = f"neural ({path.name})"
+    t0 = time.perf_counter()
+    for b in betas:
+        problems = [
+            Problem.make(q0[i], qc[i], beta=float(b), alpha=dom.alpha, t_max=float(t_max[i])) for i in range(inputs)
+        ]
+        _inside(pred, problems, name)
+        fa = _fa(planner, problems, f"Fa (beta {b:g})")
+        counts[f"{b:g}"] = (inputs, int(np.isfinite(fa).sum()))
+        row = {"set": "t_max in range", "method": name, "beta": float(b), **score(planner, pred, problems, fa)}
+        row["missed"] = missed(row)
+        rows.append(row)
+    grid_t_max = None
+    if compare:
+        db = load(DEFAULT_DB, params=planner.params)
+        grid_t_max = float(db.meta["t_max"])
+        problems = [
+            Problem.make(q0[i], qc[i], beta=COMPARE_BETA, alpha=dom.alpha, t_max=grid_t_max) for i in range(inputs)
+        ]
+        fa = _fa(planner, problems, f"Fa (beta {COMPARE_BETA:g}, t_max {grid_t_max:g} s)")
+        counts["compare"] = (inputs, int(np.isfinite(fa).sum()))
+        peers: dict[str, Any] = {
+            name: pred,
+            f"neural ({DEFAULT_MODEL.name})": NeuralPredictor.load(DEFAULT_MODEL, planner.params),
+            f"CM-k-NN (k={KNN_K}, {DEFAULT_DB.name})": CMkNN(KNN_K).fit(db),
+        }
+        for method, p in peers.items():
+            _inside(p, problems, method)
+            row = {"set": f"t_max {grid_t_max:g} s", "method": method, "beta": COMPARE_BETA}
+            row.update(score(planner, p, problems, fa))
+            row["missed"] = missed(row)
+            rows.append(row)
+    table = _markdown(rows, _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0))
+    print(table)
+    return {"rows": rows, "counts": counts, "table": table}
+
+
+def _header(
+    inputs: int,
+    seed: int,
+    dom: Domain,
+    model: str,
+    counts: dict[str, tuple[int, int]],
+    grid_t_max: float | None,
+    seconds: float,
+) -> str:
+    lo, hi = dom.t_max_range or (2.0, 3.0)
+    with_fa = ", ".join(f"beta {k}: {v[1]}" for k, v in counts.items() if k != "compare")
+    text = (
+        f"The network {model} ({dom.describe()}) on {inputs} fresh rest-to-rest inputs (q0 from SE, seed {seed}; "
+        f"qc from SC, seed {seed + 1}; t_max uniform in [{lo:g}, {hi:g}] s, seed {seed + 2}; disjoint from the "
+        "seeds that built and trained it), the same inputs at every beta. Fa: the global optimum of the same "
+        f"request (default planner, 4 starts); with Fa: {with_fa} of {inputs}. eF (%) = |Fp - Fa| / Fa over the "
+        "requests with Fa whose result passes verification; 'feasible' shares are of all requests. 'raw': the "
+        "prediction verified as predicted; 'after': after the feasibility refinement (Eq. 27). TR: one "
+        "single-input prediction, microseconds, median / p99 over every call of both runs (each between "
+        f"refinements and verifications, as on-line); 'TR warm': median of {WARM_CALLS} back-to-back calls on "
+        "the first request (warm caches). "
+    )
+    if grid_t_max is not None:
+        n, fa = counts["compare"]
+        text += (
+            f"Comparison at beta {COMPARE_BETA:g}: neural ({DEFAULT_MODEL.name}) and CM-k-NN on {DEFAULT_DB.name} "
+            f"are built for beta {COMPARE_BETA:g}, t_max {grid_t_max:g} s, at rest, and a predictor is scored only "
+            f"on the requests it was built for: these rows are the same beta-{COMPARE_BETA:g} inputs (q0, qc) at "
+            f"t_max = {grid_t_max:g} s (with Fa: {fa} of {n}), every method on the same requests. "
+        )
+    text += (
+        "Targets (the last column names the missed ones): "
+        f"raw eF mean <= {TARGETS['ef_raw']:g} %, raw feasible >= {TARGETS['raw']:g} %, "
+        f"feasible after = {TARGETS['after']:g} % with eF mean <= {TARGETS['ef_after']:g} %, "
+        f"TR median <= {TARGETS['tr_us']:g} us. Run time {seconds:.0f} s.\n\n"
+    )
+    return text
+
+
+def _markdown(rows: list[dict[str, Any]], head: str) -> str:
+    lines = [
+        head + "| requests | method | beta | eF mean raw | eF median raw | eF p95 raw | feasible raw | eF mean after "
+        "| feasible after | TR median / p99 (us) | TR warm (us) | targets missed |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"
+    ]
+    for r in rows:
+        raw, after = r["raw"], r["after"]
+        miss = "; ".join(r["missed"]) if r["missed"] else "none"
+        lines.append(
+            f"| {r['set']} | {r['method']} | {r['beta']:g} | {raw.mean:.2f} | {raw.median:.2f} | {raw.p95:.2f} "
+            f"| {raw.feasible:.1f} % | {after.mean:.2f} | {after.feasible:.1f} % "
+            f"| {r['tr_median']:.1f} / {r['tr_p99']:.1f} | {r['tr_warm']:.1f} | {miss} |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,209 @@
+"""A database of optima sampled over the objective weight beta and the time bound t_max.
+
+The paper's database (:mod:`training.data.grid`) holds the optima of one objective,
+F = beta alpha tf + (1 - beta) P, at one beta (0.5) and one t_max (2 s); a predictor built
+on it predicts for that beta only. This database samples beta and t_max too, so that one
+predictor (the neural regressor with inputs ``"q0,qd0,qc,t_max,beta"``) serves every beta.
+
+Sampling (documented, seeded; :func:`sample_requests`), N independent requests:
+
+* q0 from SE (:func:`hfm_env.workspace.sample_initial_configurations`, seed ``seed``),
+* qc from SC (:func:`hfm_env.workspace.sample_objective_configurations`, seed ``seed + 1``),
+* qd0 = 0 (starts at rest, as the paper's database),
+* beta uniform in :data:`BETA_RANGE` = [0, 1] and t_max uniform in :data:`T_MAX_RANGE`
+  = [2, 3] s (one generator, seed ``seed + 2``: beta first, then t_max),
+* keep_out False (the paper's grid databases, :func:`training.data.grid.solve_row`),
+
+at the paper's alpha. Every time-optimal SE -> SC motion fits the t_max range: over 1,000
+seeded requests the time-optimal tf (beta = 1) ranged 0.25-1.82 s (median 0.90 s, 99 % below
+1.65 s), so the lower bound 2 s (the paper's t_max) leaves it a margin of 0.18 s and every
+request of the range has an optimum (F is the time-optimal one's at beta = 1; at beta = 0
+the least-power motion takes the whole bound, tf = t_max).
+
+Every request is solved by the global solve (:data:`planners.optimal.DEFAULT_STARTS` starts,
+the paper's planner settings :class:`planners.problem.PlannerConfig`), in parallel worker
+processes, resumably (:func:`training.data.replan.solve_requests`: chunks written
+atomically to ``<out>.parts/``). The result is a :class:`planners.database.ReplanDatabase`
+(its per-request ``beta``, ``t_max``, ``qd0``, ``keep_out``) whose metadata records the
+sampling: ``kind`` ``"beta"``, ``n``, ``seed``, ``beta_range``, ``t_max_range``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import numpy as np
+
+from hfm_env.model import default_params, limits_hash
+from hfm_env.spec import TF_RANGE
+from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
+from planners import codegen
+from planners.database import REPLAN_FORMAT, ReplanDatabase
+from planners.problem import ALPHA, PlannerConfig
+from training.data.replan import solve_requests
+from training.seeds import BETA_DB_SEED
+
+#: the ``kind`` of the metadata of a database sampled over beta
+KIND = "beta"
+#: range of beta (-) of the requests
+BETA_RANGE = (0.0, 1.0)
+#: range of t_max (s) of the requests: every time-optimal SE -> SC motion fits (see the module docstring)
+T_MAX_RANGE = (2.0, 3.0)
+
+
+def _check_range(rng: tuple[float, float], name: str, lo: float, hi: float, unit: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in rng)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {rng!r}") from exc
+    if not (np.isfinite(a) and np.isfinite(b) and lo <= a <= b <= hi):
+        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {tuple(rng)!r}")
+    return a, b
+
+
+def _count(n: int) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be an integer in [1, inf); got {n!r}")
+    return int(n)
+
+
+def _ranges(
+    beta_range: tuple[float, float], t_max_range: tuple[float, float]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The validated sampling intervals: beta within [0, 1], t_max within (0, 3] s (ValueError naming them)."""
+    b = _check_range(beta_range, "beta_range", 0.0, 1.0, "")
+    t = _check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
+    if t[0] <= 0.0:
+        raise ValueError(f"t_max_range must be an interval of positive times within (0, {TF_RANGE[1]:g}] s; got {t!r}")
+    return b, t
+
+
+def sample_requests(
+    n: int,
+    seed: int = BETA_DB_SEED,
+    beta_range: tuple[float, float] = BETA_RANGE,
+    t_max_range: tuple[float, float] = T_MAX_RANGE,
+) -> dict[str, np.ndarray]:
+    """``n`` seeded rest-to-rest requests over beta and t_max (see the module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Number of requests (>= 1).
+    seed : int
+        q0 from ``seed``, qc from ``seed + 1``, beta and t_max from ``seed + 2``.
+    beta_range : (float, float)
+        Interval of beta (-), within [0, 1].
+    t_max_range : (float, float)
+        Interval of t_max (s), within (0, 3] (the env's longest motion,
+        :data:`hfm_env.spec.TF_RANGE`).
+
+    Returns
+    -------
+    dict
+        ``q0``, ``qd0`` (zero), ``qc`` (N, 3; rad, rad/s), ``t_max`` (N,; s), ``beta`` (N,),
+        ``keep_out`` (N,; False).
+    """
+    n = _count(n)
+    (b_lo, b_hi), (t_lo, t_hi) = _ranges(beta_range, t_max_range)
+    q0 = sample_initial_configurations(n, seed)
+    qc = sample_objective_configurations(n, seed + 1)
+    rng = np.random.default_rng(seed + 2)
+    beta = rng.uniform(b_lo, b_hi, n)
+    t_max = rng.uniform(t_lo, t_hi, n)
+    return {
+        "q0": q0,
+        "qd0": np.zeros((n, 3)),
+        "qc": qc,
+        "t_max": t_max,
+        "beta": beta,
+        "keep_out": np.zeros(n, dtype=bool),
+    }
+
+
+def make_meta(
+    n: int,
+    seed: int,
+    alpha: float,
+    beta_range: tuple[float, float],
+    t_max_range: tuple[float, float],
+    config: PlannerConfig,
+) -> dict[str, object]:
+    """The metadata that identifies a beta database (and must match to resume one)."""
+    from planners.optimal import DEFAULT_STARTS
+
+    return {
+        "format": REPLAN_FORMAT,
+        "kind": KIND,
+        "code": codegen.CODE_VERSION,
+        "model": limits_hash(default_params()),
+        "n": int(n),
+        "seed": int(seed),
+        "beta_range": [float(v) for v in beta_range],
+        "t_max_range": [float(v) for v in t_max_range],
+        "qd0": 0.0,
+        "keep_out": False,
+        "alpha": float(alpha),
+        "starts": int(DEFAULT_STARTS),
+        "planner": dataclasses.asdict(config),
+    }
+
+
+def is_beta_database(db: object) -> bool:
+    """Whether a database was sampled over beta (its metadata's ``kind`` is :data:`KIND`)."""
+    meta = getattr(db, "meta", None)
+    return isinstance(meta, dict) and meta.get("kind") == KIND
+
+
+def build(
+    out: str | pathlib.Path,
+    n: int,
+    seed: int = BETA_DB_SEED,
+    workers: int | None = None,
+    alpha: float = ALPHA,
+    beta_range: tuple[float, float] = BETA_RANGE,
+    t_max_range: tuple[float, float] = T_MAX_RANGE,
+    progress: bool = True,
+    config: PlannerConfig | None = None,
+) -> ReplanDatabase:
+    """Sample ``n`` requests over beta and t_max, solve them globally (parallel, resumable), write ``out``.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output ``.npz``; finished chunks live in ``<out>.parts/`` until the end.
+    n : int
+        Number of requests.
+    seed : int
+        Sampler seed (default :data:`training.seeds.BETA_DB_SEED`), see :func:`sample_requests`.
+    workers : int, optional
+        Worker processes (default: all cores); 1 runs in this process.
+    alpha : float
+        Time-term scale of every request (1/s).
+    beta_range, t_max_range : (float, float)
+        Sampling intervals of beta (-) and t_max (s).
+    progress : bool
+        Show a tqdm progress bar.
+    config : PlannerConfig, optional
+        Planner settings of the global solves (default: the paper's, as the grid databases).
+
+    Returns
+    -------
+    ReplanDatabase
+        With ``meta["kind"] == "beta"``.
+    """
+    n = _count(n)
+    b_rng, t_rng = _ranges(beta_range, t_max_range)
+    cfg = config or PlannerConfig()
+    meta = make_meta(n, seed, alpha, b_rng, t_rng, cfg)
+    return solve_requests(
+        out,
+        meta,
+        lambda: sample_requests(n, seed, b_rng, t_rng),
+        alpha=float(alpha),
+        config=cfg,
+        workers=workers,
+        progress=progress,
+        desc="beta optima",
+    )
