@@ -93,3 +93,25 @@ def test_rollout_through_the_shield_reports_its_interventions(capsys):
     assert main([*args, "--json"]) == 0
     alone = json.loads(capsys.readouterr().out)
     assert alone["interventions"] is None and alone["unsafe_steps"] > 0
+
+
+def test_sb3_trains_through_the_shield(tmp_path):
+    from training.train_rl import load_agent, train_rl
+
+    res = train_rl(
+        "ppo",
+        timesteps=256,
+        out=tmp_path / "a.zip",
+        n_envs=2,
+        eval_freq=128,
+        eval_episodes=1,
+        progress=False,
+        shield=True,
+    )
+    agent = load_agent(res["out"])
+    env = SafetyShield(gym.make("hfm_env/HFM-v0"))
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs, deterministic=True)
+    _, _, _, _, info = env.step(action)
+    assert env.action_space.contains(action) and "shield" in info
+    assert res["evaluations"] and res["evaluations"][0]["timesteps"] > 0

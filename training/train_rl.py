@@ -148,6 +148,7 @@ def train_rl(
     bc_episodes: int = 0,
     difficulty: int = 1,
     progress: bool = True,
+    shield: bool = False,
 ) -> dict[str, Any]:
     """Train an agent and save it to ``out`` (a stable-baselines3 ``.zip``).
 
@@ -175,6 +176,10 @@ def train_rl(
         Env difficulty.
     progress : bool
         tqdm progress bar.
+    shield : bool
+        Train and evaluate through :class:`training.shield.SafetyShield`: every action the agent
+        takes is verified, and an unsafe one replaced by a verified motion before the env runs it
+        (the agent learns from the rewards of what was executed).
 
     Returns
     -------
@@ -196,8 +201,13 @@ def train_rl(
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     kwargs = {"difficulty": difficulty}
-    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
-    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=kwargs)
+    wrapper: Any = None
+    if shield:
+        from training.shield import SafetyShield
+
+        wrapper = SafetyShield
+    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrapper)
+    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=kwargs, wrapper_class=wrapper)
     hyper: dict[str, Any] = (
         {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
         if algo == "ppo"

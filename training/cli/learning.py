@@ -71,7 +71,7 @@ def _cmd_train_regressor(args: argparse.Namespace) -> int:
 def _cmd_train_rl(args: argparse.Namespace) -> int:
     from training.train_rl import train_rl
 
-    names = ("timesteps", "out", "seed", "n_envs", "eval_freq", "eval_episodes", "tensorboard", "bc_episodes")
+    names = ("timesteps", "out", "seed", "n_envs", "eval_freq", "eval_episodes", "tensorboard", "bc_episodes", "shield")
     res = train_rl(args.algo, **pick(args, *names))
     print(f"wrote {res['out']} (best evaluated: {res['best']}), {res['seconds']:.0f} s")
     if res["bc_loss"] is not None:
@@ -107,6 +107,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bc-episodes", dest="bc_episodes", type=int, default=0, help="behaviour-clone the reference policy first"
     )
+    p.add_argument("--shield", action="store_true", help="train and evaluate through the safety shield")
     p.set_defaults(func=_cmd_train_rl)
 
     p = sub.add_parser("rollout", help="HFM-v0 episodes under a policy: success, safety, cost, latency")
