@@ -174,6 +174,8 @@ class OptimalPlanner:
         stateful ``qpsol="qpoases"`` it is the only way to drop the QP solver's memory.
         """
         self.nlp = TrajectoryNLP(self.params, self.config, compile=self.nlp.compiled or None)
+        if self._quintic is not None:  # the quintic planner a containing family starts and falls back on
+            self._quintic.reset()
 
     # ------------------------------------------------------------ starts ---
     def time_estimate(self, problem: Problem) -> float:

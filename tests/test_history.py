@@ -74,3 +74,32 @@ def test_a_sequence_replayed_in_another_order_gives_the_same_results(mode):
     forward, backward = run(range(len(pbs))), run(reversed(range(len(pbs))))
     bad = [i for i in forward if not _same(forward[i], backward[i])]
     assert not bad, [(i, forward[i].status, backward[i].status) for i in bad]
+
+
+@pytest.mark.parametrize("mode", ["solve", "full"])
+def test_the_spline_family_is_history_independent_too(mode):
+    """The spline planner (with its quintic sub-planner, used for its starts and its refinement
+    fallback) gives the same results in either order; ``reset`` resets the sub-planner too."""
+    pbs = [*_requests()[:4], PROBE]
+    config = PlannerConfig(family="spline", max_iter=20, tf_min=0.1)
+
+    def run(order):
+        planner = OptimalPlanner(config=config)
+        out = {}
+        for i in order:
+            pb = pbs[i]
+            if mode == "solve":
+                out[i] = planner.solve(pb)
+            else:
+                guess = planner.family.adopt(np.array([1.0, -1.0, 1.0, -1.0, 0.0, 0.5, 1.5]), pb.q0, pb.qd0, pb.qc)
+                out[i] = planner.refine(pb, guess, mode=mode)
+        return out, planner
+
+    (forward, planner), (backward, _) = run(range(len(pbs))), run(reversed(range(len(pbs))))
+    bad = [i for i in forward if not _same(forward[i], backward[i])]
+    assert not bad, [(i, forward[i].status, backward[i].status) for i in bad]
+    sub = planner._quintic
+    assert sub is not None  # the sub-planner was used
+    before = sub.nlp
+    planner.reset()
+    assert planner._quintic is sub and sub.nlp is not before  # reset reaches the sub-planner
