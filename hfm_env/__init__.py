@@ -16,7 +16,12 @@ from hfm_env.model import ROBOT_XML, SCENE_XML, HFMParams, default_params, load_
 
 #: registered environment ids (``gymnasium.make`` works after ``import hfm_env``)
 ENV_IDS = ("hfm_env/HFM-v0",)
-gymnasium.register(id="hfm_env/HFM-v0", entry_point="hfm_env.hfm_v0:HFMEnv", max_episode_steps=300)
+gymnasium.register(
+    id="hfm_env/HFM-v0",
+    entry_point="hfm_env.hfm_v0:HFMEnv",
+    vector_entry_point="hfm_env.vector:HFMVectorEnv",
+    max_episode_steps=300,
+)
 
 __all__ = ["ENV_IDS", "ROBOT_XML", "SCENE_XML", "HFMParams", "default_params", "load_model"]
 try:  # one version: the one of pyproject.toml, as installed

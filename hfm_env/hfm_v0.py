@@ -391,11 +391,37 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return self._get_obs(), self._info({})
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        ctrl = self._begin_period(action)
+        self._run_period(ctrl)
+        return self._end_period(ctrl)
+
+    # ------------------------------------------------------------ a period in three parts
+    # (hfm_env.vector.HFMVectorEnv runs the middle one for all its envs in one batched call)
+    def _begin_period(self, action: np.ndarray) -> np.ndarray:
+        """The action's motion, the period's reference and controls; the state at its start in ``_state0``."""
         if self.reach is None:
             raise RuntimeError("call reset() before step()")
         self._start_plan(self._action_params(action), self._q_end)
         q_ref, qd_ref, qdd_ref = self._reference()  # at the n + 1 simulation instants of the period
-        qs, vs, tips, saturated, power = self._simulate_period(q_ref, qd_ref, qdd_ref)
+        return self._period_controls(q_ref, qd_ref, qdd_ref)
+
+    def _run_period(self, ctrl: np.ndarray) -> None:
+        """One ``mujoco.rollout`` call of the period from ``_state0``; fills ``_states`` and ``_sensors``."""
+        self._rollout.rollout(
+            [self.model],
+            [self.data],
+            self._state0,
+            ctrl[None],
+            control_spec=self._ctrl_spec,
+            skip_checks=True,
+            nstep=self.frame_skip,
+            state=self._states,
+            sensordata=self._sensors,
+        )
+
+    def _end_period(self, ctrl: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Everything after the physics: the state, power, safety, hand, reward and observation."""
+        qs, vs, tips, saturated, power = self._finish_period(ctrl)
         d_p = self._add_power(power)
         moving = float(np.abs(qs[-1] - qs[0]).max()) > 1e-4  # T_moving = T
         counts = self._safety(qs, vs, tips, saturated)
@@ -545,10 +571,17 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
         ``qs``, ``vs`` and ``tips`` are views of the env's buffers, valid until the next period.
         """
-        prm, n, dt = self.params, self.frame_skip, self.model.opt.timestep
+        ctrl = self._period_controls(q_ref, qd_ref, qdd_ref)
+        self._run_period(ctrl)
+        return self._finish_period(ctrl)
+
+    def _period_controls(self, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
+        """The period's PD gains (written into the model) and controls, (n, 3); its start state in ``_state0``."""
+        n = self.frame_skip
         model, d = self.model, self.data
         m_diag = d.M[self._m_diag_adr]
         kp, kd = KP * m_diag, KD * m_diag
+        self._gains = (kp, kd)
         bias = model.actuator_biasprm
         bias[:, 1], bias[:, 2] = -kp, -kd
         # each simulation step holds its feed-forward for h: the acceleration it asks for is the
@@ -558,20 +591,16 @@ class HFMEnv(gym.Env, utils.EzPickle):
             self._inverse_dynamics(q_ref[n], qd_ref[n], 1.5 * qdd_ref[n] - 0.5 * qdd_ref[n - 1]),
         )
         ctrl = self._w0 * ff0 + self._w1 * ff1 + kp * q_ref[:n] + kd * qd_ref[:n]
+        mujoco.mj_getState(model, d, self._state0[0], self._state_spec)
+        return ctrl
+
+    def _finish_period(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The period's results from ``_states`` and ``_sensors``: advance ``data`` and ``t``
+        (see :meth:`_simulate_period` for what is returned)."""
+        prm, n, dt = self.params, self.frame_skip, self.model.opt.timestep
+        kp, kd = self._gains
         state0, states, sensors = self._state0, self._states, self._sensors
-        mujoco.mj_getState(model, d, state0[0], self._state_spec)
-        self._rollout.rollout(
-            [model],
-            [d],
-            state0,
-            ctrl[None],
-            control_spec=self._ctrl_spec,
-            skip_checks=True,
-            nstep=n,
-            state=states,
-            sensordata=sensors,
-        )
-        mujoco.mj_setState(model, d, states[0, -1], self._state_spec)
+        mujoco.mj_setState(self.model, self.data, states[0, -1], self._state_spec)
         self.t += dt * n
         # the state at the start of each simulation step (sensors are evaluated there too)
         qs, qds = self._qs, self._qds
