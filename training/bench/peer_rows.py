@@ -37,10 +37,8 @@ from training.bench.peers import JERK_MAX
 
 QUINTIC = "quintic, global"
 SPLINE = "spline, global"
-RUCKIG = f"Ruckig (jerk {JERK_MAX:g} rad/s^3), unscaled"
-RUCKIG_SCALED = "Ruckig, limits scaled until verified"
-TOPPRA_STRAIGHT = "TOPP-RA, straight joint path"
-TOPPRA_QUINTIC = "TOPP-RA, along the quintic optimum's path"
+RUCKIG, RUCKIG_SCALED, TOPPRA_STRAIGHT = peers.RUCKIG, peers.RUCKIG_SCALED, peers.TOPPRA_STRAIGHT
+TOPPRA_QUINTIC = peers.TOPPRA_OPTIMUM
 METHODS = (QUINTIC, SPLINE, RUCKIG, RUCKIG_SCALED, TOPPRA_STRAIGHT, TOPPRA_QUINTIC)
 
 
@@ -121,16 +119,10 @@ def score(
                 row["ratio"].append(res1.trajectory.tf / lb)
             if res.feasible and np.isfinite(fa[i]):
                 row["rel_f"].append(100.0 * (res.cost / fa[i] - 1.0))
-        runs = [(RUCKIG, _timed(peers.ruckig_trajectory, one, JERK_MAX))]
-        (traj, _, _), ms = _timed(peers.ruckig_scaled, one, quintic, JERK_MAX)
-        runs.append((RUCKIG_SCALED, (traj, ms)))
-        if not np.any(pb.qd0 != 0) and rest < toppra_inputs:
-            rest += 1
-            runs.append((TOPPRA_STRAIGHT, _timed(peers.toppra_trajectory, one, peers.straight_path(pb.q0, pb.qc))))
-            if rq1.feasible and rq1.trajectory is not None:
-                path = peers.trajectory_path(rq1.trajectory)
-                runs.append((TOPPRA_QUINTIC, _timed(peers.toppra_trajectory, one, path)))
-        for method, (traj, ms) in runs:
+        toppra = not np.any(pb.qd0 != 0) and rest < toppra_inputs  # TOPP-RA: rest-to-rest requests only
+        rest += toppra
+        optimum = rq1.trajectory if rq1.feasible else None
+        for method, traj, ms in peers.run_peers(one, quintic, optimum, toppra=toppra):
             _record(rows[method], verifier, traj, ms, one, pb, lb, float(fa[i]))
     out = []
     for r in rows.values():

@@ -511,6 +511,40 @@ def lower_bound(problem: Problem, params: HFMParams | None = None) -> float:
     return min_time_bound(problem.q0, problem.qc, problem.qd0, prm.qd_max, prm.qdd_max)
 
 
+# ------------------------------------------------------------- the rows ---
+RUCKIG = f"Ruckig (jerk {JERK_MAX:g} rad/s^3), unscaled"
+RUCKIG_SCALED = "Ruckig, limits scaled until verified"
+TOPPRA_STRAIGHT = "TOPP-RA, straight joint path"
+TOPPRA_OPTIMUM = "TOPP-RA, along the quintic optimum's path"
+
+
+def run_peers(
+    problem: Problem, planner: OptimalPlanner, optimum: PolynomialTrajectory | None, toppra: bool = True
+) -> list[tuple[str, PolynomialTrajectory | None, float]]:
+    """Every peer's motion of ``problem`` and its planning time: ``(row name, motion or None, ms)``.
+
+    Ruckig unscaled and scaled until ``planner``'s verifier passes (its verifications timed in),
+    then, with ``toppra``, TOPP-RA along the straight path and, when ``optimum`` is given, along
+    its path (the conversion timed in, not the verification). The caller verifies each motion.
+    """
+    out = []
+    t0 = time.perf_counter()
+    traj = ruckig_trajectory(problem, JERK_MAX)
+    out.append((RUCKIG, traj, 1e3 * (time.perf_counter() - t0)))
+    t0 = time.perf_counter()
+    traj, _, _ = ruckig_scaled(problem, planner, JERK_MAX)
+    out.append((RUCKIG_SCALED, traj, 1e3 * (time.perf_counter() - t0)))
+    if toppra:
+        t0 = time.perf_counter()
+        traj = toppra_trajectory(problem, straight_path(problem.q0, problem.qc))
+        out.append((TOPPRA_STRAIGHT, traj, 1e3 * (time.perf_counter() - t0)))
+        if optimum is not None:
+            t0 = time.perf_counter()
+            traj = toppra_trajectory(problem, trajectory_path(optimum))
+            out.append((TOPPRA_OPTIMUM, traj, 1e3 * (time.perf_counter() - t0)))
+    return out
+
+
 # ------------------------------------------------------------ measurement ---
 def measure(n: int = 20, seed: int = 0, jerk_max: float = JERK_MAX) -> dict[str, dict[str, float]]:
     """Peers side by side on ``n`` seeded rest-to-rest requests (SE -> SC) at beta = 1.

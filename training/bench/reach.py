@@ -78,9 +78,11 @@ def bench_reach(episodes: int = 200, seed: int = 600000, difficulties: tuple[int
 def _print(out: dict[Any, dict[str, float]], episodes: int, seed: int, difficulties: tuple[int, ...]) -> None:
     print(
         f"HFM-v0, {episodes} episodes per difficulty (seeds {seed}..{seed + episodes - 1}). An oracle knows the "
-        "final contact point and time from the start; the arm, at rest, must be at rest at IK(contact point) t_s "
-        "before contact. Share of the episodes where the motion fits the time left (an upper bound on any "
-        "policy's success) and the median slack (s; negative: late)."
+        "final contact point and time from the start; the arm, at rest at its initial configuration, must be at "
+        "rest at IK(contact point) t_s before contact. The families' motions: the global solve (4 starts) at "
+        f"beta = 1, t_max {T_MAX:g} s, tf >= 0.1 s, every limit and the keep-out of SP, verified. Share of the "
+        "episodes where the motion fits the time left (an upper bound on any policy's success) and the median "
+        "slack (s; negative: late; a family without a verified motion counts as late)."
     )
     print()
     print("| bound | " + " | ".join(f"difficulty {d}: fits | slack, median" for d in difficulties) + " |")

@@ -33,7 +33,6 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import PlannerConfig, Problem
 from training.bench import peers
-from training.bench.peers import JERK_MAX
 from training.seeds import TIME_SEED
 
 #: the motion-time bound of the requests (s): long enough for every time-optimal motion
@@ -70,10 +69,10 @@ def bench_time(inputs: int = 500, seed: int = TIME_SEED, toppra_inputs: int = 10
         "spline, global (quintic optimum + 3 starts)",
         "spline, from the quintic optimum only (1 start)",
         "spline, warm full refine of the quintic optimum",
-        f"Ruckig (jerk {JERK_MAX:g} rad/s^3), unscaled",
-        "Ruckig, limits scaled until verified",
-        "TOPP-RA, straight joint path",
-        "TOPP-RA, along the quintic optimum's path",
+        peers.RUCKIG,
+        peers.RUCKIG_SCALED,
+        peers.TOPPRA_STRAIGHT,
+        peers.TOPPRA_OPTIMUM,
     ]
     rows = {n: _row(n) for n in names}
     lbs: list[float] = []
@@ -103,20 +102,9 @@ def bench_time(inputs: int = 500, seed: int = TIME_SEED, toppra_inputs: int = 10
             c = spline.family.adopt(rq.params, pb.q0, pb.qd0, pb.qc)  # the quintic optimum as a spline
             warm = spline.refine(pb, c, mode="full")
             record(names[3], warm.trajectory if warm.feasible else None, 1e3 * (time.perf_counter() - t0), pb, lb)
-        t0 = time.perf_counter()
-        traj = peers.ruckig_trajectory(pb, JERK_MAX)
-        record(names[4], traj, 1e3 * (time.perf_counter() - t0), pb, lb)
-        t0 = time.perf_counter()
-        traj, _, _ = peers.ruckig_scaled(pb, quintic, JERK_MAX)
-        record(names[5], traj, 1e3 * (time.perf_counter() - t0), pb, lb)
-        if i < toppra_inputs:
-            t0 = time.perf_counter()
-            traj = peers.toppra_trajectory(pb, peers.straight_path(q0, qc))
-            record(names[6], traj, 1e3 * (time.perf_counter() - t0), pb, lb)
-            if rq.feasible:
-                t0 = time.perf_counter()
-                traj = peers.toppra_trajectory(pb, peers.trajectory_path(rq.trajectory))
-                record(names[7], traj, 1e3 * (time.perf_counter() - t0), pb, lb)
+        optimum = rq.trajectory if rq.feasible else None
+        for name, traj, ms in peers.run_peers(pb, quintic, optimum, toppra=i < toppra_inputs):
+            record(name, traj, ms, pb, lb)
         # F at beta = 0.5 (the planner's families only: the peers have no power objective)
         half = pb.replace(beta=0.5)
         fq, fs = quintic.solve(half), spline.solve(half)
