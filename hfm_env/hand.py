@@ -590,3 +590,210 @@ class Tracker:
         u = min(max(float(rel @ panel.u_axis), -panel.half_width), panel.half_width)
         v = min(max(float(rel @ panel.v_axis), -panel.half_height), panel.half_height)
         return panel.center + u * panel.u_axis + v * panel.v_axis
+
+
+def reach_positions(reaches: list[Reach], t: np.ndarray) -> np.ndarray:
+    """Hand positions (m) of several reaches, each at its own time ``t`` (s), (N, 3): one batched pass.
+
+    The same numbers as ``[r.position(float(ti)) for r, ti in zip(reaches, t)]``.
+    """
+    return ReachBatch(reaches).position(t)
+
+
+class ReachBatch:
+    """Several reaches' parameters as arrays, for :meth:`position` of all of them at once.
+
+    Parameters
+    ----------
+    reaches : list of Reach
+    """
+
+    def __init__(self, reaches: list[Reach]) -> None:
+        self.start = np.array([r.start for r in reaches])
+        self.target = np.array([r.target for r in reaches])
+        self.duration = np.array([r.duration for r in reaches])
+        self._switched = [(i, r) for i, r in enumerate(reaches) if r.new_target is not None]
+
+    def set(self, i: int, reach: Reach) -> None:
+        """Replace reach ``i``."""
+        self.start[i], self.target[i], self.duration[i] = reach.start, reach.target, reach.duration
+        self._switched = [(k, r) for k, r in self._switched if k != i]
+        if reach.new_target is not None:
+            self._switched.append((i, reach))
+
+    def position(self, t: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Hand positions (m) of the reaches ``rows`` (default: all) at their times ``t`` (s), (R, 3)."""
+        sel = slice(None) if rows is None or len(rows) == len(self.duration) else rows
+        start, target = self.start[sel], self.target[sel]
+        p = start + (target - start) * min_jerk(t / self.duration[sel])[:, None]
+        where = {int(i): k for k, i in enumerate(np.arange(len(self.duration))[sel])}
+        for i, r in self._switched:
+            k = where.get(i)
+            if k is not None:
+                p[k] += (r.new_target - r.target) * _min_jerk_scalar((float(t[k]) - r.switch_time) / r.switch_duration)
+        return p
+
+
+class TrackerBatch:
+    """N :class:`Tracker` s observing N reaches, one observation each at a time, vectorised over N.
+
+    The single-movement fit (the sufficient statistics, the MAP duration, the start and end)
+    and the switch test run for all N reaches in one pass of array operations; a reach whose
+    switch has been detected hands over to its own :class:`Tracker` (``trackers[i]``), which
+    then fits the two movements as a lone tracker does. Predictions equal those of N separate
+    trackers fed the same observations (tested to 1e-9).
+
+    Parameters
+    ----------
+    trackers : list of Tracker
+        One per reach, all with the same settings (panel, durations, noise, time scale, ...);
+        they hold each reach's two-movement fit after its switch.
+    """
+
+    def __init__(self, trackers: list[Tracker]) -> None:
+        self.trackers = trackers
+        first = trackers[0]
+        self._t0 = first
+        self.size = len(trackers)
+        self._frame = first._frame
+        panel = first.panel
+        self._center, self._u, self._v = panel.center, panel.u_axis, panel.v_axis
+        self._half = np.array([panel.half_width, panel.half_height])
+        self.reset()
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        """Forget the observations of ``rows`` (default: all), and reset their trackers."""
+        n, d = self.size, len(self._t0.durations)
+        if rows is None:
+            self._n = np.zeros(n, dtype=int)
+            self._t_last = np.zeros(n)
+            self._p0 = np.zeros((n, 3))
+            self._h = np.zeros(n)
+            self._y_last = np.zeros((n, 3))
+            self._s1, self._ss = np.zeros((n, d)), np.zeros((n, d))
+            self._sy, self._sr = np.zeros((n, 3)), np.zeros((n, d, 3))
+            self._hist_t, self._hist_p = np.empty((n, 512)), np.empty((n, 512, 3))
+            self._outliers = np.zeros(n, dtype=int)
+            self._has_first = np.zeros(n, dtype=bool)
+            self._first_dur, self._first_start, self._first_d = np.ones(n), np.zeros((n, 3)), np.zeros((n, 3))
+            self._switched = np.zeros(n, dtype=bool)
+            self.pc, self.tc = np.tile(self._center, (n, 1)), np.full(n, self._t0.prior_duration)
+            rows = np.arange(n)
+        for arr in (self._n, self._t_last, self._p0, self._h, self._y_last, self._s1, self._ss, self._sy, self._sr):
+            arr[rows] = 0
+        self._outliers[rows], self._has_first[rows], self._switched[rows] = 0, False, False
+        self.pc[rows], self.tc[rows] = self._center, self._t0.prior_duration
+        for i in np.atleast_1d(rows):
+            self.trackers[i].reset()
+
+    def observe(self, t: np.ndarray, p: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """Add one observed hand position per reach: p (m), (R, 3), at times t (s since each reach began), (R,).
+
+        ``rows`` (default: all N, in order) names the reaches observed. The predictions are then
+        in ``pc`` (m, on the panel, (N, 3)) and ``tc`` (s, (N,)).
+        """
+        t0 = self._t0
+        rows = np.arange(self.size) if rows is None else np.asarray(rows)
+        sel = slice(None) if len(rows) == self.size else rows  # all reaches: views, not copies
+        t, p = np.asarray(t, dtype=float), np.asarray(p, dtype=float)
+        n = self._n[rows]
+        new = rows[n == 0]
+        if len(new):
+            self._p0[new] = p[n == 0]
+            self._h[new] = (self._center - self._p0[new]) @ t0.panel.normal
+        y = (p - self._p0[sel]) @ self._frame.T
+        u = np.minimum(t[:, None] * t0._inv_d, 1.0)
+        s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)  # min_jerk(u), as Tracker.observe
+        self._s1[sel] += s
+        self._ss[sel] += s * s
+        self._sy[sel] += y
+        self._sr[sel] += s[:, :, None] * y[:, None, :]
+        self._y_last[sel], self._t_last[sel] = y, t
+        if n.max() == self._hist_t.shape[1]:
+            self._hist_t = np.concatenate([self._hist_t, np.empty_like(self._hist_t)], axis=1)
+            self._hist_p = np.concatenate([self._hist_p, np.empty_like(self._hist_p)], axis=1)
+            for i in np.flatnonzero(self._switched):
+                self._hand_over(i)  # the new history arrays
+        self._hist_t[rows, n], self._hist_p[rows, n] = t, y
+        self._n[rows] += 1
+        self._update(rows)
+
+    def _update(self, rows: np.ndarray) -> None:
+        """Tracker._update for the reaches ``rows``: the prior, the single fit and switch test, or the two fits."""
+        t0 = self._t0
+        prior = (self._n[rows] < 3) | (np.hypot.reduce(self._y_last[rows], axis=1) < t0.min_travel)
+        switched = self._switched[rows]
+        if prior.any():
+            r = rows[prior]
+            self.pc[r] = self._center
+            self.tc[r] = np.maximum(t0.prior_duration, self._t_last[r] + 0.1 * t0.time_scale)
+        single = rows[~prior & ~switched]
+        if len(single):
+            self._single_rows(single)  # fits the rows whose switch it detects now, too
+        for i in rows[~prior & switched]:
+            self._two(i)
+
+    def _single_rows(self, rows: np.ndarray) -> None:
+        t0 = self._t0
+        dur, start, disp = self.single(rows)
+        has = self._has_first[rows]
+        ref_dur = np.where(has, self._first_dur[rows], dur)
+        ref_start = np.where(has[:, None], self._first_start[rows], start)
+        ref_d = np.where(has[:, None], self._first_d[rows], disp)
+        t_last, y_last = self._t_last[rows], self._y_last[rows]
+        miss = y_last - ref_start - ref_d * min_jerk(t_last / ref_dur)[:, None]
+        out = (t_last >= t0._watch_from) & (np.hypot.reduce(miss, axis=1) > t0.switch_threshold)
+        self._outliers[rows] = np.where(out, self._outliers[rows] + 1, 0)
+        keep = rows[~out]
+        self._first_dur[keep], self._first_start[keep], self._first_d[keep] = dur[~out], start[~out], disp[~out]
+        self._has_first[keep] = True
+        switch = out & (self._outliers[rows] >= t0.switch_count) & has
+        self.pc[rows] = self._to_panel(rows, start + disp)
+        self.tc[rows] = np.maximum(dur, t_last)
+        for i in rows[switch]:
+            self._switched[i] = True
+            self._hand_over(i)
+            self.trackers[i].switched_at = float(self._t_last[i])
+            self._two(i)
+
+    def single(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`Tracker._single` of ``rows``: MAP duration (s, (R,)), start and displacement (m, (R, 3))."""
+        t0 = self._t0
+        n = self._n[rows].astype(float)[:, None]
+        s1, ss, sy, sr, h = self._s1[rows], self._ss[rows], self._sy[rows], self._sr[rows], self._h[rows]
+        det = np.maximum(n * ss - s1 * s1, 1e-12)
+        sri, syi = sr[:, :, :2], sy[:, :2]
+        num = sr[:, :, 2] - h[:, None] * s1 - sy[:, 2:3] + n * h[:, None]
+        den = np.maximum(ss - 2.0 * s1 + n, 1e-12)
+        fitted = (
+            ss * np.einsum("rk,rk->r", syi, syi)[:, None]
+            - 2.0 * s1 * np.einsum("rdk,rk->rd", sri, syi)
+            + n * np.einsum("rdk,rdk->rd", sri, sri)
+        ) / det
+        k = np.argmin(t0._prior_term - fitted - num * num / den, axis=1)
+        r = np.arange(len(rows))
+        a, b, c = ss[r, k][:, None], s1[r, k][:, None], det[r, k][:, None]
+        start = (a * syi - b * sri[r, k]) / c
+        disp = (n * sri[r, k] - b * syi) / c
+        dn = num[r, k] / den[r, k]
+        return t0.durations[k], np.column_stack([start, h - dn]), np.column_stack([disp, dn])
+
+    def _to_panel(self, rows: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Panel-frame points y (R, 3) of ``rows`` as points of the panel rectangle (m): Tracker._to_panel."""
+        rel = self._p0[rows] + y @ self._frame - self._center
+        u = np.clip(rel @ self._u, -self._half[0], self._half[0])
+        v = np.clip(rel @ self._v, -self._half[1], self._half[1])
+        return self._center + u[:, None] * self._u + v[:, None] * self._v
+
+    def _hand_over(self, i: int) -> None:
+        """Give reach ``i``'s state to its own tracker (its history as views of the batch's)."""
+        tr = self.trackers[i]
+        tr._p0, tr._h = self._p0[i].copy(), float(self._h[i])
+        tr._hist_t, tr._hist_p = self._hist_t[i], self._hist_p[i]
+        tr._first = (float(self._first_dur[i]), self._first_start[i].copy(), self._first_d[i].copy())
+
+    def _two(self, i: int) -> None:
+        tr = self.trackers[i]
+        tr._n, tr._t_last, tr._y_last = int(self._n[i]), float(self._t_last[i]), self._y_last[i].copy()
+        pc, tc = tr._predict_two()
+        self.pc[i], self.tc[i] = pc, tc

@@ -13,15 +13,12 @@ from gymnasium import spaces, utils
 
 from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach, tracker_time_scale
 from hfm_env.kinematics import inverse_kinematics
-from hfm_env.model import SCENE_XML, SP_TOLERANCE, TIP_SITE, HFMParams, default_params
+from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params
+from hfm_env.period import KINDS, PeriodGrid, controls, reference, results, sp_level, violations
 from hfm_env.spec import ALPHA, BETA, C2_MAX, C3_MAX, PERIOD, REST_SPEED, SPLINE_CONTROL_MARGIN, T_S, TF_RANGE
-from hfm_env.trajectory import QUINTIC, cost_terms, derivative_basis, make_family
+from hfm_env.trajectory import QUINTIC, cost_terms, make_family
 from hfm_env.workspace import sample_initial_configurations
 
-#: tracking controller: inverse-dynamics feed-forward plus PD feedback whose gains are these
-#: times the joint's inertia M_jj (natural frequency 30 rad/s, damping ratio 1)
-KP = 900.0  # 1/s^2
-KD = 60.0  # 1/s
 #: per-period penalty weights (each times the share of simulation steps in violation)
 PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
 #: terminal reward: +/- this at contact; it outweighs any episode's cost (F of a typical reach: about 20)
@@ -72,7 +69,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     The controller is MuJoCo's: each joint's motor is an affine actuator whose force
     ``ff + Kp (q_ref - q) + Kd (qd_ref - qd)`` saturates at +-180 Nm. ``ff`` is the
-    inverse dynamics (``mj_inverse``) of the reference at the period's two ends,
+    rigid body's inverse dynamics (``mj_inverse`` without constraint forces) of the reference at
+    the period's two ends,
     linear in between; ``Kp = 900 M_jj``, ``Kd = 60 M_jj`` (1/s^2, 1/s) with M_jj the
     joint's inertia at the period's start. A period runs as one ``mujoco.rollout``
     call; the button follows the commanded quintic to a few micro-radians.
@@ -238,23 +236,22 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.model.actuator_ctrllimited[:] = 0
         self.model.actuator_forcelimited[:] = 1
         self.model.actuator_forcerange[:] = np.stack([-tau_max, tau_max], axis=1)
-        # index of each diagonal element of the inertia matrix in MjData.M (CSR, diagonal last)
-        self._m_diag_adr = self.model.M_rowadr + self.model.M_rownnz - 1
         self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(self.model, self._state_spec)
-        self._inv_data = mujoco.MjData(self.model)
+        # index of each diagonal element of the inertia matrix in MjData.M (CSR, diagonal last)
+        self._m_diag_adr = self.model.M_rowadr + self.model.M_rownnz - 1
+        # the feed-forward's rigid-body model: the scene without constraints (joint limits, contacts)
+        self._inv_model = hand_model()
+        self._inv_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+        self._inv_data = mujoco.MjData(self._inv_model)
         self._rollout = mujoco.rollout.Rollout(nthread=0)  # runs in the calling thread
         n = self.frame_skip
         self._state0 = np.empty((1, self._nstate))
         self._states = np.empty((1, n, self._nstate))
         self._sensors = np.empty((1, n, self.model.nsensordata))
-        self._qs, self._qds = np.empty((n, 3)), np.empty((n, 3))
-        self._w1 = (np.arange(n) / n)[:, None]  # feed-forward interpolation weights
-        self._w0 = 1.0 - self._w1
-        self._s = timestep * np.arange(n + 1)  # the period's simulation instants from its start (s)
-        # rows: q, qd, qdd at each instant; columns: the coefficients c0..c5
-        self._powers = np.vstack([derivative_basis(self._s, 5, order) for order in range(3)])
+        self._grid = PeriodGrid(n, timestep)  # the period's simulation instants and what depends on them
+        self._s = self._grid.s
         prm = self.params
         self.trajectory = trajectory
         self.family = make_family(trajectory, 3)  # ValueError naming the allowed families
@@ -282,10 +279,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
         low, high = low.astype(np.float32).astype(float), high.astype(np.float32).astype(float)
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
+        self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6  # the joint range, 1e-6 rad of slack
+        self._sp_level = sp_level(prm)  # the button is in SP beyond SP_TOLERANCE (PanelArea.in_prohibited)
         self.tracker = Tracker(prm.panel, noise=self.hand_noise, time_scale=tracker_time_scale(self.difficulty))
-        self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6
-        # the button is in SP beyond SP_TOLERANCE (PanelArea.in_prohibited, the planner's definition too)
-        self._sp_level = float(prm.panel.center @ prm.panel.normal) + SP_TOLERANCE
         self._renderer: Any = None
         self._viewer: Any = None
         self.reach: Reach | None = None
@@ -298,10 +294,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     @staticmethod
     def params_from_action(action: np.ndarray) -> np.ndarray:
-        """The paper's C (SI) of an action in [-1, 1]^7."""
+        """The paper's C (SI) of an action in [-1, 1]^7 (or of a batch of them, (N, 7))."""
         a = np.asarray(action, dtype=float)
         c = a * ACTION_SCALE
-        c[-1] = TF_RANGE[0] + 0.5 * (a[-1] + 1.0) * (TF_RANGE[1] - TF_RANGE[0])
+        c[..., -1] = TF_RANGE[0] + 0.5 * (a[..., -1] + 1.0) * (TF_RANGE[1] - TF_RANGE[0])
         return c
 
     @staticmethod
@@ -524,17 +520,11 @@ class HFMEnv(gym.Env, utils.EzPickle):
     def _reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Commanded (q, qd, qdd) at the period's n + 1 simulation instants, each (n + 1, 3).
 
-        The plan starts now; after its tf the end state is held.
+        The plan starts now; after its tf the end state is held (:func:`hfm_env.period.reference`).
         """
         coeffs, tf = self._plan
-        n = self.frame_skip
-        if tf >= self._s[-1]:  # the usual case: precomputed powers of the fixed instants
-            r = self._powers @ coeffs
-            return r[: n + 1], r[n + 1 : 2 * n + 2], r[2 * n + 2 :]
-        s = np.minimum(self._s, tf)
-        q, qd, qdd = (derivative_basis(s, 5, order) @ coeffs for order in range(3))
-        after = (self._s >= tf)[:, None]
-        return q, np.where(after, 0.0, qd), np.where(after, 0.0, qdd)
+        q, qd, qdd = reference(self._grid, coeffs[None], np.array([tf]))
+        return q[0], qd[0], qdd[0]
 
     def _simulate_period(
         self, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
@@ -543,8 +533,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
         Tracking controller, run inside MuJoCo: inverse-dynamics feed-forward of the reference
         plus PD feedback, ``tau = ff + Kp (q_ref - q) + Kd (qd_ref - qd)``, ``Kp = KP M_jj``,
-        ``Kd = KD M_jj``, gains scheduled on the inertia at the period's start, ``ff`` MuJoCo's
-        inverse dynamics of the reference at the period's ends, with the acceleration of the
+        ``Kd = KD M_jj``, gains scheduled on the inertia at the period's start, ``ff`` the rigid
+        body's inverse dynamics (``mj_inverse`` with the constraints disabled: no push against a
+        joint stop) of the reference at the period's ends, with the acceleration of the
         middle of the adjacent simulation step, and linear between them. Each actuator is affine
         (force = ctrl - Kp q - Kd qd) and saturates at +-tau_max. MuJoCo integrates with
         semi-implicit Euler (set in ``__init__``), so the feed-forward's acceleration is the
@@ -576,42 +567,27 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return self._finish_period(ctrl)
 
     def _period_controls(self, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
-        """The period's PD gains (written into the model) and controls, (n, 3); its start state in ``_state0``."""
-        n = self.frame_skip
+        """The period's PD gains (written into the model) and controls, (n, 3); its start state in ``_state0``
+        (:func:`hfm_env.period.controls`)."""
         model, d = self.model, self.data
-        m_diag = d.M[self._m_diag_adr]
-        kp, kd = KP * m_diag, KD * m_diag
-        self._gains = (kp, kd)
-        bias = model.actuator_biasprm
-        bias[:, 1], bias[:, 2] = -kp, -kd
-        # each simulation step holds its feed-forward for h: the acceleration it asks for is the
-        # reference's at the step's middle (left-end values lag by h/2 the change of qdd)
-        ff0, ff1 = (
-            self._inverse_dynamics(q_ref[0], qd_ref[0], 0.5 * (qdd_ref[0] + qdd_ref[1])),
-            self._inverse_dynamics(q_ref[n], qd_ref[n], 1.5 * qdd_ref[n] - 0.5 * qdd_ref[n - 1]),
-        )
-        ctrl = self._w0 * ff0 + self._w1 * ff1 + kp * q_ref[:n] + kd * qd_ref[:n]
+        ctrl, kp, kd = controls(self._grid, q_ref[None], qd_ref[None], qdd_ref[None], self._feedforward)
+        self._gains = (kp[0], kd[0])
+        model.actuator_biasprm[:, 1], model.actuator_biasprm[:, 2] = -kp[0], -kd[0]
         mujoco.mj_getState(model, d, self._state0[0], self._state_spec)
-        return ctrl
+        return ctrl[0]
 
     def _finish_period(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The period's results from ``_states`` and ``_sensors``: advance ``data`` and ``t``
-        (see :meth:`_simulate_period` for what is returned)."""
-        prm, n, dt = self.params, self.frame_skip, self.model.opt.timestep
+        (see :meth:`_simulate_period` for what is returned; :func:`hfm_env.period.results`)."""
         kp, kd = self._gains
-        state0, states, sensors = self._state0, self._states, self._sensors
-        mujoco.mj_setState(self.model, self.data, states[0, -1], self._state_spec)
-        self.t += dt * n
-        # the state at the start of each simulation step (sensors are evaluated there too)
-        qs, qds = self._qs, self._qds
-        qs[0], qds[0] = state0[0, 1:4], state0[0, 4:7]
-        qs[1:], qds[1:] = states[0, :-1, 1:4], states[0, :-1, 4:7]
-        cmd = ctrl - kp * qs - kd * qds  # commanded torque, before saturation
-        vs = sensors[0, :, self._vel_adr : self._vel_adr + 3]
-        tips = sensors[0, :, self._pos_adr : self._pos_adr + 3]
-        saturated = np.abs(cmd) > prm.tau_max
-        power = qds * np.minimum(np.maximum(cmd, -prm.tau_max), prm.tau_max)  # what the saturating motors apply
-        return qs, vs, tips, saturated, power
+        mujoco.mj_setState(self.model, self.data, self._states[0, -1], self._state_spec)
+        self.t += self.model.opt.timestep * self.frame_skip
+        qs, _, saturated, power = results(
+            self._state0, self._states, ctrl[None], kp[None], kd[None], self.params.tau_max
+        )
+        vs = self._sensors[0, :, self._vel_adr : self._vel_adr + 3]
+        tips = self._sensors[0, :, self._pos_adr : self._pos_adr + 3]
+        return qs[0], vs, tips, saturated[0], power[0]
 
     def _add_power(self, power: np.ndarray) -> float:
         """Add a period's joint powers to the executed motion's P (Eq. 9); return P's increase.
@@ -630,29 +606,37 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._p2 += float(np.vdot(power, power)) * self.model.opt.timestep
         return math.sqrt(self._p2) - p_before
 
-    def _inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Joint torques (Nm) realising (q, qd, qdd), by MuJoCo's inverse dynamics."""
-        d = self._inv_data
-        d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, qdd
-        mujoco.mj_inverse(self.model, d)
-        return d.qfrc_inverse.copy()
+    def _feedforward(self, *rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:data:`hfm_env.period.Feedforward` of one arm (rows (1, 3)): MuJoCo's inverse dynamics of the
+        rigid body (constraints disabled) at both ends, M_jj of ``data`` (the period's start)."""
+        m, d = self._inv_model, self._inv_data
+        taus = []
+        for q, qd, qdd in (rows[:3], rows[3:]):
+            d.qpos[:], d.qvel[:], d.qacc[:] = q[0], qd[0], qdd[0]
+            mujoco.mj_inverse(m, d)
+            taus.append(d.qfrc_inverse[None].copy())
+        return taus[0], taus[1], self.data.M[self._m_diag_adr][None]
 
     def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, saturated: np.ndarray) -> dict[str, int]:
-        """Simulation steps of the period in violation, by kind (one vectorised pass).
+        """Simulation steps of the period in violation, by kind (:func:`hfm_env.period.violations`).
 
         Also sets ``self._unsafe_steps``: the steps in violation of any kind (a step
         that breaks two limits counts once).
         """
         prm = self.params
-        masks = {
-            "v_ee": np.einsum("ij,ij->i", vs, vs) > prm.v_max_ee**2,
-            "torque": saturated.any(axis=1),
-            "joint_limit": ((qs < self._q_lo) | (qs > self._q_hi)).any(axis=1),
-            # = PanelArea.in_prohibited(tips), in one product
-            "prohibited": tips @ prm.panel.normal > self._sp_level,
-        }
-        self._unsafe_steps = int(np.count_nonzero(np.logical_or.reduce(list(masks.values()))))
-        return {k: int(np.count_nonzero(m)) for k, m in masks.items()}
+        counts, unsafe = violations(
+            qs[None],
+            vs[None],
+            tips[None],
+            saturated[None],
+            prm.v_max_ee,
+            self._q_lo,
+            self._q_hi,
+            prm.panel.normal,
+            self._sp_level,
+        )
+        self._unsafe_steps = int(unsafe[0])
+        return {k: int(v) for k, v in zip(KINDS, counts[0], strict=True)}
 
     def _update_hand(self) -> None:
         """Move the hand to its true position at ``t``, update MuJoCo's derived quantities, observe the hand."""

@@ -332,10 +332,16 @@ class Quintic(TrajectoryFamily):
     def coefficients_of_params(self, params: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
         """Polynomial coefficients in t, shape (J, 6), of the paper's C from (q0, qd0) to (qc, 0).
 
+        A batch of C, (N, 7), with (N, J) states and ends, gives (N, J, 6).
+
         The same numbers as ``coefficients(from_params(params), ...)``, in fewer array operations
         (the env calls it every period).
         """
         c = np.asarray(params, dtype=float)
+        if c.ndim == 2:  # a batch: params (N, 7), q0, qd0, qc (N, J) -> (N, J, 6), the same arithmetic
+            tf_col = c[:, -1:]
+            a = self._close(q0, qd0 * tf_col, c[:, 0:-1:2] * tf_col**2, c[:, 1:-1:2] * tf_col**3, qc)
+            return np.stack([a[k] / tf_col**k for k in range(6)], axis=-1)
         tf, tf_arr = c[-1], c[-1:]  # from_params scales by array powers, coefficients divides by scalar ones
         a = self._close(q0, qd0 * tf, c[0:-1:2] * tf_arr**2, c[1:-1:2] * tf_arr**3, qc)
         return (np.array(a) / np.array([tf**k for k in range(6)])[:, None]).T

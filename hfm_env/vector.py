@@ -1,13 +1,21 @@
-"""A native vector HFM-v0: N arms whose physics runs in one batched ``mujoco.rollout`` call.
+"""A native vector HFM-v0: N arms stepped together, every stage batched over them.
 
 ``gymnasium.make_vec("hfm_env/HFM-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-returns an :class:`HFMVectorEnv`. Each sub-env is an :class:`hfm_env.hfm_v0.HFMEnv`; a step
-runs, for every sub-env, the part of ``HFMEnv.step`` before the physics (the action's motion,
-the reference, the controller's gains and controls), then ONE ``mujoco.rollout`` call for all
-of them (``nthread`` threads), then the part after the physics (the state, power, safety
-counts, hand, tracker, reward, observation). A sub-env's episode is therefore the one a single
-``HFM-v0`` with the same seed and actions runs (tested to 1e-9). The tracker, the IK and the
-observation are not vectorised yet.
+returns an :class:`HFMVectorEnv`. A step runs each stage of ``HFMEnv.step`` once for all arms,
+as array operations over N (:mod:`hfm_env.period` for the reference, the controls, the results
+and the safety counts, the same functions the single env calls with N = 1): the actions'
+motions, the reference, the gains and feed-forward (one batched inverse-dynamics call), ONE
+``mujoco.rollout`` call of every arm's period (``nthread`` threads), the results, safety counts
+and power, the hands (:func:`hfm_env.hand.reach_positions`), the trackers
+(:class:`hfm_env.hand.TrackerBatch`), the IK of the predicted contact points, arrival, reward,
+observation and the info arrays. What stays per arm: its random stream (the observation noise
+of its own generator), its gains written into its own model, and a tracker's two-movement fit
+after a detected target switch. A sub-env's episode is the one a single ``HFM-v0`` with the
+same seed and actions runs (tested to 1e-9).
+
+The sub-envs ``envs[i]`` are :class:`hfm_env.hfm_v0.HFMEnv` objects that reset (seed, reach,
+start) and render; between resets the vector env's arrays hold their state (``render`` syncs
+sub-env 0 first).
 
 Semantics are Gymnasium 1.x's:
 
@@ -17,7 +25,8 @@ Semantics are Gymnasium 1.x's:
 * truncation after ``max_episode_steps`` (300, the registration's ``TimeLimit``);
 * ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list gives one seed per sub-env);
 * ``info``: each key an array over the sub-envs with its ``"_key"`` mask, as
-  ``gymnasium.vector.SyncVectorEnv`` builds them;
+  ``gymnasium.vector.SyncVectorEnv`` builds them (:meth:`HFMVectorEnv.sub_info` gives one
+  sub-env's dict);
 * ``render`` shows sub-env 0.
 """
 
@@ -31,14 +40,35 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hfm_env.hfm_v0 import HFMEnv
+from hfm_env.hand import Reach, ReachBatch, Tracker, TrackerBatch
+from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv
+from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
+from hfm_env.period import KINDS, controls, reference, results, rigid_body_feedforward, violations
+from hfm_env.spec import REST_SPEED
+from hfm_env.trajectory import QUINTIC
 
 #: the registration's episode length (periods)
 MAX_EPISODE_STEPS = 300
+#: the info keys of a step, in the single env's order (``violations`` a dict of ``KINDS``)
+STEP_INFO = (
+    "reward_time",
+    "reward_power",
+    "reward_safety",
+    "violations",
+    "unsafe_steps",
+    "arrived",
+    "arrival_margin",
+    "prediction_error",
+    "contact_error",
+    "predicted_contact_point",
+    "predicted_contact_time",
+    "actions_clipped",
+    "is_success",
+)
 
 
 class HFMVectorEnv(VectorEnv):
-    """``num_envs`` HFM-v0 envs stepped together, their physics in one batched rollout.
+    """``num_envs`` HFM-v0 envs stepped together, every stage batched over them.
 
     Parameters
     ----------
@@ -69,18 +99,37 @@ class HFMVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**self.metadata, "render_fps": first.metadata["render_fps"]}
-        n, nstate = first.frame_skip, first._nstate
+        n, nstate, self._n_action = first.frame_skip, first._nstate, first._n_action
         self._rollout = mujoco.rollout.Rollout(nthread=int(nthread))
         self._scratch = [mujoco.MjData(first.model) for _ in range(max(1, int(nthread)))]
-        self._state0 = np.empty((num_envs, nstate))
+        self._models = [env.model for env in self.envs]
         self._ctrl = np.empty((num_envs, n, first.model.nu))
         self._states = np.empty((num_envs, n, nstate))
         self._sensors = np.empty((num_envs, n, first.model.nsensordata))
         self._steps = np.zeros(num_envs, dtype=int)
         self._autoreset = np.zeros(num_envs, dtype=bool)
-        #: each sub-env's own ``info`` of the last reset or step
-        self.last_infos: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+        # every sub-env's state between resets (arrays over the sub-envs)
+        self._state = np.empty((num_envs, nstate))  # mjSTATE_FULLPHYSICS: time, qpos, qvel, ...
+        self._t = np.zeros(num_envs)
+        self._p2 = np.zeros(num_envs)  # running integral of sum (qd tau)^2
+        self._arrived_at = np.full(num_envs, np.nan)  # nan: not arrived
+        self._clipped = np.zeros(num_envs, dtype=int)
+        self._hand_obs, self._hand_prev, self._hand_vel = (np.zeros((num_envs, 3)) for _ in range(3))
+        self._q_target, self._tip, self._tip_v = (np.zeros((num_envs, 3)) for _ in range(3))
+        self._contact_point, self._contact_time = np.zeros((num_envs, 3)), np.zeros(num_envs)
+        self._reaches = ReachBatch([Reach(np.zeros(3), np.zeros(3), 1.0)] * num_envs)  # set at reset
+        self._trackers = TrackerBatch([self._new_tracker(first) for _ in range(num_envs)])
+        self._feedforward = rigid_body_feedforward(first.params)  # batched over the arms
+        self._penalty = np.array([PENALTY[k] for k in KINDS]) / n
+        self._infos: dict[str, Any] = {}
+        self._reset_infos: dict[int, dict[str, Any]] = {}
 
+    @staticmethod
+    def _new_tracker(env: HFMEnv) -> Tracker:
+        t = env.tracker
+        return Tracker(env.params.panel, noise=env.hand_noise, time_scale=t.time_scale)
+
+    # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple:
         if seed is None or isinstance(seed, int | np.integer):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
@@ -89,66 +138,250 @@ class HFMVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int, None or {self.num_envs} seeds; got {seed!r}")
         obs, infos = [], {}
-        for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
-            o, info = env.reset(seed=s, options=options)
+        self._reset_infos = {}
+        for i, s in enumerate(seeds):
+            o, info = self._reset_row(i, s, options)
             obs.append(o)
-            self.last_infos[i] = info
             infos = self._add_info(infos, info, i)
-        self._steps[:] = 0
+        self._infos = infos
         self._autoreset[:] = False
         return np.stack(obs), infos
 
     def step(self, actions: Any) -> tuple:
         actions = np.asarray(actions)
-        if actions.shape[0] != self.num_envs:
-            raise ValueError(f"actions must have one row per sub-env ({self.num_envs}); got shape {actions.shape}")
-        live = np.flatnonzero(~self._autoreset)
-        for k, i in enumerate(live):
-            env = self.envs[i]
-            self._ctrl[k] = env._begin_period(actions[i])
-            self._state0[k] = env._state0[0]
-        if len(live):
-            self._rollout.rollout(
-                [self.envs[i].model for i in live],
-                self._scratch,
-                self._state0[: len(live)],
-                self._ctrl[: len(live)],
-                control_spec=self.envs[0]._ctrl_spec,
-                skip_checks=True,
-                nstep=self.envs[0].frame_skip,
-                state=self._states[: len(live)],
-                sensordata=self._sensors[: len(live)],
+        if actions.ndim != 2 or actions.shape != (self.num_envs, self._n_action):
+            raise ValueError(
+                f"actions must have one row per sub-env ({self.num_envs}) of {self._n_action} numbers; "
+                f"got shape {actions.shape}"
             )
         obs = np.empty((self.num_envs, *self.single_observation_space.shape), self.single_observation_space.dtype)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
+        live = np.flatnonzero(~self._autoreset)
         infos: dict[str, Any] = {}
-        for k, i in enumerate(live):
-            env = self.envs[i]
-            env._states[0], env._sensors[0] = self._states[k], self._sensors[k]
-            obs[i], rewards[i], terminated[i], truncated[i], info = env._end_period(self._ctrl[k])
-            self._steps[i] += 1
-            truncated[i] |= self._steps[i] >= self.max_episode_steps and not terminated[i]
-            self.last_infos[i] = info
-            infos = self._add_info(infos, info, i)
+        if len(live):
+            obs[live], rewards[live], terminated[live], infos = self._step_rows(live, actions[live])
+            self._steps[live] += 1
+            truncated[live] = (self._steps[live] >= self.max_episode_steps) & ~terminated[live]
+        self._reset_infos = {}
         for i in np.flatnonzero(self._autoreset):
-            obs[i], info = self.reset_sub_env(int(i))
+            obs[i], info = self._reset_row(int(i))
             infos = self._add_info(infos, info, i)
+        self._infos = infos
         self._autoreset = terminated | truncated
         return obs, rewards, terminated, truncated, infos
 
     def reset_sub_env(self, i: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Reset sub-env ``i`` now (its next step is then a normal one); its first observation and info."""
-        obs, info = self.envs[i].reset(seed=seed)
-        self._steps[i] = 0
+        obs, info = self._reset_row(i, seed)
         self._autoreset[i] = False
-        self.last_infos[i] = info
         return obs, info
 
+    def sub_info(self, i: int) -> dict[str, Any]:
+        """Sub-env ``i``'s own ``info`` dict of the last reset or step (as the single env returns it)."""
+        if i in self._reset_infos:
+            return self._reset_infos[i]
+        out: dict[str, Any] = {}
+        for key, value in self._infos.items():
+            if key.startswith("_") or not self._infos.get(f"_{key}", np.zeros(self.num_envs, bool))[i]:
+                continue
+            if isinstance(value, dict):
+                out[key] = {k: int(v[i]) for k, v in value.items() if not k.startswith("_")}
+            elif isinstance(value[i], np.ndarray):
+                out[key] = value[i].copy()
+            else:
+                out[key] = value[i].item()
+        return out
+
+    @property
+    def last_infos(self) -> list[dict[str, Any]]:
+        """Each sub-env's own ``info`` of the last reset or step (:meth:`sub_info`)."""
+        return [self.sub_info(i) for i in range(self.num_envs)]
+
     def render(self) -> np.ndarray | None:
-        return self.envs[0].render()
+        env = self.envs[0]
+        mujoco.mj_setState(env.model, env.data, self._state[0], env._state_spec)
+        env.data.mocap_pos[env._mocap] = env.reach.position(float(self._t[0]))
+        mujoco.mj_forward(env.model, env.data)
+        return env.render()
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()
+
+    # ------------------------------------------------------------ internals
+    def _reset_row(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple:
+        """Reset sub-env ``i`` (its ``HFMEnv.reset``) and take its state into the arrays."""
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=options)
+        mujoco.mj_getState(env.model, env.data, self._state[i], env._state_spec)
+        self._t[i], self._p2[i], self._arrived_at[i], self._clipped[i], self._steps[i] = 0.0, 0.0, np.nan, 0, 0
+        self._hand_obs[i] = self._hand_prev[i] = env._hand_obs
+        self._hand_vel[i] = 0.0
+        self._q_target[i] = env._q_target
+        self._tip[i] = env.data.site_xpos[env._site]
+        self._contact_point[i], self._contact_time[i] = env.reach.contact_point, env.reach.contact_time
+        self._reaches.set(i, env.reach)
+        rows = np.array([i])
+        self._trackers.reset(rows)
+        self._trackers.observe(np.zeros(1), env._hand_obs[None], rows)
+        self._reset_infos[i] = info
+        return obs, info
+
+    def _params(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The actions validated and clipped (``HFMEnv._action_params``): the motions' coefficients
+        (R, 6, 3) and durations (R,)."""
+        env = self.envs[0]
+        a = actions.astype(float)
+        bad = ~(np.abs(a).max(axis=1) <= 1.0)  # out of range, or NaN
+        if bad.any():
+            finite = np.isfinite(a).all(axis=1)
+            if not finite.all():
+                k = int(np.argmax(~finite))
+                raise ValueError(
+                    f"actions[{int(rows[k])}] must be {self._n_action} finite numbers in [-1, 1]; got {actions[k]!r}"
+                )
+            self._clipped[rows[bad]] += 1
+            a = np.clip(a, -1.0, 1.0)
+        q0, qd0 = self._state[rows, 1:4], self._state[rows, 4:7]
+        if env.end == "action":
+            end = env._end_mid + a[:, -3:] * env._end_half
+        else:
+            end = self._q_target[rows]
+        if env.family.name == "quintic":
+            c = env.params_from_action(a[:, :7])
+            return QUINTIC.coefficients_of_params(c, q0, qd0, end).transpose(0, 2, 1), c[:, -1]
+        coeffs, tf = np.empty((len(rows), 6, 3)), np.empty(len(rows))
+        for k in range(len(rows)):
+            c = env.to_params(a[k])
+            traj = env.family.trajectory(env.family.from_params(c), q0[k], qd0[k], end[k])
+            coeffs[k], tf[k] = traj.coeffs[0].T, c[-1]
+        return coeffs, tf
+
+    def _step_rows(self, rows: np.ndarray, actions: np.ndarray) -> tuple:
+        """One period of the sub-envs ``rows``: observations, rewards, terminations and the info arrays."""
+        env = self.envs[0]
+        prm, count = env.params, len(rows)
+        coeffs, tf = self._params(rows, actions)
+        q_ref, qd_ref, qdd_ref = reference(env._grid, coeffs, tf)
+        state0 = self._state[rows]
+        ctrl, kp, kd = controls(env._grid, q_ref, qd_ref, qdd_ref, self._feedforward)
+        gains = -np.stack([kp, kd], axis=2)  # (R, 3, 2): the actuators' affine bias
+        for k, i in enumerate(rows):
+            self._models[i].actuator_biasprm[:, 1:3] = gains[k]
+        states, sensors = self._states[:count], self._sensors[:count]
+        self._rollout.rollout(
+            [self._models[i] for i in rows],
+            self._scratch,
+            state0,
+            ctrl,
+            control_spec=env._ctrl_spec,
+            skip_checks=True,
+            nstep=env.frame_skip,
+            state=states,
+            sensordata=sensors,
+        )
+        qs, _, saturated, power = results(state0, states, ctrl, kp, kd, prm.tau_max)
+        vs = sensors[:, :, env._vel_adr : env._vel_adr + 3]
+        tips = sensors[:, :, env._pos_adr : env._pos_adr + 3]
+        counts, unsafe = violations(
+            qs, vs, tips, saturated, prm.v_max_ee, env._q_lo, env._q_hi, prm.panel.normal, env._sp_level
+        )
+        end = states[:, -1]
+        self._state[rows] = end
+        t = self._t[rows] + env.model.opt.timestep * env.frame_skip
+        self._t[rows] = t
+        p_before = np.sqrt(self._p2[rows])
+        self._p2[rows] += np.einsum("rnj,rnj->r", power, power) * env.model.opt.timestep
+        d_p = np.sqrt(self._p2[rows]) - p_before
+        moving = np.abs(qs[:, -1] - qs[:, 0]).max(axis=1) > 1e-4
+        self._observe_hands(rows, t)
+        # the button at the period's end (FK, as MuJoCo's site and velocity sensor)
+        q_end, qd_end = end[:, 1:4], end[:, 4:7]
+        tip, tip_v = forward_kinematics(q_end, prm), tip_velocity(q_end, qd_end, prm)
+        self._tip[rows], self._tip_v[rows] = tip, tip_v
+        contact = self._contact_point[rows]
+        inside = np.linalg.norm(tip - contact, axis=1) <= env.tolerance
+        arrived = np.where(inside, np.where(np.isnan(self._arrived_at[rows]), t, self._arrived_at[rows]), np.nan)
+        self._arrived_at[rows] = arrived
+        terminated = t >= self._contact_time[rows] - 1e-9
+        margin = np.where(inside, self._contact_time[rows] - arrived, 0.0)
+        resting = np.linalg.norm(tip_v, axis=1) <= REST_SPEED
+        success = terminated & inside & resting & (margin >= env.t_s - 1e-9)
+        time_term = env.beta * env.alpha * np.where(moving, env.period, 0.0)
+        power_term = (1 - env.beta) * d_p
+        penalty = counts @ self._penalty
+        reward = (
+            -(time_term + power_term)
+            - penalty
+            + np.where(terminated, np.where(success, 1.0, -1.0), 0.0) * (SUCCESS_REWARD)
+        )
+        obs = self._get_obs(rows)
+        values = {
+            "reward_time": -time_term,
+            "reward_power": -power_term,
+            "reward_safety": -penalty,
+            "violations": {k: counts[:, j] for j, k in enumerate(KINDS)},
+            "unsafe_steps": unsafe,
+            "arrived": inside,
+            "arrival_margin": margin,
+            "prediction_error": np.linalg.norm(self._trackers.pc[rows] - contact, axis=1),
+            "contact_error": np.linalg.norm(tip - contact, axis=1),
+            "predicted_contact_point": self._trackers.pc[rows].copy(),
+            "predicted_contact_time": self._trackers.tc[rows].copy(),
+            "actions_clipped": self._clipped[rows].copy(),
+            "is_success": success,
+        }
+        return obs, reward, terminated, self._batched_info(rows, values)
+
+    def _observe_hands(self, rows: np.ndarray, t: np.ndarray) -> None:
+        """The hands at ``t``: their noisy observations (each sub-env's own generator), the trackers, IK(pc)."""
+        env = self.envs[0]
+        true = self._reaches.position(t, rows)
+        noise = np.array([self.envs[i].np_random.normal(0.0, env.hand_noise, 3) for i in rows])
+        obs = true + noise
+        self._hand_vel[rows] = (obs - self._hand_prev[rows]) / env.period
+        self._hand_prev[rows] = self._hand_obs[rows] = obs
+        self._trackers.observe(t, obs, rows)
+        self._q_target[rows] = inverse_kinematics(self._trackers.pc[rows], env.params)
+
+    def _get_obs(self, rows: np.ndarray) -> np.ndarray:
+        """The observations of ``rows`` (``OBS_LAYOUT``), clipped into the observation space, float32."""
+        env, tr, t = self.envs[0], self._trackers, self._t[rows]
+        obs = np.concatenate(
+            [
+                self._state[rows, 1:7],
+                self._tip[rows],
+                self._hand_obs[rows],
+                self._hand_vel[rows],
+                tr.pc[rows],
+                (tr.tc[rows] - t)[:, None],
+                self._q_target[rows],
+                t[:, None],
+            ],
+            axis=1,
+        )
+        return np.minimum(np.maximum(obs, env._obs_low), env._obs_high).astype(np.float32)
+
+    def _batched_info(self, rows: np.ndarray, values: dict[str, Any]) -> dict[str, Any]:
+        """The info arrays over all sub-envs of a step of ``rows`` (masks ``"_key"``), as ``_add_info`` builds them."""
+        infos: dict[str, Any] = {}
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[rows] = True
+        for key in STEP_INFO:
+            value = values[key]
+            if isinstance(value, dict):
+                sub = {}
+                for k, v in value.items():
+                    arr = np.zeros(self.num_envs, dtype=int)
+                    arr[rows] = v
+                    sub[k], sub[f"_{k}"] = arr, mask.copy()
+                infos[key] = sub
+            else:
+                value = np.asarray(value)
+                arr = np.zeros((self.num_envs, *value.shape[1:]), dtype=value.dtype)
+                arr[rows] = value
+                infos[key] = arr
+            infos[f"_{key}"] = mask.copy()
+        return infos

@@ -39,7 +39,11 @@ class Replay:
         m.actuator_ctrllimited[:] = 0
         m.actuator_forcelimited[:] = 1
         m.actuator_forcerange[:] = np.stack([-PRM.tau_max, PRM.tau_max], axis=1)
-        self.m, self.d, self.inv = m, mujoco.MjData(m), mujoco.MjData(m)
+        # the feed-forward is the rigid body's inverse dynamics: MuJoCo's, without the joint limits'
+        # constraint forces (a stop's force is not the motor's to apply)
+        free = hand_model()
+        free.jnt_limited[:] = 0
+        self.m, self.d, self.free, self.inv = m, mujoco.MjData(m), free, mujoco.MjData(free)
         self.dt = m.opt.timestep
         self.n = round(env.period / self.dt)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -84,7 +88,7 @@ class Replay:
         ):
             q_r, qd_r, _ = self.ref(co, tf, s)
             self.inv.qpos[:], self.inv.qvel[:], self.inv.qacc[:] = q_r, qd_r, qdd_mid
-            mujoco.mj_inverse(m, self.inv)
+            mujoco.mj_inverse(self.free, self.inv)
             ffs.append(self.inv.qfrc_inverse.copy())
         qs, qds, cmds = [], [], []
         for k in range(self.n):
@@ -168,9 +172,11 @@ def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0, 0, -1, 0, 0, 0, 1], 8)
-    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 15, "prohibited": 0}
+    # the feed-forward is the rigid body's (no push against the stop): the motors saturate only
+    # as the PD term grows against it (was 19 torque steps while ff added the stop's force)
+    assert totals == {"v_ee": 0, "torque": 12, "joint_limit": 15, "prohibited": 0}
     assert [c["joint_limit"] for c in per_period[5:]] == [0, 5, 10]
-    assert [c["torque"] for c in per_period[5:]] == [0, 9, 10]
+    assert [c["torque"] for c in per_period[5:]] == [0, 4, 8]
 
 
 def test_too_strong_counts_saturated_steps_of_one_joint():
@@ -178,8 +184,8 @@ def test_too_strong_counts_saturated_steps_of_one_joint():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
-    assert totals == {"v_ee": 0, "torque": 19, "joint_limit": 16, "prohibited": 0}
-    assert per_period[10] == {"v_ee": 0, "torque": 9, "joint_limit": 6, "prohibited": 0, "sat_joints": [0]}
+    assert totals == {"v_ee": 0, "torque": 7, "joint_limit": 16, "prohibited": 0}
+    assert per_period[10] == {"v_ee": 0, "torque": 4, "joint_limit": 6, "prohibited": 0, "sat_joints": [0]}
     assert per_period[11]["sat_joints"] == [0]
 
 

@@ -47,7 +47,7 @@ class SB3VecEnv(VecEnv):
         dones = terminated | truncated
         infos = []
         for i in range(self.num_envs):
-            info = dict(self.vec.last_infos[i])
+            info = self.vec.sub_info(i)
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if dones[i]:
                 info["terminal_observation"] = obs[i].copy()

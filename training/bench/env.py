@@ -37,62 +37,87 @@ def _single(name: str, n: int, seed: int) -> float:
     return rate
 
 
-def _vector(num_envs: int, periods: int, seed: int) -> tuple[float, float]:
-    """(vector env steps/s, bare rollout arm-periods/s) for ``num_envs`` arms."""
-    vec = gym.make_vec("hfm_env/HFM-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -> tuple[list[float], list[float]]:
+    """Vector env steps/s and bare-rollout arm-periods/s for ``num_envs`` arms, one figure per block.
+
+    The two alternate block by block (each block ``periods / blocks`` periods), so that both see
+    the same load of a shared machine; the bare rollout steps the vector env's own models and
+    buffers from its arms' current states, with zero controls.
+    """
+    vec = gym.make_vec("hfm_env/HFM-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread)
     vec.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, (periods, *vec.action_space.shape)).astype(np.float32)
-    t0 = time.perf_counter()
-    for a in actions:
-        vec.step(a)
-    env_rate = num_envs * periods / (time.perf_counter() - t0)
     u = vec.unwrapped
-    envs = u.envs
-    first = envs[0]
+    first = u.envs[0]
     n = first.frame_skip
-    state0 = np.empty((num_envs, first._nstate))
-    for i, e in enumerate(envs):
-        mujoco.mj_getState(e.model, e.data, state0[i], first._state_spec)
     ctrl = np.zeros((num_envs, n, first.model.nu))
     states = np.empty((num_envs, n, first._nstate))
     sensors = np.empty((num_envs, n, first.model.nsensordata))
-    models, scratch = [e.model for e in envs], [mujoco.MjData(first.model)]
-    roll = mujoco.rollout.Rollout(nthread=0)
-    t0 = time.perf_counter()
-    for _ in range(periods):
-        roll.rollout(
-            models,
-            scratch,
-            state0,
-            ctrl,
-            control_spec=first._ctrl_spec,
-            skip_checks=True,
-            nstep=n,
-            state=states,
-            sensordata=sensors,
-        )
-    physics_rate = num_envs * periods / (time.perf_counter() - t0)
+    models = [e.model for e in u.envs]
+    scratch = [mujoco.MjData(first.model) for _ in range(max(1, nthread))]
+    roll = mujoco.rollout.Rollout(nthread=nthread)
+    per_block = max(periods // blocks, 1)
+    env_rates, physics_rates = [], []
+    for _ in range(blocks):
+        actions = rng.uniform(-1, 1, (per_block, *vec.action_space.shape)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            vec.step(a)
+        env_rates.append(num_envs * per_block / (time.perf_counter() - t0))
+        state0 = u._state.copy()
+        t0 = time.perf_counter()
+        for _ in range(per_block):
+            roll.rollout(
+                models,
+                scratch,
+                state0,
+                ctrl,
+                control_spec=first._ctrl_spec,
+                skip_checks=True,
+                nstep=n,
+                state=states,
+                sensordata=sensors,
+            )
+        physics_rates.append(num_envs * per_block / (time.perf_counter() - t0))
     vec.close()
-    return env_rate, physics_rate
+    return env_rates, physics_rates
 
 
-def bench_env(steps: int = 3000, seed: int = 0, num_envs: int = 64) -> dict[str, float]:
-    """Env steps per second: single (random, reference), vector env and bare physics at ``num_envs``."""
+def bench_env(
+    steps: int = 3000, seed: int = 0, num_envs: int = 64, nthread: int = 0, blocks: int = 5
+) -> dict[str, float]:
+    """Env steps per second: single (random, reference), vector env and bare physics at ``num_envs``.
+
+    Returns the single env's rates (``random``, ``reference``) and the medians over the blocks
+    of the vector env's (``vector``), the bare physics' (``physics``) and their per-block ratio
+    (``ratio``).
+    """
     out = {name: _single(name, n, seed) for name, n in (("random", steps), ("reference", max(steps // 5, 1)))}
-    periods = max(steps // num_envs, 10)
-    out["vector"], out["physics"] = _vector(num_envs, periods, seed)
+    periods = max(steps // num_envs, 10) * blocks
+    env_rates, physics_rates = _vector(num_envs, periods, seed, nthread, blocks)
+    ratios = np.array(env_rates) / np.array(physics_rates)
+    out["vector"], out["physics"], out["ratio"] = (
+        float(np.median(env_rates)),
+        float(np.median(physics_rates)),
+        float(np.median(ratios)),
+    )
     print("| policy | env steps per second (policy included) |\n|---|---|")
     for name in ("random", "reference"):
         print(f"| {name} | {out[name]:.0f} |")
     print()
     print(
-        f"| {num_envs} arms, random actions ({periods} periods) | steps per second | ratio to the bare physics |\n"
-        "|---|---|---|"
+        f"{num_envs} arms, random actions, {blocks} blocks of {periods // blocks} periods, the vector env and the "
+        f"bare physics alternating block by block; rollout threads: {nthread or 'the calling thread'}. "
+        "Medians over the blocks [min - max].\n"
+    )
+    print("| rows | steps per second | ratio to the bare physics |\n|---|---|---|")
+    print(
+        f"| native vector env (`make_vec`, vector_entry_point) | {out['vector']:.0f} "
+        f"[{min(env_rates):.0f} - {max(env_rates):.0f}] | {out['ratio']:.3f} "
+        f"[{ratios.min():.3f} - {ratios.max():.3f}] |"
     )
     print(
-        f"| native vector env (`make_vec`, vector_entry_point) | {out['vector']:.0f} | "
-        f"{out['vector'] / out['physics']:.3f} |"
+        f"| bare `mujoco.rollout` of the same arms, 10 simulation steps each | {out['physics']:.0f} "
+        f"[{min(physics_rates):.0f} - {max(physics_rates):.0f}] | 1 |"
     )
-    print(f"| bare `mujoco.rollout` of the same arms, 10 simulation steps each | {out['physics']:.0f} | 1 |")
     return out

@@ -59,7 +59,10 @@ def _cmd_env(args: argparse.Namespace) -> int:
     from training.bench.env import bench_env
 
     positive(args, "steps")
-    bench_env(**pick(args, "steps", "seed"))
+    positive(args, "num_envs", "blocks")
+    if args.nthread < 0:
+        raise ValueError(f"--nthread must be an integer in [0, inf); got {args.nthread}")
+    bench_env(**pick(args, "steps", "seed", "num_envs", "nthread", "blocks"))
     return 0
 
 
@@ -155,6 +158,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = _add(benches, "env", "HFM-v0 steps per second, random actions and the reference policy", _cmd_env)
     p.add_argument("--steps", type=int, default=3000, help="steps with random actions (reference: a fifth)")
     p.add_argument("--seed", type=int, default=0, help="env seed (default 0)")
+    p.add_argument("--num-envs", dest="num_envs", type=int, default=64, help="arms of the vector env (default 64)")
+    p.add_argument("--nthread", type=int, default=0, help="threads of the batched rollout (default 0: the caller's)")
+    p.add_argument("--blocks", type=int, default=5, help="alternating blocks of vector env and bare physics (5)")
 
     p = _add(benches, "beta", "one neural regressor for every beta: eF against the global optimum by beta", _cmd_beta)
     p.add_argument("--inputs", type=int, default=200, help="fresh inputs, the same at every beta (default 200)")
