@@ -103,6 +103,7 @@ class HFMVectorEnv(VectorEnv):
         self._rollout = mujoco.rollout.Rollout(nthread=int(nthread))
         self._scratch = [mujoco.MjData(first.model) for _ in range(max(1, int(nthread)))]
         self._models = [env.model for env in self.envs]
+        self._bias = [m.actuator_biasprm for m in self._models]  # views: each arm's PD gains go there
         self._ctrl = np.empty((num_envs, n, first.model.nu))
         self._states = np.empty((num_envs, n, nstate))
         self._sensors = np.empty((num_envs, n, first.model.nsensordata))
@@ -269,10 +270,10 @@ class HFMVectorEnv(VectorEnv):
         ctrl, kp, kd = controls(env._grid, q_ref, qd_ref, qdd_ref, self._feedforward)
         gains = -np.stack([kp, kd], axis=2)  # (R, 3, 2): the actuators' affine bias
         for k, i in enumerate(rows):
-            self._models[i].actuator_biasprm[:, 1:3] = gains[k]
+            self._bias[i][:, 1:3] = gains[k]
         states, sensors = self._states[:count], self._sensors[:count]
         self._rollout.rollout(
-            [self._models[i] for i in rows],
+            self._models if count == self.num_envs else [self._models[i] for i in rows],
             self._scratch,
             state0,
             ctrl,
@@ -339,7 +340,8 @@ class HFMVectorEnv(VectorEnv):
         """The hands at ``t``: their noisy observations (each sub-env's own generator), the trackers, IK(pc)."""
         env = self.envs[0]
         true = self._reaches.position(t, rows)
-        noise = np.array([self.envs[i].np_random.normal(0.0, env.hand_noise, 3) for i in rows])
+        sigma = env.hand_noise
+        noise = np.array([self.envs[i]._np_random.normal(0.0, sigma, 3) for i in rows])  # set by reset
         obs = true + noise
         self._hand_vel[rows] = (obs - self._hand_prev[rows]) / env.period
         self._hand_prev[rows] = self._hand_obs[rows] = obs

@@ -17,7 +17,7 @@ observation into a :class:`PeriodInput`, :meth:`ReferencePolicy._next_phase` mov
 the :class:`Phase` (APPROACH or SETTLED), :meth:`ReferencePolicy._request` builds the
 :class:`Request` of that phase, and the stages ``_stage_refine``,
 ``_stage_refine_late``, ``_stage_global`` and ``_stage_keep`` are tried in that order
-until one answers. Only the driver, ``_plan_params``, changes state: the phase, the
+until one answers. Only the driver, ``begin`` and ``finish``, changes state: the phase, the
 stored plan, ``last_problem`` and the count of the answering stage in ``paths``.
 """
 
@@ -166,6 +166,28 @@ class Answer:
     end: np.ndarray | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class Pending:
+    """A period between :meth:`ReferencePolicy.begin` and :meth:`ReferencePolicy.finish`.
+
+    Attributes
+    ----------
+    inp : PeriodInput
+        The period's reading.
+    phase : Phase
+        The period's phase.
+    problem : Problem or None
+        The deadline request (None: the state is not a valid request).
+    query : dict or None
+        The predictor's keyword arguments for it (``q0``, ``qc``, ``qd0``, ``t_max``, ``beta``).
+    """
+
+    inp: PeriodInput
+    phase: Phase
+    problem: Problem | None
+    query: dict[str, Any] | None
+
+
 class ReferencePolicy:
     """Optimization + CMR policy for ``hfm_env/HFM-v0``.
 
@@ -253,48 +275,72 @@ class ReferencePolicy:
     ) -> tuple[np.ndarray, Any]:
         """Action for one observation (stable-baselines3 signature); ``state`` is passed through."""
         t0 = time.perf_counter()
+        pending = self.begin(observation, episode_start)
+        predicted = None if pending.query is None else self.online.predictor.predict(**pending.query)
+        action = self.finish(pending, predicted)
+        self.latencies.append(1e3 * (time.perf_counter() - t0))
+        return action, state
+
+    # ------------------------------------------------------------------ the driver
+    def begin(self, observation: np.ndarray, episode_start: Any = None) -> Pending:
+        """The first half of :meth:`predict`: read the observation, update the phase, build the
+        deadline request, and say what to ask the predictor (``Pending.query``, the keyword
+        arguments of its ``predict``; None when the state is not a valid request).
+        :class:`planners.batch_reference.BatchReferencePolicy` asks for many policies' queries in
+        one batched call between :meth:`begin` and :meth:`finish`.
+
+        Parameters
+        ----------
+        observation : numpy.ndarray
+            The env's observation.
+        episode_start : array_like, optional
+            True at an episode's first observation (then the policy resets; so it does when the
+            observation's elapsed time goes back).
+
+        Returns
+        -------
+        Pending
+        """
         st = self.env.observation_structure
         obs = np.asarray(observation, dtype=float)
         elapsed = float(obs[st["elapsed"]][0])
         if elapsed < self._last_elapsed or (episode_start is not None and np.any(episode_start)):
             self.reset()
         self._last_elapsed = elapsed
-        c = self._plan_params(obs, st, elapsed)
-        action = self.env.to_action(c, end=self._end) if self._free_end else self.env.to_action(c)
-        self.latencies.append(1e3 * (time.perf_counter() - t0))
-        return action, state
+        inp = self._read(obs, st, elapsed)
+        self._phase = self._next_phase(self._phase, inp)
+        pb = self._deadline_problem(inp, self._phase)
+        query = None if pb is None else {"q0": pb.q0, "qc": pb.qc, "qd0": pb.qd0, "t_max": pb.t_max, "beta": pb.beta}
+        return Pending(inp, self._phase, pb, query)
 
-    # ------------------------------------------------------------------ the driver
-    def _plan_params(self, obs: np.ndarray, st: dict[str, slice], elapsed: float) -> np.ndarray:
-        """The period's C: read, update the phase, build the requests, run the stages.
+    def finish(self, pending: Pending, predicted: Any) -> np.ndarray:
+        """The second half of :meth:`predict`: the period's action, given the predictor's answer to
+        ``pending.query`` (None when the query is None).
 
-        The only place that changes the policy's planning state: the phase, ``last_problem``,
-        the stored plan and the count of the answering stage in ``paths`` (the action-range
-        repairs of :meth:`_executable` count their own sub-paths).
+        With :meth:`begin` (which updates the phase), the only place that changes the policy's
+        planning state: ``last_problem``, the stored plan and the count of the answering stage
+        in ``paths`` (the action-range repairs of :meth:`_executable` count their own sub-paths).
 
         Parameters
         ----------
-        obs : numpy.ndarray
-            The observation (float64).
-        st : dict of str to slice
-            The env's observation layout.
-        elapsed : float
-            Episode time of the observation (s).
+        pending : Pending
+            :meth:`begin`'s result for this period.
+        predicted : array_like or None
+            The predictor's parameters for ``pending.query``.
 
         Returns
         -------
-        numpy.ndarray, shape (7,)
-            The paper's C to execute.
+        numpy.ndarray
+            The action.
         """
-        inp = self._read(obs, st, elapsed)
-        self._phase = self._next_phase(self._phase, inp)
-        req = self._request(inp, self._phase)
+        req = self._request(pending, predicted)
         self.last_problem = req.problem
         answer, path = self._first_answer(req)
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = answer.plan
         self._end = answer.end
-        return answer.params
+        c = answer.params
+        return self.env.to_action(c, end=self._end) if self._free_end else self.env.to_action(c)
 
     def _first_answer(self, req: Request) -> tuple[Answer, str]:
         """The first stage's answer that is a verified executable plan, else :meth:`_stage_keep`'s.
@@ -380,41 +426,57 @@ class ReferencePolicy:
             return Phase.APPROACH  # the target moved away (a switch)
         return phase
 
-    def _request(self, inp: PeriodInput, phase: Phase) -> Request:
-        """The period's requests in ``phase``, the warm start and whether the deadline is reachable.
+    def _deadline_problem(self, inp: PeriodInput, phase: Phase) -> Problem | None:
+        """The period's deadline request in ``phase`` (None when the state is not a valid request).
 
         APPROACH asks for arrival within the deadline with the env's beta; SETTLED follows
         the predicted point (it only moves by millimetres as the tracker converges) gently,
         with the least power and a receding horizon of ``SETTLE_TIME``, so that the button
-        is at rest at contact. The late request (tf up to ``TF_RANGE[1]``) asks for the
-        earliest arrival (APPROACH) or the least power (SETTLED). Asks the predictor for its
-        guess when the request is valid.
+        is at rest at contact.
+        """
+        t_max, beta = (SETTLE_TIME, 0.0) if phase is Phase.SETTLED else (inp.t_max, self.env.beta)
+        try:
+            return Problem.make(
+                inp.q,
+                inp.qc,
+                qd0=inp.qd,
+                beta=beta,
+                alpha=self.env.alpha,
+                t_max=t_max,
+                params=self.planner.params,
+                keep_out=inp.keep_out,
+            )
+        except ValueError:
+            return None
+
+    def _request(self, pending: Pending, predicted: Any) -> Request:
+        """The period's requests, the warm start and whether the deadline is reachable.
+
+        The late request (tf up to ``TF_RANGE[1]``) asks for the earliest arrival (APPROACH) or
+        the least power (SETTLED). The warm start is the better of the stored plan's
+        continuation and ``predicted``, the predictor's answer to the deadline request.
 
         Parameters
         ----------
-        inp : PeriodInput
-            This period's reading.
-        phase : Phase
-            This period's phase.
+        pending : Pending
+            :meth:`begin`'s reading, phase and deadline request.
+        predicted : array_like or None
+            The predictor's parameters for the deadline request.
 
         Returns
         -------
         Request
             With ``problem = late = guess = None`` and ``reachable = False`` when the state is
-            not a valid request (:meth:`planners.problem.Problem.make` raises ValueError).
+            not a valid request.
         """
         prm = self.planner.params
-        q, qd, qc, shifted = inp.q, inp.qd, inp.qc, inp.shifted
+        inp, phase, pb = pending.inp, pending.phase, pending.problem
         settled = phase is Phase.SETTLED
         t_max, beta = (SETTLE_TIME, 0.0) if settled else (inp.t_max, self.env.beta)
-        try:
-            pb = Problem.make(
-                q, qc, qd0=qd, beta=beta, alpha=self.env.alpha, t_max=t_max, params=prm, keep_out=inp.keep_out
-            )
-        except ValueError:
+        if pb is None:
             return Request(inp, phase, t_max, beta, None, None, None, False)
-        predicted = np.asarray(self.online.predictor.predict(q, qc, qd0=qd, t_max=t_max, beta=beta), dtype=float)
-        guess = self._better_guess(pb, shifted, predicted)
+        q, qd, qc, shifted = inp.q, inp.qd, inp.qc, inp.shifted
+        guess = self._better_guess(pb, shifted, None if predicted is None else np.asarray(predicted, dtype=float))
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
         # (and a late plan, time-optimal, still running longer than the deadline says the same)
         late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6

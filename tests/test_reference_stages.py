@@ -19,7 +19,7 @@ import planners.reference as reference
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from hfm_env.model import default_params
 from planners.optimal import OptimalPlanner, PlanResult, Status
-from planners.reference import Answer, Phase, ReferencePolicy
+from planners.reference import Pending, Answer, Phase, ReferencePolicy
 
 PRM = default_params()
 PANEL = PRM.panel
@@ -659,7 +659,10 @@ def _request(policy, obs, phase=Phase.APPROACH):
     """The policy's reading and request for ``obs`` in ``phase``, without running a stage."""
     st = policy.env.observation_structure
     inp = policy._read(obs, st, float(obs[st["elapsed"]][0]))
-    return policy._request(inp, phase)
+    pb = policy._deadline_problem(inp, phase)
+    query = None if pb is None else {"q0": pb.q0, "qc": pb.qc, "qd0": pb.qd0, "t_max": pb.t_max, "beta": pb.beta}
+    predicted = None if query is None else policy.online.predictor.predict(**query)
+    return policy._request(Pending(inp, phase, pb, query), predicted)
 
 
 def _state(policy):

@@ -42,9 +42,12 @@ def test_rollout_video(tmp_path, capsys):
 
 
 def test_bench_env(capsys):
-    assert main(["bench", "env", "--steps", "50"]) == 0
-    t = _table(capsys.readouterr().out)
+    args = ["bench", "env", "--steps", "50", "--num-envs", "4", "--blocks", "2"]
+    assert main([*args, "--policy-sizes", "2", "--policy-workers", "0", "--policy-periods", "2"]) == 0
+    out = capsys.readouterr().out
+    t = _table(out)
     assert float(t["random"]) > 0 and float(t["reference"]) > 0
+    assert "| 2 | none (this process) |" in out and "native vector env" in out
 
 
 def test_learned_baseline_commands(tmp_path, capsys):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import pathlib
 import sys
 import time
@@ -36,6 +38,26 @@ def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | 
             raise ValueError("policy 'sb3' needs --model FILE (a stable-baselines3 agent from hfm train-rl)")
         return SB3Policy(model)
     raise ValueError(f"policy must be one of {list(POLICIES)}; got {name!r}")
+
+
+def reference_policy(env_kwargs: dict[str, Any] | None = None, **policy_kwargs: Any) -> Any:
+    """A :class:`planners.reference.ReferencePolicy` on a new ``HFMEnv(**env_kwargs)``.
+
+    A module-level factory, so that ``functools.partial(reference_policy, env_kwargs)`` is picklable:
+    :class:`planners.batch_reference.BatchReferencePolicy` calls it in its worker processes.
+    """
+    from hfm_env.hfm_v0 import HFMEnv
+    from planners.reference import ReferencePolicy
+
+    return ReferencePolicy(HFMEnv(**(env_kwargs or {})), **policy_kwargs)
+
+
+def batch_reference_policy(num: int, workers: int = 0, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """A :class:`planners.batch_reference.BatchReferencePolicy` of ``num`` reference policies for a
+    vector env made with ``env_kwargs`` (``workers`` processes; 0: in this one)."""
+    from planners.batch_reference import BatchReferencePolicy
+
+    return BatchReferencePolicy(functools.partial(reference_policy, dict(env_kwargs or {})), num, workers=workers)
 
 
 class SB3Policy:

@@ -83,8 +83,33 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
     return env_rates, physics_rates
 
 
+def _batched_reference(num_envs: int, workers: int, periods: int, seed: int) -> float:
+    """Env steps/s of the vector env driven by the batched reference policy (its start-up not timed)."""
+    from training.rollout import batch_reference_policy
+
+    vec = gym.make_vec("hfm_env/HFM-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    policy = batch_reference_policy(num_envs, workers=workers)
+    try:
+        obs, _ = vec.reset(seed=seed)
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            actions, _ = policy.predict(obs)
+            obs, *_ = vec.step(actions)
+        return num_envs * periods / (time.perf_counter() - t0)
+    finally:
+        policy.close()
+        vec.close()
+
+
 def bench_env(
-    steps: int = 3000, seed: int = 0, num_envs: int = 64, nthread: int = 0, blocks: int = 5
+    steps: int = 3000,
+    seed: int = 0,
+    num_envs: int = 64,
+    nthread: int = 0,
+    blocks: int = 5,
+    policy_sizes: tuple[int, ...] = (8, 64),
+    policy_workers: tuple[int, ...] = (0, 2),
+    policy_periods: int = 20,
 ) -> dict[str, float]:
     """Env steps per second: single (random, reference), vector env and bare physics at ``num_envs``.
 
@@ -120,4 +145,20 @@ def bench_env(
         f"| bare `mujoco.rollout` of the same arms, 10 simulation steps each | {out['physics']:.0f} "
         f"[{min(physics_rates):.0f} - {max(physics_rates):.0f}] | 1 |"
     )
+    if policy_sizes:
+        print(
+            f"\nThe batched reference policy (`planners.batch_reference.BatchReferencePolicy`: one batched "
+            f"prediction per step, refinements and verification per arm, arms spread over worker processes) "
+            f"driving the vector env for the first {policy_periods} periods of episodes (seed {seed}), "
+            "the policy included; peer: the single env's reference row above.\n"
+        )
+        print(
+            "| arms | worker processes | env steps per second | ratio to the single env's reference |\n"
+            "|---|---|---|---|"
+        )
+        for size in policy_sizes:
+            for w in policy_workers:
+                rate = _batched_reference(size, w, policy_periods, seed)
+                out[f"reference_{size}_{w}"] = rate
+                print(f"| {size} | {w or 'none (this process)'} | {rate:.0f} | {rate / out['reference']:.2f} |")
     return out

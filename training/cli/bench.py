@@ -62,7 +62,12 @@ def _cmd_env(args: argparse.Namespace) -> int:
     positive(args, "num_envs", "blocks")
     if args.nthread < 0:
         raise ValueError(f"--nthread must be an integer in [0, inf); got {args.nthread}")
-    bench_env(**pick(args, "steps", "seed", "num_envs", "nthread", "blocks"))
+    positive(args, "policy_periods")
+    bench_env(
+        **pick(args, "steps", "seed", "num_envs", "nthread", "blocks", "policy_periods"),
+        policy_sizes=tuple(args.policy_sizes),
+        policy_workers=tuple(args.policy_workers),
+    )
     return 0
 
 
@@ -161,6 +166,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--num-envs", dest="num_envs", type=int, default=64, help="arms of the vector env (default 64)")
     p.add_argument("--nthread", type=int, default=0, help="threads of the batched rollout (default 0: the caller's)")
     p.add_argument("--blocks", type=int, default=5, help="alternating blocks of vector env and bare physics (5)")
+    p.add_argument(
+        "--policy-sizes",
+        dest="policy_sizes",
+        type=int,
+        nargs="*",
+        default=[8, 64],
+        help="arms of the batched reference policy rows (8 64; none: no rows)",
+    )
+    p.add_argument(
+        "--policy-workers",
+        dest="policy_workers",
+        type=int,
+        nargs="+",
+        default=[0, 2],
+        help="worker processes of those rows (0 2)",
+    )
+    p.add_argument("--policy-periods", dest="policy_periods", type=int, default=20, help="periods of those rows (20)")
 
     p = _add(benches, "beta", "one neural regressor for every beta: eF against the global optimum by beta", _cmd_beta)
     p.add_argument("--inputs", type=int, default=200, help="fresh inputs, the same at every beta (default 200)")
