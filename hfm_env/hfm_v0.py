@@ -14,7 +14,16 @@ from gymnasium import spaces, utils
 from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach, tracker_time_scale
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params
-from hfm_env.period import KINDS, PeriodGrid, controls, reference, results, sp_level, violations
+from hfm_env.period import (
+    KINDS,
+    PeriodGrid,
+    controls,
+    reference,
+    results,
+    rigid_body_feedforward,
+    sp_level,
+    violations,
+)
 from hfm_env.spec import ALPHA, BETA, C2_MAX, C3_MAX, PERIOD, REST_SPEED, SPLINE_CONTROL_MARGIN, T_S, TF_RANGE
 from hfm_env.trajectory import QUINTIC, cost_terms, make_family
 from hfm_env.workspace import sample_initial_configurations
@@ -239,12 +248,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(self.model, self._state_spec)
-        # index of each diagonal element of the inertia matrix in MjData.M (CSR, diagonal last)
-        self._m_diag_adr = self.model.M_rowadr + self.model.M_rownnz - 1
-        # the feed-forward's rigid-body model: the scene without constraints (joint limits, contacts)
-        self._inv_model = hand_model()
-        self._inv_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-        self._inv_data = mujoco.MjData(self._inv_model)
+        # the feed-forward: the rigid body's inverse dynamics (no joint-limit or contact forces), compiled
+        self._feedforward = rigid_body_feedforward(self.params)
         self._rollout = mujoco.rollout.Rollout(nthread=0)  # runs in the calling thread
         n = self.frame_skip
         self._state0 = np.empty((1, self._nstate))
@@ -534,9 +539,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
         Tracking controller, run inside MuJoCo: inverse-dynamics feed-forward of the reference
         plus PD feedback, ``tau = ff + Kp (q_ref - q) + Kd (qd_ref - qd)``, ``Kp = KP M_jj``,
         ``Kd = KD M_jj``, gains scheduled on the inertia at the period's start, ``ff`` the rigid
-        body's inverse dynamics (``mj_inverse`` with the constraints disabled: no push against a
-        joint stop) of the reference at the period's ends, with the acceleration of the
-        middle of the adjacent simulation step, and linear between them. Each actuator is affine
+        body's inverse dynamics (:func:`hfm_env.period.rigid_body_feedforward`: ``mj_inverse``
+        without constraint forces, no push against a joint stop) of the reference at the period's
+        ends, with the acceleration of the middle of the adjacent simulation step, and linear
+        between them. Each actuator is affine
         (force = ctrl - Kp q - Kd qd) and saturates at +-tau_max. MuJoCo integrates with
         semi-implicit Euler (set in ``__init__``), so the feed-forward's acceleration is the
         one the arm gets.
@@ -605,17 +611,6 @@ class HFMEnv(gym.Env, utils.EzPickle):
         p_before = math.sqrt(self._p2)
         self._p2 += float(np.vdot(power, power)) * self.model.opt.timestep
         return math.sqrt(self._p2) - p_before
-
-    def _feedforward(self, *rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:data:`hfm_env.period.Feedforward` of one arm (rows (1, 3)): MuJoCo's inverse dynamics of the
-        rigid body (constraints disabled) at both ends, M_jj of ``data`` (the period's start)."""
-        m, d = self._inv_model, self._inv_data
-        taus = []
-        for q, qd, qdd in (rows[:3], rows[3:]):
-            d.qpos[:], d.qvel[:], d.qacc[:] = q[0], qd[0], qdd[0]
-            mujoco.mj_inverse(m, d)
-            taus.append(d.qfrc_inverse[None].copy())
-        return taus[0], taus[1], self.data.M[self._m_diag_adr][None]
 
     def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, saturated: np.ndarray) -> dict[str, int]:
         """Simulation steps of the period in violation, by kind (:func:`hfm_env.period.violations`).

@@ -11,15 +11,19 @@ Conventions: joint angles (rad), speeds (rad/s), accelerations (rad/s^2), torque
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import pathlib
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from hfm_env import codegen
 from hfm_env.dynamics import dynamics
-from hfm_env.model import SP_TOLERANCE, HFMParams
+from hfm_env.model import SP_TOLERANCE, HFMParams, default_params
 from hfm_env.trajectory import derivative_basis
 
 #: tracking controller: inverse-dynamics feed-forward plus PD feedback whose gains are these
@@ -69,7 +73,7 @@ def reference(grid: PeriodGrid, coeffs: np.ndarray, tf: np.ndarray) -> tuple[np.
         acceleration 0).
     """
     n, s = grid.n, grid.s
-    r = np.einsum("ik,nkj->nij", grid.powers, coeffs)  # (N, 3 (n + 1), 3)
+    r = grid.powers @ coeffs  # (N, 3 (n + 1), 3)
     q, qd, qdd = r[:, : n + 1], r[:, n + 1 : 2 * n + 2], r[:, 2 * n + 2 :]
     short = np.flatnonzero(tf < s[-1])
     for i in short:  # a motion that ends within the period (rare): evaluate at min(s, tf)
@@ -93,17 +97,75 @@ def _feedforward_function(params: HFMParams | None) -> ca.Function:
     return ca.Function("hfm_feedforward", x, outputs)
 
 
+#: a C loop over the rows of (N, 3) arrays around casadi's generated one-row function
+_BATCH_C = """
+#include <stdlib.h>
+int hfm_feedforward_batch(int n, const double* q0, const double* qd0, const double* qdd0, const double* q1,
+                          const double* qd1, const double* qdd1, double* tau0, double* tau1, double* mdiag) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  int i, k, flag = 0;
+  hfm_feedforward_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real** arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 6 ? sz_arg : 6));
+  casadi_real** res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 3 ? sz_res : 3));
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 1 ? sz_iw : 1));
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 1 ? sz_w : 1));
+  for (k = 6; k < sz_arg; ++k) arg[k] = 0;
+  for (k = 3; k < sz_res; ++k) res[k] = 0;
+  for (i = 0; i < n && !flag; ++i) {
+    arg[0] = q0 + 3 * i; arg[1] = qd0 + 3 * i; arg[2] = qdd0 + 3 * i;
+    arg[3] = q1 + 3 * i; arg[4] = qd1 + 3 * i; arg[5] = qdd1 + 3 * i;
+    res[0] = tau0 + 3 * i; res[1] = tau1 + 3 * i; res[2] = mdiag + 3 * i;
+    flag = hfm_feedforward(arg, res, iw, w, 0);
+  }
+  free(arg); free(res); free(iw); free(w);
+  return flag;
+}
+"""
+
+
+@functools.cache
+def _compiled_feedforward(params: HFMParams | None) -> Callable[..., Any] | None:
+    """The batched C function of :func:`_feedforward_function` (ctypes), or None without a compiler."""
+    fn = _feedforward_function(params)
+
+    def write(path: pathlib.Path) -> None:
+        codegen.generate_c(fn, path)
+        path.write_text(path.read_text() + _BATCH_C)
+
+    digest = (params or default_params()).digest
+    lib = codegen.compile_cached("hfm_feedforward", codegen.cache_key(model=digest, what="feedforward"), write)
+    if lib is None:
+        return None
+    c_fn = ctypes.CDLL(str(lib)).hfm_feedforward_batch
+    c_fn.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 9
+    c_fn.restype = ctypes.c_int
+    return c_fn
+
+
 def rigid_body_feedforward(params: HFMParams | None = None) -> Feedforward:
     """The period's :data:`Feedforward` in ONE batched call of the MJCF's rigid-body model
     (:class:`hfm_env.dynamics.Dynamics`, RNEA; equal to ``mj_inverse`` without constraints to
-    1e-12). casadi's fixed cost per call (tens of us) dominates up to a few dozen arms."""
-    fn = _feedforward_function(params)
+    1e-12): casadi's generated C in a loop over the rows (a few us per call and 0.1 us per row),
+    compiled once into the cache of :mod:`hfm_env.codegen`, or casadi's virtual machine where no
+    C compiler exists (tens of us per call and about 1 us per row)."""
+    c_fn = _compiled_feedforward(params)
+    if c_fn is None:
+        vm = _feedforward_function(params)
 
-    def feedforward(*rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        tau0, tau1, m_diag = fn(*(r.T for r in rows))
-        return np.asarray(tau0).T, np.asarray(tau1).T, np.asarray(m_diag).T
+        def feedforward(*rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            tau0, tau1, m_diag = vm(*(r.T for r in rows))
+            return np.asarray(tau0).T, np.asarray(tau1).T, np.asarray(m_diag).T
 
-    return feedforward
+        return feedforward
+
+    def compiled(*rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ins = [np.ascontiguousarray(r, dtype=float) for r in rows]
+        outs = [np.empty((len(ins[0]), 3)) for _ in range(3)]
+        if c_fn(len(ins[0]), *(a.ctypes.data for a in ins), *(o.ctypes.data for o in outs)):
+            raise RuntimeError("the compiled feed-forward failed")
+        return outs[0], outs[1], outs[2]
+
+    return compiled
 
 
 def controls(
@@ -233,16 +295,12 @@ def violations(
     unsafe : np.ndarray
         Steps in violation of any kind (a step that breaks two limits counts once), (N,) int.
     """
-    masks = np.stack(
-        [
-            np.einsum("nij,nij->ni", vs, vs) > v_max**2,
-            saturated.any(axis=2),
-            ((qs < q_lo) | (qs > q_hi)).any(axis=2),
-            tips @ normal > sp_level,
-        ],
-        axis=-1,
-    )  # (N, n, 4)
-    return np.count_nonzero(masks, axis=1), np.count_nonzero(masks.any(axis=2), axis=1)
+    masks = np.empty((*qs.shape[:2], 4), dtype=bool)  # (N, n, kind)
+    np.greater((vs * vs).sum(axis=2), v_max**2, out=masks[..., 0])
+    saturated.any(axis=2, out=masks[..., 1])
+    ((qs < q_lo) | (qs > q_hi)).any(axis=2, out=masks[..., 2])
+    np.greater(tips @ normal, sp_level, out=masks[..., 3])
+    return masks.sum(axis=1), masks.any(axis=2).sum(axis=1)
 
 
 def sp_level(params: HFMParams) -> float:

@@ -43,7 +43,7 @@ from gymnasium.vector.utils import batch_space
 from hfm_env.hand import Reach, ReachBatch, Tracker, TrackerBatch
 from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
-from hfm_env.period import KINDS, controls, reference, results, rigid_body_feedforward, violations
+from hfm_env.period import KINDS, controls, reference, results, violations
 from hfm_env.spec import REST_SPEED
 from hfm_env.trajectory import QUINTIC
 
@@ -120,7 +120,7 @@ class HFMVectorEnv(VectorEnv):
         self._contact_point, self._contact_time = np.zeros((num_envs, 3)), np.zeros(num_envs)
         self._reaches = ReachBatch([Reach(np.zeros(3), np.zeros(3), 1.0)] * num_envs)  # set at reset
         self._trackers = TrackerBatch([self._new_tracker(first) for _ in range(num_envs)])
-        self._feedforward = rigid_body_feedforward(first.params)  # batched over the arms
+        self._feedforward = first._feedforward  # batched over the arms (compiled C)
         self._penalty = np.array([PENALTY[k] for k in KINDS]) / n
         self._infos: dict[str, Any] = {}
         self._reset_infos: dict[int, dict[str, Any]] = {}

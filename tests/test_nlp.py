@@ -57,7 +57,9 @@ def test_virtual_machine_solver_matches_compiled(planner):
 
 def test_no_compiler_falls_back_with_a_warning(planner, monkeypatch, tmp_path):
     monkeypatch.setenv("HFM_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    from hfm_env import codegen as shared  # the cache's home (planners.codegen re-exports it)
+
+    monkeypatch.setattr(shared, "compiler", lambda: None)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         nlp = TrajectoryNLP(planner.params, planner.config)
