@@ -759,8 +759,9 @@ class TrackerBatch:
     def single(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`Tracker._single` of ``rows``: MAP duration (s, (R,)), start and displacement (m, (R, 3))."""
         t0 = self._t0
-        n = self._n[rows].astype(float)[:, None]
-        s1, ss, sy, sr, h = self._s1[rows], self._ss[rows], self._sy[rows], self._sr[rows], self._h[rows]
+        sel = slice(None) if len(rows) == self.size else rows  # all reaches: views, not copies
+        n = self._n[sel].astype(float)[:, None]
+        s1, ss, sy, sr, h = self._s1[sel], self._ss[sel], self._sy[sel], self._sr[sel], self._h[sel]
         det = np.maximum(n * ss - s1 * s1, 1e-12)
         sri, syi = sr[:, :, :2], sy[:, :2]
         num = sr[:, :, 2] - h[:, None] * s1 - sy[:, 2:3] + n * h[:, None]

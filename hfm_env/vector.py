@@ -264,16 +264,17 @@ class HFMVectorEnv(VectorEnv):
         """One period of the sub-envs ``rows``: observations, rewards, terminations and the info arrays."""
         env = self.envs[0]
         prm, count = env.params, len(rows)
-        coeffs, tf = self._params(rows, actions)
+        rows_arr, rows = rows, (slice(None) if count == self.num_envs else rows)  # all live: views, not copies
+        coeffs, tf = self._params(rows_arr, actions)
         q_ref, qd_ref, qdd_ref = reference(env._grid, coeffs, tf)
         state0 = self._state[rows]
         ctrl, kp, kd = controls(env._grid, q_ref, qd_ref, qdd_ref, self._feedforward)
         gains = -np.stack([kp, kd], axis=2)  # (R, 3, 2): the actuators' affine bias
-        for k, i in enumerate(rows):
+        for k, i in enumerate(rows_arr):
             self._bias[i][:, 1:3] = gains[k]
         states, sensors = self._states[:count], self._sensors[:count]
         self._rollout.rollout(
-            self._models if count == self.num_envs else [self._models[i] for i in rows],
+            self._models if count == self.num_envs else [self._models[i] for i in rows_arr],
             self._scratch,
             state0,
             ctrl,
@@ -297,7 +298,7 @@ class HFMVectorEnv(VectorEnv):
         self._p2[rows] += np.einsum("rnj,rnj->r", power, power) * env.model.opt.timestep
         d_p = np.sqrt(self._p2[rows]) - p_before
         moving = np.abs(qs[:, -1] - qs[:, 0]).max(axis=1) > 1e-4
-        self._observe_hands(rows, t)
+        self._observe_hands(rows_arr, rows, t)
         # the button at the period's end (FK, as MuJoCo's site and velocity sensor)
         q_end, qd_end = end[:, 1:4], end[:, 4:7]
         tip, tip_v = forward_kinematics(q_end, prm), tip_velocity(q_end, qd_end, prm)
@@ -318,7 +319,7 @@ class HFMVectorEnv(VectorEnv):
             - penalty
             + np.where(terminated, np.where(success, 1.0, -1.0), 0.0) * (SUCCESS_REWARD)
         )
-        obs = self._get_obs(rows)
+        obs = self._get_obs(rows)  # rows: a slice or the indices
         values = {
             "reward_time": -time_term,
             "reward_power": -power_term,
@@ -334,19 +335,22 @@ class HFMVectorEnv(VectorEnv):
             "actions_clipped": self._clipped[rows].copy(),
             "is_success": success,
         }
-        return obs, reward, terminated, self._batched_info(rows, values)
+        return obs, reward, terminated, self._batched_info(rows_arr, values)
 
-    def _observe_hands(self, rows: np.ndarray, t: np.ndarray) -> None:
-        """The hands at ``t``: their noisy observations (each sub-env's own generator), the trackers, IK(pc)."""
+    def _observe_hands(self, rows: np.ndarray, sel: Any, t: np.ndarray) -> None:
+        """The hands at ``t``: their noisy observations (each sub-env's own generator), the trackers, IK(pc).
+
+        ``sel`` indexes the arrays' rows ``rows`` (a slice when they are all the sub-envs).
+        """
         env = self.envs[0]
         true = self._reaches.position(t, rows)
         sigma = env.hand_noise
         noise = np.array([self.envs[i]._np_random.normal(0.0, sigma, 3) for i in rows])  # set by reset
         obs = true + noise
-        self._hand_vel[rows] = (obs - self._hand_prev[rows]) / env.period
-        self._hand_prev[rows] = self._hand_obs[rows] = obs
+        self._hand_vel[sel] = (obs - self._hand_prev[sel]) / env.period
+        self._hand_prev[sel] = self._hand_obs[sel] = obs
         self._trackers.observe(t, obs, rows)
-        self._q_target[rows] = inverse_kinematics(self._trackers.pc[rows], env.params)
+        self._q_target[sel] = inverse_kinematics(self._trackers.pc[sel], env.params)
 
     def _get_obs(self, rows: np.ndarray) -> np.ndarray:
         """The observations of ``rows`` (``OBS_LAYOUT``), clipped into the observation space, float32."""

@@ -175,3 +175,33 @@ def test_tracker_sees_no_switch_in_plain_reaches(params):
             tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
             tr.predict()
         assert tr.switched_at is None
+
+
+@pytest.mark.parametrize("difficulty", [1, 2, 3])
+def test_tracker_batch_predicts_as_separate_trackers(params, difficulty):
+    """N reaches in one TrackerBatch (fed in two groups of rows) predict as N Trackers, to 1e-9, before
+    and after their target switches; ReachBatch positions equal Reach.position."""
+    from hfm_env.hand import ReachBatch, TrackerBatch, tracker_time_scale
+
+    k, n = tracker_time_scale(difficulty), 6
+    rng = np.random.default_rng(100 + difficulty)
+    reaches = [sample_reach(rng, difficulty, params) for _ in range(n)]
+    singles = [Tracker(params.panel, time_scale=k) for _ in range(n)]
+    batch = TrackerBatch([Tracker(params.panel, time_scale=k) for _ in range(n)])
+    hands = ReachBatch(reaches)
+    groups = (np.array([0, 2, 4]), np.array([1, 3, 5]))
+    for step in range(int(max(r.contact_time for r in reaches) / 0.02)):
+        t = np.full(n, 0.02 * step)
+        p = hands.position(t)
+        np.testing.assert_allclose(p, [r.position(float(ti)) for r, ti in zip(reaches, t, strict=True)], atol=1e-15)
+        p = p + rng.normal(0, 0.002, (n, 3))
+        for g in groups:  # the vector env observes its live sub-envs: any subset of rows
+            batch.observe(t[g], p[g], g)
+        for i, tr in enumerate(singles):
+            tr.observe(float(t[i]), p[i])
+            pc, tc = tr.predict()
+            np.testing.assert_allclose(batch.pc[i], pc, atol=1e-9)
+            assert abs(batch.tc[i] - tc) <= 1e-9
+    switched = [tr.switched_at is not None for tr in singles]
+    assert switched == batch._switched.tolist()
+    assert any(switched) == (difficulty >= 2)
