@@ -149,6 +149,24 @@ def test_rgb_array_frame():
     assert env.unwrapped._renderer is None
     assert HFMEnv().render() is None  # no render mode: nothing
     env.close()
+    # the vector env renders sub-env 0 as that single env renders itself (same seed, same actions)
+    vec = gym.make_vec(
+        "hfm_env/HFM-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        render_mode="rgb_array",
+        width=96,
+        height=64,
+    )
+    one = gym.make("hfm_env/HFM-v0", render_mode="rgb_array", width=96, height=64)
+    vec.reset(seed=5)
+    one.reset(seed=5)
+    action = np.full((2, 7), 0.3, np.float32)
+    vec.step(action)
+    one.step(action[0])
+    np.testing.assert_array_equal(vec.render(), one.render())
+    vec.close()
+    one.close()
 
 
 def test_controller_tracks_the_commanded_quintic():
