@@ -17,6 +17,13 @@ file                            what
                                 ``hfm build-beta-db --n 50000 --workers 1 --out beta_50k.npz``
                                 (seed 5000; 6.7 MB, not shipped: rebuild it with that command)
                                 by ``hfm train-regressor --hidden 128,128,128 --epochs 2000``
+``neural_replan_beta``          (``.safetensors``) re-planning MLP regressor for every beta in
+                                [0, 1] (inputs q0, qd0, qc, t_max, beta; moving starts, t_max in
+                                [0.1, 3] s), fitted
+                                to ``hfm build-replan-db --episodes 2000 --beta-range 0,1
+                                --workers 1 --out db_replan_beta.npz`` (episodes 0-1999, beta
+                                seed 5100; 56,040 requests, 6.2 MB, not shipped) by
+                                ``hfm train-regressor --hidden 128,128,128 --epochs 1500``
 ``ppo_hfm.zip``                 stable-baselines3 PPO agent on HFM-v0
 ==============================  ====================================================
 """

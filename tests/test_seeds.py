@@ -26,6 +26,9 @@ def test_request_draws_are_disjoint():
     others = build | tune | test | timing | spline_tuning
     assert not beta_build & (others | beta_test | beta_tune) and not beta_test & (others | beta_tune)
     assert not beta_tune & others
+    # the generator of the re-planning database over beta draws beta only (one seed)
+    replan_beta = {seeds.REPLAN_BETA_DB_SEED}
+    assert not replan_beta & (others | beta_build | beta_test | beta_tune)
 
 
 def test_env_episode_ranges_are_disjoint():
@@ -37,6 +40,9 @@ def test_env_episode_ranges_are_disjoint():
         range(seeds.ENV_TEST_SEED, seeds.ENV_TEST_SEED + 10_000)
     )
     assert not used & evaluation
+    # the re-planning database over beta: its own range (it contains the re-planning database's episodes)
+    over_beta = set(seeds.REPLAN_BETA_DB_EPISODES)
+    assert set(seeds.REPLAN_DB_EPISODES) <= over_beta and not over_beta & evaluation
 
 
 def test_benches_default_to_the_held_out_seeds():
@@ -58,3 +64,9 @@ def test_benches_default_to_the_held_out_seeds():
     assert inspect.signature(bench_beta).parameters["seed"].default == seeds.BETA_TEST_SEED
     assert inspect.signature(build).parameters["seed"].default == seeds.BETA_DB_SEED
     assert inspect.signature(sample_requests).parameters["seed"].default == seeds.BETA_DB_SEED
+    from training.bench.beta import bench_beta_replan
+    from training.data import replan
+
+    assert inspect.signature(bench_beta_replan).parameters["seed"].default == seeds.REPLAN_TEST_SEED
+    for fn in (replan.build, replan.sample_requests):
+        assert inspect.signature(fn).parameters["beta_seed"].default == seeds.REPLAN_BETA_DB_SEED

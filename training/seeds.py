@@ -17,6 +17,11 @@ GRID_DB_SEED = 0
 BETA_DB_SEED = 5000
 #: ``hfm build-replan-db``: HFM-v0 episodes 0-799 (difficulty 1)
 REPLAN_DB_EPISODES = range(0, 800)
+#: ``hfm build-replan-db --beta-range 0,1`` (the re-planning database over beta): HFM-v0 episodes
+#: 0-1999 (difficulty 1; the first 800 are the re-planning database's)
+REPLAN_BETA_DB_EPISODES = range(0, 2000)
+#: ``hfm build-replan-db --beta-range``: the generator of the requests' beta (one draw per request)
+REPLAN_BETA_DB_SEED = 5100
 #: ``hfm train-rl``: 4 training envs seeded 0-3 (their later episodes continue those streams),
 #: the EvalCallback env 10000, behaviour-cloning episodes 20000-20099
 SB3_TRAIN_EPISODES = (range(0, 4), range(10_000, 10_001), range(20_000, 20_100))

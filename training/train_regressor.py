@@ -32,9 +32,10 @@ from planners.predictors.neural import OUTPUTS, NeuralPredictor
 def samples_beta(db: Database | ReplanDatabase) -> bool:
     """Whether the database's beta varies by design: it was sampled over beta (``meta["kind"] == "beta"``).
 
-    Only such a database teaches a network the dependence on beta. The re-planning database
-    also holds two betas (the env's, and 0 for the settle requests), but its network is built
-    for the env's beta and keeps the features (q0, qd0, qc, t_max).
+    Only such a database teaches a network the dependence on beta: ``hfm build-beta-db`` (at rest)
+    and ``hfm build-replan-db --beta-range`` (re-planning requests, beta drawn per request). The
+    re-planning database of one beta also holds two betas (the env's, and 0 for the settle
+    requests), but its network is built for the env's beta and keeps the features (q0, qd0, qc, t_max).
     """
     from training.data.beta import is_beta_database
 

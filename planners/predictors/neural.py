@@ -65,6 +65,9 @@ DEFAULT_MODEL = checkpoint("neural_100x25.safetensors")
 REPLAN_MODEL = checkpoint("neural_replan.safetensors")
 #: the shipped checkpoint trained on the database sampled over beta and t_max (``hfm build-beta-db``)
 BETA_MODEL = checkpoint("neural_beta.safetensors")
+#: the shipped re-planning checkpoint for every beta: trained on re-planning requests with beta
+#: sampled in [0, 1] (``hfm build-replan-db --beta-range 0,1``)
+REPLAN_BETA_MODEL = checkpoint("neural_replan_beta.safetensors")
 
 
 def _silu(x: np.ndarray) -> np.ndarray:

@@ -25,6 +25,20 @@ built for: the comparison rows are the beta-0.5 inputs (the same q0, qc) at t_ma
 Targets of each beta row (:data:`TARGETS`; the last column names the missed ones): raw eF
 mean <= 1 %, raw feasibility >= 70 %, 100 % verified after the feasibility refinement with
 eF mean <= 1 %, single-input TR median <= 30 us.
+
+``hfm bench beta --replan`` (:func:`bench_beta_replan`): the re-planning network for every beta
+(``hfm build-replan-db --beta-range 0,1``; shipped as
+``checkpoints/neural_replan_beta.safetensors``) on the requests the reference policy makes in
+held-out HFM-v0 episodes (:func:`training.bench.compare.replanning_requests`, seeds from
+:data:`training.seeds.REPLAN_TEST_SEED`; moving starts, shrinking deadlines, keep-out), split
+as ``hfm bench compare`` splits them: 're-planning' (asked while approaching, at the env's
+beta) and 're-planning, settle' (asked once arrived, at beta 0, t_max 0.3 s); each set at every
+beta of :data:`BETAS` (the same requests, beta replaced). Fa and the refinement use the
+planner of the re-planning database (tf >= 0.1 s, the env's action). The comparison rows are
+the per-beta re-planning network ``neural_replan.safetensors`` (built for beta 0.5) and the
+beta network on the same requests at beta 0.5. The same columns and targets, but 'feasible
+after' is held to the share of requests with Fa (a request whose deadline no motion meets has
+none).
 """
 
 from __future__ import annotations
@@ -42,11 +56,11 @@ from planners.domain import Domain, domain_of
 from planners.evaluate import evaluate
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
-from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, NeuralPredictor
+from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.predictors.regression import CMkNN
-from planners.problem import Problem
+from planners.problem import PlannerConfig, Problem
 from training.bench.paper import EF
-from training.seeds import BETA_TEST_SEED
+from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
 
 #: the betas of the table (-)
 BETAS = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -107,15 +121,19 @@ def score(planner: OptimalPlanner, pred: Any, problems: list[Problem], fa: np.nd
     }
 
 
-def missed(row: dict[str, Any]) -> list[str]:
-    """The :data:`TARGETS` a row misses, each with its figure."""
+def missed(row: dict[str, Any], after_target: float = TARGETS["after"]) -> list[str]:
+    """The :data:`TARGETS` a row misses, each with its figure.
+
+    ``after_target``: the least feasible share after the refinement (%; default
+    ``TARGETS["after"]``, 100 %; the re-planning rows: the share of requests with Fa).
+    """
     raw, after, out = row["raw"], row["after"], []
     if not raw.mean <= TARGETS["ef_raw"]:
         out.append(f"raw eF {raw.mean:.2f} % > {TARGETS['ef_raw']:g} %")
     if not raw.feasible >= TARGETS["raw"]:
         out.append(f"raw feasible {raw.feasible:.1f} % < {TARGETS['raw']:g} %")
-    if not after.feasible >= TARGETS["after"]:
-        out.append(f"feasible after {after.feasible:.1f} % < {TARGETS['after']:g} %")
+    if not after.feasible >= after_target - 1e-9:
+        out.append(f"feasible after {after.feasible:.1f} % < {after_target:.4g} %")
     if not after.mean <= TARGETS["ef_after"]:
         out.append(f"eF after {after.mean:.2f} % > {TARGETS['ef_after']:g} %")
     if not row["tr_median"] <= TARGETS["tr_us"]:
@@ -167,14 +185,7 @@ def bench_beta(
         raise ValueError(f"inputs must be an integer in [1, inf); got {inputs}")
     planner = default_planner()
     path = pathlib.Path(model) if model is not None else BETA_MODEL
-    pred = NeuralPredictor.load(path, planner.params)
-    dom = domain_of(pred)
-    if dom is None or dom.beta is not None:
-        raise ValueError(
-            f"{str(path)!r} is a network for one beta ({pred.inputs!r}); hfm bench beta needs beta as an input"
-        )
-    for b in betas:
-        dom.check_objective(b, dom.alpha)
+    pred, dom = _beta_network(path, planner, betas)
     t_range = dom.t_max_range or (2.0, 3.0)
     q0, qc, t_max = draw(inputs, seed, t_range)
     rows: list[dict[str, Any]] = []
@@ -214,6 +225,156 @@ def bench_beta(
     table = _markdown(rows, _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
+
+
+def _beta_network(path: pathlib.Path, planner: OptimalPlanner, betas: tuple[float, ...]) -> tuple[Any, Domain]:
+    """The network of ``path`` and its domain; ValueError unless beta is an input that spans ``betas``."""
+    pred = NeuralPredictor.load(path, planner.params)
+    dom = domain_of(pred)
+    if dom is None or dom.beta is not None:
+        raise ValueError(
+            f"{str(path)!r} is a network for one beta ({pred.inputs!r}); hfm bench beta needs beta as an input"
+        )
+    for b in betas:
+        dom.check_objective(b, dom.alpha)
+    return pred, dom
+
+
+def bench_beta_replan(
+    episodes: int = 20,
+    seed: int = REPLAN_TEST_SEED,
+    model: str | pathlib.Path | None = None,
+    betas: tuple[float, ...] = BETAS,
+    compare: bool = True,
+) -> dict[str, Any]:
+    """Score the re-planning network for every beta at each beta on re-planning requests; print the table.
+
+    Parameters
+    ----------
+    episodes : int
+        Held-out HFM-v0 episodes (seeds ``seed ..``) whose reference-policy requests (every
+        4th period) are scored, each at every beta.
+    seed : int
+        First episode seed (default :data:`training.seeds.REPLAN_TEST_SEED`).
+    model : str or pathlib.Path, optional
+        Checkpoint of a re-planning network with beta among its inputs (default
+        ``checkpoints/neural_replan_beta.safetensors``).
+    betas : tuple of float
+        The betas of the table (-), each in [0, 1].
+    compare : bool
+        Add the comparison rows at the per-beta network's beta (``neural_replan.safetensors``,
+        0.5): both networks on the same requests.
+
+    Returns
+    -------
+    dict
+        ``rows`` (as :func:`bench_beta`'s), ``counts`` ((set, beta) -> (requests, with Fa))
+        and ``table``.
+    """
+    from hfm_env.spec import TF_RANGE
+    from training.bench.compare import SETTLE_SET, replanning_requests
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
+    # re-planning requests are answered in the env's action space (tf >= 0.1 s), as the databases' optima
+    planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0]))
+    path = pathlib.Path(model) if model is not None else REPLAN_BETA_MODEL
+    pred, dom = _beta_network(path, planner, betas)
+    if not dom.moving:
+        raise ValueError(f"{str(path)!r} ({dom.describe()}) was trained at rest; --replan needs a re-planning network")
+    t0 = time.perf_counter()
+    requests = replanning_requests(episodes, seed=seed)
+    sets = {
+        "re-planning": [pb for pb in requests if pb.beta > 0.0],
+        SETTLE_SET: [pb for pb in requests if pb.beta == 0.0],
+    }
+    env_beta = sorted({pb.beta for pb in sets["re-planning"]})
+    name = f"neural ({path.name})"
+    rows: list[dict[str, Any]] = []
+    counts: dict[tuple[str, float], tuple[int, int]] = {}
+    fas: dict[tuple[str, float], np.ndarray] = {}
+
+    def scored(set_name: str, label: str, method: str, p: Any, b: float) -> dict[str, Any]:
+        problems = [pb.replace(beta=float(b)) for pb in sets[set_name]]
+        _inside(p, problems, method)
+        if (set_name, b) not in fas:
+            fas[set_name, b] = _fa(planner, problems, f"Fa ({set_name}, beta {b:g})")
+            counts[set_name, b] = (len(problems), int(np.isfinite(fas[set_name, b]).sum()))
+        n, with_fa = counts[set_name, b]
+        row = {"set": label, "method": method, "beta": float(b), **score(planner, p, problems, fas[set_name, b])}
+        row["missed"] = missed(row, after_target=100.0 * with_fa / n)
+        return row
+
+    for set_name, problems in sets.items():
+        if problems:
+            rows += [scored(set_name, set_name, name, pred, float(b)) for b in betas]
+    per_beta = None
+    if compare:
+        per_beta = NeuralPredictor.load(REPLAN_MODEL, planner.params)
+        per_dom = domain_of(per_beta)
+        assert per_dom is not None and per_dom.beta is not None
+        peers = {name: pred, f"neural ({REPLAN_MODEL.name})": per_beta}
+        for set_name, problems in sets.items():
+            if problems:
+                label = f"{set_name}, beta {per_dom.beta:g}"
+                rows += [scored(set_name, label, method, p, per_dom.beta) for method, p in peers.items()]
+    head = _replan_header(
+        len(requests), episodes, seed, env_beta, dom, path.name, counts, per_beta, time.perf_counter() - t0
+    )
+    table = _markdown(rows, head)
+    print(table)
+    return {"rows": rows, "counts": counts, "table": table}
+
+
+def _replan_header(
+    n: int,
+    episodes: int,
+    seed: int,
+    env_beta: list[float],
+    dom: Domain,
+    model: str,
+    counts: dict[tuple[str, float], tuple[int, int]],
+    per_beta: Any,
+    seconds: float,
+) -> str:
+    from training.bench.compare import SETTLE_SET
+
+    seen = set(range(seed, seed + episodes))
+    built = set(REPLAN_DB_EPISODES) | set(REPLAN_BETA_DB_EPISODES)
+    lo, hi = min(built), max(built)
+    held = "disjoint from" if not seen & built else f"{len(seen & built)} of them among"
+    sizes = {s: next((v[0] for k, v in counts.items() if k[0] == s), 0) for s in ("re-planning", SETTLE_SET)}
+    with_fa = "; ".join(f"{s}, beta {b:g}: {v[1]} of {v[0]}" for (s, b), v in counts.items())
+    betas = ", ".join(f"{b:g}" for b in env_beta) or "-"
+    text = (
+        f"The network {model} ({dom.describe()}) on all {n} requests the reference policy made in {episodes} "
+        f"held-out HFM-v0 episodes (difficulty 1, env beta {betas}; seeds {seed}..{seed + episodes - 1}, every "
+        f"4th period; {held} the episodes that built the re-planning databases, {lo}..{hi}): "
+        f"{sizes['re-planning']} while approaching ('re-planning', asked at the env's beta) and "
+        f"{sizes[SETTLE_SET]} once arrived ('{SETTLE_SET}', asked at beta 0, t_max 0.3 s), each set at every beta "
+        "of the table (the same requests, beta replaced; q0, qd0, qc, t_max and keep-out as the policy asked). "
+        "Fa: the global optimum of the same request in the env's action space (tf >= 0.1 s, 4 starts); "
+        f"with Fa: {with_fa}. eF (%) = |Fp - Fa| / Fa over the requests with Fa whose result passes "
+        "verification; 'feasible' shares are of all the set's requests. 'raw': the prediction verified as "
+        "predicted; 'after': after the feasibility refinement (Eq. 27). TR: one single-input prediction, "
+        "microseconds, median / p99 over every call of both runs (each between refinements and verifications, "
+        f"as on-line); 'TR warm': median of {WARM_CALLS} back-to-back calls on the set's first request. "
+    )
+    if per_beta is not None:
+        per_dom = domain_of(per_beta)
+        assert per_dom is not None
+        text += (
+            f"Comparison at beta {per_dom.beta:g}: neural ({REPLAN_MODEL.name}) ({per_dom.describe()}) is built "
+            f"for beta {per_dom.beta:g}; the rows 'beta {per_dom.beta:g}' score it and {model} on the same "
+            f"requests of each set at beta {per_dom.beta:g} (the same Fa as the table's beta-{per_dom.beta:g} rows). "
+        )
+    text += (
+        "Targets (the last column names the missed ones): "
+        f"raw eF mean <= {TARGETS['ef_raw']:g} %, raw feasible >= {TARGETS['raw']:g} %, "
+        f"feasible after = the share with Fa, with eF mean <= {TARGETS['ef_after']:g} %, "
+        f"TR median <= {TARGETS['tr_us']:g} us. Run time {seconds:.0f} s.\n\n"
+    )
+    return text
 
 
 def _header(

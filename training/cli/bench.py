@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 from planners.problem import PlannerConfig
 from training.cli.options import add_report, pick, positive
-from training.seeds import BETA_TEST_SEED, TEST_SEED, TIME_SEED, VALIDATION_SEED
+from training.seeds import BETA_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, TIME_SEED, VALIDATION_SEED
 
 
 def _cmd_nlp(args: argparse.Namespace) -> int:
@@ -74,8 +74,16 @@ def _cmd_env(args: argparse.Namespace) -> int:
 def _cmd_beta(args: argparse.Namespace) -> int:
     from training.bench.beta import bench_beta
 
+    if args.replan:
+        from training.bench.beta import bench_beta_replan
+
+        positive(args, "episodes")
+        seed = REPLAN_TEST_SEED if args.seed is None else args.seed
+        bench_beta_replan(args.episodes, seed, args.model, compare=not args.no_compare)
+        return 0
     positive(args, "inputs")
-    bench_beta(**pick(args, "inputs", "seed", "model"), compare=not args.no_compare)
+    seed = BETA_TEST_SEED if args.seed is None else args.seed
+    bench_beta(args.inputs, seed, args.model, compare=not args.no_compare)
     return 0
 
 
@@ -187,14 +195,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = _add(benches, "beta", "one neural regressor for every beta: eF against the global optimum by beta", _cmd_beta)
     p.add_argument("--inputs", type=int, default=200, help="fresh inputs, the same at every beta (default 200)")
     p.add_argument(
-        "--seed", type=int, default=BETA_TEST_SEED, help=f"seed of the inputs (default {BETA_TEST_SEED}: held out)"
+        "--seed",
+        type=int,
+        default=None,
+        help=f"seed of the inputs (default {BETA_TEST_SEED}: held out); --replan: first episode seed "
+        f"(default {REPLAN_TEST_SEED}: held out)",
     )
-    p.add_argument("--model", default=None, help="checkpoint (default: checkpoints/neural_beta.safetensors)")
+    p.add_argument(
+        "--model",
+        default=None,
+        help="checkpoint (default: checkpoints/neural_beta.safetensors; --replan: neural_replan_beta.safetensors)",
+    )
+    p.add_argument(
+        "--replan",
+        action="store_true",
+        help="the re-planning network for every beta on the reference policy's requests in held-out HFM-v0 "
+        "episodes, compared with neural_replan.safetensors at beta 0.5",
+    )
+    p.add_argument(
+        "--episodes", type=int, default=20, help="--replan: held-out episodes whose requests are scored (default 20)"
+    )
     p.add_argument(
         "--no-compare",
         dest="no_compare",
         action="store_true",
-        help="leave out the rows at beta 0.5, t_max 2 s with neural_100x25 and CM-k-NN",
+        help="leave out the rows at beta 0.5, t_max 2 s with neural_100x25 and CM-k-NN (--replan: with neural_replan)",
     )
 
     p = _add(

@@ -146,9 +146,19 @@ def _batch(file: str, run: Any) -> int:
 def _cmd_build_replan_db(args: argparse.Namespace) -> int:
     from training.data import replan
 
-    rdb = replan.build(args.out, **pick(args, "episodes", "seed", "stride", "difficulty", "workers", "beta"))
+    beta_range = None
+    if args.beta_range is not None:
+        try:
+            beta_range = tuple(float(v) for v in args.beta_range.split(","))
+        except ValueError:
+            beta_range = None
+        if beta_range is None or len(beta_range) != 2:
+            raise ValueError(f"--beta-range must be two numbers LOW,HIGH within [0, 1]; got {args.beta_range!r}")
+    opts = pick(args, "episodes", "seed", "stride", "difficulty", "workers", "beta", "beta_seed")
+    rdb = replan.build(args.out, beta_range=beta_range, **opts)
+    over = "" if beta_range is None else f" (beta uniform in [{beta_range[0]:g}, {beta_range[1]:g}])"
     print(
-        f"wrote {args.out}: {len(rdb)} re-planning requests from {args.episodes} HFM-v0 episodes, "
+        f"wrote {args.out}: {len(rdb)} re-planning requests{over} from {args.episodes} HFM-v0 episodes, "
         f"{int(rdb.valid.sum())} verified optima, median solve {np.median(rdb.solve_ms):.2f} ms"
     )
     return 0
@@ -283,6 +293,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _family_option(p)
     p.set_defaults(func=_cmd_build_db)
 
+    from training.seeds import REPLAN_BETA_DB_SEED
+
     p = sub.add_parser(
         "build-replan-db",
         help="database of the re-planning requests HFM-v0's reference policy makes (qd0 != 0, shrinking t_max)",
@@ -293,6 +305,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stride", type=int, default=4, help="record every stride-th period (default 4)")
     p.add_argument("--difficulty", type=int, default=1, choices=list(DIFFICULTIES), help="env difficulty (default 1)")
     p.add_argument("--beta", type=float, default=pdefs.BETA, help=f"the env's beta (default {pdefs.BETA})")
+    p.add_argument(
+        "--beta-range",
+        dest="beta_range",
+        metavar="LOW,HIGH",
+        help="sample every request's beta uniformly in [LOW, HIGH] (e.g. 0,1: a database over beta for one "
+        "re-planning network for every beta; the episodes run at --beta); default: the policy's beta",
+    )
+    p.add_argument(
+        "--beta-seed",
+        dest="beta_seed",
+        type=int,
+        default=REPLAN_BETA_DB_SEED,
+        help=f"with --beta-range: seed of the sampled betas (default {REPLAN_BETA_DB_SEED})",
+    )
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.set_defaults(func=_cmd_build_replan_db)
 

@@ -62,6 +62,11 @@ def _check_range(rng: tuple[float, float], name: str, lo: float, hi: float, unit
     return a, b
 
 
+def check_beta_range(beta_range: tuple[float, float]) -> tuple[float, float]:
+    """``beta_range`` as a validated interval (low, high) within [0, 1] (ValueError naming it otherwise)."""
+    return _check_range(beta_range, "beta_range", 0.0, 1.0, "")
+
+
 def _count(n: int) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be an integer in [1, inf); got {n!r}")
@@ -72,7 +77,7 @@ def _ranges(
     beta_range: tuple[float, float], t_max_range: tuple[float, float]
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """The validated sampling intervals: beta within [0, 1], t_max within (0, 3] s (ValueError naming them)."""
-    b = _check_range(beta_range, "beta_range", 0.0, 1.0, "")
+    b = check_beta_range(beta_range)
     t = _check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
     if t[0] <= 0.0:
         raise ValueError(f"t_max_range must be an interval of positive times within (0, {TF_RANGE[1]:g}] s; got {t!r}")

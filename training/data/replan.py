@@ -14,6 +14,19 @@ the objective configuration IK(pc), the time bound
 are then solved by the global solve (the planner's default starts, the env's
 beta and alpha), in parallel worker processes. Generation is resumable: chunks
 of requests are written atomically to ``<out>.parts/``.
+
+Sampled over beta (``beta_range``, ``hfm build-replan-db --beta-range 0,1``): the same
+episodes (the policy runs at the env's ``beta``, so the states, deadlines and keep-out flags
+are that policy's), then every request's beta is replaced by a draw uniform in
+``beta_range`` (one generator, seed ``beta_seed``, default
+:data:`training.seeds.REPLAN_BETA_DB_SEED`; the settle requests, beta 0 in the policy, are
+drawn too). t_max stays the request's own (the deadline, or the settle time): it is a state
+of the episode, already an input of the re-planning network, within
+:data:`hfm_env.spec.TF_RANGE`. Such a database records ``kind`` ``"beta"``
+(:data:`training.data.beta.KIND`), ``beta_range``, ``beta_seed``, ``t_max_range``
+(:data:`hfm_env.spec.TF_RANGE`) and the episodes' beta as ``env_beta``; ``hfm train-regressor``
+then trains a network with the inputs (q0, qd0, qc, t_max, beta): one re-planning network for
+every beta (shipped as ``checkpoints/neural_replan_beta.safetensors``).
 """
 
 from __future__ import annotations
@@ -34,13 +47,20 @@ from planners import codegen
 from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
 from planners.problem import ALPHA, BETA, PlannerConfig, Problem
 from training.data.grid import WORKER, init_worker, open_parts
+from training.seeds import REPLAN_BETA_DB_SEED
 
 #: requests per resumable chunk
 CHUNK = 64
 
 
 def sample_requests(
-    episodes: int, seed: int = 0, stride: int = 4, difficulty: int = 1, beta: float = BETA
+    episodes: int,
+    seed: int = 0,
+    stride: int = 4,
+    difficulty: int = 1,
+    beta: float = BETA,
+    beta_range: tuple[float, float] | None = None,
+    beta_seed: int = REPLAN_BETA_DB_SEED,
 ) -> dict[str, np.ndarray]:
     """Record the reference policy's requests in HFM-v0 episodes (see the module docstring).
 
@@ -55,7 +75,12 @@ def sample_requests(
     difficulty : int
         Env difficulty.
     beta : float
-        The env's time/power weight.
+        The env's time/power weight (the policy's, in the episodes).
+    beta_range : (float, float), optional
+        Sample the requests' beta: each request's beta uniform in this interval (within
+        [0, 1]) instead of the one the policy asked; ``None`` (default) keeps the policy's.
+    beta_seed : int
+        Seed of the generator of those betas (one draw per request, in request order).
 
     Returns
     -------
@@ -69,6 +94,7 @@ def sample_requests(
 
     if episodes < 1 or stride < 1:
         raise ValueError(f"episodes and stride must be integers in [1, inf); got {episodes}, {stride}")
+    b_rng = _beta_range(beta_range)
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, beta=beta)
     policy = reference.ReferencePolicy(env)
     recorded: list[Problem] = []
@@ -86,7 +112,7 @@ def sample_requests(
                 period += 1
     finally:
         env.close()
-    return {
+    req = {
         "q0": np.array([p.q0 for p in recorded]).reshape(-1, 3),
         "qd0": np.array([p.qd0 for p in recorded]).reshape(-1, 3),
         "qc": np.array([p.qc for p in recorded]).reshape(-1, 3),
@@ -94,6 +120,18 @@ def sample_requests(
         "beta": np.array([p.beta for p in recorded]),
         "keep_out": np.array([p.keep_out for p in recorded], dtype=bool),
     }
+    if b_rng is not None:
+        req["beta"] = np.random.default_rng(beta_seed).uniform(b_rng[0], b_rng[1], len(recorded))
+    return req
+
+
+def _beta_range(beta_range: tuple[float, float] | None) -> tuple[float, float] | None:
+    """``None``, or the validated interval of the sampled beta (within [0, 1]; ValueError naming it)."""
+    if beta_range is None:
+        return None
+    from training.data.beta import check_beta_range
+
+    return check_beta_range(beta_range)
 
 
 def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, dict[str, np.ndarray]]:
@@ -138,6 +176,8 @@ def build(
     alpha: float = ALPHA,
     progress: bool = True,
     config: PlannerConfig | None = None,
+    beta_range: tuple[float, float] | None = None,
+    beta_seed: int = REPLAN_BETA_DB_SEED,
 ) -> ReplanDatabase:
     """Sample requests, solve them globally (parallel, resumable) and write ``out``.
 
@@ -150,13 +190,21 @@ def build(
     workers : int, optional
         Worker processes (default: all cores); 1 runs in this process.
     beta, alpha : float
-        The env's objective weights (each request keeps the beta the policy used).
+        The env's objective weights (each request keeps the beta the policy used, unless
+        ``beta_range`` samples it).
     progress : bool
         Show tqdm progress bars.
     config : PlannerConfig, optional
         Planner settings of the global solves; default: tf >= the action's shortest
         duration (0.1 s), as the reference policy plans, so that every optimum can be
         executed by the env's action.
+    beta_range : (float, float), optional
+        Sample every request's beta uniformly in this interval (within [0, 1]; see the module
+        docstring): a database over beta (``meta["kind"] == "beta"``). ``None`` (default):
+        the policy's beta.
+    beta_seed : int
+        Seed of the sampled betas (default :data:`training.seeds.REPLAN_BETA_DB_SEED`); used
+        with ``beta_range`` only.
 
     Returns
     -------
@@ -166,8 +214,9 @@ def build(
 
     from hfm_env.spec import TF_RANGE
 
+    b_rng = _beta_range(beta_range)
     cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
-    meta = {
+    meta: dict[str, Any] = {
         "format": REPLAN_FORMAT,
         "code": codegen.CODE_VERSION,
         "model": limits_hash(default_params()),
@@ -180,15 +229,25 @@ def build(
         "starts": int(DEFAULT_STARTS),
         "planner": dataclasses.asdict(cfg),
     }
+    if b_rng is not None:  # beta varies: the requests hold it; the episodes' beta is the env's
+        from training.data.beta import KIND
+
+        meta["env_beta"] = meta.pop("beta")
+        meta.update(
+            kind=KIND,
+            beta_range=[float(v) for v in b_rng],
+            beta_seed=int(beta_seed),
+            t_max_range=[float(v) for v in TF_RANGE],
+        )
     return solve_requests(
         out,
         meta,
-        lambda: sample_requests(episodes, seed, stride, difficulty, beta=beta),
+        lambda: sample_requests(episodes, seed, stride, difficulty, beta=beta, beta_range=b_rng, beta_seed=beta_seed),
         alpha=alpha,
         config=cfg,
         workers=workers,
         progress=progress,
-        desc="re-planning optima",
+        desc="re-planning optima" if b_rng is None else "re-planning optima over beta",
     )
 
 
