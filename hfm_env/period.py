@@ -97,11 +97,11 @@ def _feedforward_function(params: HFMParams | None) -> ca.Function:
     return ca.Function("hfm_feedforward", x, outputs)
 
 
-#: a C loop over the rows of (N, 3) arrays around casadi's generated one-row function
+#: a C loop over the rows of the stacked inputs (6, N, 3) and outputs (3, N, 3) around casadi's
+#: generated one-row function
 _BATCH_C = """
 #include <stdlib.h>
-int hfm_feedforward_batch(int n, const double* q0, const double* qd0, const double* qdd0, const double* q1,
-                          const double* qd1, const double* qdd1, double* tau0, double* tau1, double* mdiag) {
+int hfm_feedforward_batch(int n, const double* in, double* out) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   int i, k, flag = 0;
   hfm_feedforward_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -112,9 +112,8 @@ int hfm_feedforward_batch(int n, const double* q0, const double* qd0, const doub
   for (k = 6; k < sz_arg; ++k) arg[k] = 0;
   for (k = 3; k < sz_res; ++k) res[k] = 0;
   for (i = 0; i < n && !flag; ++i) {
-    arg[0] = q0 + 3 * i; arg[1] = qd0 + 3 * i; arg[2] = qdd0 + 3 * i;
-    arg[3] = q1 + 3 * i; arg[4] = qd1 + 3 * i; arg[5] = qdd1 + 3 * i;
-    res[0] = tau0 + 3 * i; res[1] = tau1 + 3 * i; res[2] = mdiag + 3 * i;
+    for (k = 0; k < 6; ++k) arg[k] = in + 3 * (k * n + i);
+    for (k = 0; k < 3; ++k) res[k] = out + 3 * (k * n + i);
     flag = hfm_feedforward(arg, res, iw, w, 0);
   }
   free(arg); free(res); free(iw); free(w);
@@ -133,11 +132,12 @@ def _compiled_feedforward(params: HFMParams | None) -> Callable[..., Any] | None
         path.write_text(path.read_text() + _BATCH_C)
 
     digest = (params or default_params()).digest
-    lib = codegen.compile_cached("hfm_feedforward", codegen.cache_key(model=digest, what="feedforward"), write)
+    key = codegen.cache_key(model=digest, what="feedforward", loop=_BATCH_C)  # the loop's source is part of the key
+    lib = codegen.compile_cached("hfm_feedforward", key, write)
     if lib is None:
         return None
     c_fn = ctypes.CDLL(str(lib)).hfm_feedforward_batch
-    c_fn.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 9
+    c_fn.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
     c_fn.restype = ctypes.c_int
     return c_fn
 
@@ -159,11 +159,11 @@ def rigid_body_feedforward(params: HFMParams | None = None) -> Feedforward:
         return feedforward
 
     def compiled(*rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        ins = [np.ascontiguousarray(r, dtype=float) for r in rows]
-        outs = [np.empty((len(ins[0]), 3)) for _ in range(3)]
-        if c_fn(len(ins[0]), *(a.ctypes.data for a in ins), *(o.ctypes.data for o in outs)):
+        x = np.stack(rows).astype(float, copy=False)  # (6, N, 3), C-contiguous
+        out = np.empty((3, x.shape[1], 3))
+        if c_fn(x.shape[1], x.ctypes.data, out.ctypes.data):
             raise RuntimeError("the compiled feed-forward failed")
-        return outs[0], outs[1], outs[2]
+        return out[0], out[1], out[2]
 
     return compiled
 
