@@ -101,6 +101,26 @@ def _batched_reference(num_envs: int, workers: int, periods: int, seed: int) -> 
         vec.close()
 
 
+def _one_at_a_time(num_envs: int, periods: int, seed: int) -> float:
+    """The peer of :func:`_batched_reference`: the same episodes' periods, one single env and one
+    reference policy after the other (env steps/s)."""
+    from planners.reference import ReferencePolicy
+
+    env = gym.make("hfm_env/HFM-v0")
+    policy = ReferencePolicy(env)
+    elapsed = 0.0
+    for i in range(num_envs):
+        obs, _ = env.reset(seed=seed + i)  # the vector env seeds sub-env i with seed + i
+        policy.reset()
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            action, _ = policy.predict(obs)
+            obs, *_ = env.step(action)
+        elapsed += time.perf_counter() - t0
+    env.close()
+    return num_envs * periods / elapsed
+
+
 def bench_env(
     steps: int = 3000,
     seed: int = 0,
@@ -149,16 +169,17 @@ def bench_env(
         print(
             f"\nThe batched reference policy (`planners.batch_reference.BatchReferencePolicy`: one batched "
             f"prediction per step, refinements and verification per arm, arms spread over worker processes) "
-            f"driving the vector env for the first {policy_periods} periods of episodes (seed {seed}), "
-            "the policy included; peer: the single env's reference row above.\n"
+            f"driving the vector env for the first {policy_periods} periods of its sub-envs' episodes (seeds "
+            f"{seed} + i), the policy included; peer: the same periods of the same episodes, one single env and "
+            "one reference policy after the other, in the same run.\n"
         )
         print(
-            "| arms | worker processes | env steps per second | ratio to the single env's reference |\n"
-            "|---|---|---|---|"
+            "| arms | worker processes | env steps per second | one at a time, steps per second | ratio |\n"
+            "|---|---|---|---|---|"
         )
         for size in policy_sizes:
+            peer = out[f"reference_one_at_a_time_{size}"] = _one_at_a_time(size, policy_periods, seed)
             for w in policy_workers:
-                rate = _batched_reference(size, w, policy_periods, seed)
-                out[f"reference_{size}_{w}"] = rate
-                print(f"| {size} | {w or 'none (this process)'} | {rate:.0f} | {rate / out['reference']:.2f} |")
+                rate = out[f"reference_{size}_{w}"] = _batched_reference(size, w, policy_periods, seed)
+                print(f"| {size} | {w or 'none (this process)'} | {rate:.0f} | {peer:.0f} | {rate / peer:.2f} |")
     return out
