@@ -35,7 +35,7 @@ def test_env_episode_ranges_are_disjoint():
     used = set(seeds.REPLAN_DB_EPISODES)
     for r in seeds.SB3_TRAIN_EPISODES:
         used |= set(r)
-    assert len(used) == 800 + 4 + 1 + 100 - 4  # SB3's envs 0-3 lie inside the replan database's 0-799
+    assert len(used) == 800 + 8 + 1 + 500 - 8  # SB3's envs 0-7 lie inside the replan database's 0-799
     evaluation = set(range(seeds.REPLAN_TEST_SEED, seeds.REPLAN_TEST_SEED + 1000)) | set(
         range(seeds.ENV_TEST_SEED, seeds.ENV_TEST_SEED + 10_000)
     )

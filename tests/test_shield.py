@@ -115,3 +115,44 @@ def test_sb3_trains_through_the_shield(tmp_path):
     _, _, _, _, info = env.step(action)
     assert env.action_space.contains(action) and "shield" in info
     assert res["evaluations"] and res["evaluations"][0]["timesteps"] > 0
+
+
+def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
+    from training.shield import InterventionPenalty
+    from training.train_rl import train_rl
+
+    env = InterventionPenalty(SafetyShield(gym.make("hfm_env/HFM-v0")), 0.25)
+    bare = SafetyShield(gym.make("hfm_env/HFM-v0"))
+    env.reset(seed=3)
+    bare.reset(seed=3)
+    kinds = set()
+    for action in (np.ones(7, np.float32), np.zeros(7, np.float32), -np.ones(7, np.float32)):
+        _, r, _, _, info = env.step(action)
+        _, r0, _, _, info0 = bare.step(action)
+        kind = info["shield"]["intervention"]
+        assert kind == info0["shield"]["intervention"]
+        assert info["intervention_penalty"] == (0.0 if kind is None else 0.25)
+        assert r == pytest.approx(r0 - info["intervention_penalty"])
+        kinds.add(kind)
+    assert kinds - {None}  # at least one of these actions was replaced
+    with pytest.raises(ValueError, match="needs a SafetyShield"):
+        unshielded = InterventionPenalty(gym.make("hfm_env/HFM-v0"), 1.0)
+        unshielded.reset(seed=0)
+        unshielded.step(np.zeros(7, np.float32))
+    with pytest.raises(ValueError, match="needs shield"):
+        train_rl("ppo", timesteps=8, out=tmp_path / "a.zip", intervention_penalty=1.0, progress=False)
+    res = train_rl(
+        "ppo",
+        timesteps=128,
+        out=tmp_path / "p.zip",
+        n_envs=1,
+        eval_freq=128,
+        eval_episodes=1,
+        bc_episodes=1,
+        demos=tmp_path / "demos.npz",
+        shield=True,
+        intervention_penalty=0.1,
+        progress=False,
+    )
+    # after behaviour cloning the cloned policy is evaluated at 0 steps; the demonstrations are cached
+    assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()

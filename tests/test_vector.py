@@ -79,3 +79,17 @@ def test_gymnasium_vector_checks_and_sb3():
     model.learn(total_timesteps=2 * 64 * N)  # SB3 trains on the vector env directly
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (N, 7)
+
+
+def test_train_rl_on_the_native_vector_env(tmp_path, capsys):
+    """``hfm train-rl --vec native``: SB3 trains on the native vector env (a few hundred steps)."""
+    from training.cli import main
+    from training.train_rl import load_agent
+
+    out = tmp_path / "native.zip"
+    args = ["train-rl", "--vec", "native", "--n-envs", "2", "--timesteps", "256", "--eval-freq", "128"]
+    assert main([*args, "--eval-episodes", "1", "--out", str(out)]) == 0
+    agent = load_agent(out)
+    assert agent.num_timesteps >= 256 and agent.n_envs == 2
+    assert main([*args, "--shield", "--out", str(tmp_path / "x.zip")]) == 2
+    assert "without the shield" in capsys.readouterr().err

@@ -22,9 +22,9 @@ REPLAN_DB_EPISODES = range(0, 800)
 REPLAN_BETA_DB_EPISODES = range(0, 2000)
 #: ``hfm build-replan-db --beta-range``: the generator of the requests' beta (one draw per request)
 REPLAN_BETA_DB_SEED = 5100
-#: ``hfm train-rl``: 4 training envs seeded 0-3 (their later episodes continue those streams),
-#: the EvalCallback env 10000, behaviour-cloning episodes 20000-20099
-SB3_TRAIN_EPISODES = (range(0, 4), range(10_000, 10_001), range(20_000, 20_100))
+#: ``hfm train-rl``: training envs seeded 0-7 (``--n-envs`` up to 8; their later episodes continue those
+#: streams), the EvalCallback env 10000, behaviour-cloning episodes 20000-20499 (``--bc-episodes`` up to 500)
+SB3_TRAIN_EPISODES = (range(0, 8), range(10_000, 10_001), range(20_000, 20_500))
 #: tuning draw of ``hfm bench paper``: k and lambda are chosen on it (sampler seeds 2000-2002)
 VALIDATION_SEED = 2000
 #: test draw of ``hfm bench paper`` and the paper set of ``hfm bench compare`` (sampler seeds 1000-1002)

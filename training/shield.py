@@ -141,3 +141,34 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _action(self, params: np.ndarray, end: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped
         return u.to_action(params, end=end) if getattr(u, "end", "target") == "action" else u.to_action(params)
+
+
+class InterventionPenalty(gym.Wrapper):
+    """Subtract ``penalty`` from the reward of each step whose action a :class:`SafetyShield` below replaced.
+
+    Training through the shield alone, an agent never learns that its action was not the one
+    executed; with this wrapper (``hfm train-rl --shield --intervention-penalty P``) every
+    intervention (``refined``, ``fallback`` or ``unverified``) costs it ``P``. ``info["shield"]``
+    is the shield's, and ``info["intervention_penalty"]`` the step's penalty (0 or ``P``).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A :class:`SafetyShield` (possibly wrapped): its steps' ``info`` holds ``"shield"``.
+    penalty : float
+        The penalty per intervention (>= 0; the env's terminal reward is +-50).
+    """
+
+    def __init__(self, env: gym.Env, penalty: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(penalty) and penalty >= 0.0):
+            raise ValueError(f"penalty must be a finite number >= 0; got {penalty!r}")
+        self.penalty = float(penalty)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "shield" not in info:
+            raise ValueError("InterventionPenalty needs a SafetyShield below it (no info['shield'])")
+        p = self.penalty if info["shield"]["intervention"] is not None else 0.0
+        info["intervention_penalty"] = p
+        return obs, float(reward) - p, terminated, truncated, info

@@ -20,6 +20,10 @@ import hfm_env  # noqa: F401  (registers the env)
 
 ALGOS = ("ppo", "sac")
 ENV_ID = "hfm_env/HFM-v0"
+#: how the training envs are vectorised: SB3's ``make_vec_env`` over single envs, or the native
+#: vector env (:mod:`hfm_env.vector`, all sub-envs' physics in one batched call) through
+#: :class:`training.vec_env.SB3VecEnv` (unshielded only: the shield wraps single envs)
+VEC_MODES = ("sb3", "native")
 
 
 def algo_class(algo: str) -> Any:
@@ -75,6 +79,24 @@ def reference_demonstrations(
     env.close()
     as32 = [np.array(v, dtype=np.float32) for v in (obs_list, act_list, ret_list)]
     return as32[0], as32[1], as32[2]
+
+
+def cached_demonstrations(
+    path: str | pathlib.Path | None, episodes: int, seed: int, difficulty: int = 1, gamma: float = 0.99
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`reference_demonstrations`, read from ``path`` (``.npz``) when it holds the same episodes,
+    seed, difficulty and gamma, else computed (and written there when ``path`` is given)."""
+    meta = np.array([episodes, seed, difficulty, gamma], dtype=float)
+    if path is not None and pathlib.Path(path).is_file():
+        with np.load(path) as f:
+            if "meta" in f.files and f["meta"].shape == meta.shape and np.array_equal(f["meta"], meta):
+                return f["obs"], f["actions"], f["returns"]
+    obs, actions, returns = reference_demonstrations(episodes, seed, difficulty, gamma)
+    if path is not None:
+        pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:  # the name as given (np.savez would append .npz)
+            np.savez(fh, obs=obs, actions=actions, returns=returns, meta=meta)
+    return obs, actions, returns
 
 
 def behaviour_clone(
@@ -136,6 +158,78 @@ def _progress_callback(total: int) -> Any:
     return TqdmCallback()
 
 
+def _eval_callback(eval_env: Any, at_start: bool, **kwargs: Any) -> Any:
+    """SB3's ``EvalCallback``; with ``at_start``, it evaluates once more before the first step
+    (the behaviour-cloned policy: the curve's 0 steps, and the best model if nothing beats it)."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class StartEvalCallback(EvalCallback):
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            if at_start:
+                self._on_step()  # n_calls == 0: an evaluation at num_timesteps 0
+
+    return StartEvalCallback(eval_env, **kwargs)
+
+
+def _train_envs(n_envs: int, seed: int, difficulty: int, shield: bool, penalty: float, vec: str) -> Any:
+    """The training VecEnv (see :data:`VEC_MODES`)."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    kwargs = {"difficulty": difficulty}
+    if vec == "native":
+        import gymnasium as gym
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from training.vec_env import SB3VecEnv
+
+        venv = SB3VecEnv(gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs))
+        venv.seed(seed)  # sub-envs seed, seed + 1, ... like make_vec_env's
+        return VecMonitor(venv)
+    wrapper: Any = None
+    if shield:
+        from training.shield import InterventionPenalty, SafetyShield
+
+        def wrapper(env: Any) -> Any:
+            shielded = SafetyShield(env)
+            return InterventionPenalty(shielded, penalty) if penalty else shielded
+
+    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrapper)
+
+
+def _check(
+    timesteps: int,
+    n_envs: int,
+    eval_freq: int,
+    eval_episodes: int,
+    bc_episodes: int,
+    bc_epochs: int,
+    vec: str,
+    shield: bool,
+    intervention_penalty: float,
+    learning_rate: float | None,
+    net_arch: tuple[int, ...] | None,
+) -> None:
+    """Refuse (ValueError) the arguments of :func:`train_rl` out of their range."""
+    if timesteps < 1 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0 or bc_epochs < 1:
+        raise ValueError(
+            "timesteps, n_envs, eval_freq, eval_episodes and bc_epochs must be integers in [1, inf) and bc_episodes "
+            f"in [0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_epochs}, {bc_episodes}"
+        )
+    if vec not in VEC_MODES:
+        raise ValueError(f"vec must be one of {list(VEC_MODES)}; got {vec!r}")
+    if vec == "native" and shield:
+        raise ValueError("vec 'native' trains without the shield (it wraps single envs): use vec 'sb3' with shield")
+    if not (intervention_penalty >= 0.0 and np.isfinite(intervention_penalty)):
+        raise ValueError(f"intervention_penalty must be a finite number >= 0; got {intervention_penalty!r}")
+    if intervention_penalty and not shield:
+        raise ValueError("intervention_penalty needs shield (it penalises the shield's interventions)")
+    if learning_rate is not None and not (0.0 < learning_rate < np.inf):
+        raise ValueError(f"learning_rate must be a number in (0, inf); got {learning_rate!r}")
+    if net_arch is not None and (not net_arch or min(net_arch) < 1):
+        raise ValueError(f"net_arch must be hidden widths >= 1; got {net_arch!r}")
+
+
 def train_rl(
     algo: str = "ppo",
     timesteps: int = 100_000,
@@ -149,6 +243,12 @@ def train_rl(
     difficulty: int = 1,
     progress: bool = True,
     shield: bool = False,
+    vec: str = "sb3",
+    intervention_penalty: float = 0.0,
+    learning_rate: float | None = None,
+    net_arch: tuple[int, ...] | None = None,
+    bc_epochs: int = 50,
+    demos: str | pathlib.Path | None = None,
 ) -> dict[str, Any]:
     """Train an agent and save it to ``out`` (a stable-baselines3 ``.zip``).
 
@@ -180,6 +280,21 @@ def train_rl(
         Train and evaluate through :class:`training.shield.SafetyShield`: every action the agent
         takes is verified, and an unsafe one replaced by a verified motion before the env runs it
         (the agent learns from the rewards of what was executed).
+    vec : {"sb3", "native"}
+        How the training envs are vectorised (:data:`VEC_MODES`); ``"native"`` needs ``shield=False``.
+        The evaluation env is a single env either way.
+    intervention_penalty : float
+        With ``shield``: subtracted from the training reward of every step whose action the shield
+        replaced (:class:`training.shield.InterventionPenalty`), so that the agent learns that its
+        action was not safe; the evaluations' rewards are the env's own.
+    learning_rate : float, optional
+        The algorithm's learning rate; default PPO 3e-4 (1e-4 after behaviour cloning), SAC 3e-4.
+    net_arch : tuple of int, optional
+        Hidden widths of the policy's (and critic's) MLP; default SB3's (PPO 64, 64; SAC 256, 256).
+    bc_epochs : int
+        Epochs of behaviour cloning.
+    demos : str or pathlib.Path, optional
+        A ``.npz`` cache of the behaviour-cloning demonstrations (:func:`cached_demonstrations`).
 
     Returns
     -------
@@ -189,46 +304,53 @@ def train_rl(
     """
     import shutil
 
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    if timesteps < 1 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0:
-        raise ValueError(
-            "timesteps, n_envs, eval_freq and eval_episodes must be integers in [1, inf) and bc_episodes in "
-            f"[0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_episodes}"
-        )
+    _check(
+        timesteps, n_envs, eval_freq, eval_episodes, bc_episodes, bc_epochs, vec, shield, intervention_penalty,
+        learning_rate, net_arch,
+    )  # fmt: skip
     cls = algo_class(algo)
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    kwargs = {"difficulty": difficulty}
     wrapper: Any = None
     if shield:
         from training.shield import SafetyShield
 
         wrapper = SafetyShield
-    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrapper)
-    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=kwargs, wrapper_class=wrapper)
+    env = _train_envs(n_envs, seed, difficulty, shield, intervention_penalty, vec)
+    eval_env = make_vec_env(
+        ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs={"difficulty": difficulty}, wrapper_class=wrapper
+    )
     hyper: dict[str, Any] = (
         {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
         if algo == "ppo"
         else {"buffer_size": 200_000, "learning_starts": 1000, "batch_size": 256}
     )
+    if learning_rate is not None:
+        hyper["learning_rate"] = learning_rate
+    policy_kwargs: dict[str, Any] = {}
     if algo == "ppo" and bc_episodes:
         # after cloning, explore around the cloned mean (the default std of 1 on [-1, 1] actions
         # would bury it in noise) and fine-tune slowly (learning rate 1e-4 instead of 3e-4)
-        hyper["policy_kwargs"] = {"log_std_init": -2.0}
+        policy_kwargs["log_std_init"] = -2.0
+    if net_arch is not None:
+        policy_kwargs["net_arch"] = list(net_arch)
+    if policy_kwargs:
+        hyper["policy_kwargs"] = policy_kwargs
     model = cls("MlpPolicy", env, seed=seed, verbose=0, tensorboard_log=tensorboard, device="cpu", **hyper)
     t0 = time.perf_counter()
     bc_loss = None
     if bc_episodes:
-        obs, actions, returns = reference_demonstrations(bc_episodes, seed + 20_000, difficulty, model.gamma)
-        bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, seed=seed)
+        obs, actions, returns = cached_demonstrations(demos, bc_episodes, seed + 20_000, difficulty, model.gamma)
+        bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, epochs=bc_epochs, seed=seed)
     best_dir = out.parent / f".{out.stem}_eval"
     best = out.with_name(f"{out.stem}_best.zip")
     best.unlink(missing_ok=True)  # never report an earlier run's best as this one's
     shutil.rmtree(best_dir, ignore_errors=True)
-    callback = EvalCallback(
+    callback = _eval_callback(
         eval_env,
+        at_start=bool(bc_episodes),
         n_eval_episodes=eval_episodes,
         eval_freq=max(1, eval_freq // n_envs),
         best_model_save_path=str(best_dir),

@@ -71,8 +71,19 @@ def _cmd_train_regressor(args: argparse.Namespace) -> int:
 def _cmd_train_rl(args: argparse.Namespace) -> int:
     from training.train_rl import train_rl
 
-    names = ("timesteps", "out", "seed", "n_envs", "eval_freq", "eval_episodes", "tensorboard", "bc_episodes", "shield")
-    res = train_rl(args.algo, **pick(args, *names))
+    names = (
+        "timesteps", "out", "seed", "n_envs", "eval_freq", "eval_episodes", "tensorboard", "bc_episodes", "shield",
+        "vec", "intervention_penalty", "learning_rate", "bc_epochs", "demos",
+    )  # fmt: skip
+    net_arch = None
+    if args.net_arch is not None:
+        try:
+            net_arch = tuple(int(h) for h in args.net_arch.split(","))
+        except ValueError:
+            net_arch = ()
+        if not net_arch or min(net_arch) < 1:
+            raise ValueError(f"--net-arch must be comma-separated widths >= 1; got {args.net_arch!r}")
+    res = train_rl(args.algo, net_arch=net_arch, **pick(args, *names))
     print(f"wrote {res['out']} (best evaluated: {res['best']}), {res['seconds']:.0f} s")
     if res["bc_loss"] is not None:
         print(f"behaviour cloning loss (MSE of actions in [-1, 1]): {res['bc_loss']:.4f}")
@@ -107,7 +118,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bc-episodes", dest="bc_episodes", type=int, default=0, help="behaviour-clone the reference policy first"
     )
+    p.add_argument("--bc-epochs", dest="bc_epochs", type=int, default=50, help="behaviour-cloning epochs (default 50)")
+    p.add_argument("--demos", help="behaviour-cloning demonstrations cache (.npz; read when it matches, else written)")
     p.add_argument("--shield", action="store_true", help="train and evaluate through the safety shield")
+    p.add_argument(
+        "--intervention-penalty",
+        dest="intervention_penalty",
+        type=float,
+        default=0.0,
+        help="with --shield: reward penalty per shield intervention in training (default 0)",
+    )
+    p.add_argument(
+        "--vec",
+        choices=["sb3", "native"],
+        default="sb3",
+        help="training envs: SB3's make_vec_env (default) or the native vector env (hfm_env/vector.py; no --shield)",
+    )
+    p.add_argument("--learning-rate", dest="learning_rate", type=float, help="learning rate (default: the algorithm's)")
+    p.add_argument("--net-arch", dest="net_arch", help="hidden widths of the MLPs, e.g. 256,256 (default SB3's)")
     p.set_defaults(func=_cmd_train_rl)
 
     p = sub.add_parser("rollout", help="HFM-v0 episodes under a policy: success, safety, cost, latency")
