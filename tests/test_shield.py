@@ -156,3 +156,48 @@ def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
     )
     # after behaviour cloning the cloned policy is evaluated at 0 steps; the demonstrations are cached
     assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()
+
+
+def test_the_fallback_continues_the_executed_motion(monkeypatch):
+    """Seed 600109 under the shipped shielded SAC agent: in period 96 the agent's action and its
+    refinement fail, and the reference fallback, which had not proposed the motion in progress, found
+    no verified motion (period 97 then executed an unverified one: 9 steps in SP). Handed the executed
+    motion, the fallback continues it verified; the episode has no unverified period and no unsafe step."""
+    from hfm_checkpoints import path as checkpoint
+    from training.rollout import SB3Policy
+
+    agent = SB3Policy(checkpoint("sac_hfm_shielded.zip"))
+
+    def run(env):
+        obs, _ = env.reset(seed=600109)
+        kinds, unsafe, done = [], 0, False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.predict(obs)[0])
+            kinds.append(info["shield"]["intervention"])
+            unsafe += info["unsafe_steps"]
+            done = terminated or truncated
+        return kinds, unsafe, info["is_success"]
+
+    for env in (SafetyShield(gym.make("hfm_env/HFM-v0")), SafetyShield.make()):
+        kinds, unsafe, success = run(env)
+        assert "unverified" not in kinds and unsafe == 0 and success
+        assert kinds.count("fallback") >= 1  # the period that needed the way out
+    monkeypatch.setattr(SafetyShield, "_hand_over", lambda self: None)  # the fallback without the plan
+    kinds, unsafe, _ = run(SafetyShield(gym.make("hfm_env/HFM-v0")))
+    assert "unverified" in kinds and unsafe > 0
+
+
+def test_make_shows_the_agent_the_papers_action():
+    env = SafetyShield.make(difficulty=0)
+    assert env.action_space.shape == (7,) and env.unwrapped.action_space.shape == (10,)
+    env.reset(seed=3)
+    u = env.unwrapped
+    action = np.zeros(7, np.float32)
+    action[6] = 0.2
+    target = u._q_target.copy()  # IK(pc) of this period
+    env.step(action)
+    np.testing.assert_allclose(u.to_end(env.last_executed), target, atol=1e-5)  # the motion ended there
+    with pytest.raises(ValueError, match="agent_end 'target' needs an env with end='action'"):
+        SafetyShield(gym.make("hfm_env/HFM-v0"), agent_end="target")
+    with pytest.raises(ValueError, match="sets end='action' itself"):
+        SafetyShield.make(end="target")

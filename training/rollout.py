@@ -40,6 +40,19 @@ def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | 
     raise ValueError(f"policy must be one of {list(POLICIES)}; got {name!r}")
 
 
+def _make_env(difficulty: int, mode: str | None, trajectory: str, end: str, shield: bool) -> gym.Env:
+    """HFM-v0 for a rollout; with ``shield`` through the safety shield, whose way out needs the motion's end
+    in the action: an agent of the default env acts through ``SafetyShield.make`` (``end="action"`` below)."""
+    kwargs = {"difficulty": difficulty, "render_mode": mode, "trajectory": trajectory}
+    if not shield:
+        return gym.make("hfm_env/HFM-v0", end=end, **kwargs)
+    from training.shield import SafetyShield
+
+    if end == "action":
+        return SafetyShield(gym.make("hfm_env/HFM-v0", end=end, **kwargs))
+    return SafetyShield.make(**kwargs)
+
+
 def reference_policy(env_kwargs: dict[str, Any] | None = None, **policy_kwargs: Any) -> Any:
     """A :class:`planners.reference.ReferencePolicy` on a new ``HFMEnv(**env_kwargs)``.
 
@@ -170,11 +183,7 @@ def rollout(
             "use 'reference'"
         )
     mode = "rgb_array" if video else None
-    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, render_mode=mode, trajectory=trajectory, end=end)
-    if shield:
-        from training.shield import SafetyShield
-
-        env = SafetyShield(env)
+    env = _make_env(difficulty, mode, trajectory, end, shield)
     interventions: list[dict[str, int]] = []
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)

@@ -16,6 +16,16 @@ and the keep-out of SP (unless the button already is in SP), with the verifier o
   which tries refinements, the global solve, continuations and slow motions, each verified)
   (``fallback``). If even that is unverified, the step counts as ``unverified``.
 
+The shield keeps the motion it executed last (whoever proposed it) and hands it to the
+fallback as the plan in progress, so the fallback can continue it. A way out then always exists
+when the env lets the action carry the motion's end: ``SafetyShield.make`` (what
+``hfm rollout --shield`` and ``hfm train-rl --shield`` use) wraps ``HFM-v0(end="action")`` and
+shows the agent the paper's action (``agent_end="target"``: the agent's motions end at IK(pc), as
+in the default env), while the fallback may continue the executed verified motion to its own end
+when the target has just moved (the reference policy's ``continue`` stage). With the default env
+(``end="target"``) every executable motion ends at the new IK(pc), and after a target move none
+may pass the verifier: the step is then ``unverified``.
+
 ``info["shield"]`` holds the step's intervention (``None``, ``"refined"``, ``"fallback"`` or
 ``"unverified"``) and the episode's counts so far. The shield is a ``gymnasium.Wrapper``, so
 stable-baselines3 trains through it like through the env; its work is the planner's, about
@@ -53,10 +63,20 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         The verified fallback; default a reference policy on the same env and planner.
     """
 
-    def __init__(self, env: gym.Env, planner: OptimalPlanner | None = None, fallback: Any = None) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)  # a re-created shield takes the default planner
+    def __init__(
+        self, env: gym.Env, planner: OptimalPlanner | None = None, fallback: Any = None, agent_end: str | None = None
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, agent_end=agent_end)  # a re-created shield: default planner
         gym.Wrapper.__init__(self, env)
         u = env.unwrapped
+        if agent_end not in (None, "target"):
+            raise ValueError(f"agent_end must be None or 'target'; got {agent_end!r}")
+        if agent_end == "target":
+            if getattr(u, "end", "target") != "action":
+                raise ValueError("agent_end 'target' needs an env with end='action' (the shield's way out)")
+            # the agent sees the family's parameters only; its motions end at IK(pc)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (u.family.n_vars,), np.float32)
+        self.agent_end = agent_end
         family = getattr(u, "trajectory", "quintic")
         self.planner = planner or OptimalPlanner(
             config=PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=family)
@@ -65,13 +85,26 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
         self._obs: np.ndarray | None = None
         self._tip_site = u.model.site(TIP_SITE).id
-        #: the action the last step executed (float32, in [-1, 1])
+        #: the action the last step executed (float32, in [-1, 1]; the env's action, end included)
         self.last_executed: np.ndarray | None = None
+        #: the motion the last step executed, as a reference-policy plan: (the family's plan
+        #: coefficients, parameters, start time (s), end (rad))
+        self.executed_plan: tuple | None = None
+
+    @classmethod
+    def make(cls, **env_kwargs: Any) -> SafetyShield:
+        """A shield over ``gym.make("hfm_env/HFM-v0", end="action", **env_kwargs)`` whose agent acts
+        with the paper's action (``agent_end="target"``): the shield always has a verified way out
+        (the executed motion's continuation) to fall back on."""
+        if "end" in env_kwargs:
+            raise ValueError("SafetyShield.make sets end='action' itself; got end in env_kwargs")
+        return cls(gym.make("hfm_env/HFM-v0", end="action", **env_kwargs), agent_end="target")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = obs
         self.fallback.reset()
+        self.executed_plan = None
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
         info["shield"] = {"intervention": None, **self.counts}
         return obs, info
@@ -79,6 +112,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         executed, kind = self.shielded(action)
         self.last_executed = np.asarray(executed, dtype=np.float32)
+        self.executed_plan = self._plan_of(self.last_executed)
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._obs = obs
         if kind is not None:
@@ -118,10 +152,16 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return bool(self.planner.verify(pb, self.planner.family.from_params(params)).feasible)
 
     def shielded(self, action: Any) -> tuple[np.ndarray, str | None]:
-        """The action to execute instead of ``action`` and the intervention (None: unchanged)."""
+        """The env's action to execute for ``action`` and the intervention (None: unchanged).
+
+        With ``agent_end="target"`` an action of the family's parameters only ends at IK(pc)
+        (a full env action, end included, is taken as it is: the reference policy's).
+        """
         u = self.env.unwrapped
         a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
-        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
+        if self.agent_end == "target" and a.shape == self.action_space.shape and np.all(np.isfinite(a)):
+            a = u.to_action(u.to_params(a))  # the paper's action: the motion ends at IK(pc)
+        if a.shape != u.action_space.shape or not np.all(np.isfinite(a)):
             return np.asarray(action), None  # the env raises its ValueError naming the action
         params, end = u.to_params(a), u.to_end(a)
         pb = self.request(end)
@@ -134,9 +174,35 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if res.feasible and self.verified(pb, res.params):
                 return self._action(res.params, end), "refined"
         paths = dict(self.fallback.paths)
+        self._hand_over()
         fb, _ = self.fallback.predict(self._obs)
         path = next((k for k, v in self.fallback.paths.items() if v != paths.get(k, 0)), "")
         return np.asarray(fb), "unverified" if path.endswith("-unverified") else "fallback"
+
+    def _plan_of(self, action: np.ndarray) -> tuple | None:
+        """The motion ``action`` commands from the arm's state now, as a reference-policy plan."""
+        u = self.env.unwrapped
+        fam = self.planner.family
+        try:
+            params, end = u.to_params(action), u.to_end(action)
+            traj = fam.trajectory(fam.from_params(params), u.data.qpos[:3].copy(), u.data.qvel[:3].copy(), end)
+        except ValueError:
+            return None
+        return fam.plan_coeffs(traj), params, self._elapsed(), np.asarray(end, dtype=float).copy()
+
+    def _elapsed(self) -> float:
+        """The episode time (s) of the last observation, as the reference policy reads it."""
+        return float(np.asarray(self._obs)[self.env.unwrapped.observation_structure["elapsed"]][0])
+
+    def _hand_over(self) -> None:
+        """Give the fallback the executed motion as its plan in progress (it may not have proposed it).
+
+        The shield resets the fallback with each episode, so the fallback's own episode detection
+        (an observation older than its last one) is set not to fire.
+        """
+        if self.executed_plan is not None and self._obs is not None:
+            self.fallback._plan = self.executed_plan
+            self.fallback._last_elapsed = self._elapsed()
 
     def _action(self, params: np.ndarray, end: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped

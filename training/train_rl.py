@@ -191,9 +191,10 @@ def _train_envs(n_envs: int, seed: int, difficulty: int, shield: bool, penalty: 
         from training.shield import InterventionPenalty, SafetyShield
 
         def wrapper(env: Any) -> Any:
-            shielded = SafetyShield(env)
+            shielded = SafetyShield(env, agent_end="target")  # the env below carries the end (the way out)
             return InterventionPenalty(shielded, penalty) if penalty else shielded
 
+        kwargs["end"] = "action"
     return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrapper)
 
 
@@ -314,14 +315,16 @@ def train_rl(
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     wrapper: Any = None
+    eval_kwargs: dict[str, Any] = {"difficulty": difficulty}
     if shield:
         from training.shield import SafetyShield
 
-        wrapper = SafetyShield
+        def wrapper(env: Any) -> Any:
+            return SafetyShield(env, agent_end="target")
+
+        eval_kwargs["end"] = "action"
     env = _train_envs(n_envs, seed, difficulty, shield, intervention_penalty, vec)
-    eval_env = make_vec_env(
-        ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs={"difficulty": difficulty}, wrapper_class=wrapper
-    )
+    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=eval_kwargs, wrapper_class=wrapper)
     hyper: dict[str, Any] = (
         {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
         if algo == "ppo"
