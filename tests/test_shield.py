@@ -201,3 +201,29 @@ def test_make_shows_the_agent_the_papers_action():
         SafetyShield(gym.make("hfm_env/HFM-v0"), agent_end="target")
     with pytest.raises(ValueError, match="sets end='action' itself"):
         SafetyShield.make(end="target")
+
+
+def test_dagger_iteration_through_the_cli(tmp_path, capsys):
+    """``hfm train-rl --dagger-iterations 1 --dagger-episodes 1``: the clone of one reference episode,
+    one agent episode through the shield labelled by the reference policy, aggregated and re-cloned."""
+    from training.cli import main
+    from training.train_rl import load_agent, train_rl
+
+    out = tmp_path / "d.zip"
+    args = ["train-rl", "--algo", "sac", "--shield", "--n-envs", "1", "--bc-episodes", "1", "--bc-epochs", "1"]
+    args += ["--timesteps", "0", "--dagger-iterations", "1", "--dagger-episodes", "1", "--eval-episodes", "1"]
+    assert main([*args, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| DAgger iteration |" in text and "(kept)" in text
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| 0") or line.startswith("| 1")]
+    assert len(rows) == 2 and int(rows[1][1]) > int(rows[0][1])  # the aggregate grew by the labelled episode
+    agent = load_agent(out)
+    env = SafetyShield.make(difficulty=1)
+    obs, _ = env.reset(seed=0)
+    assert env.action_space.contains(agent.predict(obs, deterministic=True)[0])
+    with pytest.raises(ValueError, match="needs bc_episodes"):
+        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, shield=True, progress=False)
+    with pytest.raises(ValueError, match="needs bc_episodes"):
+        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, bc_episodes=1, progress=False)
+    with pytest.raises(ValueError, match="dagger_iterations must be"):
+        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=-1, progress=False)

@@ -74,12 +74,13 @@ def batch_reference_policy(num: int, workers: int = 0, env_kwargs: dict[str, Any
 
 
 class SB3Policy:
-    """A saved stable-baselines3 agent with the rollout interface (deterministic actions)."""
+    """A stable-baselines3 agent (a saved file, or the agent itself) with the rollout interface
+    (deterministic actions)."""
 
-    def __init__(self, path: str | pathlib.Path) -> None:
+    def __init__(self, path: str | pathlib.Path | Any) -> None:
         from training.train_rl import load_agent
 
-        self.model = load_agent(path)
+        self.model = load_agent(path) if isinstance(path, (str, pathlib.Path)) else path
         self.latencies: list[float] = []
 
     def reset(self) -> None:

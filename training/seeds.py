@@ -25,6 +25,12 @@ REPLAN_BETA_DB_SEED = 5100
 #: ``hfm train-rl``: training envs seeded 0-7 (``--n-envs`` up to 8; their later episodes continue those
 #: streams), the EvalCallback env 10000, behaviour-cloning episodes 20000-20499 (``--bc-episodes`` up to 500)
 SB3_TRAIN_EPISODES = (range(0, 8), range(10_000, 10_001), range(20_000, 20_500))
+#: ``hfm train-rl --dagger-iterations K --dagger-episodes M``: the agent's labelled episodes 30000-39999
+#: (iteration i >= 1 runs 30000 + (i - 1) M ...; K x M up to 10,000), each iteration evaluated on
+#: episodes 40000-40999 (the first ``--eval-episodes``)
+SB3_DAGGER_EPISODES = (range(30_000, 40_000), range(40_000, 41_000))
+#: held-out HFM-v0 episodes of the SB3 agents' figures (``hfm rollout --policy sb3 --seed 600000 --episodes 200``)
+SB3_TEST_EPISODES = range(600_000, 600_200)
 #: tuning draw of ``hfm bench paper``: k and lambda are chosen on it (sampler seeds 2000-2002)
 VALIDATION_SEED = 2000
 #: test draw of ``hfm bench paper`` and the paper set of ``hfm bench compare`` (sampler seeds 1000-1002)

@@ -3,7 +3,8 @@
 The agent sees the env's observation and answers with the paper's 7
 parameters, like the reference policy, but learns from the reward alone
 (optionally after behaviour cloning of the reference policy, whose actions are
-SB3-shaped). Training runs on ``n_envs`` vectorised envs with an evaluation
+SB3-shaped; with ``dagger_iterations``, the clone is then improved by DAgger, :func:`dagger`).
+Training runs on ``n_envs`` vectorised envs with an evaluation
 callback (success rate, mean reward; the best model is kept next to ``out``),
 an optional TensorBoard log, and a tqdm progress bar.
 """
@@ -139,6 +140,113 @@ def behaviour_clone(
     return loss_value
 
 
+def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[np.ndarray, np.ndarray]:
+    """(observations, reference labels) of the agent's episodes ``seeds`` through the shield ``env``.
+
+    The agent acts (deterministically) through the shield; the labeller, a reference policy on the
+    default env (the paper's 7-number action), is asked every period on the same observation, in
+    order, with the motion the shield executed last as its plan in progress (as the shield hands it
+    to its fallback): the label is what the reference policy would command from the visited state.
+    """
+    obs_list, act_list = [], []
+    for s in seeds:
+        obs, _ = env.reset(seed=s)
+        labeller.reset()
+        done = False
+        while not done:
+            if env.executed_plan is not None:  # continue the executed motion, not the labeller's own
+                labeller._plan = env.executed_plan
+            label, _ = labeller.predict(obs, deterministic=True)
+            action, _ = model.predict(obs, deterministic=True)
+            obs_list.append(obs)
+            act_list.append(label)
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+    return np.array(obs_list, dtype=np.float32), np.array(act_list, dtype=np.float32)
+
+
+def dagger(
+    model: Any,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    iterations: int,
+    episodes: int,
+    difficulty: int = 1,
+    epochs: int = 50,
+    eval_episodes: int = 20,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """DAgger (Ross, Gordon and Bagnell 2011) for a behaviour-cloned agent, through the safety shield.
+
+    Iteration 0 is ``model`` as it is (the clone of ``obs``, ``actions``). Each iteration then rolls
+    the current agent out through :meth:`training.shield.SafetyShield.make` on ``episodes`` fresh
+    episodes (:data:`training.seeds.SB3_DAGGER_EPISODES`), labels every visited observation with the
+    reference policy's action (:func:`_dagger_collect`), aggregates them with all the data so far
+    and fits the actor to the aggregate again (:func:`behaviour_clone`, ``epochs`` epochs, from the
+    current weights). Every iteration is evaluated through the shield on the same ``eval_episodes``
+    episodes (the second range of :data:`training.seeds.SB3_DAGGER_EPISODES`); ``model`` ends with
+    the best iteration's weights (success, then fewer episodes with a violation, then lower cost).
+
+    Returns
+    -------
+    list of dict
+        Per iteration: ``iteration``, ``samples`` (the aggregate's size), ``bc_loss``, ``success``,
+        ``episodes_with_violations``, ``unsafe_steps``, ``cost``, ``interventions``, ``seconds``
+        and ``best`` (True for the iteration kept).
+    """
+    import copy
+
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    from planners.reference import ReferencePolicy
+    from training.rollout import SB3Policy, rollout
+    from training.seeds import SB3_DAGGER_EPISODES
+    from training.shield import SafetyShield
+
+    train_seeds, eval_seeds = SB3_DAGGER_EPISODES
+    if iterations * episodes > len(train_seeds) or eval_episodes > len(eval_seeds):
+        raise ValueError(
+            f"DAgger draws its episodes from {train_seeds} (iterations x episodes) and evaluates on up to "
+            f"{len(eval_seeds)}; got {iterations} x {episodes} and {eval_episodes}"
+        )
+    env = SafetyShield.make(difficulty=difficulty)
+    labeller = ReferencePolicy(gym.make(ENV_ID, difficulty=difficulty))
+    agent = SB3Policy(model)
+    history: list[dict[str, Any]] = []
+    best_key, best_state, best_row = None, None, {}
+    t0 = time.perf_counter()
+    for it in tqdm(range(iterations + 1), desc="dagger", unit="iteration", disable=not progress):
+        loss = None
+        if it:
+            first = train_seeds.start + (it - 1) * episodes
+            new_obs, new_actions = _dagger_collect(model, env, labeller, range(first, first + episodes))
+            obs, actions = np.concatenate([obs, new_obs]), np.concatenate([actions, new_actions])
+            loss = behaviour_clone(model, obs, actions, epochs=epochs, seed=seed + it)
+        ev = rollout(agent, eval_episodes, eval_seeds.start, difficulty, quiet=True, shield=True)
+        row = {
+            "iteration": it,
+            "samples": len(obs),
+            "bc_loss": loss,
+            "success": ev["success"],
+            "episodes_with_violations": ev["episodes_with_violations"],
+            "unsafe_steps": ev["unsafe_steps"],
+            "cost": ev["cost"],
+            "interventions": ev["interventions"],
+            "seconds": time.perf_counter() - t0,
+            "best": False,
+        }
+        history.append(row)
+        key = (ev["success"], -ev["episodes_with_violations"], -ev["cost"])
+        if best_key is None or key > best_key:
+            best_key, best_state, best_row = key, copy.deepcopy(model.policy.state_dict()), row
+    env.close()
+    best_row["best"] = True
+    model.policy.load_state_dict(best_state)
+    return history
+
+
 def _progress_callback(total: int) -> Any:
     """A plain-tqdm progress bar callback (SB3's own needs the ``rich`` package)."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -210,12 +318,22 @@ def _check(
     intervention_penalty: float,
     learning_rate: float | None,
     net_arch: tuple[int, ...] | None,
+    dagger_iterations: int = 0,
+    dagger_episodes: int = 1,
 ) -> None:
     """Refuse (ValueError) the arguments of :func:`train_rl` out of their range."""
-    if timesteps < 1 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0 or bc_epochs < 1:
+    if dagger_iterations < 0 or dagger_episodes < 1:
         raise ValueError(
-            "timesteps, n_envs, eval_freq, eval_episodes and bc_epochs must be integers in [1, inf) and bc_episodes "
-            f"in [0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_epochs}, {bc_episodes}"
+            "dagger_iterations must be an integer in [0, inf) and dagger_episodes in [1, inf); "
+            f"got {dagger_iterations}, {dagger_episodes}"
+        )
+    if dagger_iterations and not (bc_episodes and shield):
+        raise ValueError("dagger_iterations needs bc_episodes >= 1 (it starts from the clone) and shield")
+    if timesteps < 0 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0 or bc_epochs < 1:
+        raise ValueError(
+            "n_envs, eval_freq, eval_episodes and bc_epochs must be integers in [1, inf) and timesteps and "
+            f"bc_episodes in [0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_epochs}, "
+            f"{bc_episodes}"
         )
     if vec not in VEC_MODES:
         raise ValueError(f"vec must be one of {list(VEC_MODES)}; got {vec!r}")
@@ -250,6 +368,8 @@ def train_rl(
     net_arch: tuple[int, ...] | None = None,
     bc_epochs: int = 50,
     demos: str | pathlib.Path | None = None,
+    dagger_iterations: int = 0,
+    dagger_episodes: int = 50,
 ) -> dict[str, Any]:
     """Train an agent and save it to ``out`` (a stable-baselines3 ``.zip``).
 
@@ -258,7 +378,8 @@ def train_rl(
     algo : {"ppo", "sac"}
         Algorithm.
     timesteps : int
-        Environment steps of RL training (periods of 20 ms, summed over the envs).
+        Environment steps of RL training (periods of 20 ms, summed over the envs); 0: none (the
+        saved agent is the clone, or DAgger's best iteration).
     out : str or pathlib.Path
         Where to save the final agent; the best evaluated one goes to ``<out stem>_best.zip``.
     seed : int
@@ -296,12 +417,17 @@ def train_rl(
         Epochs of behaviour cloning.
     demos : str or pathlib.Path, optional
         A ``.npz`` cache of the behaviour-cloning demonstrations (:func:`cached_demonstrations`).
+    dagger_iterations : int
+        With ``bc_episodes`` and ``shield``: DAgger iterations after the cloning (:func:`dagger`; 0:
+        none); RL then starts from the best iteration, evaluated on ``eval_episodes`` episodes.
+    dagger_episodes : int
+        Agent episodes (through the shield) labelled by the reference policy per DAgger iteration.
 
     Returns
     -------
     dict
-        ``out``, ``best``, ``seconds``, ``bc_loss`` and the evaluations (timesteps, mean reward,
-        success rate).
+        ``out``, ``best``, ``seconds``, ``bc_loss``, the evaluations (timesteps, mean reward,
+        success rate) and ``dagger`` (:func:`dagger`'s per-iteration rows; empty without DAgger).
     """
     import shutil
 
@@ -309,7 +435,7 @@ def train_rl(
 
     _check(
         timesteps, n_envs, eval_freq, eval_episodes, bc_episodes, bc_epochs, vec, shield, intervention_penalty,
-        learning_rate, net_arch,
+        learning_rate, net_arch, dagger_iterations, dagger_episodes,
     )  # fmt: skip
     cls = algo_class(algo)
     out = pathlib.Path(out)
@@ -347,6 +473,12 @@ def train_rl(
     if bc_episodes:
         obs, actions, returns = cached_demonstrations(demos, bc_episodes, seed + 20_000, difficulty, model.gamma)
         bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, epochs=bc_epochs, seed=seed)
+    dagger_rows: list[dict[str, Any]] = []
+    if dagger_iterations:
+        dagger_rows = dagger(
+            model, obs, actions, dagger_iterations, dagger_episodes, difficulty, bc_epochs, eval_episodes, seed,
+            progress,
+        )  # fmt: skip
     best_dir = out.parent / f".{out.stem}_eval"
     best = out.with_name(f"{out.stem}_best.zip")
     best.unlink(missing_ok=True)  # never report an earlier run's best as this one's
@@ -362,7 +494,8 @@ def train_rl(
         verbose=0,
     )
     callbacks: list[Any] = [callback] + ([_progress_callback(timesteps)] if progress else [])
-    model.learn(total_timesteps=timesteps, callback=callbacks)
+    if timesteps:
+        model.learn(total_timesteps=timesteps, callback=callbacks)
     model.save(out)
     if (best_dir / "best_model.zip").exists():
         shutil.copyfile(best_dir / "best_model.zip", best)
@@ -388,4 +521,5 @@ def train_rl(
         "seconds": time.perf_counter() - t0,
         "bc_loss": bc_loss,
         "evaluations": evaluations,
+        "dagger": dagger_rows,
     }

@@ -74,6 +74,7 @@ def _cmd_train_rl(args: argparse.Namespace) -> int:
     names = (
         "timesteps", "out", "seed", "n_envs", "eval_freq", "eval_episodes", "tensorboard", "bc_episodes", "shield",
         "vec", "intervention_penalty", "learning_rate", "bc_epochs", "demos",
+        "dagger_iterations", "dagger_episodes",
     )  # fmt: skip
     net_arch = None
     if args.net_arch is not None:
@@ -87,6 +88,16 @@ def _cmd_train_rl(args: argparse.Namespace) -> int:
     print(f"wrote {res['out']} (best evaluated: {res['best']}), {res['seconds']:.0f} s")
     if res["bc_loss"] is not None:
         print(f"behaviour cloning loss (MSE of actions in [-1, 1]): {res['bc_loss']:.4f}")
+    if res["dagger"]:
+        print("| DAgger iteration | samples | BC loss | eval success | episodes with a violation | mean cost |")
+        print("|---|---|---|---|---|---|")
+        for r in res["dagger"]:
+            loss = "-" if r["bc_loss"] is None else f"{r['bc_loss']:.4f}"
+            mark = " (kept)" if r["best"] else ""
+            print(
+                f"| {r['iteration']}{mark} | {r['samples']} | {loss} | {100 * r['success']:.1f} % | "
+                f"{r['episodes_with_violations']} | {r['cost']:.3f} |"
+            )
     print("| timesteps | mean eval reward | eval success |\n|---|---|---|")
     for e in res["evaluations"]:
         succ = "-" if e["success"] is None else f"{100 * e['success']:.0f} %"
@@ -108,7 +119,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent (PPO or SAC) on HFM-v0")
     p.add_argument("--algo", choices=["ppo", "sac"], default="ppo")
-    p.add_argument("--timesteps", type=int, default=100_000, help="RL environment steps (default 100000)")
+    p.add_argument("--timesteps", type=int, default=100_000, help="RL environment steps (default 100000; 0: none)")
     p.add_argument("--out", required=True, help="agent file to write (.zip)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--n-envs", dest="n_envs", type=int, default=4, help="vectorised envs (default 4)")
@@ -121,6 +132,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bc-epochs", dest="bc_epochs", type=int, default=50, help="behaviour-cloning epochs (default 50)")
     p.add_argument("--demos", help="behaviour-cloning demonstrations cache (.npz; read when it matches, else written)")
     p.add_argument("--shield", action="store_true", help="train and evaluate through the safety shield")
+    p.add_argument(
+        "--dagger-iterations",
+        dest="dagger_iterations",
+        type=int,
+        default=0,
+        help="with --bc-episodes and --shield: DAgger iterations after the cloning (default 0)",
+    )
+    p.add_argument(
+        "--dagger-episodes",
+        dest="dagger_episodes",
+        type=int,
+        default=50,
+        help="agent episodes through the shield labelled by the reference policy per DAgger iteration (default 50)",
+    )
     p.add_argument(
         "--intervention-penalty",
         dest="intervention_penalty",
