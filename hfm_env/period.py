@@ -75,7 +75,7 @@ def reference(grid: PeriodGrid, coeffs: np.ndarray, tf: np.ndarray) -> tuple[np.
     n, s = grid.n, grid.s
     r = grid.powers @ coeffs  # (N, 3 (n + 1), 3)
     q, qd, qdd = r[:, : n + 1], r[:, n + 1 : 2 * n + 2], r[:, 2 * n + 2 :]
-    short = np.flatnonzero(tf < s[-1])
+    short = np.flatnonzero(tf < s[-1]) if tf.min() < s[-1] else ()
     for i in short:  # a motion that ends within the period (rare): evaluate at min(s, tf)
         si = np.minimum(s, tf[i])
         q[i], qd[i], qdd[i] = (derivative_basis(si, 5, order) @ coeffs[i] for order in range(3))
@@ -158,12 +158,18 @@ def rigid_body_feedforward(params: HFMParams | None = None) -> Feedforward:
 
         return feedforward
 
+    buffers: dict[int, tuple[np.ndarray, np.ndarray, int, int]] = {}  # per batch size: in, out and their addresses
+
     def compiled(*rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        x = np.stack(rows).astype(float, copy=False)  # (6, N, 3), C-contiguous
-        out = np.empty((3, x.shape[1], 3))
-        if c_fn(x.shape[1], x.ctypes.data, out.ctypes.data):
+        n = len(rows[0])
+        if n not in buffers:
+            x, y = np.empty((6, n, 3)), np.empty((3, n, 3))
+            buffers[n] = (x, y, x.ctypes.data, y.ctypes.data)
+        x, y, x_addr, y_addr = buffers[n]
+        np.stack(rows, out=x)
+        if c_fn(n, x_addr, y_addr):
             raise RuntimeError("the compiled feed-forward failed")
-        return out[0], out[1], out[2]
+        return y[0].copy(), y[1].copy(), y[2].copy()
 
     return compiled
 
