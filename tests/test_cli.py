@@ -26,7 +26,7 @@ def test_help_lists_subcommands(capsys):
     commands = set(sub.choices)
     assert commands == {
         "info", "sample", "workspace", "solve", "build-db", "build-replan-db", "build-beta-db", "plan", "table5",
-        "calibrate", "curves", "bench", "rollout", "train-regressor", "train-rl",
+        "calibrate", "curves", "bench", "rollout", "train-regressor", "calibrate-stretch", "train-rl",
     }  # fmt: skip
     listed = {line.split()[0] for line in out.splitlines() if line.startswith("    ") and line.split()}
     assert commands <= listed  # each command has its own help line

@@ -26,6 +26,9 @@ def test_request_draws_are_disjoint():
     others = build | tune | test | timing | spline_tuning
     assert not beta_build & (others | beta_test | beta_tune) and not beta_test & (others | beta_tune)
     assert not beta_tune & others
+    # the validation draw of the beta network's conservative output (hfm calibrate-stretch)
+    beta_cal = set(seeds.sampler_seeds(seeds.BETA_CALIBRATION_SEED))
+    assert not beta_cal & (others | beta_build | beta_test | beta_tune)
     # the generator of the re-planning database over beta draws beta only (one seed)
     replan_beta = {seeds.REPLAN_BETA_DB_SEED}
     assert not replan_beta & (others | beta_build | beta_test | beta_tune)
@@ -43,6 +46,9 @@ def test_env_episode_ranges_are_disjoint():
     # the re-planning database over beta: its own range (it contains the re-planning database's episodes)
     over_beta = set(seeds.REPLAN_BETA_DB_EPISODES)
     assert set(seeds.REPLAN_DB_EPISODES) <= over_beta and not over_beta & evaluation
+    # the validation episodes of the re-planning beta network's conservative output: neither built nor tested on
+    calibration = set(range(seeds.REPLAN_CALIBRATION_SEED, seeds.REPLAN_CALIBRATION_SEED + 1000))
+    assert not calibration & (used | over_beta | evaluation)
 
 
 def test_benches_default_to_the_held_out_seeds():

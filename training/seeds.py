@@ -44,6 +44,12 @@ BETA_TEST_SEED = 6000
 #: the draw on which the beta network's size and training were chosen (``hfm bench beta --seed 7000``;
 #: sampler seeds 7000-7002), never the test draw
 BETA_TUNING_SEED = 7000
+#: the validation draw of the beta network's conservative output (``hfm calibrate-stretch``; sampler
+#: seeds 7100-7102: q0, qc, t_max), never the test draw
+BETA_CALIBRATION_SEED = 7100
+#: the validation episodes of the re-planning beta network's conservative output
+#: (``hfm calibrate-stretch --replan``: HFM-v0 episodes 200000 on), held out from building and testing
+REPLAN_CALIBRATION_SEED = 200_000
 #: held-out HFM-v0 episodes whose reference-policy requests form the re-planning set of ``hfm bench compare``
 REPLAN_TEST_SEED = 100_000
 #: held-out HFM-v0 episodes of the env columns of ``hfm bench compare``

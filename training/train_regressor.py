@@ -101,6 +101,29 @@ def _objective_meta(db: Database | ReplanDatabase, inputs: str) -> dict[str, Any
     return out
 
 
+#: the settle requests of a re-planning database (:func:`settle_rows`): t_max at most this (s) ...
+SETTLE_T_MAX = 0.3
+#: ... and every joint within this of its goal (rad)
+SETTLE_DQ = 0.05
+
+
+def settle_rows(x: np.ndarray, inputs: str) -> np.ndarray:
+    """Which rows of the features ``x`` (:func:`dataset`) are settle requests (the arm at its goal, t_max 0.3 s)."""
+    if "t_max" not in inputs:
+        return np.zeros(len(x), dtype=bool)
+    dq = np.abs(x[:, 6:9] - x[:, 0:3]).max(axis=1)
+    return (x[:, 9] <= SETTLE_T_MAX + 1e-9) & (dq < SETTLE_DQ)
+
+
+def _loss_weights(x: np.ndarray, inputs: str, tr: np.ndarray, settle_weight: float) -> np.ndarray:
+    """Per-row loss weights: ``settle_weight`` on the settle rows, 1 elsewhere, scaled to mean 1 over ``tr``."""
+    if not (settle_weight > 0.0 and np.isfinite(settle_weight)):
+        raise ValueError(f"settle_weight must be a positive number; got {settle_weight!r}")
+    w = np.ones(len(x))
+    w[settle_rows(x, inputs)] = settle_weight
+    return w / w[tr].mean()
+
+
 def file_hash(path: str | pathlib.Path) -> str:
     """SHA-256 (first 20 hex digits) of a file."""
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()[:20]
@@ -120,6 +143,7 @@ def train(
     weight_decay: float = 0.0,
     progress: bool = True,
     outputs: str | None = None,
+    settle_weight: float = 1.0,
 ) -> tuple[NeuralPredictor, dict[str, Any]]:
     """Train the regressor; write ``out`` if given.
 
@@ -155,6 +179,12 @@ def train(
         normalised time). Default: ``"time-scaled"`` for a database sampled over beta (its tf
         spans 0.25-3 s, so C spans two orders of magnitude while the shape varies little),
         ``"params"`` otherwise (the shipped networks of one beta).
+    settle_weight : float
+        Weight, in the training and validation losses, of the re-planning database's settle
+        requests (:func:`settle_rows`: t_max at most :data:`SETTLE_T_MAX`, the arm within
+        :data:`SETTLE_DQ` of its goal), the others 1 (default 1: the plain mean squared error).
+        Their motions are a hundred times smaller than the approaches', so an error the loss
+        hardly sees is large for them.
 
     Returns
     -------
@@ -203,6 +233,8 @@ def train(
         xs = torch.tensor((x - x_mean) / x_std, dtype=torch.float32)
         ys = torch.tensor((y - y_mean) / y_std, dtype=torch.float32)
         xt, yt, xv, yv = xs[tr], ys[tr], xs[val], ys[val]
+        w_all = torch.tensor(_loss_weights(x, inputs, tr, settle_weight), dtype=torch.float32)[:, None]
+        wt, wv = w_all[tr], w_all[val]
         opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=patience // 4)
         gen = torch.Generator().manual_seed(seed)
@@ -217,13 +249,13 @@ def train(
             for k in range(0, len(tr), batch):
                 idx = order[k : k + batch]
                 opt.zero_grad()
-                loss = torch.mean((net(xt[idx]) - yt[idx]) ** 2)
+                loss = torch.mean(wt[idx] * (net(xt[idx]) - yt[idx]) ** 2)
                 loss.backward()
                 opt.step()
                 total += loss.detach().item() * len(idx)
             net.eval()
             with torch.no_grad():
-                v = float(torch.mean((net(xv) - yv) ** 2))
+                v = float(torch.mean(wv * (net(xv) - yv) ** 2))
             history.append((total / len(tr), v))
             sched.step(v)
             if v < best:
@@ -277,6 +309,9 @@ def train(
     }
     if outputs != "params":
         meta["outputs"] = outputs
+    if settle_weight != 1.0:
+        meta["settle_weight"] = float(settle_weight)
+        meta["n_settle"] = int(settle_rows(x, inputs).sum())
     meta.update(_objective_meta(db, inputs))
     predictor = NeuralPredictor(
         weights=weights,

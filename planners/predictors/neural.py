@@ -27,10 +27,23 @@ that family's parameter vector otherwise (e.g. 16 numbers for ``"spline"``), SI,
 ``"time-scaled"`` (:data:`OUTPUTS`; the beta network) gives (c2_j tf^2, c3_j tf^3, tf): the
 motion's shape in normalised time and its duration; :meth:`NeuralPredictor.predict` returns C,
 dividing by the clipped tf (a tf clipped to t_max keeps the predicted shape).
+
+A conservative output (``meta["stretch"]``, :data:`STRETCH_KEY`; written by ``hfm calibrate-stretch``,
+:mod:`training.stretch`): a time-scaled quintic network may carry a calibration that runs each
+prediction k times slower on the same normalised path (:meth:`hfm_env.trajectory.Quintic.stretched`:
+c2 / k^2, c3 / k^3, tf k, tf still at most t_max). k is the larger of k(beta), a piecewise-linear
+function of beta fitted on a validation draw of requests, and the least k that brings the
+end acceleration |qdd(tf)| within the planner's bound a_s (closed form: the quintic's
+qdd(tf) = (6 a2 + 2 a3 - 20 (qc - q0) + 12 qd0 tf) / tf^2 with a2 = c2 tf^2, a3 = c3 tf^3,
+the normalised shape the stretch keeps). The optima of time-weighted objectives lie on the
+limits, so an unstretched prediction lands just outside them about half of the time.
+``NeuralPredictor(..., stretch=False)`` (or ``load(..., stretch=False)``) predicts without it; a
+checkpoint without ``meta["stretch"]`` predicts as before.
 """
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -56,6 +69,20 @@ BETA_INPUTS = ("q0,qd0,qc,t_max,beta",)
 #: (:meth:`hfm_env.trajectory.Quintic.from_params`; rad: the motion's shape in normalised time
 #: s = t / tf, which varies little with tf), and tf
 OUTPUTS = ("params", "time-scaled")
+#: the checkpoint metadata key of the conservative output (a dict: ``beta`` (grid, increasing, in
+#: [0, 1]), ``k`` (the stretch at each, >= 1), ``end`` (:data:`END_GUARDS`), ``a_s`` (the
+#: end-acceleration bound, rad/s^2), ``direction`` (of the end projection), ``settle`` (None, or
+#: ``t_max``, ``dq`` and ``k``: k(beta) of the settle requests, t_max at most ``t_max`` and every joint
+#: within ``dq`` of qc), ``kinematic`` (None, or ``qd_max`` and ``qdd_max``, rad/s and rad/s^2 per
+#: joint, and ``from_beta``: the kinematic guard, applied at beta >= from_beta), and how it was
+#: fitted, ``fit``)
+STRETCH_KEY = "stretch"
+#: how the conservative output keeps the end acceleration within a_s: ``"stretch"`` (run the
+#: prediction slower until it is), ``"project"`` (move the shape's (a2, a3) onto the bound, the
+#: duration kept), None (no end guard)
+END_GUARDS = ("stretch", "project", None)
+#: the default direction (u2, u3) of the end projection: the least change of (a2, a3)
+END_DIRECTION = (0.15, 0.05)
 #: hidden-layer activations
 ACTIVATIONS = ("tanh", "silu")
 #: format of the checkpoint metadata
@@ -68,6 +95,58 @@ BETA_MODEL = checkpoint("neural_beta.safetensors")
 #: the shipped re-planning checkpoint for every beta: trained on re-planning requests with beta
 #: sampled in [0, 1] (``hfm build-replan-db --beta-range 0,1``)
 REPLAN_BETA_MODEL = checkpoint("neural_replan_beta.safetensors")
+
+
+#: samples of s in [0, 1] of the kinematic guard, and its relative margin for what falls between them
+KIN_SAMPLES = 32
+KIN_MARGIN = 3e-3
+
+
+def _kin_basis(n: int) -> np.ndarray:
+    """(2 n, 4): q'(s) (rows :n) and q''(s) (rows n:) of the quintic in normalised time, per unit of
+    (qc - q0, qd0 tf, a2, a3), on ``n`` values of s from 0 to 1 (the end conditions fix a4, a5)."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    d1 = [
+        20 * s**3 - 20 * s**4,
+        1 - 16 * s**3 + 15 * s**4,
+        2 * s - 12 * s**3 + 10 * s**4,
+        3 * s**2 - 8 * s**3 + 5 * s**4,
+    ]
+    d2 = [60 * s**2 - 80 * s**3, -48 * s**2 + 60 * s**3, 2 - 36 * s**2 + 40 * s**3, 6 * s - 24 * s**2 + 20 * s**3]
+    return np.vstack([np.hstack(d1), np.hstack(d2)])
+
+
+def _kin_map(qd_max: np.ndarray, qdd_max: np.ndarray, n: int = KIN_SAMPLES) -> np.ndarray:
+    """(12 n, 15): u = (q0, qd0 tf, qc, a2_1, a3_1, a2_2, a3_2, a2_3, a3_3) -> +-q'(s) / qd_max (rows :6 n)
+    and +-q''(s) / qdd_max (rows 6 n:), per sample of s and joint."""
+    basis = _kin_basis(n)
+    out = np.zeros((2 * n, 3, 15))
+    for j in range(3):
+        out[:, j, j] = -basis[:, 0]
+        out[:, j, 6 + j] = basis[:, 0]
+        out[:, j, 3 + j] = basis[:, 1]
+        out[:, j, 9 + 2 * j] = basis[:, 2]
+        out[:, j, 10 + 2 * j] = basis[:, 3]
+    out[:n] /= qd_max[None, :, None]
+    out[n:] /= qdd_max[None, :, None]
+    out = out.reshape(2, 3 * n, 15)
+    # both signs, so that one max (no abs) gives max |q'| / qd_max and max |q''| / qdd_max
+    return np.ascontiguousarray(np.concatenate([out, -out], axis=1).reshape(12 * n, 15))
+
+
+def _end_guard(b: np.ndarray, w: np.ndarray, a_s: float) -> Any:
+    """The least T (s) from which |b + w T| <= a_s T^2 for every joint (the last axis) and every larger T.
+
+    The end acceleration of a stretched quintic is qdd(T) = (b + w T) / T^2 (``b`` rad, ``w``
+    = 12 qd0 rad/s): each sign of ``a_s T^2 -+ (b + w T) >= 0`` holds beyond its quadratic's larger
+    root (always, without real roots). One request: ``b``, ``w`` (3,), a float; a batch: (N, 3), (N,).
+    """
+    out = 0.0
+    for s in (1.0, -1.0):
+        disc = w * w + 4.0 * a_s * s * b
+        root = (s * w + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a_s)
+        out = np.maximum(out, np.where(disc >= 0.0, root, 0.0).max(axis=-1))
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def _silu(x: np.ndarray) -> np.ndarray:
@@ -91,7 +170,11 @@ class NeuralPredictor:
         ``"tanh"`` or ``"silu"``.
     meta : dict
         Metadata (training settings, database and model hashes, validation loss, and the
-        trajectory family of the outputs, ``"family"``: ``"quintic"`` where absent).
+        trajectory family of the outputs, ``"family"``: ``"quintic"`` where absent; the
+        conservative output's calibration, ``meta["stretch"]``, where fitted).
+    stretch : bool
+        Apply ``meta["stretch"]`` where the checkpoint has one (default True; False: the network's
+        own prediction).
     """
 
     weights: list[tuple[np.ndarray, np.ndarray]]
@@ -103,6 +186,7 @@ class NeuralPredictor:
     activation: str = "tanh"
     meta: dict[str, Any] = field(default_factory=dict)
     name: str = "neural"
+    stretch: bool = True
 
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
@@ -131,6 +215,82 @@ class NeuralPredictor:
         wl, bl = layers[-1]
         layers[-1] = (wl * self.y_std, bl * self.y_std + self.y_mean)
         self._layers = [(np.ascontiguousarray(w), np.ascontiguousarray(b)) for w, b in layers]
+        cal = self.calibration
+        self._has_cal = cal is not None
+        self._stretching = self.stretch and cal is not None
+        self._settle: tuple[float, float, tuple[float, ...]] | None = None
+        if cal is not None:
+            self._read_calibration(cal)
+
+    def _read_calibration(self, cal: dict[str, Any]) -> None:
+        """Check ``meta["stretch"]`` and keep what :meth:`predict` needs of it (ValueError naming the problem)."""
+        if not (self._time_scaled and self.uses_beta):
+            raise ValueError("meta['stretch'] needs a time-scaled quintic network with beta among its inputs")
+        grid, ks = np.asarray(cal["beta"], dtype=float), np.asarray(cal["k"], dtype=float)
+        if not (
+            grid.ndim == 1
+            and grid.shape == ks.shape
+            and len(grid) >= 1
+            and grid[0] == 0.0
+            and grid[-1] == 1.0
+            and np.all(np.diff(grid) > 0)
+            and np.all(np.isfinite(ks))
+            and np.all(ks >= 1.0)
+        ):
+            raise ValueError(
+                f"meta['stretch'] must hold 'beta' (increasing from 0 to 1) and 'k' (each >= 1, as many); got {cal!r}"
+            )
+        end, a_s = cal.get("end", "stretch" if cal.get("a_s") is not None else None), cal.get("a_s")
+        if end not in END_GUARDS:
+            raise ValueError(f"meta['stretch']['end'] must be one of {list(END_GUARDS)}; got {end!r}")
+        if end is not None and not (isinstance(a_s, float | int) and a_s > 0):
+            raise ValueError(f"meta['stretch']['a_s'] must be a positive number; got {a_s!r}")
+        u = np.asarray(cal.get("direction", END_DIRECTION), dtype=float)
+        if u.shape != (2,) or not abs(6.0 * u[0] + 2.0 * u[1] - 1.0) < 1e-9:
+            raise ValueError(f"meta['stretch']['direction'] must be (u2, u3) with 6 u2 + 2 u3 = 1; got {u!r}")
+        self._k_grid, self._k_vals = grid, ks
+        self._k_list = (tuple(grid.tolist()), tuple(ks.tolist()))
+        self._end = end
+        self._a_s = None if end is None else float(a_s)
+        self._u2, self._u3 = float(u[0]), float(u[1])
+        kin = cal.get("kinematic")
+        self._kin = kin is not None
+        if kin is not None:
+            qd, qdd = np.asarray(kin["qd_max"], dtype=float), np.asarray(kin["qdd_max"], dtype=float)
+            if qd.shape != (3,) or qdd.shape != (3,) or not (np.all(qd > 0) and np.all(qdd > 0)):
+                raise ValueError(f"meta['stretch']['kinematic'] needs qd_max and qdd_max, 3 positive each; got {kin!r}")
+            self._kin_map = _kin_map(qd, qdd)
+            self._kin_from = float(kin.get("from_beta", 0.0))
+        self._moving = bool(self.meta.get("moving", True))
+        settle = cal.get("settle")
+        if settle is not None:
+            sk = np.asarray(settle["k"], dtype=float)
+            if sk.shape != grid.shape or not (np.all(np.isfinite(sk)) and np.all(sk >= 1.0)):
+                raise ValueError(f"meta['stretch']['settle']['k'] must hold {len(grid)} values >= 1; got {settle!r}")
+            self._settle = (float(settle["t_max"]), float(settle["dq"]), tuple(sk.tolist()))
+            self._k_settle = sk
+
+    @property
+    def calibration(self) -> dict[str, Any] | None:
+        """The conservative output's calibration (``meta["stretch"]``), None where the checkpoint has none."""
+        cal = self.meta.get(STRETCH_KEY)
+        return None if cal is None else dict(cal)
+
+    def stretch_of(self, beta: float, settle: bool = False) -> float:
+        """k(beta) of the calibration (1 without one): the least stretch of a prediction at ``beta``.
+
+        ``settle``: of a settle request (the calibration's ``settle`` table where it has one).
+        """
+        if not self._has_cal:
+            return 1.0
+        grid, ks = self._k_list
+        if settle and self._settle is not None:
+            ks = self._settle[2]
+        if len(grid) == 1:
+            return ks[0]
+        i = min(bisect.bisect_right(grid, beta), len(grid) - 1)
+        lo, hi = grid[i - 1], grid[i]
+        return ks[i - 1] + (ks[i] - ks[i - 1]) * (beta - lo) / (hi - lo)
 
     @property
     def fitted(self) -> bool:
@@ -223,13 +383,131 @@ class NeuralPredictor:
         hi = T_MAX if t_max is None else t_max
         if one:
             h[-1] = min(max(h[-1], TF_MIN), float(hi))
+            if self._stretching:
+                b, t = float(beta), float(hi)
+                st = self._settle
+                settle = st is not None and t <= st[0] and float(np.abs(x[6:9] - x[0:3]).max()) < st[1]
+                self._conserve(h, x, self.stretch_of(b, settle), t, self._kin and b >= self._kin_from)
             if self._time_scaled:  # Quintic.to_params in fewer array operations
                 h[:-1] /= h[-1] ** self._tf_powers
             return h
-        h[:, -1] = np.clip(h[:, -1], TF_MIN, np.broadcast_to(np.asarray(hi, dtype=float), (len(h),)))
+        hi = np.broadcast_to(np.asarray(hi, dtype=float), (len(h),))
+        h[:, -1] = np.clip(h[:, -1], TF_MIN, hi)
+        if self._stretching:
+            k = np.interp(x[:, 10], self._k_grid, self._k_vals)
+            if self._settle is not None:
+                st = (x[:, 9] <= self._settle[0]) & (np.abs(x[:, 6:9] - x[:, 0:3]).max(axis=1) < self._settle[1])
+                k[st] = np.interp(x[st, 10], self._k_grid, self._k_settle)
+            self._conserve_batch(h, x, k, hi)
         if self._time_scaled:
             h[:, :-1] /= h[:, -1:] ** self._tf_powers
         return h
+
+    # ------------------------------------------------------------------ the conservative output
+    def _conserve(self, z: np.ndarray, x: np.ndarray, k: float, hi: float, kin: bool) -> None:
+        """Make one time-scaled prediction ``z`` (7,; in place) of features ``x`` (11,) conservative.
+
+        Stretched by ``k``; the end acceleration brought within a_s (:data:`END_GUARDS`); then,
+        with the kinematic guard (``kin``: the calibration has one and beta is at least its
+        ``from_beta``), stretched further until the sampled joint speed and acceleration
+        peaks are within their limits (the end guard applied again); tf at most ``hi``.
+        """
+        z[-1] = self._stretched_tf(z, x, k, hi)
+        if self._end == "project":
+            self._project_end(z, x)
+        if kin:
+            t = min(self._kinematic_tf(z, x), hi)
+            if t > z[-1]:
+                z[-1] = t
+                if not self._moving:  # at rest a slower run only lowers the end acceleration
+                    return
+                if self._end == "project":
+                    self._project_end(z, x)
+                elif self._end == "stretch":
+                    z[-1] = self._stretched_tf(z, x, 1.0, hi)
+
+    def _conserve_batch(self, z: np.ndarray, x: np.ndarray, k: np.ndarray, hi: np.ndarray) -> None:
+        """:meth:`_conserve` of a batch: ``z`` (N, 7; in place), ``x`` (N, 11), ``k`` and ``hi`` (N,)."""
+        z[:, -1] = self._stretched_tfs(z, x, k, hi)
+        if self._end == "project":
+            self._project_end(z, x)
+        if self._kin:
+            t = np.minimum(self._kinematic_tf(z, x), hi)
+            more = (t > z[:, -1]) & (x[:, 10] >= self._kin_from)
+            if more.any():
+                z[more, -1] = t[more]
+                if self._end == "project":
+                    self._project_end(z, x)
+                elif self._end == "stretch":
+                    z[:, -1] = self._stretched_tfs(z, x, np.ones(len(z)), hi)
+
+    def _kinematic_tf(self, z: np.ndarray, x: np.ndarray) -> Any:
+        """The least tf (s) at which the sampled |qd| and |qdd| of the shape ``z`` ((7,) or (N, 7)) are within limits.
+
+        In normalised time s = t / tf, q'(s) and q''(s) are linear in (qc - q0, qd0 tf, a2, a3)
+        (:func:`_kin_basis`, on :data:`KIN_SAMPLES` values of s); qd = q' / tf and qdd = q'' / tf^2,
+        so tf >= max |q'| / qd_max and tf^2 >= max |q''| / qdd_max (exact for starts at rest, the
+        qd0 tf term taken at the current tf otherwise), times 1 + :data:`KIN_MARGIN` for the sampling.
+        """
+        m = 6 * KIN_SAMPLES
+        if z.ndim == 1:
+            u = np.concatenate((x[:9], z[:6]))
+            if self._moving:  # a network at rest has qd0 = 0
+                u[3:6] *= z[6]
+            t_qd, t_qdd2 = (self._kin_map @ u).reshape(2, m).max(axis=1).tolist()
+            return max(t_qd, math.sqrt(max(t_qdd2, 0.0))) * (1.0 + KIN_MARGIN)
+        u = np.concatenate((x[:, :9], z[:, :6]), axis=1)
+        u[:, 3:6] *= z[:, 6:7]
+        r = (u @ self._kin_map.T).reshape(len(u), 2, m).max(axis=2)
+        return np.maximum(r[:, 0], np.sqrt(np.maximum(r[:, 1], 0.0))) * (1.0 + KIN_MARGIN)
+
+    def _stretched_tf(self, z: np.ndarray, x: np.ndarray, k: float, hi: float) -> float:
+        """The tf of one time-scaled prediction ``z`` (7,) of features ``x`` (11,) stretched by ``k`` (end guard
+        ``"stretch"`` included), at most ``hi``."""
+        tf = z[-1] * k
+        if self._end == "stretch":
+            # qdd(tf) tf^2 = b + 12 qd0 tf, b = 6 a2 + 2 a3 - 20 (qc - q0), per joint
+            b = 6.0 * z[0:6:2] + 2.0 * z[1:6:2] - 20.0 * (x[6:9] - x[0:3])
+            w = 12.0 * x[3:6]
+            if float(np.abs(b + w * tf).max()) > self._a_s * tf * tf:
+                tf = max(tf, _end_guard(b, w, self._a_s))
+        return min(tf, hi)
+
+    def _project_end(self, z: np.ndarray, x: np.ndarray) -> None:
+        """Move the shape (a2, a3) of time-scaled predictions ``z`` ((7,) or (N, 7); in place) onto |qdd(tf)| <= a_s.
+
+        Per joint, the end acceleration's excess e (qdd(tf) tf^2 = 6 a2 + 2 a3 - 20 (qc - q0) + 12 qd0 tf,
+        beyond +-a_s tf^2) is removed along (u2, u3) (6 u2 + 2 u3 = 1; default the least change,
+        (6, 2) / 40): a2 -= u2 e, a3 -= u3 e. Joints within the bound are untouched.
+        """
+        if z.ndim == 1:  # one request: float arithmetic, fewer array calls
+            zl, xl = z.tolist(), x.tolist()
+            tf = zl[6]
+            lim = self._a_s * (1.0 - 1e-9) * tf * tf
+            for j in range(3):
+                e = 6.0 * zl[2 * j] + 2.0 * zl[2 * j + 1] - 20.0 * (xl[6 + j] - xl[j]) + 12.0 * xl[3 + j] * tf
+                over = e - lim if e > lim else (e + lim if e < -lim else 0.0)
+                if over:
+                    z[2 * j] = zl[2 * j] - self._u2 * over
+                    z[2 * j + 1] = zl[2 * j + 1] - self._u3 * over
+            return
+        tf = z[:, -1:]
+        e = 6.0 * z[:, 0:6:2] + 2.0 * z[:, 1:6:2] - 20.0 * (x[:, 6:9] - x[:, 0:3]) + 12.0 * x[:, 3:6] * tf
+        lim = (self._a_s * (1.0 - 1e-9)) * tf * tf
+        over = e - np.clip(e, -lim, lim)
+        z[:, 0:6:2] -= self._u2 * over
+        z[:, 1:6:2] -= self._u3 * over
+
+    def _stretched_tfs(self, z: np.ndarray, x: np.ndarray, k: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """:meth:`_stretched_tf` of a batch: ``z`` (N, 7), ``x`` (N, 11), ``k`` and ``hi`` (N,)."""
+        tf = z[:, -1] * k
+        if self._end == "stretch":
+            b = 6.0 * z[:, 0:6:2] + 2.0 * z[:, 1:6:2] - 20.0 * (x[:, 6:9] - x[:, 0:3])
+            w = 12.0 * x[:, 3:6]
+            bad = np.abs(b + w * tf[:, None]).max(axis=1) > self._a_s * tf * tf
+            if bad.any():
+                tf[bad] = np.maximum(tf[bad], _end_guard(b[bad], w[bad], self._a_s))
+        return np.minimum(tf, hi)
 
     def _one_features(self, q0: Any, qc: Any, qd0: Any, t_max: Any, beta: Any = None) -> np.ndarray:
         replan = self.inputs != "q0,qc"
@@ -287,7 +565,7 @@ class NeuralPredictor:
         return path
 
     @classmethod
-    def load(cls, path: str | pathlib.Path, params: HFMParams | None = None) -> NeuralPredictor:
+    def load(cls, path: str | pathlib.Path, params: HFMParams | None = None, stretch: bool = True) -> NeuralPredictor:
         """Read a checkpoint; refuse one trained for another robot model or limits.
 
         Parameters
@@ -296,6 +574,9 @@ class NeuralPredictor:
             The ``.safetensors`` file.
         params : HFMParams, optional
             The model it must match (default: the shipped one).
+        stretch : bool
+            Apply the checkpoint's conservative output (``meta["stretch"]``) where it has one
+            (default True).
 
         Raises
         ------
@@ -340,4 +621,5 @@ class NeuralPredictor:
             inputs=meta["inputs"],
             activation=meta["activation"],
             meta=extra,
+            stretch=stretch,
         )

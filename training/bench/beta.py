@@ -222,7 +222,8 @@ def bench_beta(
             row.update(score(planner, p, problems, fa))
             row["missed"] = missed(row)
             rows.append(row)
-    table = _markdown(rows, _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0))
+    head = _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0)
+    table = _markdown(rows, _with_calibration(head, pred))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
 
@@ -321,9 +322,17 @@ def bench_beta_replan(
     head = _replan_header(
         len(requests), episodes, seed, env_beta, dom, path.name, counts, per_beta, time.perf_counter() - t0
     )
-    table = _markdown(rows, head)
+    table = _markdown(rows, _with_calibration(head, pred))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
+
+
+def _with_calibration(head: str, pred: NeuralPredictor) -> str:
+    """``head`` with the sentence on the network's conservative output before its targets."""
+    from training.stretch import describe
+
+    at = head.index("Targets (")
+    return head[:at] + describe(pred.calibration) + head[at:]
 
 
 def _replan_header(

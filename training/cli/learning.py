@@ -1,4 +1,5 @@
-"""``hfm train-regressor``, ``hfm train-rl``, ``hfm rollout``: learned predictors and policies on HFM-v0."""
+"""``hfm train-regressor``, ``hfm calibrate-stretch``, ``hfm train-rl``, ``hfm rollout``: learned predictors and
+policies on HFM-v0."""
 
 from __future__ import annotations
 
@@ -58,12 +59,33 @@ def _cmd_train_regressor(args: argparse.Namespace) -> int:
     hidden = tuple(int(h) for h in args.hidden.split(","))
     if not hidden or min(hidden) < 1:
         raise ValueError(f"--hidden must be comma-separated widths >= 1; got {args.hidden!r}")
-    pred, rec = train(args.db, args.out, hidden=hidden, **pick(args, "epochs", "seed", "patience", "lr"))
+    pred, rec = train(
+        args.db, args.out, hidden=hidden, **pick(args, "epochs", "seed", "patience", "lr", "settle_weight")
+    )
     size = pathlib.Path(args.out).stat().st_size
     print(
         f"wrote {args.out} ({size / 1024:.0f} KiB): inputs {pred.inputs}, hidden {list(hidden)}, "
         f"{rec['n_train']} train / {rec['n_val']} validation entries, best validation loss "
         f"{rec['best_val_loss']:.5f} at epoch {rec['best_epoch'] + 1} of {rec['epochs_run']}, {rec['seconds']:.1f} s"
+    )
+    return 0
+
+
+def _cmd_calibrate_stretch(args: argparse.Namespace) -> int:
+    from training.stretch import calibrate
+
+    if not 0.0 < args.level <= 1.0:
+        raise ValueError(f"--level must be in (0, 1]; got {args.level}")
+    if args.n is not None and args.n < 1:
+        raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")
+    end = None if args.end == "none" else args.end
+    calibrate(
+        args.model,
+        args.out,
+        replan=args.replan,
+        end=end,
+        kinematic=not args.no_kinematic,
+        **pick(args, "n", "seed", "level"),
     )
     return 0
 
@@ -106,7 +128,7 @@ def _cmd_train_rl(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``train-regressor``, ``train-rl`` and ``rollout`` to the ``hfm`` sub-parsers."""
+    """Add ``train-regressor``, ``calibrate-stretch``, ``train-rl`` and ``rollout`` to the ``hfm`` sub-parsers."""
     p = sub.add_parser("train-regressor", help="fit the neural regressor (PyTorch MLP) to a database of optima")
     p.add_argument("--db", required=True, help="database (.npz from hfm build-db, build-replan-db or build-beta-db)")
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
@@ -115,7 +137,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hidden", default="128,128", help="hidden widths (default 128,128)")
     p.add_argument("--patience", type=int, default=200, help="early-stopping patience in epochs (default 200)")
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate (default 3e-3)")
+    p.add_argument(
+        "--settle-weight",
+        dest="settle_weight",
+        type=float,
+        default=1.0,
+        help="loss weight of a re-planning database's settle requests (t_max 0.3 s, at the goal; default 1)",
+    )
     p.set_defaults(func=_cmd_train_regressor)
+
+    p = sub.add_parser(
+        "calibrate-stretch",
+        help="fit the conservative output of a network for every beta on a validation draw (checkpoint metadata)",
+    )
+    p.add_argument("--model", required=True, help="checkpoint of a time-scaled network with beta among its inputs")
+    p.add_argument("--out", help="checkpoint to write (default: --model itself)")
+    p.add_argument(
+        "--replan", action="store_true", help="fit on the reference policy's re-planning requests (HFM-v0 episodes)"
+    )
+    p.add_argument("--n", type=int, default=None, help="rest-to-rest inputs (default 200) or --replan episodes (20)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="sampler seed or first episode (default: training.seeds.BETA_CALIBRATION_SEED / REPLAN_CALIBRATION_SEED)",
+    )
+    p.add_argument("--level", type=float, default=0.8, help="feasible share to reach at each beta (default 0.8)")
+    p.add_argument(
+        "--end",
+        choices=["project", "stretch", "none"],
+        default="project",
+        help="the end-acceleration guard (default project)",
+    )
+    p.add_argument(
+        "--no-kinematic", dest="no_kinematic", action="store_true", help="leave out the joint speed/acceleration guard"
+    )
+    p.set_defaults(func=_cmd_calibrate_stretch)
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent (PPO or SAC) on HFM-v0")
     p.add_argument("--algo", choices=["ppo", "sac"], default="ppo")
