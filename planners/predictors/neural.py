@@ -467,7 +467,8 @@ class NeuralPredictor:
         tf = z[-1] * k
         if self._end == "stretch":
             # qdd(tf) tf^2 = b + 12 qd0 tf, b = 6 a2 + 2 a3 - 20 (qc - q0), per joint
-            b = 6.0 * z[0:6:2] + 2.0 * z[1:6:2] - 20.0 * (x[6:9] - x[0:3])
+            a2, a3, _ = QUINTIC.split(z)  # views of the interleaved (a2, a3) per joint
+            b = 6.0 * a2 + 2.0 * a3 - 20.0 * (x[6:9] - x[0:3])
             w = 12.0 * x[3:6]
             if float(np.abs(b + w * tf).max()) > self._a_s * tf * tf:
                 tf = max(tf, _end_guard(b, w, self._a_s))
@@ -480,29 +481,31 @@ class NeuralPredictor:
         beyond +-a_s tf^2) is removed along (u2, u3) (6 u2 + 2 u3 = 1; default the least change,
         (6, 2) / 40): a2 -= u2 e, a3 -= u3 e. Joints within the bound are untouched.
         """
+        a2, a3, _ = QUINTIC.split(z)  # views of the interleaved (a2, a3) per joint: written in place
         if z.ndim == 1:  # one request: float arithmetic, fewer array calls
-            zl, xl = z.tolist(), x.tolist()
-            tf = zl[6]
+            a2l, a3l, xl = a2.tolist(), a3.tolist(), x.tolist()
+            tf = float(z[-1])
             lim = self._a_s * (1.0 - 1e-9) * tf * tf
             for j in range(3):
-                e = 6.0 * zl[2 * j] + 2.0 * zl[2 * j + 1] - 20.0 * (xl[6 + j] - xl[j]) + 12.0 * xl[3 + j] * tf
+                e = 6.0 * a2l[j] + 2.0 * a3l[j] - 20.0 * (xl[6 + j] - xl[j]) + 12.0 * xl[3 + j] * tf
                 over = e - lim if e > lim else (e + lim if e < -lim else 0.0)
                 if over:
-                    z[2 * j] = zl[2 * j] - self._u2 * over
-                    z[2 * j + 1] = zl[2 * j + 1] - self._u3 * over
+                    a2[j] = a2l[j] - self._u2 * over
+                    a3[j] = a3l[j] - self._u3 * over
             return
         tf = z[:, -1:]
-        e = 6.0 * z[:, 0:6:2] + 2.0 * z[:, 1:6:2] - 20.0 * (x[:, 6:9] - x[:, 0:3]) + 12.0 * x[:, 3:6] * tf
+        e = 6.0 * a2 + 2.0 * a3 - 20.0 * (x[:, 6:9] - x[:, 0:3]) + 12.0 * x[:, 3:6] * tf
         lim = (self._a_s * (1.0 - 1e-9)) * tf * tf
         over = e - np.clip(e, -lim, lim)
-        z[:, 0:6:2] -= self._u2 * over
-        z[:, 1:6:2] -= self._u3 * over
+        a2 -= self._u2 * over
+        a3 -= self._u3 * over
 
     def _stretched_tfs(self, z: np.ndarray, x: np.ndarray, k: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """:meth:`_stretched_tf` of a batch: ``z`` (N, 7), ``x`` (N, 11), ``k`` and ``hi`` (N,)."""
         tf = z[:, -1] * k
         if self._end == "stretch":
-            b = 6.0 * z[:, 0:6:2] + 2.0 * z[:, 1:6:2] - 20.0 * (x[:, 6:9] - x[:, 0:3])
+            a2, a3, _ = QUINTIC.split(z)
+            b = 6.0 * a2 + 2.0 * a3 - 20.0 * (x[:, 6:9] - x[:, 0:3])
             w = 12.0 * x[:, 3:6]
             bad = np.abs(b + w * tf[:, None]).max(axis=1) > self._a_s * tf * tf
             if bad.any():
