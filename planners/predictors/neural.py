@@ -251,7 +251,7 @@ class NeuralPredictor:
         self._k_grid, self._k_vals = grid, ks
         self._k_list = (tuple(grid.tolist()), tuple(ks.tolist()))
         self._end = end
-        self._a_s = None if end is None else float(a_s)
+        self._a_s = 0.0 if end is None or a_s is None else float(a_s)  # rad/s^2; read only with an end guard
         self._u2, self._u3 = float(u[0]), float(u[1])
         kin = cal.get("kinematic")
         self._kin = kin is not None
@@ -384,10 +384,10 @@ class NeuralPredictor:
         if one:
             h[-1] = min(max(h[-1], TF_MIN), float(hi))
             if self._stretching:
-                b, t = float(beta), float(hi)
+                beta_f, t = float(beta), float(hi)
                 st = self._settle
-                settle = st is not None and t <= st[0] and float(np.abs(x[6:9] - x[0:3]).max()) < st[1]
-                self._conserve(h, x, self.stretch_of(b, settle), t, self._kin and b >= self._kin_from)
+                settle = bool(st is not None and t <= st[0] and float(np.abs(x[6:9] - x[0:3]).max()) < st[1])
+                self._conserve(h, x, self.stretch_of(beta_f, settle), t, self._kin and beta_f >= self._kin_from)
             if self._time_scaled:  # Quintic.to_params in fewer array operations
                 h[:-1] /= h[-1] ** self._tf_powers
             return h
@@ -493,9 +493,9 @@ class NeuralPredictor:
                     a2[j] = a2l[j] - self._u2 * over
                     a3[j] = a3l[j] - self._u3 * over
             return
-        tf = z[:, -1:]
-        e = 6.0 * a2 + 2.0 * a3 - 20.0 * (x[:, 6:9] - x[:, 0:3]) + 12.0 * x[:, 3:6] * tf
-        lim = (self._a_s * (1.0 - 1e-9)) * tf * tf
+        tf_col = z[:, -1:]
+        e = 6.0 * a2 + 2.0 * a3 - 20.0 * (x[:, 6:9] - x[:, 0:3]) + 12.0 * x[:, 3:6] * tf_col
+        lim = (self._a_s * (1.0 - 1e-9)) * tf_col * tf_col
         over = e - np.clip(e, -lim, lim)
         a2 -= self._u2 * over
         a3 -= self._u3 * over
