@@ -777,7 +777,9 @@ class TrackerBatch:
         start = (a * syi - b * sri[r, k]) / c
         disp = (n * sri[r, k] - b * syi) / c
         dn = num[r, k] / den[r, k]
-        return t0.durations[k], np.column_stack([start, h - dn]), np.column_stack([disp, dn])
+        start3, disp3 = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+        start3[:, :2], start3[:, 2], disp3[:, :2], disp3[:, 2] = start, h - dn, disp, dn
+        return t0.durations[k], start3, disp3
 
     def _to_panel(self, rows: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Panel-frame points y (R, 3) of ``rows`` as points of the panel rectangle (m): Tracker._to_panel."""

@@ -106,11 +106,13 @@ def tip_velocity(q: Any, qd: Any, params: HFMParams | None = None) -> np.ndarray
     numpy.ndarray
         Velocity (m/s), same shape as ``q``.
     """
-    qd = as_vectors(qd, "qd")
-    jac = jacobian(q, params)
-    if jac.shape[:-1] != qd.shape:
-        raise ValueError(f"q and qd must have the same shape; got {jac.shape[:-1]} and {qd.shape}")
-    return np.einsum("...ij,...j->...i", jac, qd)
+    qd, q = as_vectors(qd, "qd"), as_vectors(q, "q")
+    if q.shape != qd.shape:
+        raise ValueError(f"q and qd must have the same shape; got {q.shape} and {qd.shape}")
+    p = params or default_params()
+    rows = _jac(q[..., 0], q[..., 1], q[..., 2], p.l2, p.l3, _NP)  # J's rows, each a list of 3 columns
+    w = (qd[..., 0], qd[..., 1], qd[..., 2])
+    return np.stack([row[0] * w[0] + row[1] * w[1] + row[2] * w[2] for row in rows], axis=-1)
 
 
 def forward_kinematics_casadi(q: ca.SX | ca.MX, params: HFMParams | None = None) -> ca.SX | ca.MX:
@@ -190,19 +192,17 @@ def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 
     rho = np.hypot(x, y)
     h = prm.l1 - z
     lo, hi = prm.q_min + margin, prm.q_max - margin
-    cands, reach, slack = [], [], []
-    for sign in (1.0, -1.0):  # waist facing the point, or turned away (r < 0)
-        r = sign * rho
-        # on the waist axis q1 is free: take 0
-        q1 = np.where(rho > 1e-12, np.arctan2(sign * y, sign * x), 0.0)
-        c3 = (r**2 + h**2 - prm.l2**2 - prm.l3**2) / (2.0 * prm.l2 * prm.l3)
-        q3 = -np.arccos(np.clip(c3, -1.0, 1.0))  # elbow branch q3 <= 0
-        q2 = np.arctan2(h, r) - np.arctan2(prm.l3 * np.sin(q3), prm.l2 + prm.l3 * np.cos(q3))
-        q = np.stack([_wrap(q1), _wrap(q2), q3], axis=-1)
-        cands.append(q)
-        reach.append(np.abs(c3) <= 1.0 + 1e-12)
-        slack.append(np.where(reach[-1], np.min(np.minimum(q - lo, hi - q), axis=-1), -np.inf))
-    cand, slack_a = np.stack(cands), np.stack(slack)  # (2, N, 3), (2, N)
+    # both solutions at once, rows 0 and 1: the waist facing the point, or turned away (r < 0)
+    sign = np.array([[1.0], [-1.0]])
+    r = sign * rho
+    # on the waist axis q1 is free: take 0
+    q1 = np.where(rho > 1e-12, np.arctan2(sign * y, sign * x), 0.0)
+    c3 = (r**2 + h**2 - prm.l2**2 - prm.l3**2) / (2.0 * prm.l2 * prm.l3)
+    q3 = -np.arccos(np.clip(c3, -1.0, 1.0))  # elbow branch q3 <= 0
+    q2 = np.arctan2(h, r) - np.arctan2(prm.l3 * np.sin(q3), prm.l2 + prm.l3 * np.cos(q3))
+    cand = np.stack([_wrap(q1), _wrap(q2), q3], axis=-1)  # (2, N, 3)
+    reach = np.abs(c3) <= 1.0 + 1e-12  # (2, N)
+    slack_a = np.where(reach, np.min(np.minimum(cand - lo, hi - cand), axis=-1), -np.inf)
     valid = slack_a >= -1e-12
     score = slack_a if ref is None else -np.linalg.norm(cand - ref, axis=-1)
     pick = np.argmax(np.where(valid, score, -np.inf), axis=0)

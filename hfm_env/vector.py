@@ -116,6 +116,7 @@ class HFMVectorEnv(VectorEnv):
         self._arrived_at = np.full(num_envs, np.nan)  # nan: not arrived
         self._clipped = np.zeros(num_envs, dtype=int)
         self._hand_obs, self._hand_prev, self._hand_vel = (np.zeros((num_envs, 3)) for _ in range(3))
+        self._noise = np.empty((num_envs, 3))  # the observation noise of a step, before its scale
         self._q_target, self._tip, self._tip_v = (np.zeros((num_envs, 3)) for _ in range(3))
         self._contact_point, self._contact_time = np.zeros((num_envs, 3)), np.zeros(num_envs)
         self._reaches = ReachBatch([Reach(np.zeros(3), np.zeros(3), 1.0)] * num_envs)  # set at reset
@@ -344,9 +345,12 @@ class HFMVectorEnv(VectorEnv):
         """
         env = self.envs[0]
         true = self._reaches.position(t, rows)
-        sigma = env.hand_noise
-        noise = np.array([self.envs[i]._np_random.normal(0.0, sigma, 3) for i in rows])  # set by reset
-        obs = true + noise
+        # each sub-env's own stream (set by its reset): standard_normal times sigma is bitwise the single env's
+        # normal(0, sigma, 3) (numpy draws loc + scale z), written in place
+        noise = self._noise[: len(rows)]
+        for k, i in enumerate(rows):
+            self.envs[i]._np_random.standard_normal(out=noise[k])
+        obs = true + noise * env.hand_noise
         self._hand_vel[sel] = (obs - self._hand_prev[sel]) / env.period
         self._hand_prev[sel] = self._hand_obs[sel] = obs
         self._trackers.observe(t, obs, rows)
@@ -375,19 +379,24 @@ class HFMVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
+        every = len(rows) == self.num_envs  # the usual step: the values are already the arrays (fresh ones)
+
+        def spread(value: np.ndarray, dtype: Any) -> np.ndarray:
+            if every:
+                return np.ascontiguousarray(value, dtype=dtype)
+            arr = np.zeros((self.num_envs, *value.shape[1:]), dtype=dtype)
+            arr[rows] = value
+            return arr
+
         for key in STEP_INFO:
             value = values[key]
             if isinstance(value, dict):
                 sub = {}
                 for k, v in value.items():
-                    arr = np.zeros(self.num_envs, dtype=int)
-                    arr[rows] = v
-                    sub[k], sub[f"_{k}"] = arr, mask.copy()
+                    sub[k], sub[f"_{k}"] = spread(v, int), mask.copy()
                 infos[key] = sub
             else:
                 value = np.asarray(value)
-                arr = np.zeros((self.num_envs, *value.shape[1:]), dtype=value.dtype)
-                arr[rows] = value
-                infos[key] = arr
+                infos[key] = spread(value, value.dtype)
             infos[f"_{key}"] = mask.copy()
         return infos
