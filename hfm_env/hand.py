@@ -592,14 +592,6 @@ class Tracker:
         return panel.center + u * panel.u_axis + v * panel.v_axis
 
 
-def reach_positions(reaches: list[Reach], t: np.ndarray) -> np.ndarray:
-    """Hand positions (m) of several reaches, each at its own time ``t`` (s), (N, 3): one batched pass.
-
-    The same numbers as ``[r.position(float(ti)) for r, ti in zip(reaches, t)]``.
-    """
-    return ReachBatch(reaches).position(t)
-
-
 class ReachBatch:
     """Several reaches' parameters as arrays, for :meth:`position` of all of them at once.
 
@@ -626,10 +618,11 @@ class ReachBatch:
         sel = slice(None) if rows is None or len(rows) == len(self.duration) else rows
         start, target = self.start[sel], self.target[sel]
         p = start + (target - start) * min_jerk(t / self.duration[sel])[:, None]
-        where = {int(i): k for k, i in enumerate(np.arange(len(self.duration))[sel])}
+        slot = np.full(len(self.duration), -1)  # reach -> its row of p (-1: not asked for)
+        slot[sel] = np.arange(len(p))
         for i, r in self._switched:
-            k = where.get(i)
-            if k is not None:
+            k = int(slot[i])
+            if k >= 0:
                 p[k] += (r.new_target - r.target) * _min_jerk_scalar((float(t[k]) - r.switch_time) / r.switch_duration)
         return p
 

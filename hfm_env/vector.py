@@ -6,7 +6,7 @@ as array operations over N (:mod:`hfm_env.period` for the reference, the control
 and the safety counts, the same functions the single env calls with N = 1): the actions'
 motions, the reference, the gains and feed-forward (one batched inverse-dynamics call), ONE
 ``mujoco.rollout`` call of every arm's period (``nthread`` threads), the results, safety counts
-and power, the hands (:func:`hfm_env.hand.reach_positions`), the trackers
+and power, the hands (:class:`hfm_env.hand.ReachBatch`), the trackers
 (:class:`hfm_env.hand.TrackerBatch`), the IK of the predicted contact points, arrival, reward,
 observation and the info arrays. What stays per arm: its random stream (the observation noise
 of its own generator), its gains written into its own model, and a tracker's two-movement fit

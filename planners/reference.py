@@ -261,6 +261,23 @@ class ReferencePolicy:
         self._last_elapsed = np.inf
         self._phase = Phase.APPROACH
 
+    def adopt(self, plan: Plan | None, elapsed: float | None = None) -> None:
+        """Take ``plan`` as the plan in progress: a motion that was executed although this policy did
+        not propose it (a safety shield's, a learner's). Its stages then continue it or warm-start
+        from it. With ``elapsed`` (s), an observation at that time is not taken for a new episode.
+
+        Parameters
+        ----------
+        plan : tuple or None
+            (the family's plan coefficients, parameters, start time (s), end (rad)), as the policy
+            stores its own plans; None forgets the plan.
+        elapsed : float, optional
+            Episode time of the next observation (s).
+        """
+        self._plan = plan
+        if elapsed is not None:
+            self._last_elapsed = min(self._last_elapsed, float(elapsed))
+
     @property
     def _settled(self) -> bool:
         """Whether the policy is in :attr:`Phase.SETTLED`."""

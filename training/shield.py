@@ -201,8 +201,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         (an observation older than its last one) is set not to fire.
         """
         if self.executed_plan is not None and self._obs is not None:
-            self.fallback._plan = self.executed_plan
-            self.fallback._last_elapsed = self._elapsed()
+            self.fallback.adopt(self.executed_plan, self._elapsed())
 
     def _action(self, params: np.ndarray, end: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped

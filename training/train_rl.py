@@ -155,7 +155,7 @@ def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[
         done = False
         while not done:
             if env.executed_plan is not None:  # continue the executed motion, not the labeller's own
-                labeller._plan = env.executed_plan
+                labeller.adopt(env.executed_plan)
             label, _ = labeller.predict(obs, deterministic=True)
             action, _ = model.predict(obs, deterministic=True)
             obs_list.append(obs)
