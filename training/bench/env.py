@@ -146,12 +146,18 @@ def bench_env(
         float(np.median(physics_rates)),
         float(np.median(ratios)),
     )
+    print(
+        f"The single env, difficulty 1, env seed {seed} then its continuing stream over the episodes: "
+        f"{steps} steps with random actions (uniform in [-1, 1]^7, seed {seed}), {max(steps // 5, 1)} with the "
+        "reference policy.\n"
+    )
     print("| policy | env steps per second (policy included) |\n|---|---|")
     for name in ("random", "reference"):
         print(f"| {name} | {out[name]:.0f} |")
     print()
     print(
-        f"{num_envs} arms, random actions, {blocks} blocks of {periods // blocks} periods, the vector env and the "
+        f"{num_envs} arms (difficulty 1, sub-env i seeded {seed} + i), random actions uniform in [-1, 1]^7 "
+        f"(seed {seed}), {blocks} blocks of {periods // blocks} periods, the vector env and the "
         f"bare physics alternating block by block; rollout threads: {nthread or 'the calling thread'}. "
         "Medians over the blocks [min - max].\n"
     )
