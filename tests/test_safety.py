@@ -41,3 +41,43 @@ def test_trends():
 def test_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         max_relative_speed(**kwargs)
+
+
+# ISO/TS 15066:2016, written out here independently of hfm_env/safety.py: Table A.2's maximum
+# permissible quasi-static pressure (N/cm^2) of the body region each entry stands for (transient
+# contact: twice that, and 1 N/cm^2 = 0.01 N/mm^2), Table A.3's effective spring constant (N/mm)
+# and effective mass (kg) of its body region.
+ISO_TABLE = {
+    "palm": ("palm, dominant hand", 260, 75.0, 0.6),
+    "back_of_hand": ("back of the hand, dominant", 200, 75.0, 0.6),
+    "forefinger_pad": ("forefinger pad, dominant", 300, 75.0, 0.6),
+    "lower_arm": ("forearm muscle", 180, 40.0, 2.0),
+    "upper_arm": ("deltoid muscle", 190, 30.0, 3.0),
+    "chest": ("sternum", 120, 25.0, 40.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ISO_TABLE))
+def test_body_regions_are_iso_ts_15066s(name):
+    _, quasi_static, k, m_h = ISO_TABLE[name]
+    region = BODY_REGIONS[name]
+    assert region.p_max == pytest.approx(2 * quasi_static / 100.0, rel=1e-12)
+    assert (region.k, region.m_h) == (k, m_h)
+    # and the speed limit follows Eq. (1) from them
+    mu = 1.0 / (1.0 / m_h + 1.0 / 20.0)
+    assert max_relative_speed(name) == pytest.approx(2 * quasi_static / 100.0 * 100.0 / math.sqrt(mu * k * 1e3))
+
+
+def test_the_table_has_no_region_the_test_does_not_know():
+    assert set(BODY_REGIONS) == {*ISO_TABLE, "hand"}
+    assert (HAND.p_max, HAND.k, HAND.m_h) == (3.9, 75.0, 0.6)  # the paper's Table 3
+
+
+@pytest.mark.parametrize("field", ["p_max", "k", "m_h"])
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_a_region_with_a_bad_number_is_refused(field, bad):
+    from dataclasses import replace
+
+    region = replace(HAND, **{field: bad})
+    with pytest.raises(ValueError, match=field):
+        max_relative_speed(region)

@@ -1,0 +1,85 @@
+"""HFM-v0's success criterion, each of its three conditions, in the single env and the vector env.
+
+A contact succeeds when the button is within ``success_tolerance`` of the true contact point,
+slower than ``REST_SPEED`` and arrived at least ``t_s`` before contact (hfm_env/hfm_v0.py,
+Episode End). The reference policy's episodes satisfy all three with room to spare, so a
+criterion that ignored one of them would go unnoticed; here one recorded successful episode is
+replayed (the same actions give the same physics) with each threshold set just either side of
+the value the episode reached: the contact must succeed on one side and fail on the other.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hfm_env  # noqa: F401  (registers the env)
+import hfm_env.hfm_v0 as hfm_v0
+import hfm_env.vector as vector
+from planners.reference import ReferencePolicy
+
+SEED = 600_020
+KW = {"difficulty": 0}
+
+
+@pytest.fixture(scope="module")
+def episode():
+    """A successful reference episode: its actions, and the margin, tip speed and error at contact."""
+    env = gym.make("hfm_env/HFM-v0", **KW)
+    policy = ReferencePolicy(env)
+    obs, _ = env.reset(seed=SEED)
+    actions, done = [], False
+    while not done:
+        a, _ = policy.predict(obs)
+        actions.append(a)
+        obs, _, terminated, truncated, info = env.step(a)
+        done = terminated or truncated
+    u = env.unwrapped
+    assert terminated and info["is_success"], "the reference policy should succeed at difficulty 0"
+    speed = float(np.linalg.norm(u.data.sensordata[u._vel_adr : u._vel_adr + 3]))
+    return actions, info["arrival_margin"], speed, info["contact_error"]
+
+
+def _single(actions, **kwargs) -> bool:
+    env = gym.make("hfm_env/HFM-v0", **KW, **kwargs)
+    env.reset(seed=SEED)
+    for a in actions:
+        _, _, terminated, _, info = env.step(a)
+    assert terminated
+    return bool(info["is_success"])
+
+
+def _vector(actions, **kwargs) -> bool:
+    env = gym.make_vec("hfm_env/HFM-v0", num_envs=2, vectorization_mode="vector_entry_point", **KW, **kwargs)
+    env.reset(seed=[SEED, SEED])
+    for a in actions:
+        _, _, terminated, _, info = env.step(np.stack([a, a]))
+    assert terminated.all()
+    return bool(info["is_success"][0]) and bool(info["is_success"][1])
+
+
+@pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
+def test_the_arrival_margin_counts(episode, run):
+    actions, margin, _, _ = episode
+    assert margin > 0.05
+    assert run(actions, t_s=margin - 0.03)
+    assert not run(actions, t_s=margin + 0.03)
+
+
+@pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
+def test_the_tolerance_counts(episode, run):
+    actions, _, _, error = episode
+    assert run(actions, success_tolerance=error + 1e-4)
+    assert not run(actions, success_tolerance=error * 0.5)
+
+
+@pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
+def test_the_rest_speed_counts(episode, run, monkeypatch):
+    actions, _, speed, _ = episode
+    assert speed < hfm_v0.REST_SPEED  # the episode came to rest
+    assert run(actions)
+    # a rest speed just below the button's speed at contact: the same contact is 'moving'
+    monkeypatch.setattr(hfm_v0, "REST_SPEED", speed * 0.5)
+    monkeypatch.setattr(vector, "REST_SPEED", speed * 0.5)
+    assert not run(actions)
