@@ -16,6 +16,7 @@ from tqdm import tqdm
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.hfm_v0 import PENALTY
 from hfm_env.spec import replan_t_max
+from training.seeds import ENV_DEV_SEED
 
 POLICIES = ("reference", "random", "min-jerk", "sb3")
 
@@ -140,7 +141,7 @@ class _RandomPolicy:
 def rollout(
     policy: str = "reference",
     episodes: int = 20,
-    seed: int = 0,
+    seed: int = ENV_DEV_SEED,
     difficulty: int = 1,
     video: str | pathlib.Path | None = None,
     model: str | pathlib.Path | None = None,

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
+from training.seeds import SB3_BC_SEED, SB3_EVAL_SEED, SB3_SEED
 
 ALGOS = ("ppo", "sac")
 ENV_ID = "hfm_env/HFM-v0"
@@ -36,18 +37,24 @@ def algo_class(algo: str) -> Any:
     return PPO if algo == "ppo" else SAC
 
 
-def load_agent(path: str | pathlib.Path) -> Any:
-    """Load a saved agent (PPO or SAC, whichever the file holds)."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"agent file {str(path)!r} does not exist")
-    errors = []
-    for algo in ALGOS:
-        try:
-            return algo_class(algo).load(path, device="cpu")
-        except (ValueError, KeyError, TypeError, RuntimeError) as exc:
-            errors.append(f"{algo}: {exc}")
-    raise ValueError(f"{str(path)!r} is not a stable-baselines3 PPO or SAC agent ({'; '.join(errors)})")
+def load_agent(path: str | pathlib.Path, env: Any = None, trust_model: bool = False) -> Any:
+    """Load a saved agent (PPO or SAC, whichever the file holds) without running code from the file.
+
+    :func:`training.agent_io.load_agent`: the agent is rebuilt from the file's plain fields and
+    its weights (``torch.load(weights_only=True)``) on ``env``'s spaces (default HFM-v0's);
+    ``trust_model=True`` uses stable-baselines3's plain load instead, which unpickles the file
+    and so runs any code in it (trusted files only).
+
+    Raises
+    ------
+    ValueError
+        Naming the file and what is wrong (missing, not a zip or truncated, weights that do not
+        fit, non-finite weights); :class:`training.agent_io.UntrustedAgentError` (a ValueError)
+        for a file only the plain load could rebuild.
+    """
+    from training.agent_io import load_agent as _load
+
+    return _load(path, env=env, trust_model=trust_model)
 
 
 def reference_demonstrations(
@@ -82,26 +89,62 @@ def reference_demonstrations(
     return as32[0], as32[1], as32[2]
 
 
+def _read_demonstrations(path: pathlib.Path, meta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The cache's (observations, actions, returns) when it holds the episodes of ``meta``; None when it
+    holds others; a warning and None when it cannot be read (truncated, not an ``.npz``, inconsistent)."""
+    import warnings
+
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if "meta" not in f.files or f["meta"].shape != meta.shape or not np.array_equal(f["meta"], meta):
+                return None
+            obs, actions, returns = f["obs"], f["actions"], f["returns"]
+        n = len(obs)
+        if not (obs.ndim == 2 and actions.ndim == 2 and returns.ndim == 1 and len(actions) == n == len(returns)):
+            raise ValueError(
+                f"arrays of shapes obs {obs.shape}, actions {actions.shape}, returns {returns.shape} do not pair up"
+            )
+        if not (np.all(np.isfinite(obs)) and np.all(np.isfinite(actions)) and np.all(np.isfinite(returns))):
+            raise ValueError("non-finite values")
+    except Exception as exc:  # BadZipFile, OSError, EOFError, KeyError, ValueError of a damaged cache
+        warnings.warn(
+            f"demonstrations cache {str(path)!r} is unreadable ({type(exc).__name__}: {exc}); rebuilding it",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None
+    return obs, actions, returns
+
+
 def cached_demonstrations(
     path: str | pathlib.Path | None, episodes: int, seed: int, difficulty: int = 1, gamma: float = 0.99
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`reference_demonstrations`, read from ``path`` (``.npz``) when it holds the same episodes,
-    seed, difficulty and gamma, else computed (and written there when ``path`` is given)."""
+    seed, difficulty and gamma, else computed (and written there when ``path`` is given).
+
+    A cache that cannot be read (truncated, not an ``.npz``) is rebuilt with a ``RuntimeWarning``;
+    the cache is written atomically (a temporary file in its folder, then ``os.replace``).
+    """
+    from training.agent_io import atomic_write
+
     meta = np.array([episodes, seed, difficulty, gamma], dtype=float)
     if path is not None and pathlib.Path(path).is_file():
-        with np.load(path) as f:
-            if "meta" in f.files and f["meta"].shape == meta.shape and np.array_equal(f["meta"], meta):
-                return f["obs"], f["actions"], f["returns"]
+        cached = _read_demonstrations(pathlib.Path(path), meta)
+        if cached is not None:
+            return cached
     obs, actions, returns = reference_demonstrations(episodes, seed, difficulty, gamma)
-    if path is not None:
-        pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:  # the name as given (np.savez would append .npz)
-            np.savez(fh, obs=obs, actions=actions, returns=returns, meta=meta)
+    if path is not None:  # the name as given (np.savez would append .npz to a name)
+        atomic_write(path, lambda fh: np.savez(fh, obs=obs, actions=actions, returns=returns, meta=meta))
     return obs, actions, returns
 
 
 def behaviour_clone(
-    model: Any, obs: np.ndarray, actions: np.ndarray, returns: np.ndarray | None = None, epochs: int = 50, seed: int = 0
+    model: Any,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    returns: np.ndarray | None = None,
+    epochs: int = 50,
+    seed: int = SB3_SEED,
 ) -> float:
     """Fit the agent's deterministic action to demonstrations (MSE); returns the final action loss.
 
@@ -174,7 +217,7 @@ def dagger(
     difficulty: int = 1,
     epochs: int = 50,
     eval_episodes: int = 20,
-    seed: int = 0,
+    seed: int = SB3_SEED,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """DAgger (Ross, Gordon and Bagnell 2011) for a behaviour-cloned agent, through the safety shield.
@@ -353,7 +396,7 @@ def train_rl(
     algo: str = "ppo",
     timesteps: int = 100_000,
     out: str | pathlib.Path = "checkpoints/ppo_hfm.zip",
-    seed: int = 0,
+    seed: int = SB3_SEED,
     n_envs: int = 4,
     eval_freq: int = 10_000,
     eval_episodes: int = 10,
@@ -381,7 +424,8 @@ def train_rl(
         Environment steps of RL training (periods of 20 ms, summed over the envs); 0: none (the
         saved agent is the clone, or DAgger's best iteration).
     out : str or pathlib.Path
-        Where to save the final agent; the best evaluated one goes to ``<out stem>_best.zip``.
+        Where to save the final agent (written atomically: a temporary file in its folder, then
+        ``os.replace``); the best evaluated one goes to ``<out stem>_best.zip`` (likewise).
     seed : int
         Seed of the agent, the envs and the demonstrations.
     n_envs : int
@@ -433,6 +477,8 @@ def train_rl(
 
     from stable_baselines3.common.env_util import make_vec_env
 
+    from training.agent_io import atomic_write
+
     _check(
         timesteps, n_envs, eval_freq, eval_episodes, bc_episodes, bc_epochs, vec, shield, intervention_penalty,
         learning_rate, net_arch, dagger_iterations, dagger_episodes,
@@ -450,7 +496,7 @@ def train_rl(
 
         eval_kwargs["end"] = "action"
     env = _train_envs(n_envs, seed, difficulty, shield, intervention_penalty, vec)
-    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=seed + 10_000, env_kwargs=eval_kwargs, wrapper_class=wrapper)
+    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=SB3_EVAL_SEED + seed, env_kwargs=eval_kwargs, wrapper_class=wrapper)
     hyper: dict[str, Any] = (
         {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
         if algo == "ppo"
@@ -471,7 +517,7 @@ def train_rl(
     t0 = time.perf_counter()
     bc_loss = None
     if bc_episodes:
-        obs, actions, returns = cached_demonstrations(demos, bc_episodes, seed + 20_000, difficulty, model.gamma)
+        obs, actions, returns = cached_demonstrations(demos, bc_episodes, SB3_BC_SEED + seed, difficulty, model.gamma)
         bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, epochs=bc_epochs, seed=seed)
     dagger_rows: list[dict[str, Any]] = []
     if dagger_iterations:
@@ -496,9 +542,10 @@ def train_rl(
     callbacks: list[Any] = [callback] + ([_progress_callback(timesteps)] if progress else [])
     if timesteps:
         model.learn(total_timesteps=timesteps, callback=callbacks)
-    model.save(out)
+    atomic_write(out, model.save)  # the name as given (SB3 would append .zip to a name without it)
     if (best_dir / "best_model.zip").exists():
-        shutil.copyfile(best_dir / "best_model.zip", best)
+        with open(best_dir / "best_model.zip", "rb") as src:
+            atomic_write(best, lambda fh: shutil.copyfileobj(src, fh))
     evaluations = []
     log = best_dir / "evaluations.npz"
     if log.exists():

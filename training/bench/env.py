@@ -18,6 +18,7 @@ import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
 from training.rollout import make_policy
+from training.seeds import BENCH_ENV_SEED
 
 
 def _single(name: str, n: int, seed: int) -> float:
@@ -123,7 +124,7 @@ def _one_at_a_time(num_envs: int, periods: int, seed: int) -> float:
 
 def bench_env(
     steps: int = 3000,
-    seed: int = 0,
+    seed: int = BENCH_ENV_SEED,
     num_envs: int = 64,
     nthread: int = 0,
     blocks: int = 5,

@@ -33,6 +33,7 @@ from planners.nlp import TrajectoryNLP
 from planners.optimal import DEFAULT_STARTS, OptimalPlanner, PlanResult
 from planners.problem import PlannerConfig, Problem
 from planners.verify import Verifier
+from training.seeds import NLP_SEED
 
 GAP_TOL = 1e-4  # relative cost gap counted as "missed the global optimum"
 
@@ -274,7 +275,7 @@ def _slsqp_section(planner: OptimalPlanner, problems: list[Problem], single: lis
 
 
 def bench_nlp(
-    n: int = 200, seed: int = 0, slsqp: bool = True, max_starts: int = 14, qpsol: str = "daqp"
+    n: int = 200, seed: int = NLP_SEED, slsqp: bool = True, max_starts: int = 14, qpsol: str = "daqp"
 ) -> dict[str, Any]:
     """Run the benchmark and print its tables; returns the figures.
 

@@ -54,6 +54,7 @@ from hfm_env.strict_json import dumps as strict_dumps
 from hfm_env.kinematics import tip_velocity
 from hfm_env.model import HFMParams, default_params
 from planners.problem import PlannerConfig, Problem
+from training.seeds import SOAK_POLICY_SEED_BASE, SOAK_SEED
 
 TARGETS = ("planner", "online", "policy", "all")
 #: share of requests with one joint of q0 exactly on a limit
@@ -72,8 +73,8 @@ T_MAX_RANGE = (0.3, 3.0)
 SHRINK = 0.8
 #: default requests per block (planner, online) and episodes per block (policy)
 DEFAULT_BLOCK = {"planner": 1000, "online": 1000, "policy": 100}
-#: policy episodes use env seeds POLICY_SEED_BASE + seed + i (training uses seeds 0-799)
-POLICY_SEED_BASE = 500_000
+#: policy episodes use env seeds POLICY_SEED_BASE + seed + i (test episodes: training.seeds.SOAK_POLICY_EPISODES)
+POLICY_SEED_BASE = SOAK_POLICY_SEED_BASE
 #: two parameter vectors C are "equal" when every entry agrees to this (absolute, or relative above 1)
 PARAMS_TOL = 1e-9
 #: cost of an episode: equal to this relative tolerance
@@ -563,7 +564,7 @@ def soak_planner(
     target: str = "planner",
     requests: int = 100_000,
     block: int = 1000,
-    seed: int = 0,
+    seed: int = SOAK_SEED,
     fresh_blocks: int = 5,
     qpsol: str | None = None,
     progress: bool = True,
@@ -853,7 +854,7 @@ def _same_episode(a: dict[str, Any], b: dict[str, Any]) -> bool:
 def soak_policy(
     episodes: int = 2000,
     block: int = 100,
-    seed: int = 0,
+    seed: int = SOAK_SEED,
     fresh_blocks: int = 5,
     qpsol: str | None = None,
     progress: bool = True,
@@ -1067,7 +1068,7 @@ def _print_policy(r: dict[str, Any]) -> None:
 def bench_soak(
     requests: int = 100_000,
     block: int | None = None,
-    seed: int = 0,
+    seed: int = SOAK_SEED,
     fresh_blocks: int = 5,
     qpsol: str | None = None,
     target: str = "planner",

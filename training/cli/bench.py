@@ -12,7 +12,18 @@ from collections.abc import Callable
 
 from planners.problem import PlannerConfig
 from training.cli.options import add_report, pick, positive
-from training.seeds import BETA_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, TIME_SEED, VALIDATION_SEED
+from training.seeds import (
+    BENCH_ENV_SEED,
+    BETA_TEST_SEED,
+    NLP_SEED,
+    REACH_TEST_SEED,
+    REPLAN_TEST_SEED,
+    SOAK_POLICY_SEED_BASE,
+    SOAK_SEED,
+    TEST_SEED,
+    TIME_SEED,
+    VALIDATION_SEED,
+)
 
 
 def _cmd_nlp(args: argparse.Namespace) -> int:
@@ -117,7 +128,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = _add(benches, "nlp", "planner speed and optimality: compiled SQP, multi-start, SLSQP peer", _cmd_nlp)
     p.add_argument("--n", type=int, default=200, help="problems drawn, every one kept (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the problems (default 0)")
+    p.add_argument("--seed", type=int, default=NLP_SEED, help=f"seed of the problems (default {NLP_SEED})")
     p.add_argument("--no-slsqp", action="store_true", help="skip the SLSQP baseline")
     _qpsol(p)
 
@@ -163,14 +174,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = _add(benches, "reach", "upper bounds on HFM-v0 success: can the arm make each reach at all?", _cmd_reach)
     p.add_argument("--episodes", type=int, default=200, help="episodes per difficulty (default 200)")
-    p.add_argument("--seed", type=int, default=600000, help="first seed (default 600000)")
+    p.add_argument(
+        "--seed", type=int, default=REACH_TEST_SEED, help=f"first seed (default {REACH_TEST_SEED}: test episodes)"
+    )
     p.add_argument(
         "--difficulties", type=int, nargs="+", choices=[0, 1, 2, 3], default=[2, 3], help="difficulties (default 2 3)"
     )
 
     p = _add(benches, "env", "HFM-v0 steps per second, random actions and the reference policy", _cmd_env)
     p.add_argument("--steps", type=int, default=3000, help="steps with random actions (reference: a fifth)")
-    p.add_argument("--seed", type=int, default=0, help="env seed (default 0)")
+    p.add_argument("--seed", type=int, default=BENCH_ENV_SEED, help=f"env seed (default {BENCH_ENV_SEED})")
     p.add_argument("--num-envs", dest="num_envs", type=int, default=64, help="arms of the vector env (default 64)")
     p.add_argument("--nthread", type=int, default=0, help="threads of the batched rollout (default 0: the caller's)")
     p.add_argument("--blocks", type=int, default=5, help="alternating blocks of vector env and bare physics (5)")
@@ -241,9 +254,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--target",
         choices=["planner", "online", "policy", "all"],
         default="planner",
-        help="OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds 500000 + --seed on), or all",
+        help=f"OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds {SOAK_POLICY_SEED_BASE} + --seed "
+        "on), or all",
     )
     p.add_argument("--episodes", type=int, default=2000, help="--target policy: episodes (default 2000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the request stream (default 0)")
+    p.add_argument("--seed", type=int, default=SOAK_SEED, help=f"seed of the request stream (default {SOAK_SEED})")
     p.add_argument("--out", default=None, help="JSON file of the results (optional)")
     _qpsol(p)

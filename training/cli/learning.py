@@ -8,6 +8,7 @@ import pathlib
 
 from hfm_env.hand import DIFFICULTIES
 from training.cli.options import pick
+from training.seeds import ENV_DEV_SEED, REGRESSOR_SEED, SB3_SEED
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
@@ -133,7 +134,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--db", required=True, help="database (.npz from hfm build-db, build-replan-db or build-beta-db)")
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
     p.add_argument("--epochs", type=int, default=3000, help="largest number of epochs (default 3000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and batches (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=REGRESSOR_SEED,
+        help=f"seed of the split, initialisation and batches (default {REGRESSOR_SEED})",
+    )
     p.add_argument("--hidden", default="128,128", help="hidden widths (default 128,128)")
     p.add_argument("--patience", type=int, default=200, help="early-stopping patience in epochs (default 200)")
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate (default 3e-3)")
@@ -178,7 +184,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=["ppo", "sac"], default="ppo")
     p.add_argument("--timesteps", type=int, default=100_000, help="RL environment steps (default 100000; 0: none)")
     p.add_argument("--out", required=True, help="agent file to write (.zip)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=int, default=SB3_SEED, help=f"seed (default {SB3_SEED})")
     p.add_argument("--n-envs", dest="n_envs", type=int, default=4, help="vectorised envs (default 4)")
     p.add_argument("--eval-freq", dest="eval_freq", type=int, default=10_000, help="steps between evaluations")
     p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=10, help="episodes per evaluation")
@@ -224,7 +230,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", choices=["reference", "random", "min-jerk", "sb3"], default="reference")
     p.add_argument("--model", help="--policy sb3: agent file from hfm train-rl (e.g. checkpoints/ppo_hfm.zip)")
     p.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=ENV_DEV_SEED,
+        help=f"first seed (default {ENV_DEV_SEED}: development episodes; the published figures use "
+        "training.seeds.ROLLOUT_TEST_SEED)",
+    )
     p.add_argument(
         "--difficulty",
         type=int,

@@ -12,14 +12,30 @@ i (one q0 against every qc) is written atomically to ``<out>.parts/`` as it
 finishes; a re-run with the same arguments skips finished rows, and the final
 file is assembled atomically. Every array but ``solve_ms`` is then identical
 to an uninterrupted run's (the solves are deterministic; their times are not).
+
+The resume machinery (shared with :mod:`training.data.replan` and :mod:`training.data.beta`):
+
+* a build holds an exclusive lock on ``<out>.lock`` (:func:`output_lock`, ``fcntl.flock``)
+  from start to end; a second build of the same output is refused at once (ValueError);
+* ``<out>.parts/meta.json``, the build's settings, is written (atomically) before any
+  result, and a resumed build must have the same ones; a ``.parts/`` folder with results but
+  without a readable settings file is refused, never adopted (:func:`open_parts`);
+* every file is written to a temporary name and renamed (``os.replace``); temporary files
+  left by a killed build are removed when it resumes;
+* the worker processes die with the build (:func:`die_with_parent`): a ``kill -9`` of the
+  build leaves no worker behind.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pathlib
 import shutil
+import signal
+import sys
+import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -34,9 +50,11 @@ from planners.database import (
     STATUS_OPTIMAL,
     Database,
     atomic_savez,
+    atomic_write_text,
     make_meta,
 )
 from planners.problem import ALPHA, BETA, T_MAX, PlannerConfig, Problem
+from training.seeds import GRID_DB_SEED
 
 #: the planner of this worker process (one per process)
 WORKER: dict[str, Any] = {}
@@ -49,6 +67,111 @@ def init_worker(config: PlannerConfig, starts: int) -> None:
         WORKER["planner"] = OptimalPlanner(config=config)
         WORKER["starts"] = starts
         WORKER["config"] = (config, starts)
+
+
+#: seconds between two looks of a worker process at its parent (the fallback of PR_SET_PDEATHSIG)
+PARENT_POLL_S = 0.5
+#: Linux prctl option: the signal the kernel sends this process when its parent dies
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """Make this (worker) process end when its parent process ends, even by ``kill -9``.
+
+    On Linux the kernel is asked to send SIGKILL at the parent's death (``prctl(PR_SET_PDEATHSIG)``
+    through ctypes); everywhere a daemon thread also checks every :data:`PARENT_POLL_S` s that the
+    parent is still this process's parent and ends the process (``os._exit``) when it is not.
+    Call it first in a pool's initializer, never in the main process.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - a libc without prctl: the thread remains
+            pass
+    if os.getppid() != parent or parent == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def init_pool_worker(config: PlannerConfig, starts: int) -> None:
+    """Initializer of a worker process of a build's pool: it dies with the build, then builds its planner."""
+    die_with_parent()
+    init_worker(config, starts)
+
+
+def worker_pool(workers: int, config: PlannerConfig, starts: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes, each with its planner, that end when the build ends (even killed)."""
+    return ProcessPoolExecutor(workers, initializer=init_pool_worker, initargs=(config, starts))
+
+
+@contextlib.contextmanager
+def output_lock(out: str | pathlib.Path) -> Iterator[pathlib.Path]:
+    """Hold an exclusive lock on ``<out>.lock`` while building ``out``.
+
+    The lock is ``fcntl.flock`` on the file: the kernel releases it when the holder ends,
+    however it ends (a stale lock file is no obstacle). The holder writes its pid into the
+    file and removes it when done; a process that locked a file meanwhile removed retries on
+    the new one, so two builds never both hold the lock. Without ``fcntl`` (Windows) the build
+    runs without the lock.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The output the build writes (``<out>.parts/`` and ``out``).
+
+    Yields
+    ------
+    pathlib.Path
+        The lock file.
+
+    Raises
+    ------
+    ValueError
+        Another process holds the lock (names the output, the lock file and the holder's pid).
+    """
+    out = pathlib.Path(out)
+    lock = out.with_name(out.name + ".lock")
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield lock
+        return
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise ValueError(
+                f"another build is writing {str(out)!r} (it holds {str(lock)!r}, pid {holder}); "
+                "wait for it to end, or give another --out"
+            ) from None
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder before us removed this file: lock the new one
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield lock
+    finally:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
 def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
@@ -95,7 +218,7 @@ def _local_map(tasks: list[Any], config: PlannerConfig, starts: int, workers: in
         init_worker(config, starts)
         yield from map(_task, tasks)
         return
-    with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(config, starts)) as pool:
+    with worker_pool(workers, config, starts) as pool:
         yield from pool.map(_task, tasks)
 
 
@@ -122,7 +245,7 @@ def build(
     out: str | pathlib.Path,
     n0: int,
     nc: int,
-    seed: int = 0,
+    seed: int = GRID_DB_SEED,
     workers: int | None = None,
     beta: float = BETA,
     alpha: float = ALPHA,
@@ -180,55 +303,89 @@ def build(
     meta = make_meta(n0, nc, seed, beta, alpha, t_max, DEFAULT_STARTS, config=cfg)
     q0 = sample_initial_configurations(n0, seed)
     qc = sample_objective_configurations(nc, seed + 1)
-    parts = open_parts(out, meta)
-    todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
-    workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
-    tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {list(EXECUTORS)}; got {executor!r}")
-    # fmt: off
-    # (progress display only; its mutants hang mutmut's forked workers, see README "Mutation testing")
-    bar = tqdm(  # pragma: no mutate
-        total=n0 * nc, initial=(n0 - len(todo)) * nc, unit="pb",  # pragma: no mutate
-        desc=f"build {n0}x{nc}", disable=not progress,  # pragma: no mutate
-    )
-    # fmt: on
-    try:
-        if executor == "ray":
-            results = _ray_map(tasks, cfg, DEFAULT_STARTS, address, max(1, int(batch)))
-        else:
-            results = _local_map(tasks, cfg, DEFAULT_STARTS, workers)
-        _drain(results, parts, bar, nc)
-    finally:
-        bar.close()
-    rows = [np.load(parts / f"row{i:05d}.npz", allow_pickle=False) for i in range(n0)]
-    stack = {k: np.stack([r[k] for r in rows]) for k in ("params", "cost", "tf", "power", "status", "solve_ms")}
-    for r in rows:
-        r.close()
-    db = Database(q0=q0, qc=qc, meta=meta, path=out, **stack)
-    db.save(out)
-    shutil.rmtree(parts)
-    return db
+    with output_lock(out):
+        parts = open_parts(out, meta)
+        todo = [i for i in range(n0) if not (parts / f"row{i:05d}.npz").exists()]
+        workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+        tasks = [(i, q0[i], qc, beta, alpha, t_max) for i in todo]
+        # fmt: off
+        # (progress display only; its mutants hang mutmut's forked workers, see README "Mutation testing")
+        bar = tqdm(  # pragma: no mutate
+            total=n0 * nc, initial=(n0 - len(todo)) * nc, unit="pb",  # pragma: no mutate
+            desc=f"build {n0}x{nc}", disable=not progress,  # pragma: no mutate
+        )
+        # fmt: on
+        try:
+            if executor == "ray":
+                results = _ray_map(tasks, cfg, DEFAULT_STARTS, address, max(1, int(batch)))
+            else:
+                results = _local_map(tasks, cfg, DEFAULT_STARTS, workers)
+            _drain(results, parts, bar, nc)
+        finally:
+            bar.close()
+        rows = [np.load(parts / f"row{i:05d}.npz", allow_pickle=False) for i in range(n0)]
+        stack = {k: np.stack([r[k] for r in rows]) for k in ("params", "cost", "tf", "power", "status", "solve_ms")}
+        for r in rows:
+            r.close()
+        db = Database(q0=q0, qc=qc, meta=meta, path=out, **stack)
+        db.save(out)
+        shutil.rmtree(parts)
+        return db
 
 
 def open_parts(out: pathlib.Path, meta: dict[str, Any]) -> pathlib.Path:
-    """The folder ``<out>.parts/`` of a resumable build, created or reused.
+    """The folder ``<out>.parts/`` of a resumable build, created or reused (call it under :func:`output_lock`).
 
-    A new folder records ``meta``; an existing one must hold the same, else the build
-    would mix results of other settings (ValueError naming the differences).
+    A new (or empty) folder first records ``meta`` in ``meta.json``, atomically, before any
+    result is written; an existing one must hold the same settings, else the build would mix
+    results of other settings. Temporary files of a killed build are removed.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The build's output.
+    meta : dict
+        The settings that identify its results.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        The folder holds results of other settings (naming the differences), results without
+        a settings file (a crashed or older build), or an unreadable settings file.
     """
     parts = out.with_name(out.name + ".parts")
     parts.mkdir(parents=True, exist_ok=True)
+    for tmp in parts.glob("*.tmp"):  # a write a killed build left unfinished (never renamed into place)
+        tmp.unlink(missing_ok=True)
     meta_file = parts / "meta.json"
     if meta_file.exists():
-        old = json.loads(meta_file.read_text())
+        try:
+            old = json.loads(meta_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ValueError(
+                f"{str(parts)!r} holds an unfinished build whose settings file {str(meta_file)!r} is unreadable "
+                f"({exc}); remove the folder to start again"
+            ) from exc
         if old != meta:
             raise ValueError(
                 f"{str(parts)!r} holds an unfinished build with other settings ({settings_diff(old, meta)}); "
                 "remove it or use the same arguments"
             )
-    else:
-        meta_file.write_text(strict_json.dumps(meta, sort_keys=True))
+        return parts
+    found = sorted(p.name for p in parts.iterdir())
+    if found:
+        raise ValueError(
+            f"{str(parts)!r} holds {len(found)} result file(s) (e.g. {found[0]!r}) but no settings file meta.json "
+            "(left by a crashed or older build), so they cannot be checked against this build's settings; "
+            "remove the folder to start again"
+        )
+    atomic_write_text(meta_file, strict_json.dumps(meta, sort_keys=True))
     return parts
 
 

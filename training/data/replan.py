@@ -37,7 +37,6 @@ import pathlib
 import shutil
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -46,8 +45,8 @@ from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
 from planners.problem import ALPHA, BETA, PlannerConfig, Problem
-from training.data.grid import WORKER, init_worker, open_parts
-from training.seeds import REPLAN_BETA_DB_SEED
+from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
+from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
 #: requests per resumable chunk
 CHUNK = 64
@@ -55,7 +54,7 @@ CHUNK = 64
 
 def sample_requests(
     episodes: int,
-    seed: int = 0,
+    seed: int = REPLAN_DB_EPISODES.start,
     stride: int = 4,
     difficulty: int = 1,
     beta: float = BETA,
@@ -168,7 +167,7 @@ def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, d
 def build(
     out: str | pathlib.Path,
     episodes: int = 300,
-    seed: int = 0,
+    seed: int = REPLAN_DB_EPISODES.start,
     stride: int = 4,
     difficulty: int = 1,
     workers: int | None = None,
@@ -270,7 +269,9 @@ def solve_requests(
     A re-run with the same ``meta`` skips the finished chunks (the solves are
     deterministic: every array but ``solve_ms`` is then an uninterrupted run's); another
     ``meta`` is refused (:func:`training.data.grid.open_parts`). At the end the database
-    is written atomically to ``out`` and ``<out>.parts/`` is removed.
+    is written atomically to ``out`` and ``<out>.parts/`` is removed. The build holds the
+    lock on ``<out>.lock`` throughout (:func:`training.data.grid.output_lock`: a second
+    build of ``out`` is refused) and its workers die with it (:func:`training.data.grid.worker_pool`).
 
     Parameters
     ----------
@@ -297,48 +298,55 @@ def solve_requests(
     Returns
     -------
     ReplanDatabase
+
+    Raises
+    ------
+    ValueError
+        Another build holds ``out``'s lock, or ``<out>.parts/`` holds results of other (or
+        unknown) settings.
     """
     from tqdm import tqdm
 
     from planners.optimal import DEFAULT_STARTS
 
     out = pathlib.Path(out)
-    parts = open_parts(out, meta)
-    req_file = parts / "requests.npz"
-    if req_file.exists():
-        with np.load(req_file, allow_pickle=False) as f:
-            req = {k: f[k] for k in f.files}
-    else:
-        req = sample()
-        atomic_savez(req_file, **req)
-    n = len(req["t_max"])
-    chunks = [(k, slice(k * CHUNK, min(n, (k + 1) * CHUNK))) for k in range((n + CHUNK - 1) // CHUNK)]
-    todo = [
-        (k, {a: v[sl] for a, v in req.items()}, alpha) for k, sl in chunks if not (parts / f"c{k:05d}.npz").exists()
-    ]
-    workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
-    done = n - sum(len(t[1]["t_max"]) for t in todo)
-    bar = tqdm(total=n, initial=done, desc=f"{desc} ({n} requests)", unit="pb", disable=not progress)
-    try:
-        if workers == 1:
-            init_worker(config, DEFAULT_STARTS)
-            results: Any = map(_solve_chunk, todo)
-            for k, part in results:
-                atomic_savez(parts / f"c{k:05d}.npz", **part)
-                bar.update(len(part["tf"]))
+    with output_lock(out):
+        parts = open_parts(out, meta)
+        req_file = parts / "requests.npz"
+        if req_file.exists():
+            with np.load(req_file, allow_pickle=False) as f:
+                req = {k: f[k] for k in f.files}
         else:
-            with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(config, DEFAULT_STARTS)) as pool:
-                for k, part in pool.map(_solve_chunk, todo):
+            req = sample()
+            atomic_savez(req_file, **req)
+        n = len(req["t_max"])
+        chunks = [(k, slice(k * CHUNK, min(n, (k + 1) * CHUNK))) for k in range((n + CHUNK - 1) // CHUNK)]
+        todo = [
+            (k, {a: v[sl] for a, v in req.items()}, alpha) for k, sl in chunks if not (parts / f"c{k:05d}.npz").exists()
+        ]
+        workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+        done = n - sum(len(t[1]["t_max"]) for t in todo)
+        bar = tqdm(total=n, initial=done, desc=f"{desc} ({n} requests)", unit="pb", disable=not progress)
+        try:
+            if workers == 1:
+                init_worker(config, DEFAULT_STARTS)
+                results: Any = map(_solve_chunk, todo)
+                for k, part in results:
                     atomic_savez(parts / f"c{k:05d}.npz", **part)
                     bar.update(len(part["tf"]))
-    finally:
-        bar.close()
-    pieces = []
-    for k, _ in chunks:
-        with np.load(parts / f"c{k:05d}.npz", allow_pickle=False) as f:
-            pieces.append({a: f[a] for a in f.files})
-    solved = {a: np.concatenate([p[a] for p in pieces]) for a in ("params", "cost", "tf", "status", "solve_ms")}
-    db = ReplanDatabase(**req, **solved, meta=meta, path=out)
-    db.save(out)
-    shutil.rmtree(parts)
-    return db
+            else:
+                with worker_pool(workers, config, DEFAULT_STARTS) as pool:
+                    for k, part in pool.map(_solve_chunk, todo):
+                        atomic_savez(parts / f"c{k:05d}.npz", **part)
+                        bar.update(len(part["tf"]))
+        finally:
+            bar.close()
+        pieces = []
+        for k, _ in chunks:
+            with np.load(parts / f"c{k:05d}.npz", allow_pickle=False) as f:
+                pieces.append({a: f[a] for a in f.files})
+        solved = {a: np.concatenate([p[a] for p in pieces]) for a in ("params", "cost", "tf", "status", "solve_ms")}
+        db = ReplanDatabase(**req, **solved, meta=meta, path=out)
+        db.save(out)
+        shutil.rmtree(parts)
+        return db
