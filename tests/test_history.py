@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from training.cli.planning import _request
+from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem
 
@@ -36,15 +37,74 @@ def _same(a, b) -> bool:
     return a.params is None or float(np.max(np.abs(a.params - b.params))) <= 1e-9
 
 
-def test_the_poison_sequence_still_trips_the_stateful_qpoases_solver():
-    """Guards the regression test below: with qpOASES the 8 requests break the instance.
-    (If an upgrade of casadi fixes its qpOASES state, this test says so.)"""
-    fresh = OptimalPlanner(config=PlannerConfig(qpsol="qpoases")).solve(PROBE)
-    assert fresh.feasible
+def _runs(planner: OptimalPlanner, pbs: list[Problem]) -> list[tuple[tuple, dict, RawSolution]]:
+    """Every SQP run (its arguments, copied, and its result) of ``planner`` solving ``pbs`` in order."""
+    runs, solve = [], planner.nlp.solve
+
+    def recording(*args, **kwargs):
+        raw = solve(*args, **kwargs)
+        copy = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        runs.append((copy, {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in kwargs.items()}, raw))
+        return raw
+
+    planner.nlp.solve = recording
+    try:
+        for pb in pbs:
+            planner.solve(pb)
+    finally:
+        del planner.nlp.solve  # the class's method again
+    return runs
+
+
+def _same_run(a: RawSolution, b: RawSolution) -> bool:
+    """Same SQP outcome: status, success and (when solved) the solution to 1e-9."""
+    if (a.status, a.success) != (b.status, b.success):
+        return False
+    return not a.success or float(np.max(np.abs(a.z - b.z))) <= 1e-9
+
+
+def _history_dependent(planner: OptimalPlanner, pbs: list[Problem]) -> list[tuple[int, tuple, dict, RawSolution]]:
+    """The SQP runs of ``planner`` solving ``pbs`` in order whose result differs from the same run by a
+    fresh instance (:meth:`OptimalPlanner.reset` before each): (index, args, kwargs, fresh result)."""
+    runs = _runs(planner, pbs)
+    fresh = OptimalPlanner(config=planner.config)
+    out = []
+    for i, (args, kwargs, raw) in enumerate(runs):
+        fresh.reset()  # a new solver instance: no memory
+        again = fresh.nlp.solve(*args, **kwargs)
+        if not _same_run(raw, again):
+            out.append((i, args, kwargs, again))
+    return out
+
+
+def test_the_poison_sequence_changes_what_the_stateful_qpoases_solver_answers():
+    """Guards the regression tests below: their comparison (each run after the others against the same
+    run by a fresh instance) does see a stateful QP solver's memory. With qpOASES, SQP runs of the 8
+    requests give other answers after the runs before them than a fresh instance gives (9 of 36 on the
+    machine this test was written on, e.g. Non_Regular_Sensitivities after 14 iterations against
+    Maximum_Iterations_Exceeded after 60). Which runs differ, and whether the README's request then
+    fails (as it did where the sequence was found), depends on the machine's last bits; the search goes
+    on over 40 requests of the soak sequence, and skips, saying so, only when no run differs (e.g. a
+    casadi whose qpOASES forgets between calls). ``reset`` then drops that memory: the history's own
+    instance, reset, gives each differing run the fresh answer."""
+    from training.bench.soak import soak_requests
+
     planner = OptimalPlanner(config=PlannerConfig(qpsol="qpoases"))
-    for pb in _requests():
-        planner.solve(pb)
-    assert not planner.solve(PROBE).feasible
+    found = _history_dependent(planner, [*_requests(), PROBE])
+    if not found:
+        planner = OptimalPlanner(config=PlannerConfig(qpsol="qpoases"))
+        found = _history_dependent(planner, [*_requests(), PROBE, *soak_requests(40)])
+    if not found:
+        pytest.skip("qpOASES gave every SQP run of the poison and soak requests a fresh instance's answer here")
+    for _, args, kwargs, fresh in found:
+        planner.reset()
+        assert _same_run(planner.nlp.solve(*args, **kwargs), fresh)
+
+
+def test_after_the_poison_sequence_each_default_run_answers_as_a_fresh_one():
+    """The same comparison with the default QP solver (DAQP, no state): every SQP run of the poison
+    sequence and the README's request gives what a fresh instance gives, to the last bit's tolerance."""
+    assert _history_dependent(OptimalPlanner(), [*_requests(), PROBE]) == []
 
 
 def test_after_the_poison_sequence_the_default_planner_answers_as_a_fresh_one():

@@ -10,6 +10,32 @@ import planners
 from planners.optimal import OptimalPlanner
 
 
+#: the stages that answer a period (one of them per period; :meth:`ReferencePolicy._first_answer`)
+ANSWERS = {"refine", "refine-late", "fallback-global", "continue"} | {
+    f"{p}-{v}" for p in ("fallback", "invalid-state") for v in ("verified", "unverified")
+}
+#: the action-range repairs, counted besides the answering stage (:meth:`ReferencePolicy._within_action`)
+REPAIRS = {"stretched", "not-representable", "clipped-verified"}
+#: the violation counts every env step reports (at least these; all 0 on a safe episode)
+SAFETY = {"v_ee", "torque", "joint_limit", "prohibited"}
+
+
+def _check_paths(paths: dict, periods: int) -> None:
+    """Properties of an episode's stage counts that hold on any machine: one answering stage per
+    period, never an unverified one, the warm-started refinement answering most periods and the global
+    solve few. (Which periods need a repair or the global solve can change with the last bit of a
+    result, e.g. a tf of 3 s + 1 ulp that the action cannot carry, so no count is pinned.)"""
+    assert set(paths) <= ANSWERS | REPAIRS, paths
+    assert sum(v for k, v in paths.items() if k in ANSWERS) == periods, (paths, periods)
+    assert not any(k.endswith("-unverified") for k in paths), paths
+    assert paths.get("refine", 0) >= 0.6 * periods, paths  # measured: 86 % on seeds 1 and 200014
+    assert paths.get("fallback-global", 0) <= 0.25 * periods, paths  # measured: 3-12 %
+
+
+def _check_safe(totals: dict) -> None:
+    assert SAFETY <= set(totals) and not any(totals.values()), totals
+
+
 def test_reference_policy_succeeds_on_an_easy_seed():
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
     policy = planners.ReferencePolicy(env, planner=OptimalPlanner())  # a fresh solver: reproducible
@@ -25,35 +51,28 @@ def test_reference_policy_succeeds_on_an_easy_seed():
             totals[k] = totals.get(k, 0) + v
     assert terminated and not truncated and info["is_success"], info
     assert info["contact_error"] < 0.01
-    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}, totals
-    assert periods == 107 and len(policy.latencies) == periods
+    _check_safe(totals)
+    assert len(policy.latencies) == periods
     assert np.median(policy.latencies) < 50.0
-    # the stages of this seed's episode (every executed plan verified; golden counts of this seed)
-    assert policy.paths == {
-        "refine": 92,
-        "stretched": 9,
-        "not-representable": 31,
-        "fallback-global": 13,
-        "refine-late": 2,
-        "clipped-verified": 1,
-    }, policy.paths
+    _check_paths(policy.paths, periods)
     env.close()
 
 
-def _episode(difficulty: int, seed: int) -> tuple[dict, dict, dict]:
+def _episode(difficulty: int, seed: int) -> tuple[dict, dict, dict, int]:
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
     policy = planners.ReferencePolicy(env, planner=OptimalPlanner())
     obs, _ = env.reset(seed=seed)
     totals = {}
-    done = False
+    done, periods = False, 0
     while not done:
         action, _ = policy.predict(obs, deterministic=True)
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
+        periods += 1
         for k, v in info["violations"].items():
             totals[k] = totals.get(k, 0) + v
     env.close()
-    return info, totals, policy.paths
+    return info, totals, policy.paths, periods
 
 
 def test_seed_200014_stays_out_of_sp():
@@ -62,11 +81,10 @@ def test_seed_200014_stays_out_of_sp():
     1 mm and the env counted from 1 cm: once the button touched the plane (d = +0.002 mm) the
     constraint was dropped and the next plans went 12 mm into SP. Now the three share
     ``PanelArea.in_prohibited`` (1 mm)."""
-    info, totals, paths = _episode(1, 200014)
+    info, totals, paths, periods = _episode(1, 200014)
     assert info["is_success"]
-    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}, totals
-    assert not any("unverified" in p for p in paths), paths
-    assert paths == {"refine": 125, "not-representable": 12, "fallback-global": 4, "stretched": 16}, paths
+    _check_safe(totals)
+    _check_paths(paths, periods)
 
 
 def test_env_and_planner_share_one_definition_of_sp():

@@ -562,10 +562,24 @@ def _settled_obs(policy):
 
 
 def test_settled_late_request_keeps_least_power():
+    """Settled, the deadline refinement fails: the late request is the least-power one (beta 0,
+    tf up to 3 s), and what is executed is verified against it. Its refinement answers, or, when
+    the action cannot carry that plan (its tf meets the 3 s bound to the SQP's tolerance: 3 s + 1 ulp
+    on some machines), the global solve of the same least-power request does."""
     _, policy = _policy(fail=lambda kind, pb: kind == "refine" and pb.t_max < 3.0)
-    policy.predict(_settled_obs(policy))
-    assert policy._settled and policy.paths == {"refine-late": 1}
-    assert policy.planner.calls == [("refine", 0.3, 0.0, "full"), ("refine", 3.0, 0.0, "full")]
+    action, _ = policy.predict(_settled_obs(policy))
+    assert policy._settled
+    assert policy.planner.calls[:2] == [("refine", 0.3, 0.0, "full"), ("refine", 3.0, 0.0, "full")]
+    assert all(beta == 0.0 for _, _, beta, _ in policy.planner.calls + policy.rescue.calls)
+    repairs = ("stretched", "not-representable", "clipped-verified")
+    answered = {k: v for k, v in policy.paths.items() if k not in repairs}
+    if answered == {"fallback-global": 1}:  # the late plan was not representable: the same request, solved
+        assert "not-representable" in policy.paths
+        assert policy.rescue.calls == [("solve", 3.0, 0.0, reference.RESCUE_STARTS)]
+    else:
+        assert answered == {"refine-late": 1} and policy.rescue.calls == []
+    late = policy.last_problem.replace(t_max=3.0)
+    assert late.beta == 0.0 and _verified(policy, late, _c(policy, action))
 
 
 def test_settled_global_fallback_is_not_repeated():

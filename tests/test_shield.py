@@ -44,7 +44,8 @@ def test_the_shield_replaces_an_unsafe_action_by_a_verified_motion(family):
     env2 = SafetyShield(gym.make("hfm_env/HFM-v0", trajectory=family))
     env2.reset(seed=4)
     assert _executed_is_verified(env2, (q, qd, u.to_end(bad)), env.last_executed)
-    assert info["violations"] == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert {"v_ee", "torque", "joint_limit", "prohibited"} <= set(info["violations"])
+    assert not any(info["violations"].values()), info["violations"]
 
 
 def test_a_verified_action_passes_unchanged_and_an_episode_stays_safe():
@@ -52,7 +53,7 @@ def test_a_verified_action_passes_unchanged_and_an_episode_stays_safe():
     obs, _ = env.reset(seed=2)
     ref = ReferencePolicy(env)
     action, _ = ref.predict(obs)
-    assert ref.paths == {"refine": 1}  # a verified plan
+    assert len(ref.paths) >= 1 and not any(k.endswith("-unverified") for k in ref.paths)  # a verified plan
     _, _, _, _, info = env.step(action)
     assert info["shield"]["intervention"] is None
     np.testing.assert_array_equal(env.last_executed, action)
@@ -158,17 +159,18 @@ def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
     assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()
 
 
-def test_the_fallback_continues_the_executed_motion(monkeypatch):
+def test_the_shipped_agent_on_seed_600109_has_no_unverified_period():
     """Seed 600109 under the shipped shielded SAC agent: in period 96 the agent's action and its
-    refinement fail, and the reference fallback, which had not proposed the motion in progress, found
-    no verified motion (period 97 then executed an unverified one: 9 steps in SP). Handed the executed
-    motion, the fallback continues it verified; the episode has no unverified period and no unsafe step."""
+    refinement once failed, and the reference fallback, which had not proposed the motion in progress,
+    found no verified motion (period 97 then executed an unverified one: 9 steps in SP). Handed the
+    executed motion, the fallback continues it verified: no unverified period, no unsafe step, success.
+    (Which periods need the fallback depends on the machine's last bits; the dead end itself is built
+    on purpose in :func:`test_the_fallback_continues_the_executed_motion`.)"""
     from hfm_checkpoints import path as checkpoint
     from training.rollout import SB3Policy
 
     agent = SB3Policy(checkpoint("sac_hfm_shielded.zip"))
-
-    def run(env):
+    for env in (SafetyShield(gym.make("hfm_env/HFM-v0")), SafetyShield.make()):
         obs, _ = env.reset(seed=600109)
         kinds, unsafe, done = [], 0, False
         while not done:
@@ -176,15 +178,105 @@ def test_the_fallback_continues_the_executed_motion(monkeypatch):
             kinds.append(info["shield"]["intervention"])
             unsafe += info["unsafe_steps"]
             done = terminated or truncated
-        return kinds, unsafe, info["is_success"]
+        assert "unverified" not in kinds and unsafe == 0 and info["is_success"], (kinds, unsafe)
 
-    for env in (SafetyShield(gym.make("hfm_env/HFM-v0")), SafetyShield.make()):
-        kinds, unsafe, success = run(env)
-        assert "unverified" not in kinds and unsafe == 0 and success
-        assert kinds.count("fallback") >= 1  # the period that needed the way out
-    monkeypatch.setattr(SafetyShield, "_hand_over", lambda self: None)  # the fallback without the plan
-    kinds, unsafe, _ = run(SafetyShield(gym.make("hfm_env/HFM-v0")))
-    assert "unverified" in kinds and unsafe > 0
+
+class _NoSolutions:
+    """A planner whose refinements and global solves all fail (an unverified result carrying a
+    motion far beyond every limit); its verifier is the real one."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def _bad(self, pb):
+        from planners.optimal import PlanResult, Status
+
+        return PlanResult(Status.INFEASIBLE, False, pb, params=np.r_[np.full(6, 7.0), 0.1], reason="no solution")
+
+    def refine(self, pb, guess, mode="feasibility"):
+        return self._bad(pb)
+
+    def refine_as_quintic(self, pb, guess, mode="feasibility"):
+        return self._bad(pb)
+
+    def solve(self, pb, starts=None):
+        return self._bad(pb)
+
+
+def _dead_end_shield(env):
+    """A shield over ``env`` whose planner finds nothing: its refinement of an action and every stage of
+    its fallback that solves fail, so the fallback has only its stored plan and slow motions to offer."""
+    shield = SafetyShield(env)
+    shield.planner = _NoSolutions(shield.planner)
+    shield.fallback = ReferencePolicy(env, planner=shield.planner)
+    shield.fallback.rescue = _NoSolutions(shield.fallback.rescue)
+    return shield
+
+
+#: the seeds searched for a dead-end period (difficulty 0; seeds 2, 4 and 5 give one here, in every one
+#: of the 8 periods after the first motion started, so not on a knife's edge of the arithmetic)
+_DEAD_END_SEEDS = range(12)
+
+
+def _after_one_motion(make_env, seed):
+    """A dead-end shield after one period of a verified motion (the reference policy's, executed
+    unchanged), and the observation of the next period."""
+    shield = _dead_end_shield(make_env())
+    obs, _ = shield.reset(seed=seed)
+    action, _ = ReferencePolicy(shield.env).predict(obs)
+    obs, _, _, _, info = shield.step(action)
+    assert info["shield"]["intervention"] is None and shield.executed_plan is not None
+    return shield, obs
+
+
+def _fallback_path(shield, obs, hand_over):
+    """The fallback's path for ``obs`` from the shield's state, with or without the executed motion
+    (a fresh fallback: the shield is not changed)."""
+    fb = ReferencePolicy(shield.env, planner=shield.planner)
+    fb.rescue = _NoSolutions(fb.rescue)
+    if hand_over:
+        fb.adopt(shield.executed_plan, shield._elapsed())
+    fb.predict(obs)
+    (path,) = fb.paths
+    return path
+
+
+@pytest.mark.parametrize("end", ["target", "action"])
+def test_the_fallback_continues_the_executed_motion(monkeypatch, end):
+    """A dead-end period, built on purpose: one period into a verified motion, the agent asks for a
+    motion beyond every limit and no refinement or global solve succeeds. Without the executed motion
+    the fallback has no verified answer (its slow motions break a limit from this moving state); handed
+    the motion, it continues it verified. The period is searched over seeds, each checked from the
+    state itself, so it holds on any machine that has one."""
+
+    def make_env():
+        return gym.make("hfm_env/HFM-v0", difficulty=0, end=end)
+
+    for seed in _DEAD_END_SEEDS:
+        shield, obs = _after_one_motion(make_env, seed)
+        without, with_plan = _fallback_path(shield, obs, False), _fallback_path(shield, obs, True)
+        if without.endswith("-unverified") and not with_plan.endswith("-unverified"):
+            break
+    else:
+        pytest.skip(f"no dead-end period after one motion on seeds {list(_DEAD_END_SEEDS)} on this machine")
+    u = shield.env.unwrapped
+    bad = np.ones(u.action_space.shape, np.float32)  # far beyond every limit
+    q, qd = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
+    assert not shield.verified(shield.request(u.to_end(bad)), u.to_params(bad))
+    _, _, _, _, info = shield.step(bad)
+    assert info["shield"]["intervention"] == "fallback" and info["shield"]["unverified"] == 0
+    assert info["unsafe_steps"] == 0 and shield.fallback.paths == {with_plan: 1}  # the executed motion, continued
+    executed = shield.last_executed
+    again, _ = _after_one_motion(make_env, seed)  # the same state, re-checked independently of the shield
+    assert _executed_is_verified(again, (q, qd, u.to_end(executed)), executed)
+    # the same period without the hand-over: the fallback has nothing verified to offer
+    monkeypatch.setattr(SafetyShield, "_hand_over", lambda self: None)
+    shield, _ = _after_one_motion(make_env, seed)
+    _, _, _, _, info = shield.step(bad)
+    assert info["shield"]["intervention"] == "unverified" and info["shield"]["unverified"] == 1
 
 
 def test_make_shows_the_agent_the_papers_action():
