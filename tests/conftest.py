@@ -53,6 +53,34 @@ def planner():
     return default_planner()
 
 
+#: the reference policy's stages that answer a period (one per period; ``ReferencePolicy._first_answer``)
+STAGE_ANSWERS = {"refine", "refine-late", "fallback-global", "continue"} | {
+    f"{p}-{v}" for p in ("fallback", "invalid-state") for v in ("verified", "unverified")
+}
+#: its action-range repairs, counted besides the answering stage (``ReferencePolicy._within_action``)
+STAGE_REPAIRS = {"stretched", "not-representable", "clipped-verified"}
+
+
+def _check_stage_paths(paths: dict, periods: int) -> None:
+    """Properties of an episode's stage counts (``ReferencePolicy.paths``) that hold on any machine:
+    only known names, one answering stage per period, never an unverified one, the warm-started
+    refinement answering most periods (>= 60 %; measured 86 % on the seeds tested) and the global
+    solve few (<= 25 %; measured 1-12 %). Which periods need a repair, the late request or the global
+    solve can change with the last bit of a result (a tf of 3 s + 1 ulp, which the action cannot
+    carry), so no count is pinned."""
+    assert set(paths) <= STAGE_ANSWERS | STAGE_REPAIRS, paths
+    assert sum(v for k, v in paths.items() if k in STAGE_ANSWERS) == periods, (paths, periods)
+    assert not any(k.endswith("-unverified") for k in paths), paths
+    assert paths.get("refine", 0) >= 0.6 * periods, (paths, periods)
+    assert paths.get("fallback-global", 0) <= 0.25 * periods, (paths, periods)
+
+
+@pytest.fixture()
+def check_stage_paths():
+    """:func:`_check_stage_paths`, the properties of an episode's ``ReferencePolicy.paths``."""
+    return _check_stage_paths
+
+
 @pytest.fixture(scope="session")
 def table5_case():
     from training.experiments.table5 import Q0, QC

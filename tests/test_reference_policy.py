@@ -10,33 +10,15 @@ import planners
 from planners.optimal import OptimalPlanner
 
 
-#: the stages that answer a period (one of them per period; :meth:`ReferencePolicy._first_answer`)
-ANSWERS = {"refine", "refine-late", "fallback-global", "continue"} | {
-    f"{p}-{v}" for p in ("fallback", "invalid-state") for v in ("verified", "unverified")
-}
-#: the action-range repairs, counted besides the answering stage (:meth:`ReferencePolicy._within_action`)
-REPAIRS = {"stretched", "not-representable", "clipped-verified"}
 #: the violation counts every env step reports (at least these; all 0 on a safe episode)
 SAFETY = {"v_ee", "torque", "joint_limit", "prohibited"}
-
-
-def _check_paths(paths: dict, periods: int) -> None:
-    """Properties of an episode's stage counts that hold on any machine: one answering stage per
-    period, never an unverified one, the warm-started refinement answering most periods and the global
-    solve few. (Which periods need a repair or the global solve can change with the last bit of a
-    result, e.g. a tf of 3 s + 1 ulp that the action cannot carry, so no count is pinned.)"""
-    assert set(paths) <= ANSWERS | REPAIRS, paths
-    assert sum(v for k, v in paths.items() if k in ANSWERS) == periods, (paths, periods)
-    assert not any(k.endswith("-unverified") for k in paths), paths
-    assert paths.get("refine", 0) >= 0.6 * periods, paths  # measured: 86 % on seeds 1 and 200014
-    assert paths.get("fallback-global", 0) <= 0.25 * periods, paths  # measured: 3-12 %
 
 
 def _check_safe(totals: dict) -> None:
     assert SAFETY <= set(totals) and not any(totals.values()), totals
 
 
-def test_reference_policy_succeeds_on_an_easy_seed():
+def test_reference_policy_succeeds_on_an_easy_seed(check_stage_paths):
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
     policy = planners.ReferencePolicy(env, planner=OptimalPlanner())  # a fresh solver: reproducible
     obs, _ = env.reset(seed=1)
@@ -54,7 +36,7 @@ def test_reference_policy_succeeds_on_an_easy_seed():
     _check_safe(totals)
     assert len(policy.latencies) == periods
     assert np.median(policy.latencies) < 50.0
-    _check_paths(policy.paths, periods)
+    check_stage_paths(policy.paths, periods)
     env.close()
 
 
@@ -75,7 +57,7 @@ def _episode(difficulty: int, seed: int) -> tuple[dict, dict, dict, int]:
     return info, totals, policy.paths, periods
 
 
-def test_seed_200014_stays_out_of_sp():
+def test_seed_200014_stays_out_of_sp(check_stage_paths):
     """Issue 10: every executed plan was verified, yet the button spent 117 simulation steps
     in SP. The policy tested "d <= 0" to keep the keep-out constraint on, the verifier allowed
     1 mm and the env counted from 1 cm: once the button touched the plane (d = +0.002 mm) the
@@ -84,7 +66,7 @@ def test_seed_200014_stays_out_of_sp():
     info, totals, paths, periods = _episode(1, 200014)
     assert info["is_success"]
     _check_safe(totals)
-    _check_paths(paths, periods)
+    check_stage_paths(paths, periods)
 
 
 def test_env_and_planner_share_one_definition_of_sp():
