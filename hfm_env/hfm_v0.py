@@ -13,7 +13,8 @@ from gymnasium import spaces, utils
 
 from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach, tracker_time_scale
 from hfm_env.kinematics import inverse_kinematics
-from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params
+from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params, env_model
+from hfm_env.model import hand_model as model_hand_model
 from hfm_env.period import (
     KINDS,
     PeriodGrid,
@@ -56,13 +57,9 @@ OBS_DIM = max(sl.stop for sl, _ in OBS_LAYOUT.values())
 
 
 def hand_model(scene: str = str(SCENE_XML)) -> mujoco.MjModel:
-    """The scene with the user's hand added as a mocap sphere (visual only)."""
-    spec = mujoco.MjSpec.from_file(scene)
-    body = spec.worldbody.add_body(name="hand", mocap=True, pos=[0.8, 0.0, 1.0])
-    body.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.04, 0, 0], rgba=[0.95, 0.75, 0.6, 1], contype=0, conaffinity=0
-    )
-    return spec.compile()
+    """The scene with the user's hand added as a mocap sphere (visual only): a fresh copy of a compile
+    cached per process (:func:`hfm_env.model.hand_model`)."""
+    return model_hand_model(scene)
 
 
 class HFMEnv(gym.Env, utils.EzPickle):
@@ -154,6 +151,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     | ``width``, ``height`` | 480, 480 | rgb_array size |
     | ``trajectory`` | ``"quintic"`` | the action's family: ``"quintic"`` (the table above) or ``"spline"`` |
     | ``end`` | ``"target"`` | where the motion ends: ``"target"``, IK(pc); ``"action"``, three more action numbers |
+    | ``shared_model`` | None | keyword only: another HFM-v0's ``model`` (same ``timestep``) to use, not a copy |
 
     With ``trajectory="spline"`` the action is ``Box(-1, 1, (16,))``: the 5 free control
     points of each joint's quintic B-spline (:class:`hfm_env.trajectory.QuinticSpline`, 4
@@ -189,6 +187,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
         height: int = 480,
         trajectory: str = "quintic",
         end: str = "target",
+        *,
+        shared_model: mujoco.MjModel | None = None,
     ) -> None:
         utils.EzPickle.__init__(
             self,
@@ -226,25 +226,18 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.period)}
 
-        self.model = hand_model()
-        self.model.opt.timestep = timestep
-        # semi-implicit Euler, not the MJCF's implicitfast: the tracking controller (inverse-dynamics
-        # feed-forward plus PD in the actuators' affine bias) then gets the acceleration its feed-forward
-        # asks for. implicitfast treats the velocity gain implicitly, (M + h Kd) qdd = force, and gave
-        # 1 / (1 + h KD) = 89 % of it: the arm lagged a hard-braking verified plan by 0.02 rad/s per
-        # period, enough to leave no verified plan one period later (0.0005 rad/s with Euler)
-        self.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+        # semi-implicit Euler and affine motors, PD gains set each period, saturating in force (env_model)
+        if shared_model is None:
+            self.model = env_model(timestep)
+        elif not (isinstance(shared_model, mujoco.MjModel) and shared_model.opt.timestep == timestep):
+            raise ValueError(f"shared_model must be an HFM-v0 model with timestep {timestep} s; got {shared_model!r}")
+        else:
+            self.model = shared_model
         self.data = mujoco.MjData(self.model)
         self._site = self.model.site(TIP_SITE).id
         self._mocap = int(self.model.body("hand").mocapid[0])
         self._vel_adr = int(self.model.sensor("button_linvel").adr[0])
         self._pos_adr = int(self.model.sensor("button_pos").adr[0])
-        # affine actuators (PD gains set each period), saturating in force rather than in ctrl
-        tau_max = default_params().tau_max
-        self.model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
-        self.model.actuator_ctrllimited[:] = 0
-        self.model.actuator_forcelimited[:] = 1
-        self.model.actuator_forcerange[:] = np.stack([-tau_max, tau_max], axis=1)
         self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(self.model, self._state_spec)

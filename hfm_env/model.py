@@ -10,6 +10,7 @@ the robot. Kinematics (:mod:`hfm_env.kinematics`), casadi dynamics
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import json
@@ -50,6 +51,144 @@ def load_model(path: str | pathlib.Path = SCENE_XML) -> mujoco.MjModel:
     mujoco.MjModel
     """
     return mujoco.MjModel.from_xml_path(str(path))
+
+
+def hand_spec(scene: str | pathlib.Path = SCENE_XML) -> mujoco.MjSpec:
+    """The scene's spec with the user's hand added as a mocap sphere ``hand`` (visual only).
+
+    Parameters
+    ----------
+    scene : str or pathlib.Path
+        Scene MJCF; default: the HFM scene.
+
+    Returns
+    -------
+    mujoco.MjSpec
+    """
+    spec = mujoco.MjSpec.from_file(str(scene))
+    body = spec.worldbody.add_body(name="hand", mocap=True, pos=[0.8, 0.0, 1.0])
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.04, 0, 0], rgba=[0.95, 0.75, 0.6, 1], contype=0, conaffinity=0
+    )
+    return spec
+
+
+def _motor_limits(spec: mujoco.MjSpec) -> list[float]:
+    """Each motor's torque limit (Nm): ``min |ctrlrange| * |gear|``, as :meth:`HFMParams.from_model` reads it."""
+    return [float(np.min(np.abs(a.ctrlrange)) * abs(a.gear[0])) for a in spec.actuators]
+
+
+def _split_gains(spec: mujoco.MjSpec) -> None:
+    """Turn each joint motor into three actuators whose controls carry -Kp, -Kd and the force ``ctrl``.
+
+    Actuators, in this order: ``n`` of force ``length * ctrl`` (the motors themselves, ctrl = -Kp),
+    ``n`` of force ``velocity * ctrl`` (``<motor>_kd``, ctrl = -Kd), ``n`` of force ``ctrl``
+    (``<motor>_ff``, the single env's ctrl); no actuator limits, the joint clamps their sum at the
+    motor's torque limit (``actuatorfrcrange``). MuJoCo adds the forces into each joint in actuator
+    order, ``(-Kp q + -Kd qd) + ctrl``, the sum the single env's affine motor clamps.
+    """
+    motors = list(spec.actuators)
+    limits = _motor_limits(spec)
+    for a in motors:
+        if a.trntype != mujoco.mjtTrn.mjTRN_JOINT:
+            raise ValueError(f"actuator {a.name!r} must drive a joint to split its gains")
+    off = mujoco.mjtLimited.mjLIMITED_FALSE
+
+    def actuator(a: mujoco.MjsActuator, name: str, gain: list[float], fixed: bool = False) -> mujoco.MjsActuator:
+        new = a if not name else spec.add_actuator(name=a.name + name, target=a.target, trntype=a.trntype)
+        new.gear = a.gear
+        new.gaintype = mujoco.mjtGain.mjGAIN_FIXED if fixed else mujoco.mjtGain.mjGAIN_AFFINE
+        new.gainprm = gain + [0.0] * (len(new.gainprm) - len(gain))
+        new.biastype = mujoco.mjtBias.mjBIAS_NONE
+        new.biasprm = [0.0] * len(new.biasprm)
+        new.ctrllimited = new.forcelimited = off
+        return new
+
+    for a in motors:
+        actuator(a, "", [0.0, 1.0, 0.0])  # length * ctrl
+    for a in motors:
+        actuator(a, "_kd", [0.0, 0.0, 1.0])  # velocity * ctrl
+    for a in motors:
+        actuator(a, "_ff", [1.0], fixed=True)  # ctrl
+    for a, tau in zip(motors, limits, strict=True):
+        joint = spec.joint(a.target)
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-tau, tau]
+    for key in spec.keys:
+        if len(key.ctrl):
+            key.ctrl = list(key.ctrl) * 3  # -Kp, -Kd, ctrl (a keyframe's ctrl is never used by the env)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_hand_model(scene: str, stamp: tuple[int, int], split_gains: bool) -> mujoco.MjModel:
+    """The compiled hand scene, once per file version (``stamp``: mtime in ns, size) and variant."""
+    spec = hand_spec(scene)
+    if split_gains:
+        _split_gains(spec)
+    return spec.compile()
+
+
+def hand_model(scene: str | pathlib.Path = SCENE_XML, *, split_gains: bool = False) -> mujoco.MjModel:
+    """A fresh copy of the scene with the user's hand (:func:`hand_spec`), compiled once per process.
+
+    Parameters
+    ----------
+    scene : str or pathlib.Path
+        Scene MJCF; default: the HFM scene. The compile is cached on the file's path, modification
+        time and size, and each call copies it (``mj_copyModel``: the same model, a tenth of the
+        compile's time).
+    split_gains : bool
+        Each joint motor as three actuators (:func:`_split_gains`): controls ``-Kp`` (n), ``-Kd``
+        (n), the force ``ctrl`` (n), so that many arms with their own PD gains share one model.
+
+    Returns
+    -------
+    mujoco.MjModel
+        The caller's own copy (writing into it changes no other).
+    """
+    path = pathlib.Path(scene).resolve()
+    st = path.stat()
+    return copy.copy(_compiled_hand_model(str(path), (st.st_mtime_ns, st.st_size), bool(split_gains)))
+
+
+def env_model(timestep: float, scene: str | pathlib.Path = SCENE_XML, *, split_gains: bool = False) -> mujoco.MjModel:
+    """HFM-v0's simulation model: the hand scene with the env's integrator and motors.
+
+    Semi-implicit Euler, not the MJCF's implicitfast: the tracking controller (inverse-dynamics
+    feed-forward plus PD in the actuators' affine bias) then gets the acceleration its feed-forward
+    asks for. implicitfast treats the velocity gain implicitly, (M + h Kd) qdd = force, and gave
+    1 / (1 + h KD) = 89 % of it: the arm lagged a hard-braking verified plan by 0.02 rad/s per
+    period, enough to leave no verified plan one period later (0.0005 rad/s with Euler).
+
+    The motors are affine actuators (the PD gains are written into ``actuator_biasprm[:, 1:3]``
+    each period), saturating in force (+-the torque limit) rather than in ctrl; with
+    ``split_gains`` the gains are controls instead (:func:`_split_gains`), the model is never
+    written to, and many arms share it. Both give the same forces.
+
+    Parameters
+    ----------
+    timestep : float
+        Simulation step (s).
+    scene : str or pathlib.Path
+        Scene MJCF; default: the HFM scene.
+    split_gains : bool
+        Each motor as three actuators whose controls carry -Kp, -Kd and the force ``ctrl``.
+
+    Returns
+    -------
+    mujoco.MjModel
+        A fresh copy (:func:`hand_model`).
+    """
+    model = hand_model(scene, split_gains=split_gains)
+    model.opt.timestep = timestep
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    if not split_gains:
+        tau_max = np.min(np.abs(model.actuator_ctrlrange), axis=1) * np.abs(model.actuator_gear[:, 0])
+        model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
+        model.actuator_ctrllimited[:] = 0
+        model.actuator_forcelimited[:] = 1
+        model.actuator_forcerange[:] = np.stack([-tau_max, tau_max], axis=1)
+    return model
 
 
 @dataclass(frozen=True, eq=False)

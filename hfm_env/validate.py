@@ -152,3 +152,26 @@ def count(n: Any, name: str = "n") -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"{name} must be an integer in [1, inf); got {n!r}")
     return int(n)
+
+
+def integer_in(n: Any, name: str, lo: int, hi: int | None = None) -> int:
+    """Return ``n`` as an int, raising :class:`ValueError` unless it is an integer in ``[lo, hi]``.
+
+    Parameters
+    ----------
+    n : int or numpy.integer
+        The value to check (``bool`` is refused: ``True`` is not a count).
+    name : str
+        Argument name used in the message.
+    lo : int
+        Smallest allowed value.
+    hi : int, optional
+        Largest allowed value; default: no upper bound.
+
+    Returns
+    -------
+    int
+    """
+    if isinstance(n, bool | np.bool_) or not isinstance(n, int | np.integer) or n < lo or (hi is not None and n > hi):
+        raise ValueError(f"{name} must be an integer in [{lo}, {'inf)' if hi is None else f'{hi}]'}; got {n!r}")
+    return int(n)

@@ -9,13 +9,15 @@ motions, the reference, the gains and feed-forward (one batched inverse-dynamics
 and power, the hands (:class:`hfm_env.hand.ReachBatch`), the trackers
 (:class:`hfm_env.hand.TrackerBatch`), the IK of the predicted contact points, arrival, reward,
 observation and the info arrays. What stays per arm: its random stream (the observation noise
-of its own generator), its gains written into its own model, and a tracker's two-movement fit
+of its own generator), its PD gains (controls of the one shared model,
+``hfm_env.model.env_model(split_gains=True)``, whose actuators take -Kp, -Kd and the force as
+controls: the same forces as the single env's affine motors) and a tracker's two-movement fit
 after a detected target switch. A sub-env's episode is the one a single ``HFM-v0`` with the
 same seed and actions runs (tested to 1e-9).
 
 The sub-envs ``envs[i]`` are :class:`hfm_env.hfm_v0.HFMEnv` objects that reset (seed, reach,
-start) and render; between resets the vector env's arrays hold their state (``render`` syncs
-sub-env 0 first).
+start) and render, all with one model (``shared_model``: nothing per sub-env is compiled); between
+resets the vector env's arrays hold their state (``render`` syncs sub-env 0 first).
 
 Semantics are Gymnasium 1.x's:
 
@@ -23,15 +25,22 @@ Semantics are Gymnasium 1.x's:
   ends resets it, ignores its action, and returns its first observation with reward 0 and
   ``terminated = truncated = False``;
 * truncation after ``max_episode_steps`` (300, the registration's ``TimeLimit``);
-* ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list gives one seed per sub-env);
+* ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list gives one seed per sub-env); every
+  argument is checked before any sub-env resets, so a refused reset changes nothing; ``step`` and
+  ``render`` before the first ``reset`` raise ``RuntimeError``;
 * ``info``: each key an array over the sub-envs with its ``"_key"`` mask, as
   ``gymnasium.vector.SyncVectorEnv`` builds them (:meth:`HFMVectorEnv.sub_info` gives one
   sub-env's dict);
-* ``render`` shows sub-env 0.
+* ``render`` shows sub-env 0;
+* pickling and ``copy.deepcopy`` build the env again from its constructor's arguments (as
+  ``gymnasium.utils.EzPickle`` does for the single env): the copy starts unreset, and a reset with
+  the same seed gives the same episodes.
 """
 
 from __future__ import annotations
 
+import reprlib
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -43,12 +52,18 @@ from gymnasium.vector.utils import batch_space
 from hfm_env.hand import Reach, ReachBatch, Tracker, TrackerBatch
 from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
+from hfm_env.model import env_model
 from hfm_env.period import KINDS, controls, reference, results, violations
 from hfm_env.spec import REST_SPEED
 from hfm_env.trajectory import QUINTIC
+from hfm_env.validate import count, integer_in
 
 #: the registration's episode length (periods)
 MAX_EPISODE_STEPS = 300
+#: the most threads of the batched rollout (each holds an MjData; more than the cores only add overhead)
+MAX_NTHREAD = 256
+#: the ``options`` keys a reset reads: ``HFMEnv.reset``'s (none so far); any other is refused before a reset
+RESET_OPTIONS: tuple[str, ...] = ()
 #: the info keys of a step, in the single env's order (``violations`` a dict of ``KINDS``)
 STEP_INFO = (
     "reward_time",
@@ -73,24 +88,37 @@ class HFMVectorEnv(VectorEnv):
     Parameters
     ----------
     num_envs : int
-        Number of sub-envs (>= 1).
+        Number of sub-envs, in [1, inf) (numpy integers accepted, ``bool`` refused).
     max_episode_steps : int
-        Truncation length in periods (the registration's 300).
+        Truncation length in periods, in [1, inf) (the registration's 300).
     nthread : int
-        Threads of the batched rollout (0: the calling thread).
+        Threads of the batched rollout, in [0, ``MAX_NTHREAD``] (0: the calling thread).
     **kwargs
-        ``HFMEnv`` arguments, the same for every sub-env (``difficulty``, ``trajectory``, ...).
+        ``HFMEnv`` arguments, the same for every sub-env (``difficulty``, ``trajectory``, ...);
+        ``render_mode`` is None or ``"rgb_array"`` (``metadata["render_modes"]``).
+
+    Raises
+    ------
+    ValueError
+        An argument out of its range, named with its value and the range.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS, nthread: int = 0, **kwargs: Any):
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be an integer in [1, inf); got {num_envs!r}")
-        if not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be an integer in [1, inf); got {max_episode_steps!r}")
-        self.envs = [HFMEnv(**kwargs) for _ in range(num_envs)]
-        first = self.envs[0]
+        num_envs = count(num_envs, "num_envs")
+        max_episode_steps = count(max_episode_steps, "max_episode_steps")
+        nthread = integer_in(nthread, "nthread", 0, MAX_NTHREAD)
+        render_mode = kwargs.get("render_mode")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None; got {render_mode!r}")
+        if "shared_model" in kwargs:
+            raise ValueError("shared_model is not an argument of the vector env (its sub-envs share their own)")
+        # what pickling and deepcopy build the env again from (__getstate__)
+        self._init_kwargs = {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "nthread": nthread, **kwargs}
+        first = HFMEnv(**kwargs)  # checks the HFMEnv arguments
+        # one model for all sub-envs: they only reset and render (read it), the vector env steps them
+        self.envs = [first, *(HFMEnv(**kwargs, shared_model=first.model) for _ in range(num_envs - 1))]
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
         self.render_mode = first.render_mode
@@ -100,11 +128,14 @@ class HFMVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**self.metadata, "render_fps": first.metadata["render_fps"]}
         n, nstate, self._n_action = first.frame_skip, first._nstate, first._n_action
-        self._rollout = mujoco.rollout.Rollout(nthread=int(nthread))
-        self._scratch = [mujoco.MjData(first.model) for _ in range(max(1, int(nthread)))]
-        self._models = [env.model for env in self.envs]
-        self._bias = [m.actuator_biasprm for m in self._models]  # views: each arm's PD gains go there
-        self._ctrl = np.empty((num_envs, n, first.model.nu))
+        self._rollout = mujoco.rollout.Rollout(nthread=nthread)
+        # the periods' model, shared by all arms, never written to: each arm's PD gains are controls
+        self._model = env_model(first.model.opt.timestep, split_gains=True)
+        self._models = [self._model] * num_envs  # one entry per arm (rollout with skip_checks), one model
+        self._scratch = [mujoco.MjData(self._model) for _ in range(max(1, nthread))]
+        self._ctrl = np.empty((num_envs, n, self._model.nu))  # -Kp, -Kd, the force ctrl (each nu of first's)
+        self._nu = first.model.nu
+        self._ready = np.zeros(num_envs, dtype=bool)  # reset since the construction
         self._states = np.empty((num_envs, n, nstate))
         self._sensors = np.empty((num_envs, n, first.model.nsensordata))
         self._steps = np.zeros(num_envs, dtype=int)
@@ -132,13 +163,24 @@ class HFMVectorEnv(VectorEnv):
         return Tracker(env.params.panel, noise=env.hand_noise, time_scale=t.time_scale)
 
     # ------------------------------------------------------------------ API
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple:
-        if seed is None or isinstance(seed, int | np.integer):
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed must be an int, None or {self.num_envs} seeds; got {seed!r}")
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple:
+        """Reset every sub-env: sub-env ``i`` with ``seed + i`` (an int), ``seed[i]`` (a sequence) or afresh (None).
+
+        Parameters
+        ----------
+        seed : int, sequence of (int or None), or None
+            An integer in [0, inf), or one such integer or None per sub-env (``num_envs`` of them:
+            a list, tuple or 1-d integer array; numpy integers accepted, ``bool`` refused).
+        options : dict or None
+            Keys of ``RESET_OPTIONS`` only (none so far).
+
+        Raises
+        ------
+        ValueError
+            A seed or option out of range, named with its value; then no sub-env was reset.
+        """
+        seeds = self._seeds(seed)
+        self._check_options(options)
         obs, infos = [], {}
         self._reset_infos = {}
         for i, s in enumerate(seeds):
@@ -150,6 +192,8 @@ class HFMVectorEnv(VectorEnv):
         return np.stack(obs), infos
 
     def step(self, actions: Any) -> tuple:
+        if not self._ready.all():
+            raise RuntimeError(f"call reset() before step() (sub-envs never reset: {self._unready()})")
         actions = np.asarray(actions)
         if actions.ndim != 2 or actions.shape != (self.num_envs, self._n_action):
             raise ValueError(
@@ -175,7 +219,12 @@ class HFMVectorEnv(VectorEnv):
         return obs, rewards, terminated, truncated, infos
 
     def reset_sub_env(self, i: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
-        """Reset sub-env ``i`` now (its next step is then a normal one); its first observation and info."""
+        """Reset sub-env ``i`` now (its next step is then a normal one); its first observation and info.
+
+        ``i`` is an integer in [0, num_envs), ``seed`` None or an integer in [0, inf) (ValueError otherwise).
+        """
+        i = integer_in(i, "i", 0, self.num_envs - 1)
+        seed = self._seed(seed, "seed")
         obs, info = self._reset_row(i, seed)
         self._autoreset[i] = False
         return obs, info
@@ -202,6 +251,11 @@ class HFMVectorEnv(VectorEnv):
         return [self.sub_info(i) for i in range(self.num_envs)]
 
     def render(self) -> np.ndarray | None:
+        """Sub-env 0's frame (``render_mode="rgb_array"``), None without a render mode."""
+        if self.render_mode is None:
+            return None
+        if not self._ready[0]:
+            raise RuntimeError("call reset() before render()")
         env = self.envs[0]
         mujoco.mj_setState(env.model, env.data, self._state[0], env._state_spec)
         env.data.mocap_pos[env._mocap] = env.reach.position(float(self._t[0]))
@@ -212,11 +266,61 @@ class HFMVectorEnv(VectorEnv):
         for env in self.envs:
             env.close()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor's arguments and ``spec``: unpickling builds the env again (as ``EzPickle`` does)."""
+        return {"kwargs": dict(self._init_kwargs), "spec": self.spec}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(type(self)(**state["kwargs"]).__dict__)
+        self.spec = state["spec"]
+
+    # ------------------------------------------------------------ arguments
+    def _seed(self, seed: Any, name: str) -> int | None:
+        """One seed: None or an integer in [0, inf) (numpy integers too, not ``bool``), as an int."""
+        if seed is None:
+            return None
+        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"{name} must be None or an integer in [0, inf); got {seed!r}")
+        return int(seed)
+
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """Each sub-env's seed of ``reset(seed=...)``, checked (see :meth:`reset`)."""
+        n = self.num_envs
+        if seed is None or isinstance(seed, int | np.integer | bool | np.bool_):
+            s = self._seed(seed, "seed")
+            return [None if s is None else s + i for i in range(n)]
+        if isinstance(seed, str | bytes) or not isinstance(seed, Sequence | np.ndarray) or np.ndim(seed) != 1:
+            raise ValueError(
+                f"seed must be None, an integer in [0, inf) or a sequence of {n} (one per sub-env) of integers "
+                f"in [0, inf) or None; got {reprlib.repr(seed)}"
+            )
+        if len(seed) != n:
+            raise ValueError(f"seed must hold one seed per sub-env, {n}; got {len(seed)}: {reprlib.repr(seed)}")
+        return [self._seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+
+    @staticmethod
+    def _check_options(options: Any) -> None:
+        """``reset``'s ``options``: None or a dict of ``RESET_OPTIONS`` keys (as ``HFMEnv.reset`` checks them)."""
+        if options is None:
+            return
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None; got {reprlib.repr(options)}")
+        unknown = sorted(map(repr, set(options) - set(RESET_OPTIONS)))
+        if unknown:
+            raise ValueError(
+                f"options has unknown keys {', '.join(unknown)}; accepted: {list(RESET_OPTIONS) or 'none'}"
+            )
+
+    def _unready(self) -> str:
+        """The sub-envs not reset yet, for a message (the first few)."""
+        return reprlib.repr(np.flatnonzero(~self._ready).tolist())
+
     # ------------------------------------------------------------ internals
     def _reset_row(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple:
         """Reset sub-env ``i`` (its ``HFMEnv.reset``) and take its state into the arrays."""
         env = self.envs[i]
         obs, info = env.reset(seed=seed, options=options)
+        self._ready[i] = True
         mujoco.mj_getState(env.model, env.data, self._state[i], env._state_spec)
         self._t[i], self._p2[i], self._arrived_at[i], self._clipped[i], self._steps[i] = 0.0, 0.0, np.nan, 0, 0
         self._hand_obs[i] = self._hand_prev[i] = env._hand_obs
@@ -270,15 +374,17 @@ class HFMVectorEnv(VectorEnv):
         q_ref, qd_ref, qdd_ref = reference(env._grid, coeffs, tf)
         state0 = self._state[rows]
         ctrl, kp, kd = controls(env._grid, q_ref, qd_ref, qdd_ref, self._feedforward)
-        gains = -np.stack([kp, kd], axis=2)  # (R, 3, 2): the actuators' affine bias
-        for k, i in enumerate(rows_arr):
-            self._bias[i][:, 1:3] = gains[k]
+        # the shared model's controls: -Kp, -Kd (held over the period), then the single env's ctrl
+        nu, ctrl_all = self._nu, self._ctrl[:count]
+        ctrl_all[:, :, :nu] = -kp[:, None]
+        ctrl_all[:, :, nu : 2 * nu] = -kd[:, None]
+        ctrl_all[:, :, 2 * nu :] = ctrl
         states, sensors = self._states[:count], self._sensors[:count]
         self._rollout.rollout(
-            self._models if count == self.num_envs else [self._models[i] for i in rows_arr],
+            self._models[:count],
             self._scratch,
             state0,
-            ctrl,
+            ctrl_all,
             control_spec=env._ctrl_spec,
             skip_checks=True,
             nstep=env.frame_skip,
