@@ -30,7 +30,8 @@ Two seed spaces, which share nothing:
   tracker, the re-planning test set and its calibration) keep their seeds.
 
 ``hfm bench soak`` draws its requests from ``np.random.default_rng([seed, i])`` (a third,
-separate space).
+separate space). Not a draw, and so not here: the fixed generator of the global solve's extra
+start perturbations (``planners.optimal``, part of the solver, the same for every request).
 
 Units: none (seeds and episode indices).
 """
