@@ -15,7 +15,15 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from training.rollout import rollout
 
     opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end", "shield")
-    out = rollout(args.policy, quiet=args.json, **opts)
+    run = dict(opts)
+    if args.trust_model and not (args.policy == "sb3" and args.model):
+        raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
+    if args.policy == "sb3" and args.model:
+        from training.train_rl import load_agent
+
+        # safe unless --trust-model: the agent is rebuilt without unpickling anything from the file
+        run["model"] = load_agent(args.model, trust_model=args.trust_model)
+    out = rollout(args.policy, quiet=args.json, **run)
     if args.json:
         from hfm_env.strict_json import dumps
 
@@ -228,7 +236,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("rollout", help="HFM-v0 episodes under a policy: success, safety, cost, latency")
     p.add_argument("--policy", choices=["reference", "random", "min-jerk", "sb3"], default="reference")
-    p.add_argument("--model", help="--policy sb3: agent file from hfm train-rl (e.g. checkpoints/ppo_hfm.zip)")
+    p.add_argument(
+        "--model",
+        help="--policy sb3: agent file from hfm train-rl (e.g. checkpoints/ppo_hfm.zip), loaded without running "
+        "code from it (a PPO or SAC agent rebuilt from its plain fields and weights)",
+    )
+    p.add_argument(
+        "--trust-model",
+        dest="trust_model",
+        action="store_true",
+        help="load --model with stable-baselines3's plain load, which unpickles the file and so RUNS ANY CODE IN IT: "
+        "only for a file from a source you trust that the safe loader refuses",
+    )
     p.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     p.add_argument(
         "--seed",
