@@ -12,6 +12,7 @@ import pytest
 from planners.database import load
 from planners.online import DEFAULT_DB
 from planners.predictors.regression import CMkNN
+from training import seeds
 from training.bench.paper import EF, bench_paper, database_domain
 
 
@@ -147,7 +148,8 @@ def test_bench_compare_keeps_every_request(tmp_path, planner):
     replan_nn = [r for r in res["rows"] if r["method"] == "neural (re-planning)"]
     assert {r["domain"] for r in replan_nn} == {"inside"}
     assert f"Re-planning: all {n_replan} requests" in text
-    assert "(seeds 900000..900000)" in text and "(seed 1000)" in text
+    first = seeds.ENV_TEST_SEED
+    assert f"(seeds {first}..{first})" in text and f"(seed {seeds.TEST_SEED})" in text
     # the reference policy executes verified motions only
     for key, env in res["env"].items():
         if key.endswith("|full"):

@@ -26,7 +26,7 @@ def test_rollout_reference_and_random(capsys):
     assert float(t["env steps per second (env.step only)"]) > 0
     assert main(["rollout", "--policy", "random", "--episodes", "1"]) == 0
     t = _table(capsys.readouterr().out)
-    rnd = rollout("random", episodes=1, seed=0, quiet=True)
+    rnd = rollout("random", episodes=1, quiet=True)  # the CLI's default seed is the function's
     assert t["success rate"] == f"{100 * rnd['success']:.1f} %"
     assert t["steps in violation of any kind per episode (each step once)"] == f"{rnd['unsafe_steps']:.2f}"
     # a step that breaks two limits counts once: the union is at most the per-kind sum, at least its max
