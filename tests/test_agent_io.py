@@ -88,6 +88,9 @@ def test_pickle_globals_reads_the_names_without_unpickling(tmp_path, protocol):
     assert not marker.exists()
     with pytest.raises(ValueError, match="pickle"):
         pickle_globals(b"\x80\x04not a pickle")
+    # the stack is followed, not the last strings seen: "posix" "system", then "numpy" "dtype" popped again
+    spoof = b"\x80\x04\x8c\x05posix\x8c\x06system\x8c\x05numpy\x8c\x05dtype00\x93."
+    assert pickle_globals(spoof) == [("posix", "system")]
 
 
 @pytest.mark.parametrize("key", ["policy_class", "_last_obs", "lr_schedule"])

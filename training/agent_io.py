@@ -114,6 +114,22 @@ def _refuse(path: pathlib.Path, why: str) -> UntrustedAgentError:
     )
 
 
+def _pop_operands(stack: list[Any], marks: list[int], name: str, before: list[Any]) -> list[Any]:
+    """Pop what opcode ``name`` takes off the simulated stack (``before``: pickletools' stack_before)."""
+    if pickletools.markobject in before:  # pops to the last mark, and the items below it
+        below = before.index(pickletools.markobject)
+        if not marks or marks[-1] < below:
+            raise ValueError(f"{name} without its mark")
+        start = marks.pop() - below
+    else:
+        if len(stack) < len(before):
+            raise ValueError(f"{name} on a stack of {len(stack)}")
+        start = len(stack) - len(before)
+    popped = stack[start:]
+    del stack[start:]
+    return popped
+
+
 def pickle_globals(blob: bytes) -> list[tuple[str, str]]:
     """The (module, name) globals a pickle references, read from its opcodes; nothing is unpickled.
 
@@ -126,33 +142,40 @@ def pickle_globals(blob: bytes) -> list[tuple[str, str]]:
         follow (then the entry is not taken for a plain one).
     """
     found: list[tuple[str, str]] = []
-    pushed: list[Any] = []  # the values pushed, strings kept (enough for the module and name of STACK_GLOBAL)
+    stack: list[Any] = []  # the pickle machine's stack, simulated: strings kept, other values as None
+    marks: list[int] = []
     memo: dict[Any, Any] = {}
+    strings = ("SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE")
     try:
         for op, arg, _ in pickletools.genops(blob):
-            name = op.name
-            if name in ("SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE"):
-                pushed.append(arg)
-            elif name == "MEMOIZE":
-                memo[len(memo)] = pushed[-1] if pushed else None
-            elif name in ("PUT", "BINPUT", "LONG_BINPUT"):
-                memo[arg] = pushed[-1] if pushed else None
-            elif name in ("GET", "BINGET", "LONG_BINGET"):
-                pushed.append(memo.get(arg))
-            elif name == "STACK_GLOBAL":
-                module, qual = (pushed[-2], pushed[-1]) if len(pushed) >= 2 else (None, None)
+            name, before = op.name, op.stack_before
+            if name in ("MEMOIZE", "PUT", "BINPUT", "LONG_BINPUT"):  # the top stays where it is
+                if not stack:
+                    raise ValueError(f"{name} on an empty stack")
+                memo[len(memo) if name == "MEMOIZE" else arg] = stack[-1]
+                continue
+            if name == "MARK":
+                marks.append(len(stack))
+                continue
+            popped = _pop_operands(stack, marks, name, before)
+            if name == "STACK_GLOBAL":
+                module, qual = popped
                 if not (isinstance(module, str) and isinstance(qual, str)):
                     raise ValueError("a global whose name is not a plain string")
                 found.append((module, qual))
-                pushed.append(None)
             elif name in ("GLOBAL", "INST"):
                 module, _, qual = str(arg).partition(" ")
                 found.append((module, qual))
-                pushed.append(None)
             elif name in ("EXT1", "EXT2", "EXT4"):
                 raise ValueError("a copyreg extension code (a global by number)")
-            elif name not in ("PROTO", "FRAME", "STOP", "MARK", "POP", "POP_MARK"):
-                pushed.append(None)
+            if name in strings:
+                stack.append(arg)
+            elif name in ("GET", "BINGET", "LONG_BINGET"):
+                if arg not in memo:
+                    raise ValueError(f"{name} of a memo entry never stored")
+                stack.append(memo[arg])
+            else:  # any other value (a DUP's copy too: a name built from one is not followed)
+                stack.extend([None] * len(op.stack_after))
     except ValueError as exc:
         raise ValueError(f"not a plain pickle ({exc})") from None
     except Exception as exc:  # pickletools' own errors on a malformed stream
