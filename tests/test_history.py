@@ -23,6 +23,9 @@ from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem
 
+#: every test here compares solver runs to the last bits: run again under another numeric setting (.ci/run)
+pytestmark = pytest.mark.recorded
+
 POISON = pathlib.Path(__file__).parent / "data" / "qpoases_poison_8.jsonl"
 PROBE = Problem.make(q0=[-0.3, -0.2, -1.7], qc=[1.3, 0.5, -0.9], beta=0.5)
 

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 import planners
 from planners.optimal import OptimalPlanner
+
+#: whole episodes, whose stage counts change with the last bits: run again under another numeric setting (.ci/run)
+pytestmark = pytest.mark.recorded
 
 
 #: the violation counts every env step reports (at least these; all 0 on a safe episode)

@@ -131,6 +131,7 @@ def test_global_fallback_when_every_refinement_fails():
     assert _verified(policy, _late(policy), _c(policy, action))
 
 
+@pytest.mark.recorded
 def test_gentle_global_fallback_when_the_earliest_arrival_fails():
     env, policy = _policy(
         fail=lambda kind, pb: kind == "refine", rescue_fail=lambda kind, pb: kind == "solve" and pb.beta == 1.0
@@ -262,6 +263,7 @@ def _first_call(policy, obs):
     return policy.planner.calls[0]
 
 
+@pytest.mark.recorded
 def test_deadline_is_clipped_and_a_hopeless_one_is_skipped():
     env, policy = _policy(fail=lambda kind, pb: kind == "refine")
     env.reset(seed=1)
@@ -496,6 +498,7 @@ def test_reset_on_a_new_episode_forgets_the_plan():
     assert policy2.paths["fallback-verified"] == 2
 
 
+@pytest.mark.recorded
 def test_target_switch_episode(check_stage_paths):
     """Difficulty 2, seed 1: the predicted contact point jumps 0.31 m in period 64; the policy
     re-plans to the new target (every executed plan verified) and succeeds."""
@@ -562,6 +565,7 @@ def _settled_obs(policy):
     return _obs(policy, PC, 0.004, elapsed=0.54)
 
 
+@pytest.mark.recorded
 def test_settled_late_request_keeps_least_power():
     """Settled, the deadline refinement fails: the late request is the least-power one (beta 0,
     tf up to 3 s), and what is executed is verified against it. Its refinement answers, or, when
@@ -782,6 +786,7 @@ def test_stage_refine_late_is_skipped_at_the_longest_deadline_and_answers_otherw
     assert _verified(policy, req.late, answer.params) and policy.paths == {}
 
 
+@pytest.mark.recorded
 def test_stage_global_tries_the_gentle_variant_only_when_it_differs():
     fail = lambda kind, pb: kind == "solve" and pb.beta == 1.0  # noqa: E731
     env, policy = _policy(rescue_fail=fail)

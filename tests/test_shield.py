@@ -159,6 +159,7 @@ def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
     assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()
 
 
+@pytest.mark.recorded
 def test_the_shipped_agent_on_seed_600109_has_no_unverified_period():
     """Seed 600109 under the shipped shielded SAC agent: in period 96 the agent's action and its
     refinement once failed, and the reference fallback, which had not proposed the motion in progress,
@@ -244,6 +245,7 @@ def _fallback_path(shield, obs, hand_over):
     return path
 
 
+@pytest.mark.recorded
 @pytest.mark.parametrize("end", ["target", "action"])
 def test_the_fallback_continues_the_executed_motion(monkeypatch, end):
     """A dead-end period, built on purpose: one period into a verified motion, the agent asks for a
