@@ -96,6 +96,8 @@ POLICY_KWARGS: dict[str, tuple[type, ...]] = {
 
 #: the data fields never copied onto the rebuilt agent (set from the env, rebuilt, or irrelevant)
 _NOT_RESTORED = frozenset({"policy_class", "policy_kwargs", "observation_space", "action_space", "device", "env"})
+#: the attributes, None in a fresh agent, that take a plain value from the file
+_MAY_BE_NONE = frozenset({"seed", "target_kl", "clip_range_vf", "tensorboard_log", "n_envs"})
 #: upper bounds of the sizes that allocate buffers when the agent is rebuilt
 _SIZE_LIMITS = {"n_envs": 10_000, "n_steps": 10_000_000, "batch_size": 10_000_000, "buffer_size": 100_000_000}
 #: the largest member the loader reads (bytes): ``data``, and every ``.pth``
@@ -350,6 +352,8 @@ def _plain_fields(path: pathlib.Path, model: Any, data: dict[str, Any]) -> dict[
         if key != "n_envs" and not hasattr(model, key):
             continue
         current = getattr(model, key, None)
+        if current is None and value is not None and key not in _MAY_BE_NONE:
+            continue  # an object SB3 sets later (a buffer, a normaliser): never a value from the file
         if current is not None and not isinstance(current, (bool, int, float, str)):
             continue  # a schedule, buffer class or other object: SB3's default
         if isinstance(current, bool) != isinstance(value, bool) and current is not None:
