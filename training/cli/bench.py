@@ -172,7 +172,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--toppra-inputs", dest="toppra_inputs", type=int, default=100, help="TOPP-RA on the first N (default 100)"
     )
 
-    p = _add(benches, "reach", "upper bounds on HFM-v0 success: can the arm make each reach at all?", _cmd_reach)
+    p = _add(
+        benches,
+        "reach",
+        "an upper bound on HFM-v0 success (the tolerance ball by tc - t_s, any chain of motions within the limits) "
+        "and what one rest-to-rest motion to IK(pc) can do",
+        _cmd_reach,
+    )
     p.add_argument("--episodes", type=int, default=200, help="episodes per difficulty (default 200)")
     p.add_argument(
         "--seed", type=int, default=REACH_TEST_SEED, help=f"first seed (default {REACH_TEST_SEED}: test episodes)"
