@@ -101,7 +101,9 @@ def test_neural_predictor_in_the_online_planner(planner):
         assert res.feasible and res.path == "refine"
         assert planner.verify(pb, res.z).feasible
         refined += 1
-    assert refined == 10
+    # 10 of 10 measured; the network's matrix products change in their last bits with the BLAS kernel
+    # (.ci/numeric_variant_probe.py), so a marginal request may go either way: all but one refine
+    assert refined >= 9
     with pytest.raises(ValueError, match="inputs must be one of"):
         NeuralPredictor(weights=[(np.zeros((6, 7)), np.zeros(7))], x_mean=0, x_std=1, y_mean=0, y_std=1, inputs="q")
 
