@@ -51,11 +51,12 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
     u = vec.unwrapped
     first = u.envs[0]
     n = first.frame_skip
-    ctrl = np.zeros((num_envs, n, first.model.nu))
+    model = u._model  # the one model every arm's periods run on (gains as controls)
+    ctrl = np.zeros((num_envs, n, model.nu))
     states = np.empty((num_envs, n, first._nstate))
-    sensors = np.empty((num_envs, n, first.model.nsensordata))
-    models = [e.model for e in u.envs]
-    scratch = [mujoco.MjData(first.model) for _ in range(max(1, nthread))]
+    sensors = np.empty((num_envs, n, model.nsensordata))
+    models = [model] * num_envs
+    scratch = [mujoco.MjData(model) for _ in range(max(1, nthread))]
     roll = mujoco.rollout.Rollout(nthread=nthread)
     per_block = max(periods // blocks, 1)
     env_rates, physics_rates = [], []
