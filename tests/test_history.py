@@ -68,13 +68,11 @@ def _same_run(a: RawSolution, b: RawSolution) -> bool:
 
 def _history_dependent(planner: OptimalPlanner, pbs: list[Problem]) -> list[tuple[int, tuple, dict, RawSolution]]:
     """The SQP runs of ``planner`` solving ``pbs`` in order whose result differs from the same run by a
-    fresh instance (:meth:`OptimalPlanner.reset` before each): (index, args, kwargs, fresh result)."""
+    fresh instance (a new planner for each run): (index, args, kwargs, fresh result)."""
     runs = _runs(planner, pbs)
-    fresh = OptimalPlanner(config=planner.config)
     out = []
     for i, (args, kwargs, raw) in enumerate(runs):
-        fresh.reset()  # a new solver instance: no memory
-        again = fresh.nlp.solve(*args, **kwargs)
+        again = OptimalPlanner(config=planner.config).nlp.solve(*args, **kwargs)  # no memory
         if not _same_run(raw, again):
             out.append((i, args, kwargs, again))
     return out

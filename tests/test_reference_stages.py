@@ -2,8 +2,11 @@
 
 A scripted planner (the real one, with chosen calls made to fail) and stub predictors
 force each stage; hand-made observations place the arm near or far from the predicted
-contact point. Each test asserts the recorded ``paths`` (exact stage names and counts),
-the requests the policy made (deadline, weight) and that what it executes is verified.
+contact point. Each test asserts the stage that answers (``paths``: names and counts), the
+requests the policy made (deadline, weight) and that what it executes is verified. Where a real
+solve's answer lies on a bound (a least-power plan's tf at 3 s can come out 1 ulp above it, which
+the action cannot carry), either stage that answers the same request is accepted; the tests marked
+``recorded`` run again under another numeric setting in ``.ci/run``.
 """
 
 from __future__ import annotations
