@@ -177,6 +177,65 @@ class _Stored:
         return path
 
 
+def _read_meta(raw: Any, where: str) -> dict[str, Any]:
+    """The JSON object of a file's ``meta`` array (ValueError naming ``where`` otherwise)."""
+    try:
+        meta = json.loads(str(raw))
+    except (ValueError, RecursionError) as exc:
+        raise ValueError(f"{where}: its metadata is not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{where}: its metadata must be a JSON object; got a JSON {type(meta).__name__}")
+    return meta
+
+
+def _configurations(a: np.ndarray, name: str, where: str) -> None:
+    """Raise unless ``a`` is a non-empty (N, 3) array of finite joint angles."""
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{where}: {name} has shape {a.shape}, expected (N, 3) joint angles (rad)")
+    if a.shape[0] == 0:
+        raise ValueError(f"{where}: {name} is empty (shape {a.shape}): the database holds no entry")
+    if a.dtype.kind not in "iuf" or not np.isfinite(a).all():
+        raise ValueError(f"{where}: {name} holds non-finite or non-numeric values (dtype {a.dtype})")
+
+
+def _optima_finite(status: np.ndarray, arrays: dict[str, np.ndarray], where: str) -> None:
+    """Raise unless ``status`` holds only 0/1 and every entry marked optimal (0) has finite values."""
+    if status.dtype.kind not in "iub" or not np.isin(status, (STATUS_OPTIMAL, STATUS_INFEASIBLE)).all():
+        raise ValueError(f"{where}: status must hold only {STATUS_OPTIMAL} (optimal) and {STATUS_INFEASIBLE}")
+    ok = status == STATUS_OPTIMAL
+    for key, a in arrays.items():
+        if a.dtype.kind not in "iuf":
+            raise ValueError(f"{where}: {key} is not numeric (dtype {a.dtype})")
+        vals = a[ok]
+        if vals.shape[0] == 0:
+            continue
+        bad = ~np.isfinite(vals.reshape(vals.shape[0], -1)).all(axis=1)
+        if bad.any():
+            idx = tuple(int(v) for v in np.argwhere(ok)[int(np.argmax(bad))])
+            raise ValueError(
+                f"{where}: {int(bad.sum())} entries marked optimal have non-finite {key} (the first at {list(idx)}); "
+                "rebuild the database"
+            )
+
+
+def check_grid(db: Database, where: str = "database") -> None:
+    """Raise :class:`ValueError` (naming ``where``) unless ``db`` is a usable grid database.
+
+    Usable: q0 (Np0, 3) and qc (Npc, 3) finite and non-empty; status of shape (Np0, Npc)
+    holding 0/1 only; every entry marked optimal with finite params, cost, tf and power.
+    """
+    _configurations(np.asarray(db.q0), "q0", where)
+    _configurations(np.asarray(db.qc), "qc", where)
+    shape = (db.q0.shape[0], db.qc.shape[0])
+    for key in ("status", "cost", "tf", "power"):
+        if np.shape(getattr(db, key)) != shape:
+            raise ValueError(f"{where}: {key} has shape {np.shape(getattr(db, key))}, expected {shape}")
+    if np.ndim(db.params) != 3 or np.shape(db.params)[:2] != shape:
+        raise ValueError(f"{where}: params has shape {np.shape(db.params)}, expected {(*shape, 'n')}")
+    arrays = {k: np.asarray(getattr(db, k)) for k in ("params", "cost", "tf", "power")}
+    _optima_finite(np.asarray(db.status), arrays, where)
+
+
 def _read_npz(path: pathlib.Path, what: str) -> dict[str, np.ndarray]:
     """Every array of an existing, readable ``.npz`` (ValueError naming ``what`` otherwise)."""
     if not path.is_file():
@@ -207,12 +266,20 @@ class Database(_Stored):
         return int(self.q0.shape[0]), int(self.qc.shape[0])
 
 
-def atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
+def _atomic_write(path: pathlib.Path, write: Any) -> None:
+    """Write ``path`` through ``write(binary file)`` to a temporary file in its folder, then rename it.
+
+    A reader sees the old file or the whole new one, never a part; a killed writer leaves
+    at most a ``<name>*.tmp`` file (the builds remove those when they resume).
+    """
+    path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
@@ -220,6 +287,16 @@ def atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
+    """Write ``arrays`` to ``path`` (compressed ``.npz``, no pickle) atomically (temporary file + ``os.replace``)."""
+    _atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+def atomic_write_text(path: pathlib.Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (temporary file + ``os.replace``)."""
+    _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
 def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict[str, Any] | None = None) -> Database:
@@ -249,7 +326,10 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     missing = [k for k in (*_ARRAYS, "meta") if k not in data]
     if missing:
         raise ValueError(f"database file {str(path)!r} lacks the arrays {missing}")
-    meta = json.loads(str(data["meta"]))
+    where = f"database file {str(path)!r}"
+    meta = _read_meta(data["meta"], where)
+    for key in ("q0", "qc"):
+        _configurations(data[key], key, where)
     prm = params or default_params()
     want = {"format": FORMAT_VERSION, "model": limits_hash(prm), **(expect or {})}
     for key, value in want.items():
@@ -263,7 +343,12 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     shapes = {"params": (n0, nc, n), "cost": (n0, nc), "tf": (n0, nc), "power": (n0, nc), "status": (n0, nc)}
     for key, shape in shapes.items():
         if data[key].shape != shape:
-            raise ValueError(f"database file {str(path)!r}: {key} has shape {data[key].shape}, expected {shape}")
+            raise ValueError(f"{where}: {key} has shape {data[key].shape}, expected {shape}")
+    if data["solve_ms"].shape != (n0, nc):
+        raise ValueError(f"{where}: solve_ms has shape {data['solve_ms'].shape}, expected {(n0, nc)}")
+    _optima_finite(data["status"], {k: data[k] for k in ("params", "cost", "tf", "power")}, where)
+    if not (data["status"] == STATUS_OPTIMAL).any():
+        raise ValueError(f"{where} holds no verified optimum (every status is infeasible): rebuild it")
     for key in _ARRAYS:
         data[key].setflags(write=False)
     return Database(**{k: data[k] for k in _ARRAYS}, meta=meta, path=path)
@@ -318,7 +403,8 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
     """
     path = pathlib.Path(path)
     arrays = _read_npz(path, "re-planning database")
-    meta = json.loads(str(arrays.pop("meta"))) if "meta" in arrays else {}
+    where = f"re-planning database {str(path)!r}"
+    meta = _read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
     if meta.get("format") != REPLAN_FORMAT:
         raise ValueError(
             f"{str(path)!r} has format {meta.get('format')!r}; a re-planning database has {REPLAN_FORMAT!r}"
@@ -329,20 +415,36 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
     want = limits_hash(params or default_params())
     if meta.get("model") != want:
         raise ValueError(f"re-planning database {str(path)!r} was built for model {meta.get('model')!r}, not {want!r}")
-    shape = (arrays["q0"].shape[0], n_params(meta, f"re-planning database {str(path)!r}"))
+    for key in ("q0", "qd0", "qc"):
+        _configurations(arrays[key], key, where)
+    n = arrays["q0"].shape[0]
+    shape = (n, n_params(meta, where))
     if arrays["params"].shape != shape:
-        raise ValueError(
-            f"re-planning database {str(path)!r}: params has shape {arrays['params'].shape}, expected {shape}"
-        )
+        raise ValueError(f"{where}: params has shape {arrays['params'].shape}, expected {shape}")
+    for key in ("qd0", "qc"):
+        if arrays[key].shape != (n, 3):
+            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n, 3)}")
+    for key in ("t_max", "beta", "keep_out", "cost", "tf", "status", "solve_ms"):
+        if arrays[key].shape != (n,):
+            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n,)}")
+    for key in ("t_max", "beta"):
+        if arrays[key].dtype.kind not in "iuf" or not np.isfinite(arrays[key]).all():
+            raise ValueError(f"{where}: {key} holds non-finite or non-numeric values")
+    _optima_finite(arrays["status"], {k: arrays[k] for k in ("params", "cost", "tf")}, where)
+    if "alpha" in meta and not isinstance(meta["alpha"], int | float):
+        raise ValueError(f"{where}: its metadata's alpha must be a number; got {meta['alpha']!r}")
     return ReplanDatabase(**arrays, meta=meta, path=path)
 
 
 def load_any(path: str | pathlib.Path) -> Database | ReplanDatabase:
     """A paper database or a re-planning database, by its metadata."""
     path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"database {str(path)!r} does not exist")
     try:
         with np.load(path, allow_pickle=False) as f:
-            fmt = json.loads(str(f["meta"])).get("format") if "meta" in f.files else None
-    except (OSError, ValueError, EOFError) as exc:
+            raw = f["meta"] if "meta" in f.files else None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise ValueError(f"database {str(path)!r} is not a readable .npz ({exc})") from exc
+    fmt = None if raw is None else _read_meta(raw, f"database {str(path)!r}").get("format")
     return load_replan(path) if fmt == REPLAN_FORMAT else load(path)

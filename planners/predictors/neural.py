@@ -191,6 +191,8 @@ class NeuralPredictor:
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
             raise ValueError(f"inputs must be one of {list(INPUTS)}; got {self.inputs!r}")
+        if not isinstance(self.meta, dict):
+            raise ValueError(f"meta must be a dict; got {type(self.meta).__name__}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {list(ACTIVATIONS)}; got {self.activation!r}")
         n_out = make_family(self.family).n_vars
@@ -204,6 +206,9 @@ class NeuralPredictor:
             raise ValueError(f"outputs must be one of {list(OUTPUTS)}; got {self.outputs!r}")
         if self.outputs == "time-scaled" and self.family != "quintic":
             raise ValueError(f"time-scaled outputs are the quintic's C; the network's family is {self.family!r}")
+        self._check_arrays()
+        if not isinstance(self.meta.get(STRETCH_KEY, {}), dict | type(None)):
+            raise ValueError(f"meta['stretch'] must be a JSON object or null; got {self.meta[STRETCH_KEY]!r:.80}")
         self._time_scaled = self.outputs == "time-scaled"
         self._tf_powers = QUINTIC.tf_powers[:-1]  # z_i = C_i tf^k_i: C from z divides by tf^k_i
         self._act = np.tanh if self.activation == "tanh" else _silu
@@ -221,6 +226,38 @@ class NeuralPredictor:
         self._settle: tuple[float, float, tuple[float, ...]] | None = None
         if cal is not None:
             self._read_calibration(cal)
+
+    def _check_arrays(self) -> None:
+        """Raise :class:`ValueError` unless the layers chain and every weight and normalisation is usable.
+
+        Each layer k is (W (n_k, n_k+1), b (n_k+1,)), finite; the feature normalisation
+        ``x_mean``, ``x_std`` has the first layer's width and the output one ``y_mean``,
+        ``y_std`` the last layer's, finite, with every std > 0 (a zero std divides by zero).
+        """
+        if not isinstance(self.weights, list | tuple) or len(self.weights) == 0:
+            raise ValueError("the network needs at least one layer (weights: a list of (W, b))")
+        width = None
+        for k, layer in enumerate(self.weights):
+            if not (isinstance(layer, list | tuple) and len(layer) == 2):
+                raise ValueError(f"layer {k} must be a pair (W, b)")
+            w, b = (np.asarray(a) for a in layer)
+            if w.dtype.kind not in "iuf" or b.dtype.kind not in "iuf":
+                raise ValueError(f"layer {k} is not numeric (dtypes {w.dtype}, {b.dtype})")
+            if w.ndim != 2 or b.shape != (w.shape[1],):
+                raise ValueError(f"layer {k}: W has shape {w.shape} and b {b.shape}; want (n_in, n_out) and (n_out,)")
+            if width is not None and w.shape[0] != width:
+                raise ValueError(f"layer {k} takes {w.shape[0]} inputs but layer {k - 1} gives {width} outputs")
+            if not (np.isfinite(w).all() and np.isfinite(b).all()):
+                raise ValueError(f"layer {k} holds non-finite weights (NaN or inf)")
+            width = w.shape[1]
+        n_in, n_out = np.shape(self.weights[0][0])[0], width
+        for name, n in (("x_mean", n_in), ("x_std", n_in), ("y_mean", n_out), ("y_std", n_out)):
+            a = np.asarray(getattr(self, name))
+            if a.dtype.kind not in "iuf" or a.shape != (n,):
+                raise ValueError(f"{name} must hold {n} numbers (the network's width there); got shape {a.shape}")
+            if not np.isfinite(a).all() or (name.endswith("std") and not (a > 0).all()):
+                want = "finite and > 0" if name.endswith("std") else "finite"
+                raise ValueError(f"{name} must be {want}; got {np.array2string(a, threshold=12)}")
 
     def _read_calibration(self, cal: dict[str, Any]) -> None:
         """Check ``meta["stretch"]`` and keep what :meth:`predict` needs of it (ValueError naming the problem)."""
@@ -584,7 +621,9 @@ class NeuralPredictor:
         Raises
         ------
         ValueError
-            A missing or unreadable file, or metadata that does not match the model.
+            Naming the file: a missing or unreadable file, metadata that is not a JSON object
+            or does not match the model, layers that do not match the tensors or do not chain,
+            normalisations of the wrong size, non-finite weights, or a zero std.
         """
         from safetensors import safe_open
 
@@ -599,30 +638,58 @@ class NeuralPredictor:
                 tensors = {k: f.get_tensor(k) for k in f.keys()}
         except Exception as exc:  # safetensors raises its own error types
             raise ValueError(f"checkpoint {str(path)!r} is not a readable safetensors file ({exc})") from exc
+        where = f"checkpoint {str(path)!r}"
         if raw is None:
-            raise ValueError(f"checkpoint {str(path)!r} lacks the 'hfm' metadata")
-        meta = json.loads(raw)
+            raise ValueError(f"{where} lacks the 'hfm' metadata")
+        try:
+            meta = json.loads(raw)
+        except (ValueError, RecursionError) as exc:
+            raise ValueError(f"{where}: its 'hfm' metadata is not JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise ValueError(f"{where}: its 'hfm' metadata must be a JSON object; got a JSON {type(meta).__name__}")
         if meta.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"checkpoint {str(path)!r} has format {meta.get('format')!r}; want {CHECKPOINT_FORMAT}")
+            raise ValueError(f"{where} has format {meta.get('format')!r}; want {CHECKPOINT_FORMAT}")
         want = limits_hash(params or default_params())
         if meta.get("model") != want:
             raise ValueError(
-                f"checkpoint {str(path)!r} was trained for model {meta.get('model')!r}, not this one ({want!r}): "
+                f"{where} was trained for model {meta.get('model')!r}, not this one ({want!r}): "
                 "retrain it with hfm train-regressor"
             )
-        n = int(meta["layers"])
+        missing = [k for k in ("layers", "inputs", "activation", "x_mean", "x_std", "y_mean", "y_std") if k not in meta]
+        if missing:
+            raise ValueError(f"{where}: its metadata lacks {missing}")
+        n = meta["layers"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"{where}: its metadata's 'layers' must be an integer >= 1; got {n!r}")
+        names = [f"layer{k}.{part}" for k in range(n) for part in ("weight", "bias")]
+        absent = [k for k in names if k not in tensors]
+        if absent:
+            raise ValueError(
+                f"{where}: its metadata says {n} layers but the file lacks the tensors {absent[:4]}"
+                f"{' ...' if len(absent) > 4 else ''} (it holds {len(tensors)} tensors)"
+            )
+        extra = sorted(set(tensors) - set(names))
+        if extra:
+            raise ValueError(f"{where}: it holds tensors outside its {n} layers: {extra[:4]}")
         weights = [
             (tensors[f"layer{k}.weight"].astype(float), tensors[f"layer{k}.bias"].astype(float)) for k in range(n)
         ]
-        extra = {k: v for k, v in meta.items() if k not in ("x_mean", "x_std", "y_mean", "y_std")}
-        return cls(
-            weights=weights,
-            x_mean=np.array(meta["x_mean"]),
-            x_std=np.array(meta["x_std"]),
-            y_mean=np.array(meta["y_mean"]),
-            y_std=np.array(meta["y_std"]),
-            inputs=meta["inputs"],
-            activation=meta["activation"],
-            meta=extra,
-            stretch=stretch,
-        )
+        norms = {}
+        for key in ("x_mean", "x_std", "y_mean", "y_std"):
+            try:
+                norms[key] = np.asarray(meta[key], dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{where}: its metadata's {key} must be a list of numbers ({exc})") from None
+        extra_meta = {k: v for k, v in meta.items() if k not in ("x_mean", "x_std", "y_mean", "y_std")}
+        try:
+            return cls(
+                weights=weights,
+                **norms,
+                inputs=meta["inputs"],
+                activation=meta["activation"],
+                meta=extra_meta,
+                stretch=stretch,
+            )
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError) as exc:
+            # the network's own checks, and those of its calibration (meta["stretch"])
+            raise ValueError(f"{where}: {exc}") from exc

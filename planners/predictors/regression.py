@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from hfm_env.validate import as_vectors, positive_scalar
-from planners.database import Database
+from planners.database import Database, check_grid
 
 
 def _normalised_similarity(d2: np.ndarray) -> np.ndarray:
@@ -56,7 +56,16 @@ class RegressionPredictor(abc.ABC):
     name: str = "predictor"
 
     def fit(self, db: Database) -> RegressionPredictor:
-        """Attach a database (no training: the methods are local and non-parametric)."""
+        """Attach a database (no training: the methods are local and non-parametric).
+
+        Raises
+        ------
+        ValueError
+            An empty or inconsistent database, entries marked optimal with non-finite values
+            (:func:`planners.database.check_grid`, naming the file), or hyper-parameters
+            larger than the database.
+        """
+        check_grid(db, "database" if db.path is None else f"database {str(db.path)!r}")
         self.db = db
         self._q0 = np.ascontiguousarray(db.q0)
         self._qc = np.ascontiguousarray(db.qc)

@@ -9,6 +9,11 @@ module                     sub-commands
 :mod:`training.cli.bench`     ``bench nlp | paper | compare | time | reach | env | soak | beta``
 :mod:`training.cli.learning`  ``train-regressor``, ``train-rl``, ``rollout``
 =========================  ==========================================================
+
+Exit status: 0 success; 1 an infeasible request (``solve`` and ``plan`` with one request);
+2 invalid input (a :class:`ValueError`: a bad value, a corrupted file, a locked output) or a
+file the command cannot open or write (an :class:`OSError`), with a one-line message on
+stderr and no traceback.
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: exit status of a request that has no feasible trajectory, and of invalid input or an unusable file
+EXIT_INFEASIBLE, EXIT_INVALID = 1, 2
+
 #: options taking comma-separated numbers that may start with a minus sign
 VECTOR_OPTIONS = ("--q0", "--qc", "--qd0")
 
@@ -57,13 +65,16 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run a parsed sub-command, turning :class:`ValueError` into a one-line error (exit 2)."""
+    """Run a parsed sub-command, turning :class:`ValueError` and :class:`OSError` into a one-line error (exit 2)."""
+    name = " ".join(x for x in (args.command, getattr(args, "what", None)) if x)
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:
-        name = " ".join(x for x in (args.command, getattr(args, "what", None)) if x)
         print(f"hfm {name}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INVALID
+    except OSError as exc:  # a file the command cannot open or write (permissions, a full disk, ...)
+        print(f"hfm {name}: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -106,7 +106,8 @@ def _run_requests(args: argparse.Namespace, run: Any, stages: bool = False) -> i
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-
+    if args.starts is not None:
+        pdefs.check_starts(args.starts, "--starts")
     planner = _planner(args.family)
     return _run_requests(args, lambda pb: planner.solve(pb, starts=args.starts))
 
@@ -118,28 +119,127 @@ def _planner(family: str) -> Any:
     return default_planner() if family == "quintic" else OptimalPlanner(config=pdefs.PlannerConfig(family=family))
 
 
-def _batch(file: str, run: Any) -> int:
-    """One JSON request per line in ``file``; one JSON result per line on stdout."""
-    # JSON Lines: UTF-8, split at newlines only (str.splitlines also splits at U+2028, U+0085, ...,
-    # which JSON strings may hold); undecodable bytes make that line invalid, not the whole batch
-    with open(file, encoding="utf-8", errors="replace") as fh:
-        lines = fh.read().split("\n")
-    for n, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            fields = json.loads(line)
-            if not isinstance(fields, dict):
-                raise ValueError("each line must be a JSON object")
-        except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; RecursionError: nesting
-            print(strict_json.dumps(_invalid(f"line {n}: {exc}")))
-            continue
-        try:
-            pb = _request(fields)
-        except (ValueError, TypeError) as exc:
-            print(strict_json.dumps(_invalid(f"line {n}: {exc}", fields)))
-            continue
-        print(strict_json.dumps(run(pb).to_json()), flush=True)
+#: the longest reason a batch answer quotes (characters): a huge line must not give a huge answer
+REASON_CHARS = 400
+#: the longest flat list of numbers a batch answer echoes for a request field
+ECHO_ITEMS = 16
+
+
+def _echo(value: Any) -> Any:
+    """A request field as an answer may echo it: a number or a short flat list of numbers, else None.
+
+    The echo must stay small and shallow whatever the line held (a 500-deep list would
+    overflow the JSON writer's recursion, a million numbers would make a huge answer).
+    """
+
+    def number(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool)
+
+    if number(value):
+        if isinstance(value, float) or abs(value) < 2**53:
+            return value
+        return float(value) if abs(value) < 2**1023 else None  # float() of a larger int overflows
+    if isinstance(value, list) and len(value) <= ECHO_ITEMS and all(number(v) for v in value):
+        return [_echo(v) for v in value]
+    return None
+
+
+def _short_reason(text: str) -> str:
+    return text if len(text) <= REASON_CHARS else text[: REASON_CHARS - 3] + "..."
+
+
+def _open_batch(source: str) -> Any:
+    """The text stream of ``--batch SOURCE``: a file, or standard input for ``-``.
+
+    JSON Lines: UTF-8, split at ``\\n`` only (``newline="\\n"``: a JSON string may hold U+2028,
+    U+0085, ... and a ``\\r`` before the newline is stripped with the line's blanks); undecodable
+    bytes make that line invalid, not the whole batch.
+
+    Raises
+    ------
+    ValueError
+        The source is missing, a directory or unreadable (the CLI: exit 2).
+    """
+    import io
+    import pathlib
+
+    if source == "-":
+        buf = getattr(sys.stdin, "buffer", None)
+        if buf is None:  # a text stream without bytes underneath (tests, embedding): read it as it is
+            return sys.stdin
+        return io.TextIOWrapper(buf, encoding="utf-8", errors="replace", newline="\n")
+    path = pathlib.Path(source)
+    if path.is_dir():
+        raise ValueError(
+            f"--batch {source!r} is a directory; give a JSON Lines file (one request per line) or - for stdin"
+        )
+    try:
+        return open(path, encoding="utf-8", errors="replace", newline="\n")
+    except FileNotFoundError:
+        raise ValueError(f"--batch file {source!r} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"--batch file {source!r} cannot be read ({exc.strerror or exc})") from None
+
+
+def _answer(n: int, line: str, run: Any) -> dict[str, Any]:
+    """The answer to line ``n`` of a batch: the result, or an invalid (or error) answer; never raises."""
+    try:
+        return _answer_line(n, line, run)
+    except Exception as exc:  # a defect of the batch code itself: answered all the same
+        return {**_invalid(""), "status": _short_reason(f"error: line {n}: {type(exc).__name__}: {exc}")}
+
+
+def _answer_line(n: int, line: str, run: Any) -> dict[str, Any]:
+    text = line.rstrip("\n")
+    if not text.strip():
+        return _invalid(f"line {n}: empty line; each line must be one JSON request object")
+    try:
+        fields = json.loads(text)
+    except RecursionError:
+        return _invalid(f"line {n}: JSON nested too deeply")
+    except ValueError as exc:  # JSONDecodeError, and ints of more than 4300 digits
+        return _invalid(_short_reason(f"line {n}: not JSON ({exc})"))
+    if not isinstance(fields, dict):
+        return _invalid(f"line {n}: each line must be a JSON object; got a JSON {type(fields).__name__}")
+    echo = {k: _echo(v) for k, v in fields.items()}
+    try:
+        pb = _request(fields)
+    except (ValueError, TypeError, RecursionError) as exc:
+        return _invalid(_short_reason(f"line {n}: {exc}"), echo)
+    try:
+        return run(pb).to_json()
+    except ValueError as exc:
+        return _invalid(_short_reason(f"line {n}: {exc}"), echo)
+    except Exception as exc:  # a failure of the planner: answer it and go on with the batch
+        return {**_invalid("", echo), "status": _short_reason(f"error: line {n}: {type(exc).__name__}: {exc}")}
+
+
+def _batch(source: str, run: Any) -> int:
+    """One JSON request per line of ``source`` (a file, or ``-``: standard input); one JSON answer per line.
+
+    Every input line gets exactly one answer line, in order (a blank or malformed line an
+    ``invalid: line N: ...`` answer, a planner failure an ``error: line N: ...`` one), flushed
+    as it is made; the answers are strict JSON.
+
+    Returns
+    -------
+    int
+        0 once every line is answered.
+
+    Raises
+    ------
+    ValueError
+        ``source`` is missing, a directory or unreadable (nothing is answered; the CLI: exit 2).
+    """
+    fh = _open_batch(source)
+    try:
+        for n, line in enumerate(fh, 1):
+            print(strict_json.dumps(_answer(n, line, run)), flush=True)
+    finally:
+        if source != "-":
+            fh.close()
+        elif fh is not sys.stdin:
+            fh.detach()  # leave standard input open
     return 0
 
 
@@ -230,6 +330,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_table5(args: argparse.Namespace) -> int:
     from training.experiments.table5 import print_table5
 
+    if args.starts is not None:
+        pdefs.check_starts(args.starts, "--starts")
     print_table5(starts=args.starts)
     return 0
 
@@ -274,10 +376,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--qd0", type=_vec, help="initial joint speeds a,b,c (rad/s, default 0)")
     p.add_argument("--beta", type=float, help=f"time/power weight in [0, 1] (default {pdefs.BETA})")
     p.add_argument("--t-max", dest="t_max", type=float, help=f"bound on tf = tc - Ts (s, default {pdefs.T_MAX})")
-    p.add_argument("--starts", type=int, default=None, help="multi-start size (default: the global setting; 1: single)")
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=None,
+        help=f"multi-start size in [{pdefs.STARTS_RANGE[0]}, {pdefs.STARTS_RANGE[1]}] (default: the global "
+        "setting; 1: single)",
+    )
     _family_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--batch", metavar="FILE", help="one JSON request per line; one JSON result per line")
+    p.add_argument(
+        "--batch",
+        metavar="FILE",
+        help="one JSON request per line (FILE, or - for standard input); exactly one JSON answer per line",
+    )
     p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("build-db", help="database of optima: Np0 (SE) x Npc (SC) global solves, parallel, resumable")
@@ -365,11 +477,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--beta", type=float, help="time/power weight")
     p.add_argument("--t-max", dest="t_max", type=float, help="bound on tf (s)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--batch", metavar="FILE", help="one JSON request per line; one JSON result per line")
+    p.add_argument(
+        "--batch",
+        metavar="FILE",
+        help="one JSON request per line (FILE, or - for standard input); exactly one JSON answer per line",
+    )
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("table5", help="reproduce the paper's Table 5 (tf and P against beta)")
-    p.add_argument("--starts", type=int, default=None, help="multi-start size")
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=None,
+        help=f"multi-start size in [{pdefs.STARTS_RANGE[0]}, {pdefs.STARTS_RANGE[1]}]",
+    )
     add_report(p, _cmd_table5)
 
     p = sub.add_parser("calibrate", help="re-run the fit of a_s, armature and mass scale to Table 5 (prints only)")
