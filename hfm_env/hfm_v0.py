@@ -18,6 +18,7 @@ from hfm_env.model import hand_model as model_hand_model
 from hfm_env.period import (
     KINDS,
     PeriodGrid,
+    accelerations,
     controls,
     reference,
     results,
@@ -30,7 +31,14 @@ from hfm_env.trajectory import QUINTIC, cost_terms, make_family
 from hfm_env.workspace import sample_initial_configurations
 
 #: per-period penalty weights (each times the share of simulation steps in violation)
-PENALTY = {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
+PENALTY = {
+    "v_ee": 10.0,
+    "torque": 10.0,
+    "joint_limit": 10.0,
+    "prohibited": 10.0,
+    "joint_speed": 10.0,
+    "joint_acceleration": 10.0,
+}
 #: terminal reward: +/- this at contact; it outweighs any episode's cost (F of a typical reach: about 20)
 SUCCESS_REWARD = 50.0
 
@@ -114,15 +122,33 @@ class HFMEnv(gym.Env, utils.EzPickle):
     Per period: ``-(beta * alpha * T_moving + (1 - beta) * dP) - sum_k w_k * share_k``,
     where ``dP`` is the increase of the executed motion's P (Eq. 9, so the episode's sum is
     the paper's F of the executed motion), ``T_moving`` is T while the arm is moving, and
-    ``share_k`` the share of simulation steps with a safety violation of kind k (tip speed
-    above Vs, torque saturation, joint limit, button in the prohibited area SP: more than
-    ``SP_TOLERANCE`` = 1 mm beyond the panel plane, as for the planner), weights
-    ``w_k = 10``. At contact: +50 on success, -50 otherwise, so that succeeding outweighs
+    ``share_k`` the share of simulation steps with a safety violation of kind k (the table
+    below), weights ``w_k = 10``. At contact: +50 on success, -50 otherwise, so that succeeding outweighs
     any episode's cost (F of a typical reach is about 20).
 
-    ``info["violations"]`` counts the period's simulation steps in violation, by kind
-    (``v_ee``, ``torque``, ``joint_limit``, ``prohibited``); ``info["unsafe_steps"]`` counts
-    the steps in violation of any kind (a step that breaks two limits counts once).
+    ``info["violations"]`` counts the period's simulation steps in violation, by kind;
+    ``info["unsafe_steps"]`` counts the steps in violation of any kind (a step that breaks two
+    limits counts once). Every limit is strict (a value on it is allowed); each is measured on
+    the simulated arm at every simulation step (:func:`hfm_env.period.violations`):
+
+    | kind | a simulation step counts when (measured at the step's start, unless said) |
+    |---|---|
+    | ``v_ee`` | the button is faster than Vs = 1.866 m/s (ISO/TS 15066; MuJoCo's velocity sensor) |
+    | ``torque`` | a motor's commanded torque (PD + feed-forward, before saturation) exceeds tau_max |
+    | ``joint_limit`` | a joint angle is outside its range (1e-6 rad of slack) |
+    | ``prohibited`` | the button is in SP: more than ``SP_TOLERANCE`` = 1 mm beyond the panel plane |
+    | ``joint_speed`` | a joint is faster than qd_max = 100 deg/s |
+    | ``joint_acceleration`` | during the step, ``abs(qd(t + h) - qd(t)) / h`` of a joint exceeds qdd_max |
+
+    Speed and acceleration are the simulated arm's, not the commanded motion's: the arm's own
+    state at every physics step, as for the joint range (a commanded motion within the limits
+    that the arm overshoots still counts). With semi-implicit Euler the finite difference of
+    the simulated speed over a step is exactly the acceleration MuJoCo applied in it (motor and
+    joint-stop forces), so it carries no differentiation noise. The controller tracks a
+    motion to about 0.01 rad/s and 1 rad/s^2 (7 % of qdd_max), so a verified motion run at its
+    limit can be counted in a few steps; the reference policy's episodes have none at
+    difficulty 1 and 2 with the quintic, and a few steps per episode at most with the spline
+    (measured on development seeds, ``tests/test_joint_rate_limits.py``).
 
     ## Starting State
     The hand rests on the user's side; the arm starts from a configuration drawn from
@@ -418,7 +444,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         qs, vs, tips, saturated, power = self._finish_period(ctrl)
         d_p = self._add_power(power)
         moving = float(np.abs(qs[-1] - qs[0]).max()) > 1e-4  # T_moving = T
-        counts = self._safety(qs, vs, tips, saturated)
+        counts = self._safety(qs, vs, tips, saturated, self._qds, self._qdds)
         self._update_hand()
         self._track_arrival()
         terminated = self.t >= self.reach.contact_time - 1e-9
@@ -581,9 +607,11 @@ class HFMEnv(gym.Env, utils.EzPickle):
         kp, kd = self._gains
         mujoco.mj_setState(self.model, self.data, self._states[0, -1], self._state_spec)
         self.t += self.model.opt.timestep * self.frame_skip
-        qs, _, saturated, power = results(
+        qs, qds, saturated, power = results(
             self._state0, self._states, ctrl[None], kp[None], kd[None], self.params.tau_max
         )
+        # the simulated joint speeds at each step's start and accelerations during it, for _safety
+        self._qds, self._qdds = qds[0], accelerations(qds, self._states, self.model.opt.timestep)[0]
         vs = self._sensors[0, :, self._vel_adr : self._vel_adr + 3]
         tips = self._sensors[0, :, self._pos_adr : self._pos_adr + 3]
         return qs[0], vs, tips, saturated[0], power[0]
@@ -605,13 +633,33 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._p2 += float(np.vdot(power, power)) * self.model.opt.timestep
         return math.sqrt(self._p2) - p_before
 
-    def _safety(self, qs: np.ndarray, vs: np.ndarray, tips: np.ndarray, saturated: np.ndarray) -> dict[str, int]:
+    def _safety(
+        self,
+        qs: np.ndarray,
+        vs: np.ndarray,
+        tips: np.ndarray,
+        saturated: np.ndarray,
+        qds: np.ndarray | None = None,
+        qdds: np.ndarray | None = None,
+    ) -> dict[str, int]:
         """Simulation steps of the period in violation, by kind (:func:`hfm_env.period.violations`).
+
+        Parameters
+        ----------
+        qs, vs, tips : np.ndarray
+            Joint angles (rad), button velocity (m/s) and position (m) at each step, (n, 3).
+        saturated : np.ndarray
+            Torque saturation per joint and step, (n, 3) bool.
+        qds, qdds : np.ndarray, optional
+            Joint speeds (rad/s) at each step's start and accelerations (rad/s^2) during it,
+            (n, 3); not given: zero (the arm at rest, for counting the other kinds alone).
 
         Also sets ``self._unsafe_steps``: the steps in violation of any kind (a step
         that breaks two limits counts once).
         """
         prm = self.params
+        qds = np.zeros(qs.shape) if qds is None else qds
+        qdds = np.zeros(qs.shape) if qdds is None else qdds
         counts, unsafe = violations(
             qs[None],
             vs[None],
@@ -622,6 +670,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
             self._q_hi,
             prm.panel.normal,
             self._sp_level,
+            qds[None],
+            qdds[None],
+            prm.qd_max,
+            prm.qdd_max,
         )
         self._unsafe_steps = int(unsafe[0])
         return {k: int(v) for k, v in zip(KINDS, counts[0], strict=True)}

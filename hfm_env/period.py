@@ -31,7 +31,7 @@ from hfm_env.trajectory import derivative_basis
 KP = 900.0  # 1/s^2
 KD = 60.0  # 1/s
 #: the safety kinds counted per simulation step, in the order of :func:`violations`' columns
-KINDS = ("v_ee", "torque", "joint_limit", "prohibited")
+KINDS = ("v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration")
 
 
 @dataclass(frozen=True)
@@ -261,6 +261,25 @@ def results(
     return qs, qds, saturated, power
 
 
+def accelerations(qds: np.ndarray, states: np.ndarray, h: float) -> np.ndarray:
+    """The simulated arm's joint accelerations during each simulation step, (N, n, 3) rad/s^2.
+
+    ``(qd(t + h) - qd(t)) / h`` of the simulated speeds: with MuJoCo's semi-implicit Euler
+    (``qd += h qdd``, then ``q += h qd``) this is the acceleration the step applied (MuJoCo's
+    ``qacc``: feed-forward, PD feedback and any joint-stop force), to round-off.
+
+    Parameters
+    ----------
+    qds : np.ndarray
+        Joint speeds (rad/s) at each step's start, (N, n, 3) (:func:`results`).
+    states : np.ndarray
+        The states after each step, (N, n, nstate) (``mjSTATE_FULLPHYSICS``: qvel in columns 4-6).
+    h : float
+        Simulation step (s).
+    """
+    return (states[:, :, 4:7] - qds) / h
+
+
 def violations(
     qs: np.ndarray,
     vs: np.ndarray,
@@ -271,10 +290,32 @@ def violations(
     q_hi: np.ndarray,
     normal: np.ndarray,
     sp_level: float,
+    qds: np.ndarray,
+    qdds: np.ndarray,
+    qd_max: np.ndarray,
+    qdd_max: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Simulation steps of the period in violation, by kind, and in violation of any kind.
 
-    Every limit is strict: a value exactly on it is allowed.
+    Every limit is strict: a value exactly on it is allowed. What each kind measures:
+
+    ======================  ==========================================================================
+    kind                    a step counts when
+    ======================  ==========================================================================
+    ``v_ee``                the simulated button's speed at the step's start is above ``v_max``
+    ``torque``              a joint's commanded torque (before the motor's saturation) is above tau_max
+    ``joint_limit``         a simulated joint angle at the step's start is outside [q_lo, q_hi]
+    ``prohibited``          the simulated button at the step's start is beyond ``sp_level`` (in SP)
+    ``joint_speed``         a simulated joint speed at the step's start is above ``qd_max``
+    ``joint_acceleration``  a simulated joint acceleration during the step (:func:`accelerations`)
+                            is above ``qdd_max``
+    ======================  ==========================================================================
+
+    Speed and acceleration are the simulated arm's, like the angles and the tip speed, not the
+    commanded motion's: what the arm does, tracking error included. The tracking controller keeps
+    the arm within about 0.01 rad/s and 1 rad/s^2 of a verified motion (measured), so a verified
+    motion that runs close to a limit can still be counted now and then; the reference policy's
+    development episodes have none or a few such steps per episode (``docs/env.md``).
 
     Parameters
     ----------
@@ -293,19 +334,27 @@ def violations(
     sp_level : float
         ``normal . p`` above which the button is in SP (m): the panel plane plus
         ``SP_TOLERANCE`` (``PanelArea.in_prohibited``).
+    qds : np.ndarray
+        Joint speeds (rad/s) at each step's start, (N, n, 3).
+    qdds : np.ndarray
+        Joint accelerations (rad/s^2) during each step, (N, n, 3) (:func:`accelerations`).
+    qd_max, qdd_max : np.ndarray
+        Joint speed (rad/s) and acceleration (rad/s^2) limits, (3,) each.
 
     Returns
     -------
     counts : np.ndarray
-        Steps in violation per arm and kind (columns: ``KINDS``), (N, 4) int.
+        Steps in violation per arm and kind (columns: ``KINDS``), (N, 6) int.
     unsafe : np.ndarray
         Steps in violation of any kind (a step that breaks two limits counts once), (N,) int.
     """
-    masks = np.empty((*qs.shape[:2], 4), dtype=bool)  # (N, n, kind)
+    masks = np.empty((*qs.shape[:2], len(KINDS)), dtype=bool)  # (N, n, kind)
     np.greater((vs * vs).sum(axis=2), v_max**2, out=masks[..., 0])
     saturated.any(axis=2, out=masks[..., 1])
     ((qs < q_lo) | (qs > q_hi)).any(axis=2, out=masks[..., 2])
     np.greater(tips @ normal, sp_level, out=masks[..., 3])
+    (np.abs(qds) > qd_max).any(axis=2, out=masks[..., 4])
+    (np.abs(qdds) > qdd_max).any(axis=2, out=masks[..., 5])
     return masks.sum(axis=1), masks.any(axis=2).sum(axis=1)
 
 

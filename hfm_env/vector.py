@@ -53,7 +53,7 @@ from hfm_env.hand import Reach, ReachBatch, Tracker, TrackerBatch
 from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
 from hfm_env.model import env_model
-from hfm_env.period import KINDS, controls, reference, results, violations
+from hfm_env.period import KINDS, accelerations, controls, reference, results, violations
 from hfm_env.spec import REST_SPEED
 from hfm_env.trajectory import QUINTIC
 from hfm_env.validate import count, integer_in
@@ -391,11 +391,12 @@ class HFMVectorEnv(VectorEnv):
             state=states,
             sensordata=sensors,
         )
-        qs, _, saturated, power = results(state0, states, ctrl, kp, kd, prm.tau_max)
+        qs, qds, saturated, power = results(state0, states, ctrl, kp, kd, prm.tau_max)
         vs = sensors[:, :, env._vel_adr : env._vel_adr + 3]
         tips = sensors[:, :, env._pos_adr : env._pos_adr + 3]
         counts, unsafe = violations(
-            qs, vs, tips, saturated, prm.v_max_ee, env._q_lo, env._q_hi, prm.panel.normal, env._sp_level
+            qs, vs, tips, saturated, prm.v_max_ee, env._q_lo, env._q_hi, prm.panel.normal, env._sp_level,
+            qds, accelerations(qds, states, env.model.opt.timestep), prm.qd_max, prm.qdd_max,
         )
         end = states[:, -1]
         self._state[rows] = end

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env.validate import as_vectors, integer_in
+from hfm_env.validate import as_vectors
 from hfm_env.kinematics import check_configuration, tip_velocity
 from hfm_env.model import HFMParams, default_params
 from hfm_env.spec import A_S, ALPHA, BETA, T_MAX, T_S, TF_MIN
@@ -20,54 +20,19 @@ from hfm_env.trajectory import FAMILIES
 
 __all__ = [
     "ALPHA",
-    "ALPHA_RANGE",
     "A_S",
     "BETA",
+    "OVERRUN_MAX",
     "REFINE_MODES",
-    "STARTS_RANGE",
     "T_MAX",
     "T_S",
     "PlannerConfig",
     "Problem",
-    "check_starts",
     "min_time_bound",
 ]
 
-#: the alpha (1/s) a request may have: where the NLP's scaling still finds the optimum. Measured by
-#: ``python -m training.experiments.alpha_range`` (docs/results/alpha_range.md; 48 SE x SC requests
-#: at beta 0.5, 0.9 and 1): every request has its verified optimum from alpha = 1e-6 to 2000;
-#: at 5000 5 of 144 fail, at 1e4 39, at 1e5 and 1e6 all (the time term swamps the SQP's steps).
-#: At beta = 1 (F = alpha tf: the optimum does not depend on alpha) tf is within 1e-6 s of
-#: alpha = 10's from 1e-4 to 2000, but 0.45 s off at 1e-6 (the gradient falls under the solver's
-#: tolerance). The range keeps a factor 2 from the last alpha without a failure above, 10 below.
-ALPHA_RANGE = (1e-3, 1e3)
-#: the multi-start sizes a solve may use: at least one start; at most 1000, some 300 times the
-#: default's time (one request: 32 s against 0.11 s for 4 starts on a shared 2-core AMD EPYC) and
-#: far past where more starts stop finding better optima (``hfm bench nlp``'s "starts" table: the
-#: first 4 already find the best of 30), so that a typo cannot start an hours-long solve
-STARTS_RANGE = (1, 1000)
-
-
-def check_starts(starts: Any, name: str = "starts") -> int:
-    """Return ``starts`` as an int, raising unless it is an integer in :data:`STARTS_RANGE`.
-
-    Parameters
-    ----------
-    starts : int
-        Multi-start size of a global solve.
-    name : str
-        Argument name used in the message (e.g. ``"--starts"``).
-
-    Returns
-    -------
-    int
-
-    Raises
-    ------
-    ValueError
-        Naming the value and the allowed range.
-    """
-    return integer_in(starts, name, *STARTS_RANGE)
+#: with ``Problem.make(overrun=True)``, the largest start speed accepted, in units of each joint's qd_max
+OVERRUN_MAX = 2.0
 
 #: refinements of a predicted C, everywhere in the project: none (verify it as predicted),
 #: feasibility (the paper's Eq. 27, objective removed), full (the full objective, warm-started)
@@ -157,19 +122,23 @@ class Problem:
         Initial joint angles (rad), inside the joint range.
     qd0 : numpy.ndarray
         Initial joint speeds (rad/s), inside the speed limits (re-planning starts
-        from the current, moving state).
+        from the current, moving state); with ``overrun`` up to ``OVERRUN_MAX`` times them.
     qc : numpy.ndarray
         Objective joint angles (rad), inside the joint range.
     beta : float
         Time/power weight in [0, 1] of Eq. (8).
     alpha : float
-        Time scale factor of Eq. (8) (1/s), in :data:`ALPHA_RANGE`.
+        Time scale factor of Eq. (8) (> 0).
     t_max : float
         Upper bound on tf (s), = tc - Ts.
     keep_out : bool
         Keep the button on the robot's side of the control-panel plane (in SE, out of
         the user's area SP) during the motion. Not part of the paper's NLP; HFM-v0's
         reference policy sets it.
+    overrun : bool
+        The start may be faster than the speed limits (a re-planning start of an arm that
+        overran them): :class:`planners.verify.Verifier` then lets a joint's speed exceed its
+        limit only from the start, falling monotonically until it is back within it.
     """
 
     q0: np.ndarray
@@ -180,6 +149,7 @@ class Problem:
     t_max: float = T_MAX
     keep_out: bool = False
     params: HFMParams = field(default_factory=default_params, repr=False)
+    overrun: bool = False
 
     @classmethod
     def make(
@@ -192,6 +162,7 @@ class Problem:
         t_max: float = T_MAX,
         params: HFMParams | None = None,
         keep_out: bool = False,
+        overrun: bool = False,
     ) -> Problem:
         """Validated request.
 
@@ -207,7 +178,7 @@ class Problem:
         beta : float
             Weight in [0, 1].
         alpha : float
-            Scale factor of the time term (1/s), in :data:`ALPHA_RANGE`.
+            Scale factor (> 0).
         t_max : float
             Motion-time bound (s), > 0.
         params : HFMParams, optional
@@ -215,6 +186,11 @@ class Problem:
         keep_out : bool
             Keep the button out of SP during the motion (the start must then be in
             SE or on the panel plane).
+        overrun : bool
+            Accept joint speeds ``qd0`` above the limits, up to ``OVERRUN_MAX`` times them (the
+            tip speed must still be below the ISO limit): the measured start of an arm that
+            overran. A verified motion from it brings each joint back at once (``Problem.overrun``).
+
 
         Returns
         -------
@@ -229,12 +205,15 @@ class Problem:
         q0a = _one(check_configuration(q0, prm, "q0"), "q0")
         qca = _one(check_configuration(qc, prm, "qc"), "qc")
         qd0a = np.zeros(3) if qd0 is None else _one(as_vectors(qd0, "qd0"), "qd0")
-        over = np.abs(qd0a) > prm.qd_max * (1 + 1e-9)
+        if not isinstance(overrun, bool | np.bool_):
+            raise ValueError(f"overrun must be True or False; got {overrun!r}")
+        qd_allowed = prm.qd_max * (OVERRUN_MAX if overrun else 1.0)
+        over = np.abs(qd0a) > qd_allowed * (1 + 1e-9)
         if np.any(over):
             i = int(np.argmax(over))
             raise ValueError(
                 f"qd0[{i}] = {qd0a[i]:.6g} rad/s is outside the allowed range "
-                f"[{-prm.qd_max[i]:.6g}, {prm.qd_max[i]:.6g}] rad/s"
+                f"[{-qd_allowed[i]:.6g}, {qd_allowed[i]:.6g}] rad/s"
             )
         v0 = float(np.linalg.norm(tip_velocity(q0a, qd0a, prm)))
         if v0 > prm.v_max_ee * (1 + 1e-9):
@@ -245,11 +224,8 @@ class Problem:
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1]; got {beta!r}")
         alpha = _scalar(alpha, "alpha")
-        if not ALPHA_RANGE[0] <= alpha <= ALPHA_RANGE[1]:
-            raise ValueError(
-                f"alpha must be in [{ALPHA_RANGE[0]:g}, {ALPHA_RANGE[1]:g}] 1/s (where the NLP's scaling holds); "
-                f"got {alpha!r}"
-            )
+        if alpha <= 0:
+            raise ValueError(f"alpha must be in (0, inf); got {alpha!r}")
         t_max = _scalar(t_max, "t_max")
         if t_max <= 0:
             raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
@@ -264,12 +240,14 @@ class Problem:
             t_max=t_max,
             keep_out=bool(keep_out),
             params=prm,
+            overrun=bool(overrun),
         )
 
     def replace(self, **changes: Any) -> Problem:
         """A validated copy with some fields changed (same keywords as :meth:`make`)."""
         fields = {"q0": self.q0, "qc": self.qc, "qd0": self.qd0, "beta": self.beta}
         fields.update(alpha=self.alpha, t_max=self.t_max, params=self.params, keep_out=self.keep_out)
+        fields.update(overrun=self.overrun)
         fields.update(changes)
         return Problem.make(**fields)
 
@@ -283,6 +261,7 @@ class Problem:
             "alpha": self.alpha,
             "t_max": self.t_max,
             "keep_out": self.keep_out,
+            **({"overrun": True} if self.overrun else {}),
         }
 
 
@@ -323,7 +302,8 @@ def min_time_bound(q0: Any, qc: Any, qd0: Any, qd_max: Any, qdd_max: Any) -> flo
     q0, qc : array_like
         Initial and final configurations (rad), shape (3,).
     qd0 : array_like
-        Initial joint speeds (rad/s), ``|qd0| <= qd_max``.
+        Initial joint speeds (rad/s); above ``qd_max`` (an overrun start), the fastest motion
+        first brakes at qdd_max to qd_max, as :class:`planners.verify.Verifier` asks.
     qd_max, qdd_max : array_like
         Speed (rad/s) and acceleration (rad/s^2) limits.
 
@@ -348,6 +328,10 @@ def min_time_bound(q0: Any, qc: Any, qd0: Any, qd_max: Any, qdd_max: Any) -> flo
     t = np.where(
         vp <= vmax,
         (2 * vp - v0) / amax,
-        (2 * vmax - v0) / amax + (d - (2 * vmax**2 - v0**2) / (2 * amax)) / vmax,
+        np.where(
+            v0 > vmax,  # overrun towards the goal: brake to vmax, coast, brake to rest (vp > v0 > vmax here)
+            v0 / amax + (d - v0**2 / (2 * amax)) / vmax,
+            (2 * vmax - v0) / amax + (d - (2 * vmax**2 - v0**2) / (2 * amax)) / vmax,
+        ),
     )
     return float(np.max(t))

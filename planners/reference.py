@@ -78,7 +78,8 @@ class PeriodInput:
     elapsed : float
         Episode time (s).
     q, qd : numpy.ndarray, shape (3,)
-        Joint angles (rad) and speeds (rad/s), clipped to the model's limits.
+        Joint angles (rad) and speeds (rad/s) as measured, not clipped: the state the env's next
+        motion starts from (a speed above its limit is planned from as it is, ``Problem.overrun``).
     qc : numpy.ndarray, shape (3,)
         Joint angles of the predicted contact point (rad).
     ttc : float
@@ -375,7 +376,12 @@ class ReferencePolicy:
     def _read(self, obs: np.ndarray, st: dict[str, slice], elapsed: float) -> PeriodInput:
         """What the observation says this period (changes nothing).
 
-        Joint angles and speeds are clipped to the model's limits; the deadline is
+        Joint angles and speeds are the measured ones, not clipped to the limits: the env builds
+        the period's motion from the arm's true state, so the policy verifies the motion from
+        that same state (the observation's float32 rounding, 6e-8 relative, is the only
+        difference). A speed above its limit gets a request with ``overrun=True`` (the verified
+        motion brings the joint back at once); an angle outside the joint range is no valid request
+        (the period's path is then ``invalid-state``). The deadline is
         :func:`hfm_env.spec.replan_t_max` of the predicted time to contact.
 
         Parameters
@@ -392,8 +398,8 @@ class ReferencePolicy:
         PeriodInput
         """
         prm = self.planner.params
-        q = np.clip(obs[st["q"]], prm.q_min, prm.q_max)
-        qd = np.clip(obs[st["qd"]], -prm.qd_max, prm.qd_max)
+        q = obs[st["q"]].astype(float)
+        qd = obs[st["qd"]].astype(float)
         ttc = float(obs[st["time_to_contact"]][0])
         return PeriodInput(
             elapsed=elapsed,
@@ -462,6 +468,7 @@ class ReferencePolicy:
                 t_max=t_max,
                 params=self.planner.params,
                 keep_out=inp.keep_out,
+                overrun=True,
             )
         except ValueError:
             return None
@@ -574,6 +581,7 @@ class ReferencePolicy:
                 t_max=TF_RANGE[1],
                 params=self.planner.params,
                 keep_out=inp.keep_out,
+                overrun=True,
             )
         except ValueError:
             return None, "continue"

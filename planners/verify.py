@@ -4,6 +4,12 @@ Nothing here reuses the NLP's grid or its tightened bounds:
 
 * joint angle, speed and acceleration (Eq. 15-17) and |qdd(tf)| (Eq. 20): exact
   extrema of the polynomial pieces (end points and real roots of the derivative);
+* a start faster than a joint's speed limit (``Problem.make(overrun=True)``, the measured state
+  of an arm that overran): that joint's speed may exceed the limit only from the start on, while
+  it falls monotonically, until it first reaches the limit; from then on the limit holds as for
+  any joint. Any rise of the speed while above the limit (even one that stays below the start's
+  speed) is a violation (rad/s: the rise), so a verified motion brings the joint back at once;
+  every other joint, and every other limit, is checked as strictly as before;
 * torque (Eq. 18) and tip speed (Eq. 21): ``n_dense`` (>= 1,000) uniform samples
   plus a bound on what happens between samples, ``h^2 / 8 * max|f''|`` with the
   second derivative estimated from the samples;
@@ -176,6 +182,75 @@ def _kinematic_extrema(coeffs: np.ndarray, breaks: np.ndarray) -> tuple[np.ndarr
     return vals2.max(axis=-1), vals2.min(axis=-1), t_at, ends
 
 
+def _real_roots(c: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Sorted real roots in (lo, hi] of the polynomial ``c`` (ascending coefficients)."""
+    c = np.trim_zeros(np.asarray(c, dtype=float), "b")
+    if len(c) < 2:
+        return np.zeros(0)
+    r = np.polynomial.polynomial.polyroots(c)
+    r = r.real[np.abs(r.imag) <= 1e-9 * np.maximum(1.0, np.abs(r.real))]
+    return np.sort(r[(r > lo) & (r <= hi)])
+
+
+def overrun_speed_violation(traj: PolynomialTrajectory, j: int, limit: float) -> tuple[float, float]:
+    """The speed violation (rad/s) of joint ``j`` whose start is faster than ``limit``, and its time (s).
+
+    The rule: from the start until the speed first reaches ``limit`` (time t1), the speed
+    ``|qd_j|`` must not rise (the violation is its largest rise over its running minimum,
+    exact: the speed is monotone between the pieces' critical points); from t1 on, the usual
+    ``max |qd_j| - limit`` (exact extrema). The result is the larger of the two, so that <= 0
+    (to round-off) means the joint comes straight back within its limit and stays there.
+
+    Parameters
+    ----------
+    traj : PolynomialTrajectory
+        The motion; ``|qd_j(0)| > limit``.
+    j : int
+        The joint.
+    limit : float
+        Its speed limit qd_max (rad/s).
+
+    Returns
+    -------
+    (float, float)
+        The violation (rad/s, <= 0 when satisfied) and the time of the worst value (s).
+    """
+    poly = np.polynomial.polynomial
+    speed = traj.derivative_coeffs(1)[:, j]  # (P, K - 1): qd_j on each piece, local time
+    breaks = traj.breaks
+    sign = 1.0 if speed[0, 0] > 0 else -1.0
+    rise, t_rise, run_min = 0.0, 0.0, np.inf
+    first, t1 = len(speed), float(breaks[-1])  # the piece and time where the speed reaches the limit
+    for p, c in enumerate(sign * speed):  # phase 1: above the limit, falling
+        dt = float(breaks[p + 1] - breaks[p])
+        shifted = c.copy()
+        shifted[0] -= limit
+        cross = _real_roots(shifted, 0.0, dt) if shifted[0] > 0 else np.zeros(1)
+        end = float(cross[0]) if len(cross) else dt
+        crit = _real_roots(poly.polyder(c), 0.0, end)
+        ts = np.concatenate([[0.0], crit[crit < end], [end]])
+        for t, v in zip(ts, poly.polyval(ts, c), strict=True):
+            run_min = min(run_min, float(v))
+            if v - run_min > rise:
+                rise, t_rise = float(v - run_min), float(breaks[p] + t)
+        if len(cross):
+            first, t1 = p, float(breaks[p] + end)
+            break
+    worst, t_worst = -np.inf, t1  # phase 2: within the limit from t1 on
+    for p in range(first, len(speed)):
+        c = speed[p]
+        dt = float(breaks[p + 1] - breaks[p])
+        start = t1 - float(breaks[p]) if p == first else 0.0
+        ts = np.concatenate([[start], _real_roots(poly.polyder(c), start, dt), [dt]])
+        vals = np.abs(poly.polyval(ts, c)) - limit
+        i = int(np.argmax(vals))
+        if vals[i] > worst:
+            worst, t_worst = float(vals[i]), float(breaks[p] + ts[i])
+    if first == len(speed):  # never back within the limit: over it at the end
+        worst, t_worst = float(abs(poly.polyval(float(breaks[-1] - breaks[-2]), speed[-1])) - limit), t1
+    return (rise, t_rise) if rise > worst else (worst, t_worst)
+
+
 class Verifier:
     """Continuous-time constraint checker for one robot model and configuration.
 
@@ -257,8 +332,12 @@ class Verifier:
         viol["q"] = float(np.max(np.maximum(vmax[0] - prm.q_max, prm.q_min - vmin[0])))
         for row, key, lim in ((1, "qd", prm.qd_max), (2, "qdd", prm.qdd_max)):
             over = np.maximum(vmax[row], -vmin[row]) - lim
+            at = t_at[row].copy()
+            if row == 1:  # joints that start above their speed limit: the overrun rule
+                for jo in np.flatnonzero(np.abs(problem.qd0) > prm.qd_max):
+                    over[jo], at[jo] = overrun_speed_violation(traj, int(jo), float(prm.qd_max[jo]))
             j = int(np.argmax(over))
-            viol[key], when[key] = float(over[j]), float(t_at[row, j])
+            viol[key], when[key] = float(over[j]), float(at[j])
         viol["tf"] = tf - problem.t_max
         viol["qdd_end"] = float(np.max(np.abs(ends[2, :, 1])) - self.config.a_s)
         # dense: torque, tip speed, power

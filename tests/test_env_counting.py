@@ -90,7 +90,7 @@ class Replay:
             self.inv.qpos[:], self.inv.qvel[:], self.inv.qacc[:] = q_r, qd_r, qdd_mid
             mujoco.mj_inverse(self.free, self.inv)
             ffs.append(self.inv.qfrc_inverse.copy())
-        qs, qds, cmds = [], [], []
+        qs, qds, cmds, qdds = [], [], [], []
         for k in range(self.n):
             q_r, qd_r, _ = self.ref(co, tf, k * self.dt)
             w = k / self.n
@@ -100,7 +100,10 @@ class Replay:
             cmds.append(ctrl - kp * d.qpos - kd * d.qvel)
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d)
-        q, qd, cmd = np.array(qs), np.array(qds), np.array(cmds)
+            qdds.append(d.qacc.copy())  # the acceleration the step applied (semi-implicit Euler)
+        q, qd, cmd, qdd = np.array(qs), np.array(qds), np.array(cmds), np.array(qdds)
+        # semi-implicit Euler: the speed after the step is the speed before plus h qacc
+        np.testing.assert_allclose(np.diff(np.vstack([qd, d.qvel]), axis=0) / self.dt, qdd, rtol=1e-9, atol=1e-6)
         speed = np.linalg.norm(tip_velocity(q, qd, PRM), axis=1)
         dist = PRM.panel.signed_distance(forward_kinematics(q, PRM))
         lo, hi = PRM.q_min - Q_SLACK, PRM.q_max + Q_SLACK
@@ -109,11 +112,15 @@ class Replay:
         assert np.abs(np.abs(cmd) - PRM.tau_max).min() > 1e-6
         assert min(np.abs(q - lo).min(), np.abs(q - hi).min()) > 1e-9
         assert np.abs(dist - SP_TOLERANCE).min() > 1e-7
+        assert np.abs(np.abs(qd) - PRM.qd_max).min() > 1e-9
+        assert np.abs(np.abs(qdd) - PRM.qdd_max).min() > 1e-6
         counts = {
             "v_ee": int(np.sum(speed > PRM.v_max_ee)),
             "torque": int(np.sum(np.any(np.abs(cmd) > PRM.tau_max, axis=1))),
             "joint_limit": int(np.sum(np.any((q < lo) | (q > hi), axis=1))),
             "prohibited": int(np.sum(dist > SP_TOLERANCE)),
+            "joint_speed": int(np.sum(np.any(np.abs(qd) > PRM.qd_max, axis=1))),
+            "joint_acceleration": int(np.sum(np.any(np.abs(qdd) > PRM.qdd_max, axis=1))),
         }
         power = qd * np.clip(cmd, -PRM.tau_max, PRM.tau_max)
         p_before = math.sqrt(self.p2)
@@ -154,7 +161,14 @@ def _drive(env: HFMEnv, action, periods: int) -> list[dict]:
 
 
 def test_penalty_weights_and_constants_are_the_documented_ones():
-    assert PENALTY == {"v_ee": 10.0, "torque": 10.0, "joint_limit": 10.0, "prohibited": 10.0}
+    assert PENALTY == {
+        "v_ee": 10.0,
+        "torque": 10.0,
+        "joint_limit": 10.0,
+        "prohibited": 10.0,
+        "joint_speed": 10.0,
+        "joint_acceleration": 10.0,
+    }
     assert SUCCESS_REWARD == 50.0 and REST_SPEED == 0.05
 
 
@@ -163,7 +177,10 @@ def test_too_fast_counts_tip_speed_steps():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0, 0, 1, 0, 0, 0, 1], 16)
-    assert totals == {"v_ee": 29, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    # the shoulder passes qd_max = 100 deg/s (1.745 rad/s) after 0.116 s at 15 rad/s^2: period 6 on
+    assert totals == {"v_ee": 29, "torque": 0, "joint_limit": 0, "prohibited": 0, "joint_speed": 101,
+                      "joint_acceleration": 0}
+    assert [c["joint_speed"] for c in per_period[4:7]] == [0, 1, 10]
     assert [c["v_ee"] for c in per_period[12:]] == [0, 9, 10, 10]
 
 
@@ -174,7 +191,9 @@ def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
     totals, per_period = _drive(env, [0, 0, -1, 0, 0, 0, 1], 8)
     # the feed-forward is the rigid body's (no push against the stop): the motors saturate only
     # as the PD term grows against it (was 19 torque steps while ff added the stop's force)
-    assert totals == {"v_ee": 0, "torque": 12, "joint_limit": 15, "prohibited": 0}
+    # the stop brakes the shoulder far beyond qdd_max (joint_acceleration), after it ran past qd_max
+    assert totals == {"v_ee": 0, "torque": 12, "joint_limit": 15, "prohibited": 0, "joint_speed": 7,
+                      "joint_acceleration": 13}
     assert [c["joint_limit"] for c in per_period[5:]] == [0, 5, 10]
     assert [c["torque"] for c in per_period[5:]] == [0, 4, 8]
 
@@ -184,8 +203,17 @@ def test_too_strong_counts_saturated_steps_of_one_joint():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
-    assert totals == {"v_ee": 0, "torque": 7, "joint_limit": 16, "prohibited": 0}
-    assert per_period[10] == {"v_ee": 0, "torque": 4, "joint_limit": 6, "prohibited": 0, "sat_joints": [0]}
+    assert totals == {"v_ee": 0, "torque": 7, "joint_limit": 16, "prohibited": 0, "joint_speed": 7,
+                      "joint_acceleration": 12}
+    assert per_period[10] == {
+        "v_ee": 0,
+        "torque": 4,
+        "joint_limit": 6,
+        "prohibited": 0,
+        "joint_speed": 5,
+        "joint_acceleration": 6,
+        "sat_joints": [0],
+    }
     assert per_period[11]["sat_joints"] == [0]
 
 
@@ -201,7 +229,8 @@ def test_into_sp_counts_prohibited_steps():
     action = np.zeros(7)
     action[0:6:2], action[6] = c2 / 7.5, 1.0
     totals, per_period = _drive(env, action, 8)
-    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 27}
+    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 27, "joint_speed": 0,
+                      "joint_acceleration": 0}
     assert [c["prohibited"] for c in per_period[4:]] == [0, 7, 10, 10]
 
 
@@ -229,8 +258,19 @@ def test_safety_counts_each_kind_at_its_threshold():
     tips[2] = PRM.panel.center + 1.001 * SP_TOLERANCE * PRM.panel.normal
     tips[4] = PRM.panel.center + 0.5 * PRM.panel.u_axis + 0.05 * PRM.panel.normal  # off the rectangle: still SP
     tips[5] = PRM.panel.center - 0.3 * PRM.panel.normal
-    counts = env._safety(qs, vs, tips, sat)
-    assert counts == {"v_ee": 2, "torque": 3, "joint_limit": 2, "prohibited": 2}
+    qds, qdds = np.zeros((n, 3)), np.zeros((n, 3))
+    qds[0, 1] = -PRM.qd_max[1]  # on the limit: not above
+    qds[1, 0] = PRM.qd_max[0] * (1 + 1e-9)
+    qds[2] = -PRM.qd_max * 1.01  # every joint: one step
+    qdds[0, 2] = PRM.qdd_max[2]  # on the limit
+    qdds[3, 1] = -PRM.qdd_max[1] * (1 + 1e-9)
+    qdds[4] = PRM.qdd_max * 2
+    counts = env._safety(qs, vs, tips, sat, qds, qdds)
+    assert counts == {"v_ee": 2, "torque": 3, "joint_limit": 2, "prohibited": 2, "joint_speed": 2,
+                      "joint_acceleration": 2}
+    assert env._unsafe_steps == 5  # steps 1-5 (step 0 is on every limit)
+    counts = env._safety(qs, vs, tips, sat)  # no speeds given: at rest
+    assert counts["joint_speed"] == counts["joint_acceleration"] == 0
     assert np.array_equal(PRM.panel.in_prohibited(tips), [False, False, True, False, True, False])
     assert tau[0] == 180.0
 
@@ -367,7 +407,9 @@ def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
     tips[2] = PRM.panel.center + 0.01 * PRM.panel.normal
     level = env._sp_level
     env._sp_level = float(tips[2] @ PRM.panel.normal)  # exactly on the SP level: allowed
-    assert env._safety(qs, vs, tips, sat) == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert env._safety(qs, vs, tips, sat) == {
+        "v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0, "joint_speed": 0, "joint_acceleration": 0
+    }
     assert env._unsafe_steps == 0
     env._sp_level = level  # the real SP level again
     qs[3, 2] = PRM.q_max[2] + 0.01  # step 3: joint limit, SP and saturation at once
@@ -375,7 +417,8 @@ def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
     sat[3, 0] = True
     vs[4] = [0.0, 0.0, 2 * PRM.v_max_ee]  # step 4: tip speed only
     counts = env._safety(qs, vs, tips, sat)
-    assert counts == {"v_ee": 1, "torque": 1, "joint_limit": 1, "prohibited": 2}  # tips[2] is in SP now
+    assert counts == {"v_ee": 1, "torque": 1, "joint_limit": 1, "prohibited": 2, "joint_speed": 0,
+                      "joint_acceleration": 0}  # tips[2] is in SP now
     assert env._unsafe_steps == 3  # steps 2, 3, 4: the triple breach of step 3 counts once
 
 
@@ -385,7 +428,8 @@ def test_info_reports_the_period_unsafe_steps():
     info = env._info({}, None)
     assert info["unsafe_steps"] == 0
     env._unsafe_steps = 7
-    assert env._info({}, {"v_ee": 7, "torque": 7, "joint_limit": 0, "prohibited": 0})["unsafe_steps"] == 7
+    counts = {"v_ee": 7, "torque": 7, "joint_limit": 0, "prohibited": 0, "joint_speed": 0, "joint_acceleration": 0}
+    assert env._info({}, counts)["unsafe_steps"] == 7
 
 
 def test_arrival_at_exactly_the_tolerance_counts():

@@ -1,12 +1,15 @@
 """A safety shield for HFM-v0: every action passes through the planner's verifier first.
 
 :class:`SafetyShield` wraps ``hfm_env/HFM-v0`` (either trajectory family, either end mode).
-Before each step it builds the motion the action commands, from the arm's measured state
-(joint angles clipped to their range, speeds to their limit) to the action's end (IK(pc), or
-the action's own end with ``end="action"``), and checks it in continuous time against every
+Before each step it builds the motion the action commands, from the arm's true state (not
+clipped: the state the env builds the motion from) to the action's end (IK(pc), or the
+action's own end with ``end="action"``), and checks it in continuous time against every
 limit: joint range, speed, acceleration, torque, ISO tip speed, |qdd(tf)| <= a_s, tf <= 3 s
 and the keep-out of SP (unless the button already is in SP), with the verifier of
-:class:`planners.optimal.OptimalPlanner`. Then:
+:class:`planners.optimal.OptimalPlanner`. A joint faster than its limit at the start (the arm
+overran it) makes a request with ``overrun=True``: only a motion that brings that joint's speed
+straight back within the limit verifies (:mod:`planners.verify`); a joint outside its range makes
+no valid request (no action verifies; the fallback's answer is then ``unverified``). Then:
 
 * the motion verifies: the action is executed unchanged;
 * it does not: the feasibility refinement of that same action (one local solve from it,
@@ -26,8 +29,13 @@ when the target has just moved (the reference policy's ``continue`` stage). With
 (``end="target"``) every executable motion ends at the new IK(pc), and after a target move none
 may pass the verifier: the step is then ``unverified``.
 
+A non-finite action (NaN or infinity in any entry) is replaced like any unsafe one, by the
+fallback's answer (there is nothing to refine); ``info["shield"]["nonfinite"]`` counts such
+actions in the episode. An action of the wrong length, or not numbers, raises ``ValueError``
+naming the shield's action space.
+
 ``info["shield"]`` holds the step's intervention (``None``, ``"refined"``, ``"fallback"`` or
-``"unverified"``) and the episode's counts so far. The shield is a ``gymnasium.Wrapper``, so
+``"unverified"``), the episode's counts of each so far and ``nonfinite``. The shield is a ``gymnasium.Wrapper``, so
 stable-baselines3 trains through it like through the env; its work is the planner's, about
 0.3 ms a step when the action verifies and a few ms when it refines.
 """
@@ -47,6 +55,8 @@ from planners.reference import ONLINE_MAX_ITER, ReferencePolicy
 
 #: the interventions, in the order they are tried
 INTERVENTIONS = ("refined", "fallback", "unverified")
+#: the ``info["shield"]`` key counting the episode's non-finite actions (each replaced by the fallback's)
+NONFINITE = "nonfinite"
 
 
 class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -83,6 +93,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         self.fallback = fallback or ReferencePolicy(env, planner=self.planner)
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
+        self.nonfinite = 0  # the episode's non-finite actions
         self._obs: np.ndarray | None = None
         self._tip_site = u.model.site(TIP_SITE).id
         #: the action the last step executed (float32, in [-1, 1]; the env's action, end included)
@@ -106,29 +117,36 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.fallback.reset()
         self.executed_plan = None
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
-        info["shield"] = {"intervention": None, **self.counts}
+        self.nonfinite = 0
+        info["shield"] = {"intervention": None, **self.counts, NONFINITE: 0}
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        finite = self._finite(action)
         executed, kind = self.shielded(action)
+        if not finite:
+            self.nonfinite += 1
         self.last_executed = np.asarray(executed, dtype=np.float32)
         self.executed_plan = self._plan_of(self.last_executed)
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._obs = obs
         if kind is not None:
             self.counts[kind] += 1
-        info["shield"] = {"intervention": kind, **self.counts}
+        info["shield"] = {"intervention": kind, **self.counts, NONFINITE: self.nonfinite}
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ the check
     def request(self, end: np.ndarray) -> Problem | None:
-        """The request the commanded motion must satisfy: from the measured state to ``end``
-        (rad), tf <= ``TF_RANGE[1]``, the env's beta and alpha, the keep-out unless the button
-        is already in SP; None when the state is not a valid request."""
+        """The request the commanded motion must satisfy: from the arm's true state (not clipped)
+        to ``end`` (rad), tf <= ``TF_RANGE[1]``, the env's beta and alpha, the keep-out unless the
+        button is already in SP, a start speed above the limit accepted (``overrun``: the motion
+        must bring it back at once); None when the state is not a valid request (a joint outside
+        its range, a tip faster than the ISO limit)."""
         u = self.env.unwrapped
         prm = self.planner.params
-        q = np.clip(u.data.qpos[:3], prm.q_min, prm.q_max)
-        qd = np.clip(u.data.qvel[:3], -prm.qd_max, prm.qd_max)
+        q, qd = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
         tip = u.data.site_xpos[self._tip_site]
         try:
             return Problem.make(
@@ -140,6 +158,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 t_max=TF_RANGE[1],
                 params=prm,
                 keep_out=not bool(prm.panel.in_prohibited(tip)),
+                overrun=True,
             )
         except ValueError:
             return None
@@ -155,14 +174,20 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The env's action to execute for ``action`` and the intervention (None: unchanged).
 
         With ``agent_end="target"`` an action of the family's parameters only ends at IK(pc)
-        (a full env action, end included, is taken as it is: the reference policy's).
+        (a full env action, end included, is taken as it is: the reference policy's). A
+        non-finite action is replaced by the fallback's answer.
+
+        Raises
+        ------
+        ValueError
+            The action is not numbers, or not as many as the shield's action space holds.
         """
         u = self.env.unwrapped
-        a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
-        if self.agent_end == "target" and a.shape == self.action_space.shape and np.all(np.isfinite(a)):
+        a = self._as_action(action)
+        if not np.all(np.isfinite(a)):
+            return self._fall_back()
+        if self.agent_end == "target" and a.shape == self.action_space.shape:
             a = u.to_action(u.to_params(a))  # the paper's action: the motion ends at IK(pc)
-        if a.shape != u.action_space.shape or not np.all(np.isfinite(a)):
-            return np.asarray(action), None  # the env raises its ValueError naming the action
         params, end = u.to_params(a), u.to_end(a)
         pb = self.request(end)
         if self.verified(pb, params):
@@ -173,11 +198,47 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
             res = self.planner.refine(pb, guess, mode="feasibility")
             if res.feasible and self.verified(pb, res.params):
                 return self._action(res.params, end), "refined"
+        return self._fall_back()
+
+    def _fall_back(self) -> tuple[np.ndarray, str]:
+        """The fallback's answer for the last observation, with the executed motion handed over:
+        (action, ``"fallback"``, or ``"unverified"`` when even it found no verified motion)."""
         paths = dict(self.fallback.paths)
         self._hand_over()
         fb, _ = self.fallback.predict(self._obs)
         path = next((k for k, v in self.fallback.paths.items() if v != paths.get(k, 0)), "")
         return np.asarray(fb), "unverified" if path.endswith("-unverified") else "fallback"
+
+    def _as_action(self, action: Any) -> np.ndarray:
+        """``action`` as float32 numbers clipped into [-1, 1] (NaN kept), of the shield's action
+        space's length (or, with ``agent_end="target"``, of the env's, end included).
+
+        Raises
+        ------
+        ValueError
+            Not numbers, or another length; the message names the shield's action space.
+        """
+        shapes = {self.action_space.shape, self.env.unwrapped.action_space.shape}
+        n = self.action_space.shape[0]
+        try:
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"action must be {n} numbers in [-1, 1] (the shield's action space); got {action!r}"
+            ) from exc
+        if a.shape not in shapes:
+            raise ValueError(
+                f"action must be {n} numbers in [-1, 1] (the shield's action space); got {a.size}: {action!r}"
+            )
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    @staticmethod
+    def _finite(action: Any) -> bool:
+        """Whether ``action`` holds only finite numbers (False also for what is not numbers)."""
+        try:
+            return bool(np.all(np.isfinite(np.asarray(action, dtype=float))))
+        except (TypeError, ValueError):
+            return False
 
     def _plan_of(self, action: np.ndarray) -> tuple | None:
         """The motion ``action`` commands from the arm's state now, as a reference-policy plan."""
