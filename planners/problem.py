@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env.validate import as_vectors
+from hfm_env.validate import as_vectors, integer_in
 from hfm_env.kinematics import check_configuration, tip_velocity
 from hfm_env.model import HFMParams, default_params
 from hfm_env.spec import A_S, ALPHA, BETA, T_MAX, T_S, TF_MIN
@@ -20,19 +20,57 @@ from hfm_env.trajectory import FAMILIES
 
 __all__ = [
     "ALPHA",
+    "ALPHA_RANGE",
     "A_S",
     "BETA",
     "OVERRUN_MAX",
     "REFINE_MODES",
+    "STARTS_RANGE",
     "T_MAX",
     "T_S",
     "PlannerConfig",
     "Problem",
+    "check_starts",
     "min_time_bound",
 ]
 
+#: the alpha (1/s) a request may have: where the NLP's scaling still finds the optimum. Measured by
+#: ``python -m training.experiments.alpha_range`` (docs/results/alpha_range.md; 48 SE x SC requests
+#: at beta 0.5, 0.9 and 1): every request has its verified optimum from alpha = 1e-6 to 2000;
+#: at 5000 5 of 144 fail, at 1e4 39, at 1e5 and 1e6 all (the time term swamps the SQP's steps).
+#: At beta = 1 (F = alpha tf: the optimum does not depend on alpha) tf is within 1e-6 s of
+#: alpha = 10's from 1e-4 to 2000, but 0.45 s off at 1e-6 (the gradient falls under the solver's
+#: tolerance). The range keeps a factor 2 from the last alpha without a failure above, 10 below.
+ALPHA_RANGE = (1e-3, 1e3)
+#: the multi-start sizes a solve may use: at least one start; at most 1000, some 300 times the
+#: default's time (one request: 32 s against 0.11 s for 4 starts on a shared 2-core AMD EPYC) and
+#: far past where more starts stop finding better optima (``hfm bench nlp``'s "starts" table: the
+#: first 4 already find the best of 30), so that a typo cannot start an hours-long solve
+STARTS_RANGE = (1, 1000)
 #: with ``Problem.make(overrun=True)``, the largest start speed accepted, in units of each joint's qd_max
 OVERRUN_MAX = 2.0
+
+
+def check_starts(starts: Any, name: str = "starts") -> int:
+    """Return ``starts`` as an int, raising unless it is an integer in :data:`STARTS_RANGE`.
+
+    Parameters
+    ----------
+    starts : int
+        Multi-start size of a global solve.
+    name : str
+        Argument name used in the message (e.g. ``"--starts"``).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        Naming the value and the allowed range.
+    """
+    return integer_in(starts, name, *STARTS_RANGE)
 
 #: refinements of a predicted C, everywhere in the project: none (verify it as predicted),
 #: feasibility (the paper's Eq. 27, objective removed), full (the full objective, warm-started)
@@ -128,7 +166,7 @@ class Problem:
     beta : float
         Time/power weight in [0, 1] of Eq. (8).
     alpha : float
-        Time scale factor of Eq. (8) (> 0).
+        Time scale factor of Eq. (8) (1/s), in :data:`ALPHA_RANGE`.
     t_max : float
         Upper bound on tf (s), = tc - Ts.
     keep_out : bool
@@ -178,7 +216,7 @@ class Problem:
         beta : float
             Weight in [0, 1].
         alpha : float
-            Scale factor (> 0).
+            Scale factor of the time term (1/s), in :data:`ALPHA_RANGE`.
         t_max : float
             Motion-time bound (s), > 0.
         params : HFMParams, optional
@@ -190,7 +228,6 @@ class Problem:
             Accept joint speeds ``qd0`` above the limits, up to ``OVERRUN_MAX`` times them (the
             tip speed must still be below the ISO limit): the measured start of an arm that
             overran. A verified motion from it brings each joint back at once (``Problem.overrun``).
-
 
         Returns
         -------
@@ -224,8 +261,11 @@ class Problem:
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1]; got {beta!r}")
         alpha = _scalar(alpha, "alpha")
-        if alpha <= 0:
-            raise ValueError(f"alpha must be in (0, inf); got {alpha!r}")
+        if not ALPHA_RANGE[0] <= alpha <= ALPHA_RANGE[1]:
+            raise ValueError(
+                f"alpha must be in [{ALPHA_RANGE[0]:g}, {ALPHA_RANGE[1]:g}] 1/s (where the NLP's scaling holds); "
+                f"got {alpha!r}"
+            )
         t_max = _scalar(t_max, "t_max")
         if t_max <= 0:
             raise ValueError(f"t_max must be in (0, inf) s; got {t_max!r}")
