@@ -30,7 +30,9 @@ def _executed_is_verified(shield: SafetyShield, state: tuple[np.ndarray, np.ndar
 def test_the_shield_replaces_an_unsafe_action_by_a_verified_motion(family):
     env = SafetyShield(gym.make("hfm_env/HFM-v0", trajectory=family))
     _, info = env.reset(seed=4)
-    assert info["shield"] == {"intervention": None, **dict.fromkeys(INTERVENTIONS, 0)}
+    # (the shield may count more than its interventions, e.g. non-finite actions: all 0 after a reset)
+    assert info["shield"]["intervention"] is None and set(INTERVENTIONS) <= set(info["shield"])
+    assert not any(v for k, v in info["shield"].items() if k != "intervention"), info["shield"]
     u = env.unwrapped
     bad = np.ones(env.action_space.shape, np.float32)  # far beyond the limits
     bad[-1] = -1.0  # in the shortest time
@@ -88,7 +90,7 @@ def test_rollout_through_the_shield_reports_its_interventions(capsys):
     args = ["rollout", "--policy", "sb3", "--model", str(checkpoint("ppo_hfm.zip")), "--episodes", "1", "--seed", "3"]
     assert main([*args, "--shield", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc["interventions"]) == set(INTERVENTIONS) and doc["episodes"] == 1
+    assert set(INTERVENTIONS) <= set(doc["interventions"]) and doc["episodes"] == 1
     assert doc["interventions"]["unverified"] == 0.0
     assert doc["unsafe_steps"] == 0.0  # the agent alone breaks limits on this seed; shielded it does not
     assert main([*args, "--json"]) == 0
