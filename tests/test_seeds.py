@@ -247,3 +247,19 @@ def test_train_rl_seeds_its_evaluation_and_cloning_from_the_constants(monkeypatc
         train_rl.train_rl("sac", timesteps=0, out=tmp_path / "a.zip", seed=3, bc_episodes=5, progress=False)
     assert made == [3, seeds.SB3_EVAL_SEED + 3] and cloned == [seeds.SB3_BC_SEED + 3]
     assert made[1] in seeds.ENV_VALIDATION_EPISODES and made[1] in seeds.SB3_EVAL_EPISODES
+
+
+def test_the_beta_networks_validation_draws_are_held_out():
+    """The draws judging the beta networks' constants (docs/results/beta_validation.md) share no seed with any
+    other use, and the episodes lie in the validation range."""
+    s = seeds
+    env = {**_env_uses(), "beta networks' validation episodes": ("validation", set(s.REPLAN_VALIDATION_EPISODES))}
+    sampler = {
+        **_sampler_uses(),
+        "beta network validation": ("validation", set(s.sampler_seeds(s.BETA_VALIDATION_SEED))),
+    }
+    assert _leaks(env) == [] and _leaks(sampler) == []
+    assert set(s.REPLAN_VALIDATION_EPISODES) <= set(s.ENV_VALIDATION_EPISODES)
+    for test in (s.REPLAN_TEST_EPISODES, s.ENV_TEST_EPISODES):
+        assert not set(s.REPLAN_VALIDATION_EPISODES) & set(test)
+    assert not set(s.sampler_seeds(s.BETA_VALIDATION_SEED)) & set(s.sampler_seeds(s.BETA_TEST_SEED))

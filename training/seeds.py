@@ -214,3 +214,20 @@ def sampler_seeds(seed: int) -> range:
         ``seed .. seed + 2`` (q0, qc, the rest).
     """
     return range(seed, seed + 3)
+
+
+# ----------------------------------------------------------------------------------------------
+# the validation of the beta networks' constants (docs/results/beta_validation.md)
+# ----------------------------------------------------------------------------------------------
+
+#: validation: the rest-to-rest draw on which the beta network's conservative output (on or off)
+#: is judged (``hfm bench beta --seed 7200 --output both``; sampler seeds 7200-7202: q0, qc,
+#: t_max), disjoint from its calibration draw (:data:`BETA_CALIBRATION_SEED`), its tuning draw
+#: and the test draw
+BETA_VALIDATION_SEED = 7200
+#: validation: HFM-v0 episodes whose reference-policy requests judge the re-planning beta network's
+#: conservative output and its settle weight (``hfm bench beta --replan --seed 830000``; up to
+#: 1,000 episodes), disjoint from its calibration episodes (:data:`REPLAN_CALIBRATION_EPISODES`),
+#: from the databases' episodes and from the re-planning test set
+REPLAN_VALIDATION_SEED = 830_000
+REPLAN_VALIDATION_EPISODES = range(REPLAN_VALIDATION_SEED, REPLAN_VALIDATION_SEED + 1000)

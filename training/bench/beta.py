@@ -39,6 +39,12 @@ the per-beta re-planning network ``neural_replan.safetensors`` (built for beta 0
 beta network on the same requests at beta 0.5. The same columns and targets, but 'feasible
 after' is held to the share of requests with Fa (a request whose deadline no motion meets has
 none).
+
+Both take ``output`` (``hfm bench beta --output``): the checkpoint's conservative output
+(``"conservative"``, the default: the published tables), the network's plain predictions
+(``"plain"``: ``NeuralPredictor(..., stretch=False)``) or both on the same requests (``"both"``,
+one Fa), and ``peers`` (``--peer FILE``): more checkpoints of the same kind scored on the same
+requests (the validation of the beta networks' constants, docs/results/beta_validation.md).
 """
 
 from __future__ import annotations
@@ -69,6 +75,9 @@ COMPARE_BETA = 0.5
 #: targets: raw eF mean (%, at most), raw feasible (%, at least), feasible after (%, at least),
 #: eF mean after (%, at most), TR median (us, at most)
 TARGETS = {"ef_raw": 1.0, "raw": 70.0, "after": 100.0, "ef_after": 1.0, "tr_us": 30.0}
+#: the predictions scored (``output``): the checkpoint's conservative output, the network's plain
+#: prediction (its conservative output off), or both, on the same requests
+OUTPUTS = ("conservative", "plain", "both")
 
 
 def draw(n: int, seed: int, t_max_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,6 +165,8 @@ def bench_beta(
     model: str | pathlib.Path | None = None,
     betas: tuple[float, ...] = BETAS,
     compare: bool = True,
+    output: str = "conservative",
+    peers: tuple[str | pathlib.Path, ...] = (),
 ) -> dict[str, Any]:
     """Score the beta network at each beta (and the comparison at beta 0.5); print the markdown table.
 
@@ -172,6 +183,12 @@ def bench_beta(
         The betas of the table (-), each in [0, 1].
     compare : bool
         Add the comparison rows at beta 0.5, t_max = 2 s (the per-beta network and CM-k-NN).
+    output : {"conservative", "plain", "both"}
+        The predictions scored (:data:`OUTPUTS`): the checkpoint's conservative output (default),
+        the network's own (its conservative output off), or both on the same requests.
+    peers : tuple of str or pathlib.Path
+        More checkpoints with beta among their inputs, scored (as ``output`` says) on the same
+        requests, one row per beta each.
 
     Returns
     -------
@@ -185,23 +202,24 @@ def bench_beta(
         raise ValueError(f"inputs must be an integer in [1, inf); got {inputs}")
     planner = default_planner()
     path = pathlib.Path(model) if model is not None else BETA_MODEL
-    pred, dom = _beta_network(path, planner, betas)
+    nets, dom, note = networks((path, *peers), planner, betas, output)
     t_range = dom.t_max_range or (2.0, 3.0)
     q0, qc, t_max = draw(inputs, seed, t_range)
     rows: list[dict[str, Any]] = []
     counts: dict[str, tuple[int, int]] = {}
-    name = f"neural ({path.name})"
     t0 = time.perf_counter()
     for b in betas:
         problems = [
             Problem.make(q0[i], qc[i], beta=float(b), alpha=dom.alpha, t_max=float(t_max[i])) for i in range(inputs)
         ]
-        _inside(pred, problems, name)
+        for name, pred in nets.items():
+            _inside(pred, problems, name)
         fa = _fa(planner, problems, f"Fa (beta {b:g})")
         counts[f"{b:g}"] = (inputs, int(np.isfinite(fa).sum()))
-        row = {"set": "t_max in range", "method": name, "beta": float(b), **score(planner, pred, problems, fa)}
-        row["missed"] = missed(row)
-        rows.append(row)
+        for name, pred in nets.items():
+            row = {"set": "t_max in range", "method": name, "beta": float(b), **score(planner, pred, problems, fa)}
+            row["missed"] = missed(row)
+            rows.append(row)
     grid_t_max = None
     if compare:
         db = load(DEFAULT_DB, params=planner.params)
@@ -211,19 +229,19 @@ def bench_beta(
         ]
         fa = _fa(planner, problems, f"Fa (beta {COMPARE_BETA:g}, t_max {grid_t_max:g} s)")
         counts["compare"] = (inputs, int(np.isfinite(fa).sum()))
-        peers: dict[str, Any] = {
-            name: pred,
+        others: dict[str, Any] = {
+            **nets,
             f"neural ({DEFAULT_MODEL.name})": NeuralPredictor.load(DEFAULT_MODEL, planner.params),
             f"CM-k-NN (k={KNN_K}, {DEFAULT_DB.name})": CMkNN(KNN_K).fit(db),
         }
-        for method, p in peers.items():
+        for method, p in others.items():
             _inside(p, problems, method)
             row = {"set": f"t_max {grid_t_max:g} s", "method": method, "beta": COMPARE_BETA}
             row.update(score(planner, p, problems, fa))
             row["missed"] = missed(row)
             rows.append(row)
     head = _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0)
-    table = _markdown(rows, _with_calibration(head, pred))
+    table = _markdown(rows, _with_note(head, note))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
 
@@ -241,12 +259,72 @@ def _beta_network(path: pathlib.Path, planner: OptimalPlanner, betas: tuple[floa
     return pred, dom
 
 
+def networks(
+    paths: tuple[str | pathlib.Path, ...], planner: OptimalPlanner, betas: tuple[float, ...], output: str
+) -> tuple[dict[str, NeuralPredictor], Domain, str]:
+    """The predictors a beta benchmark scores, by row label, the first checkpoint's domain and the header's note.
+
+    Parameters
+    ----------
+    paths : tuple of str or pathlib.Path
+        The checkpoints (the benchmark's network first, then its peers), each with beta among its
+        inputs spanning ``betas``; no path twice.
+    planner : OptimalPlanner
+        Its parameters are the networks' (the conservative output's limits).
+    betas : tuple of float
+        The betas of the table (-).
+    output : {"conservative", "plain", "both"}
+        :data:`OUTPUTS`: per checkpoint, the conservative output (``neural (NAME)``), the
+        plain prediction (``neural (NAME, plain output)``) or both, in this order.
+
+    Returns
+    -------
+    tuple
+        (label -> predictor, the first checkpoint's :class:`planners.domain.Domain`, the note on
+        the predictions for the header).
+    """
+    from training.stretch import describe
+
+    if output not in OUTPUTS:
+        raise ValueError(f"output must be one of {list(OUTPUTS)}; got {output!r}")
+    paths = tuple(pathlib.Path(p) for p in paths)
+    names = [p.name for p in paths]
+    if len(set(map(str, paths))) < len(paths):
+        raise ValueError(f"each checkpoint may be scored once; got {[str(p) for p in paths]}")
+    if len(set(names)) < len(names):  # same file name in different folders: label by path
+        names = [str(p) for p in paths]
+    nets: dict[str, NeuralPredictor] = {}
+    notes: list[str] = []
+    first: Domain | None = None
+    for path, name in zip(paths, names, strict=True):
+        pred, dom = _beta_network(path, planner, betas)
+        first = dom if first is None else first
+        if output != "plain":
+            nets[f"neural ({name})"] = pred
+        if output != "conservative":
+            nets[f"neural ({name}, plain output)"] = NeuralPredictor.load(path, planner.params, stretch=False)
+        if output == "conservative" and len(paths) == 1:
+            notes.append(describe(pred.calibration))  # the published tables' sentence
+            continue
+        if output != "plain":
+            notes.append(f"Rows 'neural ({name})': " + describe(pred.calibration))
+        if output != "conservative":
+            notes.append(
+                f"Rows 'neural ({name}, plain output)': the network's predictions as it gives them, its "
+                "conservative output off (NeuralPredictor(..., stretch=False)). "
+            )
+    assert first is not None
+    return nets, first, "".join(notes)
+
+
 def bench_beta_replan(
     episodes: int = 20,
     seed: int = REPLAN_TEST_SEED,
     model: str | pathlib.Path | None = None,
     betas: tuple[float, ...] = BETAS,
     compare: bool = True,
+    output: str = "conservative",
+    peers: tuple[str | pathlib.Path, ...] = (),
 ) -> dict[str, Any]:
     """Score the re-planning network for every beta at each beta on re-planning requests; print the table.
 
@@ -265,6 +343,11 @@ def bench_beta_replan(
     compare : bool
         Add the comparison rows at the per-beta network's beta (``neural_replan.safetensors``,
         0.5): both networks on the same requests.
+    output : {"conservative", "plain", "both"}
+        As :func:`bench_beta`'s.
+    peers : tuple of str or pathlib.Path
+        More re-planning checkpoints with beta among their inputs, scored (as ``output`` says) on
+        the same requests, one row per set and beta each.
 
     Returns
     -------
@@ -280,9 +363,12 @@ def bench_beta_replan(
     # re-planning requests are answered in the env's action space (tf >= 0.1 s), as the databases' optima
     planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0]))
     path = pathlib.Path(model) if model is not None else REPLAN_BETA_MODEL
-    pred, dom = _beta_network(path, planner, betas)
-    if not dom.moving:
-        raise ValueError(f"{str(path)!r} ({dom.describe()}) was trained at rest; --replan needs a re-planning network")
+    nets, dom, note = networks((path, *peers), planner, betas, output)
+    for label, net in nets.items():
+        d = domain_of(net)
+        assert d is not None
+        if not d.moving:
+            raise ValueError(f"{label} ({d.describe()}) was trained at rest; --replan needs a re-planning network")
     t0 = time.perf_counter()
     requests = replanning_requests(episodes, seed=seed)
     sets = {
@@ -290,7 +376,6 @@ def bench_beta_replan(
         SETTLE_SET: [pb for pb in requests if pb.beta == 0.0],
     }
     env_beta = sorted({pb.beta for pb in sets["re-planning"]})
-    name = f"neural ({path.name})"
     rows: list[dict[str, Any]] = []
     counts: dict[tuple[str, float], tuple[int, int]] = {}
     fas: dict[tuple[str, float], np.ndarray] = {}
@@ -308,31 +393,29 @@ def bench_beta_replan(
 
     for set_name, problems in sets.items():
         if problems:
-            rows += [scored(set_name, set_name, name, pred, float(b)) for b in betas]
+            rows += [scored(set_name, set_name, name, p, float(b)) for b in betas for name, p in nets.items()]
     per_beta = None
     if compare:
         per_beta = NeuralPredictor.load(REPLAN_MODEL, planner.params)
         per_dom = domain_of(per_beta)
         assert per_dom is not None and per_dom.beta is not None
-        peers = {name: pred, f"neural ({REPLAN_MODEL.name})": per_beta}
+        others = {**nets, f"neural ({REPLAN_MODEL.name})": per_beta}
         for set_name, problems in sets.items():
             if problems:
                 label = f"{set_name}, beta {per_dom.beta:g}"
-                rows += [scored(set_name, label, method, p, per_dom.beta) for method, p in peers.items()]
+                rows += [scored(set_name, label, method, p, per_dom.beta) for method, p in others.items()]
     head = _replan_header(
         len(requests), episodes, seed, env_beta, dom, path.name, counts, per_beta, time.perf_counter() - t0
     )
-    table = _markdown(rows, _with_calibration(head, pred))
+    table = _markdown(rows, _with_note(head, note))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
 
 
-def _with_calibration(head: str, pred: NeuralPredictor) -> str:
-    """``head`` with the sentence on the network's conservative output before its targets."""
-    from training.stretch import describe
-
+def _with_note(head: str, note: str) -> str:
+    """``head`` with the note on the predictions scored (:func:`networks`) before its targets."""
     at = head.index("Targets (")
-    return head[:at] + describe(pred.calibration) + head[at:]
+    return head[:at] + note + head[at:]
 
 
 def _replan_header(

@@ -90,11 +90,13 @@ def _cmd_beta(args: argparse.Namespace) -> int:
 
         positive(args, "episodes")
         seed = REPLAN_TEST_SEED if args.seed is None else args.seed
-        bench_beta_replan(args.episodes, seed, args.model, compare=not args.no_compare)
+        bench_beta_replan(
+            args.episodes, seed, args.model, compare=not args.no_compare, output=args.output, peers=tuple(args.peer)
+        )
         return 0
     positive(args, "inputs")
     seed = BETA_TEST_SEED if args.seed is None else args.seed
-    bench_beta(args.inputs, seed, args.model, compare=not args.no_compare)
+    bench_beta(args.inputs, seed, args.model, compare=not args.no_compare, output=args.output, peers=tuple(args.peer))
     return 0
 
 
@@ -239,6 +241,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="no_compare",
         action="store_true",
         help="leave out the rows at beta 0.5, t_max 2 s with neural_100x25 and CM-k-NN (--replan: with neural_replan)",
+    )
+    p.add_argument(
+        "--output",
+        choices=("conservative", "plain", "both"),
+        default="conservative",
+        help="the predictions scored: the checkpoint's conservative output (default), the network's plain "
+        "predictions (conservative output off), or both on the same requests",
+    )
+    p.add_argument(
+        "--peer",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="another checkpoint of the same kind, scored on the same requests (repeatable)",
     )
 
     p = _add(
