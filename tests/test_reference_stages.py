@@ -609,24 +609,29 @@ class Recording:
         return np.full(7, np.nan)
 
 
-def test_request_is_clipped_to_the_limits_and_reaches_the_predictor_whole():
+def test_request_starts_from_the_true_state_and_reaches_the_predictor_whole():
+    """The request starts from the measured state as it is (the env builds the motion from it): a speed
+    above its limit is not clipped; an angle outside its range makes no valid request (nothing asked)."""
     rec = Recording()
     env, policy = _policy(predictor=rec, alpha=5.0)  # no database: any objective
     env.reset(seed=1)
     st = env.unwrapped.observation_structure
     obs = _obs(policy, PC, 0.05, ttc=1.0)
-    obs[st["q"]] = [PRM.q_max[0] + 0.2, PRM.q_min[1] - 0.2, -1.0]
-    obs[st["qd"]] = [PRM.qd_max[0] * 2, -PRM.qd_max[1] * 2, 0.1]
+    obs[st["qd"]] = [PRM.qd_max[0] * 1.05, -PRM.qd_max[1] * 0.5, 0.1]  # joint 1 overran its limit
     policy.predict(obs)
     pb = policy.last_problem
-    np.testing.assert_array_equal(pb.q0, [PRM.q_max[0], PRM.q_min[1], -1.0])
-    np.testing.assert_array_equal(pb.qd0, [PRM.qd_max[0], -PRM.qd_max[1], 0.1])
-    assert pb.alpha == 5.0 and pb.t_max == pytest.approx(0.8, abs=1e-12)
+    np.testing.assert_array_equal(pb.q0, obs[st["q"]])
+    np.testing.assert_array_equal(pb.qd0, obs[st["qd"]])
+    assert pb.overrun and pb.alpha == 5.0 and pb.t_max == pytest.approx(0.8, abs=1e-12)
     ((q0, qc, qd0, t_max),) = rec.asked
     np.testing.assert_array_equal(q0, pb.q0)
     np.testing.assert_array_equal(qd0, pb.qd0)
     np.testing.assert_array_equal(qc, pb.qc)
     assert t_max == pb.t_max
+    outside = obs.copy()
+    outside[st["q"]] = [PRM.q_max[0] + 0.2, PRM.q_min[1] - 0.2, -1.0]
+    policy.predict(outside)
+    assert policy.last_problem is None and len(rec.asked) == 1
 
 
 def test_new_episode_detection(monkeypatch):
@@ -690,7 +695,7 @@ def _state(policy):
     return policy._phase, policy._plan, dict(policy.paths), policy.last_problem
 
 
-def test_read_changes_nothing_and_clips():
+def test_read_changes_nothing_and_keeps_the_measured_state():
     env, policy = _policy()
     env.reset(seed=1)
     obs = _obs(policy, PC, 0.004, ttc=1.0, elapsed=0.3)
@@ -699,7 +704,7 @@ def test_read_changes_nothing_and_clips():
     before = _state(policy)
     inp = policy._read(obs, st, 0.3)
     assert _state(policy) == before
-    assert inp.q[0] == PRM.q_max[0] and inp.t_max == pytest.approx(0.8, abs=1e-12) and inp.ttc == 1.0
+    assert inp.q[0] == PRM.q_max[0] + 0.2 and inp.t_max == pytest.approx(0.8, abs=1e-12) and inp.ttc == 1.0
     assert inp.shifted is None and inp.plan is None and inp.elapsed == 0.3 and inp.keep_out is True
     assert inp.dist == pytest.approx(np.linalg.norm(obs[st["tip"]] - PC)) and inp.at_rest is True
 
