@@ -144,11 +144,10 @@ class HFMEnv(gym.Env, utils.EzPickle):
     state at every physics step, as for the joint range (a commanded motion within the limits
     that the arm overshoots still counts). With semi-implicit Euler the finite difference of
     the simulated speed over a step is exactly the acceleration MuJoCo applied in it (motor and
-    joint-stop forces), so it carries no differentiation noise. The controller tracks a
-    motion to about 0.01 rad/s and 1 rad/s^2 (7 % of qdd_max), so a verified motion run at its
-    limit can be counted in a few steps; the reference policy's episodes have none at
-    difficulty 1 and 2 with the quintic, and a few steps per episode at most with the spline
-    (measured on development seeds, ``tests/test_joint_rate_limits.py``).
+    joint-stop forces), so it carries no differentiation noise. The controller tracks a motion
+    to about 0.01 rad/s and 1 rad/s^2, so a verified motion run at a limit can be counted in a
+    step or two: the reference policy (50 development episodes, seeds 600000-600049) has no such
+    step at difficulty 1 and one joint-acceleration step in each of 4 episodes at difficulty 2.
 
     ## Starting State
     The hand rests on the user's side; the arm starts from a configuration drawn from

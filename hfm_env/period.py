@@ -312,10 +312,9 @@ def violations(
     ======================  ==========================================================================
 
     Speed and acceleration are the simulated arm's, like the angles and the tip speed, not the
-    commanded motion's: what the arm does, tracking error included. The tracking controller keeps
-    the arm within about 0.01 rad/s and 1 rad/s^2 of a verified motion (measured), so a verified
-    motion that runs close to a limit can still be counted now and then; the reference policy's
-    development episodes have none or a few such steps per episode (``docs/env.md``).
+    commanded motion's: what the arm does, tracking error included (about 0.01 rad/s and
+    1 rad/s^2 around a verified motion, so one that runs at a limit can be counted in a step or
+    two; :class:`hfm_env.hfm_v0.HFMEnv` gives the reference policy's figures).
 
     Parameters
     ----------

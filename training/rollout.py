@@ -190,6 +190,7 @@ def rollout(
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     success, margins, costs, steps = [], [], [], 0
+    # per kind (hfm_env.period.KINDS, the env's info['violations']: joint speed and acceleration included)
     violations = {k: [] for k in PENALTY}
     unsafe: list[int] = []  # per episode: simulation steps in violation of any kind
     frames: list[np.ndarray] = []
