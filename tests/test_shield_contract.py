@@ -70,12 +70,14 @@ def test_the_request_keeps_out_of_sp_exactly_when_the_button_is_in_se():
     assert shield.request(end).keep_out is False
 
 
-@pytest.mark.parametrize("make", ["action-end", "target-end"])
+@pytest.mark.parametrize("make", ["action-end", "target-end", "free-end"])
 def test_every_motion_the_shield_executes_verifies_independently(make):
     """Random actions through the shield: each executed motion (unless counted unverified) passes a
     verification built here from the true state to the end the executed action carries."""
-    if make == "action-end":
+    if make == "action-end":  # the agent acts to IK(pc), the env carries the end (hfm rollout --shield)
         shield = SafetyShield.make(difficulty=1)
+    elif make == "free-end":  # the agent's actions carry their own ends
+        shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
     else:
         shield = SafetyShield(gym.make("hfm_env/HFM-v0", difficulty=1))
     u = shield.env.unwrapped
