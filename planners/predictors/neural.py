@@ -684,7 +684,10 @@ class NeuralPredictor:
         try:
             return cls(
                 weights=weights,
-                **norms,
+                x_mean=norms["x_mean"],
+                x_std=norms["x_std"],
+                y_mean=norms["y_mean"],
+                y_std=norms["y_std"],
                 inputs=meta["inputs"],
                 activation=meta["activation"],
                 meta=extra_meta,
