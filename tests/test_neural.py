@@ -183,7 +183,7 @@ def test_train_rl_smoke(tmp_path):
     agent = load_agent(tmp_path / "agent.zip")
     assert agent.__class__.__name__ == "PPO"
     out = rollout("sb3", episodes=1, model=tmp_path / "agent.zip", quiet=True)
-    assert 0.0 <= out["success"] <= 1.0 and len(out["violations"]) == 4
+    assert 0.0 <= out["success"] <= 1.0 and {"v_ee", "torque", "joint_limit", "prohibited"} <= set(out["violations"])
     with pytest.raises(ValueError, match="needs --model"):
         rollout("sb3", episodes=1, quiet=True)
 
