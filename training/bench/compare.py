@@ -23,13 +23,24 @@ every policy, :data:`training.seeds.ENV_TEST_SEED` on): the reference policy bui
 on each predictor (full refinement), the global NLP solved every period, the naive
 quintic unverified, and the stable-baselines3 agent: success rate, simulation steps
 per episode in violation of any limit (each step once) and mean cost F of the
-executed motion.
+executed motion. The peers' table (:mod:`training.bench.peer_rows`): both families, Ruckig and
+TOPP-RA on the paper and re-planning sets (every request, or ``peer_inputs`` of each set).
+
+:data:`training.bench.compare_presets.QUICK` is the README's main job (``hfm bench compare
+--quick``): every method and every table on a small sample, stated in the headers; the defaults
+are the full comparison, :data:`~training.bench.compare_presets.FULL_COMMAND`, committed in
+:data:`~training.bench.compare_presets.FULL_REPORT`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import inspect
+import os
 import pathlib
 import time
+import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -47,6 +58,7 @@ from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
+from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
 from training.bench.nlp import random_problems
 from training.bench.paper import EF, database_domain
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
@@ -138,8 +150,79 @@ def _domain_cell(kinds: dict[str, int] | None) -> str:
     return "outside: " + ", ".join(f"{k} ({v})" for k, v in sorted(kinds.items()))
 
 
+def peer_sample(n: int, peer_inputs: int | None) -> np.ndarray:
+    """Indices of the peers' requests in a set of ``n``: every one, or ``peer_inputs`` evenly spaced.
+
+    Parameters
+    ----------
+    n : int
+        Requests in the set.
+    peer_inputs : int or None
+        How many; ``None`` (or ``>= n``): every request.
+
+    Returns
+    -------
+    numpy.ndarray
+        Increasing distinct indices ``i (n - 1) // (peer_inputs - 1)``, i = 0 .. peer_inputs - 1 (the
+        first and the last request included; ``[0]`` for one).
+
+    Examples
+    --------
+    >>> peer_sample(10, 4).tolist()
+    [0, 3, 6, 9]
+    >>> peer_sample(3, None).tolist()
+    [0, 1, 2]
+    """
+    if peer_inputs is not None and peer_inputs < 1:
+        raise ValueError(f"peer_inputs must be None or an integer in [1, inf); got {peer_inputs}")
+    if peer_inputs is None or peer_inputs >= n:
+        return np.arange(n)
+    if peer_inputs == 1:
+        return np.zeros(1, dtype=int)
+    return (np.arange(peer_inputs) * (n - 1)) // (peer_inputs - 1)
+
+
+@contextlib.contextmanager
+def _no_new_compile() -> Iterator[None]:
+    """Within the block, planners load cached C libraries but compile none (casadi's VM instead, silently)."""
+    old = os.environ.get("HFM_NO_COMPILE")
+    os.environ["HFM_NO_COMPILE"] = "1"  # hfm_env.codegen.compile_cached: a cached library still loads
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="no C compiler found", category=RuntimeWarning)
+            yield
+    finally:
+        if old is None:
+            del os.environ["HFM_NO_COMPILE"]
+        else:
+            os.environ["HFM_NO_COMPILE"] = old
+
+
+def spline_planner(quintic: OptimalPlanner, compile_spline: bool = True) -> OptimalPlanner:
+    """The quintic B-spline family's planner with ``quintic``'s settings (model, limits, tf_min).
+
+    Parameters
+    ----------
+    quintic : OptimalPlanner
+        The quintic planner whose config the spline's copies (family replaced).
+    compile_spline : bool
+        False: when the spline NLP's C library is not cached yet, run it in casadi's virtual
+        machine instead of compiling it (about 2 min of one core, once per machine); its
+        ``nlp.compiled`` then is False and its planning times are the VM's.
+
+    Returns
+    -------
+    OptimalPlanner
+    """
+    config = quintic.config.replace(family="spline")
+    if compile_spline:
+        return OptimalPlanner(quintic.params, config)
+    with _no_new_compile():
+        return OptimalPlanner(quintic.params, config)
+
+
 def bench_compare(
-    inputs: int = 200,
+    inputs: int = 500,
     episodes: int = 20,
     out: str | pathlib.Path = "bench_compare",
     seed: int = TEST_SEED,
@@ -148,6 +231,8 @@ def bench_compare(
     env_seed: int = ENV_TEST_SEED,
     replan_seed: int = REPLAN_TEST_SEED,
     toppra_inputs: int = 100,
+    peer_inputs: int | None = None,
+    compile_spline: bool = True,
 ) -> dict[str, Any]:
     """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
 
@@ -171,13 +256,33 @@ def bench_compare(
         :mod:`training.seeds`, disjoint from every seed used to build or train).
     toppra_inputs : int
         The peers' table (:mod:`training.bench.peer_rows`): TOPP-RA on the first this many
-        rest-to-rest requests of each set; -1 leaves the peers' table out.
+        rest-to-rest requests of each set's peers' requests; -1 leaves the peers' table out.
+    peer_inputs : int, optional
+        The peers' table on this many requests of each set, evenly spaced over it
+        (:func:`peer_sample`); ``None`` (default): on every request.
+    compile_spline : bool
+        False: the spline family (peers' table) runs in casadi's VM unless its C library is
+        already cached (:func:`spline_planner`); the table marks its planning times.
+
+    Returns
+    -------
+    dict
+        ``rows``, ``env``, ``counts``, ``skipped``, ``peers`` (the tables' contents) and
+        ``seconds`` (wall time of each stage).
     """
     import gymnasium as gym
 
     import hfm_env  # noqa: F401  (registers the env)
     from planners.reference import ReferencePolicy
     from training.rollout import MinJerkPolicy, SB3Policy
+
+    if peer_inputs is not None and peer_inputs < 1:
+        raise ValueError(f"peer_inputs must be None or an integer in [1, inf); got {peer_inputs}")
+    t_start = time.perf_counter()
+    seconds: dict[str, float] = {}
+
+    def lap(stage: str) -> None:
+        seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -207,6 +312,7 @@ def bench_compare(
     }
     if sum(len(v) for k, v in sets.items() if k != "paper") != len(replan):
         raise ValueError(f"re-planning requests of a beta other than {dom.beta} or 0: the sets would drop some")
+    lap("set-up and re-planning requests")
     skipped: list[str] = []
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
@@ -258,13 +364,14 @@ def bench_compare(
                 )
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
+    lap("global solve and predictors")
     # the peers (time-optimal: the approach sets only, not the least-power settle set)
     peer_table: list[dict[str, Any]] = []
+    peer_counts: dict[str, tuple[int, int]] = {}
     if toppra_inputs >= 0:
-        for set_name in ("paper", "re-planning"):
-            pl = planner if set_name == "paper" else replan_planner
-            spline = OptimalPlanner(config=pl.config.replace(family="spline"))
-            peer_table += peer_rows.score(set_name, sets[set_name], fas[set_name], pl, spline, toppra_inputs)
+        planners = {"paper": planner, "re-planning": replan_planner}
+        peer_table, peer_counts = _peers(sets, fas, planners, toppra_inputs, peer_inputs, compile_spline)
+    lap("peers")
     # the env
     env = gym.make("hfm_env/HFM-v0")
     env_rows: dict[str, dict[str, float]] = {}
@@ -276,15 +383,65 @@ def bench_compare(
     if agent.exists():
         env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, env_seed)
     env.close()
+    lap("env rollouts")
     head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
+    settings = {"inputs": inputs, "episodes": episodes, "replan_episodes": replan_episodes, "seed": seed}
+    settings.update(env_seed=env_seed, replan_seed=replan_seed, toppra_inputs=toppra_inputs, peer_inputs=peer_inputs)
+    head = _run_note(settings) + head
     table = _markdown(rows, env_rows, head)
     if peer_table:
-        table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs)
+        table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs, peer_counts)
     (out / "compare.md").write_text(table + "\n")
     print(table)
     _plot(points, out / "ef_vs_tt.png")
+    lap("tables and figure")
+    total = sum(seconds.values())
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
-    return {"rows": rows, "env": env_rows, "counts": counts, "skipped": skipped, "peers": peer_table}
+    print(f"bench compare took {total:.0f} s: " + ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items()))
+    print(
+        f"The full comparison (every option at its default: the peers on every request): `{FULL_COMMAND}`; "
+        f"its committed results: {FULL_REPORT}"
+    )
+    return {
+        "rows": rows,
+        "env": env_rows,
+        "counts": counts,
+        "skipped": skipped,
+        "peers": peer_table,
+        "peer_counts": peer_counts,
+        "seconds": seconds,
+    }
+
+
+def _peers(
+    sets: dict[str, list[Problem]],
+    fas: dict[str, np.ndarray],
+    planners: dict[str, OptimalPlanner],
+    toppra_inputs: int,
+    peer_inputs: int | None,
+    compile_spline: bool,
+) -> tuple[list[dict[str, Any]], dict[str, tuple[int, int]]]:
+    """The peers' rows on each set of ``planners`` (its sample, :func:`peer_sample`) and (used, total) per set."""
+    table: list[dict[str, Any]] = []
+    counts: dict[str, tuple[int, int]] = {}
+    for set_name, pl in planners.items():
+        idx = peer_sample(len(sets[set_name]), peer_inputs)
+        counts[set_name] = (len(idx), len(sets[set_name]))
+        problems = [sets[set_name][i] for i in idx]
+        spline = spline_planner(pl, compile_spline)
+        table += peer_rows.score(set_name, problems, fas[set_name][idx], pl, spline, toppra_inputs)
+    return table, counts
+
+
+def _run_note(settings: dict[str, Any]) -> str:
+    """The first line of a run other than the full comparison (``settings``: its sizes, seeds); '' for the full one."""
+    defaults = inspect.signature(bench_compare).parameters
+    if all(v == defaults[k].default for k, v in settings.items()):
+        return ""
+    return (
+        f"Not the full comparison (that is `{FULL_COMMAND}`, every option at its default, results in "
+        f"{FULL_REPORT}): this run's sizes and seeds are stated below.\n\n"
+    )
 
 
 def _header(

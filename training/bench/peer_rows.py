@@ -10,7 +10,10 @@ set's own beta. Every motion goes through the planner's verifier
 * Ruckig unscaled, and Ruckig with one common scale of its limits bisected until verified
   (:func:`training.bench.peers.ruckig_scaled`);
 * TOPP-RA along the straight joint path and along the quintic optimum's path (rest-to-rest
-  requests only, the first ``toppra_inputs`` of the set).
+  requests only, the first ``toppra_inputs`` of the requests given).
+
+``hfm bench compare`` gives every request of a set, or an evenly spaced sample of it
+(``--peer-inputs``); :func:`markdown`'s header says which.
 
 Columns (:func:`markdown`): the verified motion time at beta = 1 against the per-joint
 bang-bang bound (:func:`training.bench.peers.lower_bound`; median, p90), F at the set's beta
@@ -98,11 +101,14 @@ def score(
     list of dict
         Keys ``set``, ``method``, ``ratio`` (tf / bound of the verified beta-1 motions),
         ``rel_f`` (F / Fa - 1 in %, where both exist), ``verified`` (bool per attempt),
-        ``ms`` (planning times), ``n`` (requests attempted).
+        ``ms`` (planning times), ``n`` (requests attempted), ``vm`` (True for a planner family
+        whose NLP ran in casadi's virtual machine, not compiled: its times are the VM's).
     """
     rows: dict[str, dict[str, Any]] = {
-        m: {"set": set_name, "method": m, "ratio": [], "rel_f": [], "verified": [], "ms": []} for m in METHODS
+        m: {"set": set_name, "method": m, "ratio": [], "rel_f": [], "verified": [], "ms": [], "vm": False}
+        for m in METHODS
     }
+    rows[QUINTIC]["vm"], rows[SPLINE]["vm"] = not quintic.nlp.compiled, not spline.nlp.compiled
     verifier = quintic.verifier
     rest = 0
     for i, pb in enumerate(tqdm(problems, desc=f"peers ({set_name})", leave=False)):
@@ -136,26 +142,61 @@ def _q(values: list[float], q: float, fmt: str = ".3f") -> str:
     return format(float(np.percentile(values, q)), fmt) if values else "-"
 
 
-def markdown(rows: list[dict[str, Any]], toppra_inputs: int) -> str:
-    """The peers' table, with its header."""
+def _sample_text(counts: dict[str, tuple[int, int]] | None) -> str:
+    """The header's sentence on which requests of each set the peers ran."""
+    if not counts:
+        return ""
+    if all(used == total for used, total in counts.values()):
+        return "Every request of each set. "
+    parts = [f"{used} of the {total} {name} requests" for name, (used, total) in counts.items()]
+    return (
+        "A small sample: "
+        + " and ".join(parts)
+        + ", evenly spaced over each set (request i (n - 1) // (N - 1) of n for i = 0 .. N - 1, the first and the "
+        "last included); the full comparison runs them on every request. "
+    )
+
+
+def markdown(rows: list[dict[str, Any]], toppra_inputs: int, counts: dict[str, tuple[int, int]] | None = None) -> str:
+    """The peers' table, with its header.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`score`'s rows.
+    toppra_inputs : int
+        TOPP-RA's share of the requests (as given to :func:`score`).
+    counts : dict, optional
+        Set name -> (requests the peers ran on, requests of the set), stated in the header.
+    """
+    vm = sorted({r["method"] for r in rows if r.get("vm")})
+    vm_text = (
+        f"Planning times marked (VM): {', '.join(repr(m) for m in vm)} ran in casadi's virtual machine (its C "
+        "library not compiled yet, and this run did not compile it: `--no-spline-compile`, part of `--quick`; "
+        "compiled, it plans a few times faster). "
+        if vm
+        else ""
+    )
     lines = [
         "Peers, on the same requests and through the same verifier (its keep-out included where the request "
-        "has one). 'tf / bound': each method's verified motion at beta = 1 (the same request, time-optimal) "
-        "against the per-joint bang-bang bound under speed and acceleration alone, which nothing beats. "
+        f"has one). {_sample_text(counts)}'tf / bound': each method's verified motion at beta = 1 (the same "
+        "request, time-optimal) against the per-joint bang-bang bound under speed and acceleration alone, which "
+        "nothing beats. "
         "'F vs Fa': F at the set's own beta against the quintic's global optimum Fa, signed (negative: better "
         "than the quintic); the planner's families solve at that beta, the peers have no power objective and "
         "are priced by their time-optimal motion. Ruckig's jerk limit is its own setting, "
-        f"{JERK_MAX:g} rad/s^3. TOPP-RA: rest-to-rest requests only, the first {toppra_inputs} of the set. "
+        f"{JERK_MAX:g} rad/s^3. TOPP-RA: rest-to-rest requests only, the first {toppra_inputs} such requests of "
+        "those above in each set. "
         "'verified': share of the attempts whose beta-1 motion passes; planning time: ms, one request at a "
         "time, failures included (the planner's families at the set's beta; Ruckig scaled includes its "
-        "verifications, TOPP-RA its conversion).\n",
+        "verifications, TOPP-RA its conversion). " + vm_text + "\n",
         "| requests | method | tf / bound, median | p90 | F vs Fa (%), median | max | verified | planning ms, "
         "median / p99 |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ver = f"{100 * np.mean(r['verified']):.1f} % of {r['n']}"
-        ms = f"{np.median(r['ms']):.2f} / {np.percentile(r['ms'], 99):.2f}"
+        ms = f"{np.median(r['ms']):.2f} / {np.percentile(r['ms'], 99):.2f}" + (" (VM)" if r.get("vm") else "")
         rel = "reference" if r["method"] == QUINTIC else f"{_q(r['rel_f'], 50, '+.2f')} | {_q(r['rel_f'], 100, '+.2f')}"
         if r["method"] == QUINTIC:
             rel += " | reference"

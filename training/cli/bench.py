@@ -42,11 +42,54 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Given(argparse.Action):
+    """Store an option's value and note that it was given (``--quick`` leaves a given option as it is)."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: object = None,
+    ) -> None:
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+        namespace.given = {*getattr(namespace, "given", ()), self.dest}
+
+
+#: the options of ``bench compare`` that reach :func:`training.bench.compare.bench_compare`
+COMPARE_OPTIONS = (
+    "inputs",
+    "episodes",
+    "out",
+    "seed",
+    "replan_episodes",
+    "toppra_inputs",
+    "peer_inputs",
+    "compile_spline",
+)
+
+
+def compare_kwargs(args: argparse.Namespace) -> dict:
+    """``bench compare``'s keyword arguments: the options, with ``--quick``'s preset where none was given."""
+    from training.bench.compare_presets import QUICK
+
+    kwargs = pick(args, *COMPARE_OPTIONS)
+    if args.quick:
+        given = getattr(args, "given", set())
+        kwargs.update({k: v for k, v in QUICK.items() if k not in given})
+    for name in ("inputs", "episodes", "replan_episodes"):
+        if kwargs[name] < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be an integer in [1, inf); got {kwargs[name]}")
+    if kwargs["peer_inputs"] is not None and kwargs["peer_inputs"] < 1:
+        raise ValueError(f"--peer-inputs must be an integer in [1, inf); got {kwargs['peer_inputs']}")
+    return kwargs
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
+    kwargs = compare_kwargs(args)  # a bad size is refused before the planners load
     from training.bench.compare import bench_compare
 
-    positive(args, "inputs", "episodes")
-    bench_compare(**pick(args, "inputs", "episodes", "out", "seed", "replan_episodes", "toppra_inputs"))
+    bench_compare(**kwargs)
     return 0
 
 
@@ -121,6 +164,65 @@ def _qpsol(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _compare_parser(p: argparse.ArgumentParser) -> None:
+    """``bench compare``'s options; every default is :func:`training.bench.compare.bench_compare`'s (the full run)."""
+    from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT, quick_flags
+
+    p.add_argument(
+        "--inputs", type=int, default=500, action=_Given, help="requests of the paper set (default %(default)s)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=TEST_SEED, action=_Given, help="seed of the paper set (default %(default)s)"
+    )
+    p.add_argument(
+        "--episodes", type=int, default=20, action=_Given, help="HFM-v0 episodes per policy (default %(default)s)"
+    )
+    p.add_argument(
+        "--replan-episodes",
+        dest="replan_episodes",
+        type=int,
+        default=20,
+        action=_Given,
+        help="held-out episodes whose re-planning requests are evaluated (default %(default)s)",
+    )
+    p.add_argument("--out", default="bench_compare", action=_Given, help="output folder (default %(default)s)")
+    p.add_argument(
+        "--toppra-inputs",
+        dest="toppra_inputs",
+        type=int,
+        default=100,
+        action=_Given,
+        help="peers' table: TOPP-RA on the first N rest-to-rest requests of each set's peer requests; -1 drops the "
+        "table (default %(default)s)",
+    )
+    p.add_argument(
+        "--peer-inputs",
+        dest="peer_inputs",
+        type=int,
+        default=None,
+        action=_Given,
+        metavar="N",
+        help="peers' table on N requests of each set, evenly spaced, the first included (default %(default)s: every "
+        "request)",
+    )
+    p.add_argument(
+        "--no-spline-compile",
+        dest="compile_spline",
+        default=True,
+        const=False,
+        nargs=0,
+        action=_Given,
+        help="peers' table: run the spline family in casadi's VM unless its C library is already cached, instead of "
+        "compiling it (about 2 min of one core, once per machine; default: compile)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"the README's main job: every method and table on a small sample, {quick_flags()} (an option given "
+        f"beside it wins); the defaults are the full comparison, `{FULL_COMMAND}` ({FULL_REPORT})",
+    )
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its sub-commands to the ``hfm`` sub-parsers."""
     bench = sub.add_parser(
@@ -147,24 +249,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", default="bench_paper", help="output folder (default bench_paper)")
 
-    p = _add(benches, "compare", "every method side by side: eF, feasibility, latency, env safety", _cmd_compare)
-    p.add_argument("--inputs", type=int, default=500, help="requests of the paper set (default 500)")
-    p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the paper set (default {TEST_SEED})")
-    p.add_argument("--episodes", type=int, default=20, help="HFM-v0 episodes per policy (default 20)")
-    p.add_argument(
-        "--replan-episodes",
-        dest="replan_episodes",
-        type=int,
-        default=20,
-        help="held-out episodes whose re-planning requests are evaluated (default 20)",
-    )
-    p.add_argument("--out", default="bench_compare", help="output folder (default bench_compare)")
-    p.add_argument(
-        "--toppra-inputs",
-        dest="toppra_inputs",
-        type=int,
-        default=100,
-        help="peers' table: TOPP-RA on the first N rest-to-rest requests of each set; -1 drops the table (default 100)",
+    _compare_parser(
+        _add(benches, "compare", "every method side by side: eF, feasibility, latency, env safety", _cmd_compare)
     )
 
     p = _add(benches, "time", "time-optimal motions: quintic, spline, Ruckig, TOPP-RA, the lower bound", _cmd_time)
