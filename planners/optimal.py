@@ -21,7 +21,7 @@ import numpy as np
 
 from hfm_env.model import HFMParams, default_params
 from planners.nlp import RawSolution, TrajectoryNLP
-from planners.problem import REFINE_MODES, PlannerConfig, Problem
+from planners.problem import REFINE_MODES, PlannerConfig, Problem, check_starts
 from hfm_env.trajectory import PolynomialTrajectory
 from hfm_env.trajectory import cost as trajectory_cost
 from planners.verify import LIMIT_KEYS, Verification, Verifier
@@ -163,7 +163,7 @@ class OptimalPlanner:
         self.nlp = TrajectoryNLP(self.params, self.config, compile=compile)
         self.verifier = Verifier(self.params, self.config, compile=compile)
         self.family = self.nlp.family
-        self.n_starts = n_starts
+        self.n_starts = check_starts(n_starts, "n_starts")
         self._quintic: OptimalPlanner | None = None  # the quintic planner a containing family starts from
 
     def reset(self) -> None:
@@ -275,9 +275,7 @@ class OptimalPlanner:
             ``OPTIMAL`` and feasible, or ``INFEASIBLE`` with a reason.
         """
         t0 = time.perf_counter()
-        n = self.n_starts if starts is None else int(starts)
-        if n < 1:
-            raise ValueError(f"starts must be an integer in [1, inf); got {starts!r}")
+        n = self.n_starts if starts is None else check_starts(starts)
         t_nlp = t_ver = 0.0
         iters = 0
         best: tuple[RawSolution, Verification] | None = None

@@ -131,6 +131,10 @@ def test_bad_refinement_inputs(planner):
         planner.refine(pb, np.r_[np.ones(6), -1.0])
     with pytest.raises(ValueError, match="starts must be"):
         planner.solve(pb, starts=0)
+    with pytest.raises(ValueError, match=r"starts must be an integer in \[1, 1000\]; got 1001"):
+        planner.solve(pb, starts=1001)  # refused before any solve (1,000,000 starts ran past 120 s)
+    with pytest.raises(ValueError, match=r"n_starts must be an integer in \[1, 1000\]; got 0"):
+        OptimalPlanner(n_starts=0)
 
 
 def test_shipped_model_is_the_calibration_fixed_point():
