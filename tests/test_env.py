@@ -274,7 +274,9 @@ def test_reset_observation_and_info():
     np.testing.assert_allclose(obs[st["pc"]], env._pc, atol=1e-6)
     np.testing.assert_allclose(obs[st["q_target"]], env._q_target, atol=1e-6)
     np.testing.assert_array_equal(obs[st["hand_velocity"]], 0)
-    assert info["violations"] == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0}
+    assert info["violations"] == dict.fromkeys(
+        ("v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration"), 0
+    )
     assert info["arrived"] is False and info["arrival_margin"] == 0.0 and info["is_success"] is False
     assert info["actions_clipped"] == 0
     assert info["contact_error"] == pytest.approx(

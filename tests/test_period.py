@@ -65,8 +65,13 @@ def test_violations_count_like_a_loop():
     vs = rng.normal(0, 1.2, (n, steps, 3))
     tips = PRM.panel.center + rng.normal(0, 0.01, (n, steps, 3))
     sat = rng.random((n, steps, 3)) < 0.05
+    qds = rng.normal(0, 1.2, (n, steps, 3))
+    qdds = rng.normal(0, 10, (n, steps, 3))
     level = P.sp_level(PRM)
-    counts, unsafe = P.violations(qs, vs, tips, sat, PRM.v_max_ee, PRM.q_min, PRM.q_max, PRM.panel.normal, level)
+    counts, unsafe = P.violations(
+        qs, vs, tips, sat, PRM.v_max_ee, PRM.q_min, PRM.q_max, PRM.panel.normal, level,
+        qds, qdds, PRM.qd_max, PRM.qdd_max,
+    )
     for i in range(n):
         rows = []
         for k in range(steps):
@@ -76,6 +81,8 @@ def test_violations_count_like_a_loop():
                     sat[i, k].any(),
                     bool(np.any(qs[i, k] < PRM.q_min) or np.any(qs[i, k] > PRM.q_max)),
                     PRM.panel.in_prohibited(tips[i, k]),
+                    bool(np.any(np.abs(qds[i, k]) > PRM.qd_max)),
+                    bool(np.any(np.abs(qdds[i, k]) > PRM.qdd_max)),
                 ]
             )
         rows = np.array(rows)

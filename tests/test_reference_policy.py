@@ -15,7 +15,7 @@ pytestmark = pytest.mark.recorded
 
 
 #: the violation counts every env step reports (at least these; all 0 on a safe episode)
-SAFETY = {"v_ee", "torque", "joint_limit", "prohibited"}
+SAFETY = {"v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration"}
 
 
 def _check_safe(totals: dict) -> None:

@@ -88,7 +88,8 @@ def test_rollout_json_is_strict_json(capsys):
     doc = json.loads(out, parse_constant=refuse)  # NaN / Infinity are refused
     ref = rollout("random", episodes=2, seed=5, quiet=True)  # the same episodes again
     assert doc["success_rate"] == ref["success"] and 0.0 <= doc["success_rate"] <= 1.0
-    assert set(doc["violations"]) == {"v_ee", "torque", "joint_limit", "prohibited"}
+    kinds = {"v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration"}
+    assert set(doc["violations"]) == kinds
     assert doc["violations"] == ref["violations"] and doc["unsafe_steps"] == ref["unsafe_steps"]
     assert doc["mean_cost"] == pytest.approx(ref["cost"], rel=1e-12)
     assert set(doc["latency_ms"]) == {"median", "p99"} and doc["steps_per_s"] > 0
