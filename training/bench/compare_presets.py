@@ -13,10 +13,12 @@ FULL_COMMAND = "hfm bench compare --out docs/results/compare"
 FULL_REPORT = "docs/results/compare/compare.md"
 
 #: ``hfm bench compare --quick``, the README's main job: every method and every table on a small
-#: sample (the paper set's first 100 requests of its seed, 4 re-planning episodes, 5 env episodes
-#: per policy, the peers on 10 requests of each set with TOPP-RA on the first 5 at rest among them,
-#: and the spline family in casadi's VM unless its C library is already cached); the headers state
-#: these sizes and seeds
+#: sample (100 paper requests drawn with the paper set's seed, the first 4 re-planning episodes,
+#: the first 5 env episodes per policy, the peers on 10 requests of each set with TOPP-RA on the
+#: first 5 at rest among them, and the spline family in casadi's VM unless its C library is already
+#: cached: its compile takes about 2 min of one core); the headers state these sizes and seeds.
+#: With ``hfm table5`` before it (which compiles the quintic NLP) it is meant to finish within
+#: 3 min on 2 cores from a fresh cache
 QUICK: dict[str, Any] = {
     "inputs": 100,
     "episodes": 5,
