@@ -685,6 +685,8 @@ class ReferencePolicy:
                 self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
             return repaired
         c2, c3, tf = QUINTIC.split(res.params)
+        # the SQP meets tf's bound to its tolerance (tf = 3 + 4e-16 s): tf snapped into the action's range too
+        tf = min(max(tf, TF_RANGE[0]), TF_RANGE[1])
         repaired = self._verified_as(res, QUINTIC.join(c2, np.clip(c3, -C3_MAX, C3_MAX), tf))
         if repaired is not None:
             return repaired

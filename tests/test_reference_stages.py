@@ -927,3 +927,27 @@ def test_continue_stage_goes_on_to_the_plans_end_when_no_motion_reaches_the_new_
     obs2, *_ = env2.step(policy2.predict(obs2)[0])
     policy2.predict(moved)
     assert "continue" not in policy2.paths and sum(policy2.paths.values()) == 2
+
+
+def test_a_verified_plan_a_rounding_step_beyond_the_action_range_is_kept():
+    """The SQP meets tf's bound to its tolerance: a verified least-power plan with tf one ulp above
+    TF_RANGE[1] = 3 s is snapped into the action's range and re-verified, not dropped."""
+    from hfm_env.spec import TF_RANGE
+    from hfm_env.trajectory import QUINTIC
+    from planners.problem import Problem
+
+    env = gym.make("hfm_env/HFM-v0", difficulty=1)
+    env.reset(seed=600_040)
+    policy = ReferencePolicy(env)
+    u = env.unwrapped
+    pb = Problem.make(
+        q0=[-0.3, -0.2, -1.7], qc=[0.3, 0.2, -1.0], beta=0.0, t_max=TF_RANGE[1], params=policy.planner.params
+    )
+    res = policy.planner.solve(pb)
+    assert res.feasible
+    c2, c3, _ = QUINTIC.split(res.params)
+    over = dataclasses.replace(res, params=QUINTIC.join(c2, c3, np.nextafter(TF_RANGE[1], 4.0)))
+    assert not u.carries(over.params)
+    kept = policy._executable(over)
+    assert kept is not None and kept.feasible and u.carries(kept.params)
+    assert QUINTIC.split(kept.params)[2] == TF_RANGE[1]
