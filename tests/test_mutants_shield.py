@@ -1,0 +1,118 @@
+"""Tests that kill mutants of training/shield.py that the other shield tests let survive (docs/mutation.md).
+
+Each test asserts a property of the shield's contract against an independent reference (a
+stand-in env or fallback whose answers the test sets itself), not a recorded number:
+
+* ``InterventionPenalty`` charges exactly the penalty on a replaced action and nothing on an
+  unchanged one, refuses a negative or non-finite penalty (0 is allowed) and names what is missing
+  without a shield below it;
+* ``SafetyShield.make`` names the argument it sets itself;
+* the shield classifies the fallback's answer by the path the fallback counted for it: a path
+  ending in ``-unverified`` is ``"unverified"``, any other (or none) is ``"fallback"``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hfm_env  # noqa: F401  (registers the env)
+from training.shield import INTERVENTIONS, NONFINITE, InterventionPenalty, SafetyShield
+
+#: development seed (training.seeds)
+SEED = 781_003
+
+
+class _Scripted(gym.Env):
+    """A stand-in for a shield: each step returns the reward and ``info["shield"]`` the test set."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, reward: float, intervention: str | None, shield: bool = True) -> None:
+        self.reward, self.intervention, self.shield = reward, intervention, shield
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        info = {"shield": {"intervention": self.intervention}} if self.shield else {}
+        return np.zeros(1, np.float32), self.reward, False, False, info
+
+
+@pytest.mark.parametrize("kind", [None, *INTERVENTIONS])
+@pytest.mark.parametrize("penalty", [0.0, 0.25, 2.0])
+def test_the_penalty_is_charged_exactly_on_a_replaced_action(kind, penalty):
+    env = InterventionPenalty(_Scripted(reward=-1.5, intervention=kind), penalty)
+    env.reset()
+    _, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+    expected = 0.0 if kind is None else penalty
+    assert info["intervention_penalty"] == expected
+    assert reward == -1.5 - expected and isinstance(reward, float)
+    assert info["shield"]["intervention"] == kind and not terminated and not truncated
+
+
+@pytest.mark.parametrize("bad", [-1e-9, -1.0, np.nan, np.inf, -np.inf])
+def test_a_negative_or_non_finite_penalty_is_refused(bad):
+    with pytest.raises(ValueError, match=r"penalty must be a finite number >= 0; got "):
+        InterventionPenalty(_Scripted(0.0, None), bad)
+
+
+def test_a_zero_penalty_is_allowed():
+    assert InterventionPenalty(_Scripted(0.0, None), 0.0).penalty == 0.0
+
+
+def test_the_penalty_names_the_missing_shield():
+    env = InterventionPenalty(_Scripted(0.0, None, shield=False), 1.0)
+    env.reset()
+    message = r"^InterventionPenalty needs a SafetyShield below it \(no info\['shield'\]\)$"
+    with pytest.raises(ValueError, match=message):
+        env.step(np.zeros(1, np.float32))
+
+
+def test_make_names_the_argument_it_sets_itself():
+    with pytest.raises(ValueError, match=r"^SafetyShield\.make sets end='action' itself; got end in env_kwargs$"):
+        SafetyShield.make(end="action")
+
+
+class _Fallback:
+    """A stand-in fallback: answers ``action`` and counts ``path`` (nothing when it is None)."""
+
+    def __init__(self, action: np.ndarray, path: str | None) -> None:
+        self.action, self.path = action, path
+        self.paths: dict[str, int] = {"earlier-unverified": 3}  # a count from before: not this step's
+        self.adopted: list = []
+
+    def reset(self) -> None:
+        pass
+
+    def adopt(self, plan, elapsed=None) -> None:
+        self.adopted.append((plan, elapsed))
+
+    def predict(self, observation):
+        if self.path is not None:
+            self.paths[self.path] = self.paths.get(self.path, 0) + 1
+        return self.action.copy(), None
+
+
+@pytest.mark.parametrize(
+    ("path", "kind"),
+    [
+        ("global-unverified", "unverified"),
+        ("continue", "fallback"),
+        ("unverified-global", "fallback"),
+        (None, "fallback"),
+    ],
+)
+def test_the_fallback_answer_is_classified_by_the_path_it_counted(path, kind):
+    env = gym.make("hfm_env/HFM-v0", end="action", difficulty=1)
+    answer = np.zeros(env.unwrapped.action_space.shape, np.float32)
+    shield = SafetyShield(env, fallback=_Fallback(answer, path))
+    shield.reset(seed=SEED)
+    bad = np.zeros(shield.action_space.shape, np.float32)
+    bad[0] = np.nan  # replaced by the fallback's answer, whatever the state
+    _, _, _, _, info = shield.step(bad)
+    assert info["shield"]["intervention"] == kind
+    assert info["shield"][kind] == 1 and info["shield"][NONFINITE] == 1
+    np.testing.assert_array_equal(shield.last_executed, answer)
