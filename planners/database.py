@@ -266,7 +266,7 @@ class Database(_Stored):
         return int(self.q0.shape[0]), int(self.qc.shape[0])
 
 
-def _atomic_write(path: pathlib.Path, write: Any) -> None:
+def atomic_write(path: str | pathlib.Path, write: Any) -> None:
     """Write ``path`` through ``write(binary file)`` to a temporary file in its folder, then rename it.
 
     A reader sees the old file or the whole new one, never a part; a killed writer leaves
@@ -291,12 +291,12 @@ def _atomic_write(path: pathlib.Path, write: Any) -> None:
 
 def atomic_savez(path: pathlib.Path, **arrays: np.ndarray) -> None:
     """Write ``arrays`` to ``path`` (compressed ``.npz``, no pickle) atomically (temporary file + ``os.replace``)."""
-    _atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
 def atomic_write_text(path: pathlib.Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically (temporary file + ``os.replace``)."""
-    _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
 def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict[str, Any] | None = None) -> Database:

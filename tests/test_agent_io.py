@@ -18,7 +18,8 @@ import torch
 
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_checkpoints import path as checkpoint
-from training.agent_io import UntrustedAgentError, atomic_write, load_agent, pickle_globals
+from planners.database import atomic_write
+from training.agent_io import UntrustedAgentError, load_agent, pickle_globals
 from training.cli import main
 
 PPO_ZIP = checkpoint("ppo_hfm.zip")

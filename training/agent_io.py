@@ -27,16 +27,14 @@ import binascii
 import io
 import json
 import math
-import os
 import pathlib
 import pickletools
 import re
-import tempfile
 import zipfile
-from collections.abc import Callable
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
+
 
 ALGOS = ("ppo", "sac")
 
@@ -580,23 +578,3 @@ def load_agent(path: str | pathlib.Path, env: Any = None, trust_model: bool = Fa
         code in it; only for files from a trusted source that the safe loader refuses.
     """
     return trusted_load(path) if trust_model else safe_load(path, env)
-
-
-def atomic_write(path: str | pathlib.Path, write: Callable[[IO[bytes]], None]) -> None:
-    """Write ``path`` through ``write(file)`` into a temporary file of the same folder, then
-    rename it over ``path`` (``os.replace``): readers see the old file or the whole new one."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise

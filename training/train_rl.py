@@ -125,7 +125,7 @@ def cached_demonstrations(
     A cache that cannot be read (truncated, not an ``.npz``) is rebuilt with a ``RuntimeWarning``;
     the cache is written atomically (a temporary file in its folder, then ``os.replace``).
     """
-    from training.agent_io import atomic_write
+    from planners.database import atomic_write
 
     meta = np.array([episodes, seed, difficulty, gamma], dtype=float)
     if path is not None and pathlib.Path(path).is_file():
@@ -477,7 +477,7 @@ def train_rl(
 
     from stable_baselines3.common.env_util import make_vec_env
 
-    from training.agent_io import atomic_write
+    from planners.database import atomic_write
 
     _check(
         timesteps, n_envs, eval_freq, eval_episodes, bc_episodes, bc_epochs, vec, shield, intervention_penalty,
