@@ -17,6 +17,9 @@ import numpy as np
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.vector import HFMVectorEnv
 
+#: the reward's terms in ``info`` (each row's own, with its sign)
+REWARD_TERMS = ("reward_time", "reward_power", "reward_safety")
+
 
 def test_a_vector_env_of_one_sub_env_is_the_single_env():
     vec = HFMVectorEnv(num_envs=1, difficulty=1)
@@ -49,7 +52,8 @@ def _compare_rows(vec_steps, singles):
             assert abs(vr[i] - r) <= 1e-9 and vte[i] == te and vtr[i] == tr, where
             for key in ("arrived", "is_success"):
                 assert bool(vinfo[key][i]) == bool(info[key]), f"{where}: {key}"
-            for key in ("arrival_margin", "contact_error", "reward_time"):
+            assert int(vinfo["actions_clipped"][i]) == info["actions_clipped"], f"{where}: actions_clipped"
+            for key in ("arrival_margin", "contact_error", "prediction_error", *REWARD_TERMS):
                 assert abs(vinfo[key][i] - info[key]) <= 1e-9, f"{where}: {key}"
 
 
@@ -70,11 +74,13 @@ def test_sub_envs_in_different_situations_each_step_like_their_single_env():
         done = terminated or truncated
     assert terminated and info["is_success"]  # the reference policy succeeds at difficulty 0
     rng = np.random.default_rng(12)
-    bad = list(rng.uniform(-1, 1, (len(good), *env.action_space.shape)).astype(np.float32))
+    # random actions, half of their entries beyond [-1, 1] (clipped and counted, in this row only)
+    bad = list(rng.uniform(-2, 2, (len(good), *env.action_space.shape)).astype(np.float32))
     vec = HFMVectorEnv(num_envs=2, **kw)
     vec.reset(seed=[seed, seed])
     steps = [vec.step(np.stack([g, b]))[1:] for g, b in zip(good, bad, strict=True)]
     assert steps[-1][1].all() and steps[-1][3]["is_success"].tolist() == [True, False]
+    assert steps[-1][3]["actions_clipped"][0] == 0 < steps[-1][3]["actions_clipped"][1]
     _compare_rows(steps, [_single_run(good, seed, **kw), _single_run(bad, seed, **kw)])
 
 
@@ -89,8 +95,10 @@ def test_a_resting_sub_env_next_to_a_moving_one_counts_no_time():
     hold = probe.to_action(np.r_[np.zeros(6), 1.0], end=q0)  # C = 0: the quintic stays at q0
     rng = np.random.default_rng(2)
     move = rng.uniform(-1, 1, probe.action_space.shape).astype(np.float32)
+    move[0] = 1.0  # exactly on the bound: not clipped
     vec = HFMVectorEnv(num_envs=2, **kw)
     vec.reset(seed=[5, 5])
     steps = [vec.step(np.stack([hold, move]))[1:] for _ in range(3)]
     assert all(s[3]["reward_time"][0] == 0.0 and s[3]["reward_time"][1] < 0.0 for s in steps)
+    assert steps[-1][3]["actions_clipped"].tolist() == [0, 0]
     _compare_rows(steps, [_single_run([hold] * 3, 5, **kw), _single_run([move] * 3, 5, **kw)])
