@@ -6,18 +6,22 @@ stand-in env or fallback whose answers the test sets itself), not a recorded num
 * ``InterventionPenalty`` charges exactly the penalty on a replaced action and nothing on an
   unchanged one, refuses a negative or non-finite penalty (0 is allowed) and names what is missing
   without a shield below it;
-* ``SafetyShield.make`` names the argument it sets itself;
+* ``SafetyShield.make`` names the argument it sets itself and passes the others on;
+* ``verified`` needs a valid request and parameters the action carries unclipped;
 * the shield classifies the fallback's answer by the path the fallback counted for it: a path
   ending in ``-unverified`` is ``"unverified"``, any other (or none) is ``"fallback"``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
+from hfm_env.spec import TF_RANGE
 from training.shield import INTERVENTIONS, NONFINITE, InterventionPenalty, SafetyShield
 
 #: development seed (training.seeds)
@@ -116,3 +120,30 @@ def test_the_fallback_answer_is_classified_by_the_path_it_counted(path, kind):
     assert info["shield"]["intervention"] == kind
     assert info["shield"][kind] == 1 and info["shield"][NONFINITE] == 1
     np.testing.assert_array_equal(shield.last_executed, answer)
+
+
+def test_make_passes_the_env_arguments_on():
+    shield = SafetyShield.make(difficulty=2, trajectory="spline")
+    u = shield.env.unwrapped
+    assert u.difficulty == 2 and u.trajectory == "spline" and u.end == "action"
+    assert shield.planner.family.name == u.family.name != "quintic"  # the planner plans in the env's family
+
+
+def test_only_a_motion_the_action_carries_verifies():
+    """``verified`` needs both: a valid request and parameters the action carries unclipped. A motion
+    the verifier accepts (for a request allowing a longer tf) is refused when its tf lies beyond the
+    action's range (the env would clip it and run another motion); nothing verifies without a request."""
+    shield = SafetyShield.make(difficulty=1)
+    obs, _ = shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    a, _ = shield.fallback.predict(obs)  # the reference policy's verified answer (env action, end included)
+    params, end = u.to_params(a), u.to_end(a)
+    pb = shield.request(end)
+    assert pb is not None and shield.verified(pb, params)
+    longer = params.copy()
+    longer[-1] = TF_RANGE[1] + 0.05  # slower, still a motion the verifier accepts, but not an action's
+    roomy = dataclasses.replace(pb, t_max=TF_RANGE[1] + 0.1)
+    assert shield.planner.verify(roomy, shield.planner.family.from_params(longer)).feasible
+    assert not u.carries(longer)
+    assert not shield.verified(roomy, longer)
+    assert not shield.verified(None, params)
