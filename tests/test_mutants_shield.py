@@ -8,6 +8,7 @@ stand-in env or fallback whose answers the test sets itself), not a recorded num
   without a shield below it;
 * ``SafetyShield.make`` names the argument it sets itself and passes the others on;
 * ``verified`` needs a valid request and parameters the action carries unclipped;
+* a shield built again from its spec keeps its agent end;
 * the shield classifies the fallback's answer by the path the fallback counted for it: a path
   ending in ``-unverified`` is ``"unverified"``, any other (or none) is ``"fallback"``.
 """
@@ -147,3 +148,12 @@ def test_only_a_motion_the_action_carries_verifies():
     assert not u.carries(longer)
     assert not shield.verified(roomy, longer)
     assert not shield.verified(None, params)
+
+
+def test_a_shield_re_created_from_its_spec_acts_like_the_original():
+    """``gym.make(shield.spec)`` builds the shield again (RecordConstructorArgs): the same agent end."""
+    shield = SafetyShield.make(difficulty=1)
+    again = gym.make(shield.spec)
+    assert isinstance(again, SafetyShield)
+    assert again.agent_end == shield.agent_end == "target"
+    assert again.action_space.shape == shield.action_space.shape != shield.env.unwrapped.action_space.shape

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.vector import HFMVectorEnv
@@ -102,3 +103,15 @@ def test_a_resting_sub_env_next_to_a_moving_one_counts_no_time():
     assert all(s[3]["reward_time"][0] == 0.0 and s[3]["reward_time"][1] < 0.0 for s in steps)
     assert steps[-1][3]["actions_clipped"].tolist() == [0, 0]
     _compare_rows(steps, [_single_run([hold] * 3, 5, **kw), _single_run([move] * 3, 5, **kw)])
+
+
+def test_a_non_finite_action_is_named_by_its_row():
+    """A NaN in one row is refused with that row's index, even next to a row merely out of range."""
+    vec = HFMVectorEnv(num_envs=3, difficulty=1)
+    vec.reset(seed=4)
+    n = vec.single_action_space.shape[0]
+    actions = np.zeros((3, n), np.float32)
+    actions[0, 0] = 1.5  # out of range: clipped, not refused
+    actions[2, 1] = np.nan
+    with pytest.raises(ValueError, match=rf"^actions\[2\] must be {n} finite numbers in \[-1, 1\]; got array"):
+        vec.step(actions)
