@@ -157,3 +157,8 @@ def test_a_shield_re_created_from_its_spec_acts_like_the_original():
     assert isinstance(again, SafetyShield)
     assert again.agent_end == shield.agent_end == "target"
     assert again.action_space.shape == shield.action_space.shape != shield.env.unwrapped.action_space.shape
+
+
+def test_a_bad_agent_end_is_named():
+    with pytest.raises(ValueError, match=r"^agent_end must be None or 'target'; got 'action'$"):
+        SafetyShield(gym.make("hfm_env/HFM-v0", end="action"), agent_end="action")
