@@ -127,8 +127,15 @@ BAD_BETA = st.one_of(
     st.floats(-1e300, -1e-300),
     NON_NUMBERS,
 )
-ALPHA = st.one_of(st.sampled_from([1e-6, 10.0, 1e6, 5e-324]), st.floats(1e-300, 1e300))
-BAD_ALPHA = st.one_of(st.sampled_from([*NONFINITE, 0.0, -0.0, 10**400]), st.floats(-1e300, -1e-300), NON_NUMBERS)
+# alpha in planners.problem.ALPHA_RANGE = [1e-3, 1e3] 1/s (where the NLP's scaling holds; written out here)
+ALPHA = st.one_of(st.sampled_from([1e-3, 10.0, 1e3]), st.floats(1e-3, 1e3))
+BAD_ALPHA = st.one_of(
+    st.sampled_from([*NONFINITE, 0.0, -0.0, 10**400, 1e-6, 1e6, 5e-324, np.nextafter(1e3, 2e3)]),
+    st.floats(-1e300, -1e-300),
+    st.floats(1e3, 1e300, exclude_min=True),
+    st.floats(5e-324, 1e-3, exclude_max=True),
+    NON_NUMBERS,
+)
 T_MAX = st.one_of(st.sampled_from([1e-6, 1e6, 2.0]), st.floats(1e-6, 1e6))
 BAD_T_MAX = st.one_of(st.sampled_from([*NONFINITE, 0.0, -0.0, 10**400]), st.floats(-1e300, -1e-300), NON_NUMBERS)
 GOOD = {"q0": CONFIG, "qc": CONFIG, "qd0": st.one_of(st.none(), speeds()), "beta": BETA, "alpha": ALPHA, "t_max": T_MAX}
@@ -457,7 +464,10 @@ def test_batch_lines_are_strict_json_results(planner, lines, blank):
             rc = main(["solve", "--batch", str(path), "--starts", "1"])
     assert rc == 0
     results = out.getvalue().splitlines()
-    expected = [(kind, s) for kind, s in lines if s.strip()]
+    assert len(results) == len(text), (text, results)  # one answer per input line, blank ones included
+    if blank:
+        assert strict_loads(results.pop(1))["status"].startswith("invalid: line 2")
+    expected = list(lines)
     assert len(results) == len(expected), (text, results)
     for (kind, line), raw in zip(expected, results, strict=True):
         res = strict_loads(raw)

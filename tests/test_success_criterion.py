@@ -70,8 +70,10 @@ def test_the_arrival_margin_counts(episode, run):
 @pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
 def test_the_tolerance_counts(episode, run):
     actions, _, _, error = episode
-    assert run(actions, success_tolerance=error + 1e-4)
-    assert not run(actions, success_tolerance=error * 0.5)
+    # no arrival margin asked (t_s = 0): a tolerance just above the error at contact arrives at the
+    # latest at contact and succeeds; one below it never arrives
+    assert run(actions, success_tolerance=error + 1e-4, t_s=0.0)
+    assert not run(actions, success_tolerance=error * 0.5, t_s=0.0)
 
 
 @pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
