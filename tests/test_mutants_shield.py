@@ -8,7 +8,8 @@ stand-in env or fallback whose answers the test sets itself), not a recorded num
   without a shield below it;
 * ``SafetyShield.make`` names the argument it sets itself and passes the others on;
 * ``verified`` needs a valid request and parameters the action carries unclipped;
-* a shield built again from its spec keeps its agent end;
+* a shield built again from its spec keeps its agent end; the agent's space is float32;
+* the request carries the env's beta, alpha and tf bound, and accepts a start above a speed limit;
 * the shield classifies the fallback's answer by the path the fallback counted for it: a path
   ending in ``-unverified`` is ``"unverified"``, any other (or none) is ``"fallback"``.
 """
@@ -162,3 +163,31 @@ def test_a_shield_re_created_from_its_spec_acts_like_the_original():
 def test_a_bad_agent_end_is_named():
     with pytest.raises(ValueError, match=r"^agent_end must be None or 'target'; got 'action'$"):
         SafetyShield(gym.make("hfm_env/HFM-v0", end="action"), agent_end="action")
+
+
+def test_the_request_carries_the_envs_settings_and_accepts_an_overrun():
+    """The request is the env's (its beta and alpha, tf <= TF_RANGE[1]); a joint faster than its limit
+    at the start still makes a request (``overrun``: the motion must bring it back), not none."""
+    env = gym.make("hfm_env/HFM-v0", end="action", beta=0.8, alpha=3.0, difficulty=1)
+    answer = np.zeros(env.unwrapped.action_space.shape, np.float32)
+    shield = SafetyShield(env, fallback=_Fallback(answer, None))  # the reference policy is built for beta 0.5
+    shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    end = u.to_end(np.zeros(u.action_space.shape, np.float32))
+    pb = shield.request(end)
+    assert (pb.beta, pb.alpha, pb.t_max, pb.overrun) == (0.8, 3.0, TF_RANGE[1], True)
+    np.testing.assert_array_equal(pb.q0, u.data.qpos[:3])
+    qd_max = shield.planner.params.qd_max
+    u.data.qvel[0] = 1.2 * qd_max[0]  # the arm overran its speed limit
+    pb = shield.request(end)
+    assert pb is not None and pb.overrun and pb.qd0[0] == 1.2 * qd_max[0]
+
+
+def test_the_agents_action_space_is_float32_and_a_target_agent_needs_a_free_end():
+    shield = SafetyShield.make(difficulty=1)
+    assert shield.action_space.dtype == np.float32 and shield.action_space.shape == (
+        shield.env.unwrapped.family.n_vars,
+    )
+    message = r"^agent_end 'target' needs an env with end='action' \(the shield's way out\)$"
+    with pytest.raises(ValueError, match=message):
+        SafetyShield(gym.make("hfm_env/HFM-v0"), agent_end="target")
