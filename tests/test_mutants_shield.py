@@ -191,3 +191,39 @@ def test_the_agents_action_space_is_float32_and_a_target_agent_needs_a_free_end(
     message = r"^agent_end 'target' needs an env with end='action' \(the shield's way out\)$"
     with pytest.raises(ValueError, match=message):
         SafetyShield(gym.make("hfm_env/HFM-v0"), agent_end="target")
+
+
+def test_the_agents_own_end_is_kept_without_agent_end():
+    """Without ``agent_end`` an action of an ``end="action"`` env keeps its own end: a motion that
+    holds the start (C = 0, end = the start, far from IK(pc)) verifies and runs unchanged."""
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
+    shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    q0 = u.data.qpos[:3].copy()
+    hold = u.to_action(np.r_[np.zeros(6), 1.0], end=q0)
+    assert np.abs(u.to_end(hold) - u._q_target).max() > 0.1  # not the paper's end
+    executed, kind = shield.shielded(hold)
+    assert kind is None
+    np.testing.assert_array_equal(executed, hold)
+
+
+def test_an_action_its_refinement_repairs_is_refined():
+    """Shortened or stretched versions of a verified motion: where the action fails, the shield first
+    tries the feasibility refinement of that action; some of these it repairs (``"refined"``), and
+    each refined motion is one the action carries and the verifier accepts."""
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
+    obs, _ = shield.reset(seed=781_004)
+    u = shield.env.unwrapped
+    ref, _ = shield.fallback.predict(obs)
+    params, end = u.to_params(ref), u.to_end(ref)
+    pb = shield.request(end)
+    kinds = []
+    for factor in (0.8, 0.85, 0.9, 0.95, 2.0):
+        p = params.copy()
+        p[-1] = min(TF_RANGE[1], p[-1] * factor)
+        executed, kind = shield.shielded(u.to_action(p, end=end))
+        kinds.append(kind)
+        if kind == "refined":
+            assert shield.verified(pb, u.to_params(executed))
+            np.testing.assert_allclose(u.to_end(executed), end, atol=1e-5)
+    assert "refined" in kinds, kinds
