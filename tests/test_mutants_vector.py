@@ -115,3 +115,18 @@ def test_a_non_finite_action_is_named_by_its_row():
     actions[2, 1] = np.nan
     with pytest.raises(ValueError, match=rf"^actions\[2\] must be {n} finite numbers in \[-1, 1\]; got array"):
         vec.step(actions)
+
+
+def test_a_sub_env_reset_by_hand_then_steps_normally():
+    """``reset_sub_env`` resets now: the next step is a normal one (not an autoreset), as the single env's."""
+    vec = HFMVectorEnv(num_envs=2, difficulty=1)
+    vec.reset(seed=0)
+    obs, _ = vec.reset_sub_env(1, seed=3)
+    env = gym.make("hfm_env/HFM-v0", difficulty=1)
+    o, _ = env.reset(seed=3)
+    np.testing.assert_allclose(obs, o, atol=1e-9)
+    a = np.zeros(env.action_space.shape, np.float32)
+    vo, vr, _, _, _ = vec.step(np.stack([a, a]))
+    o, r, _, _, _ = env.step(a)
+    np.testing.assert_allclose(vo[1], o, atol=1e-9)
+    assert abs(vr[1] - r) <= 1e-9 and r != 0.0
