@@ -133,3 +133,29 @@ def test_the_fallback_is_handed_the_motion_the_shield_executed_last():
             break
     if consulted == 0:
         pytest.skip("no step consulted the fallback in this episode")
+
+
+def test_a_refinement_the_action_cannot_carry_is_not_executed(monkeypatch):
+    """The shield executes a refined motion only if it re-verifies it as the action carries it: a
+    refinement reported feasible whose parameters lie beyond the action's range goes to the fallback."""
+    import dataclasses
+
+    from hfm_env.spec import C3_MAX
+    from hfm_env.trajectory import QUINTIC
+
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", difficulty=1))
+    shield.reset(seed=600_013)
+    u = shield.env.unwrapped
+    bad = np.ones(shield.action_space.shape, np.float32)  # far beyond the limits: it must be replaced
+    bad[-1] = -1.0
+
+    def refine(pb, guess, mode="feasibility"):
+        res = shield.planner.solve(pb)  # a verified motion, then one the action cannot carry
+        assert res.feasible
+        c2, c3, tf = QUINTIC.split(res.params)
+        return dataclasses.replace(res, params=QUINTIC.join(c2, c3 + 2 * C3_MAX, tf))
+
+    monkeypatch.setattr(shield.planner, "refine", refine)
+    _, _, _, _, info = shield.step(bad)
+    assert info["shield"]["intervention"] in ("fallback", "unverified")
+    assert u.carries(u.to_params(shield.last_executed))
