@@ -227,3 +227,129 @@ def test_an_action_its_refinement_repairs_is_refined():
             assert shield.verified(pb, u.to_params(executed))
             np.testing.assert_allclose(u.to_end(executed), end, atol=1e-5)
     assert "refined" in kinds, kinds
+
+
+def test_step_before_reset_names_reset():
+    shield = SafetyShield.make(difficulty=1)
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)$"):
+        shield.step(np.zeros(shield.action_space.shape, np.float32))
+
+
+def test_the_counts_add_up_the_interventions_of_the_episode():
+    """``info["shield"][kind]`` counts every step of the episode with that intervention, not the last one
+    only: over steps of actions that fail (all-ones parameters, a motion far too fast), each count is the
+    number of steps that reported its kind, and at least one kind happens twice."""
+    shield = SafetyShield.make(difficulty=1)
+    shield.reset(seed=SEED)
+    seen = dict.fromkeys(INTERVENTIONS, 0)
+    for _ in range(4):
+        _, _, terminated, truncated, info = shield.step(np.ones(shield.action_space.shape, np.float32))
+        kind = info["shield"]["intervention"]
+        if kind is not None:
+            seen[kind] += 1
+        assert {k: info["shield"][k] for k in INTERVENTIONS} == seen
+        assert not (terminated or truncated)
+    assert max(seen.values()) >= 2, seen
+
+
+def test_the_executed_plan_is_the_motion_the_env_runs():
+    """After a step the shield keeps what it executed: the action as float32, and the motion as a plan
+    whose coefficients start at the arm's state before the step and end at the action's end (rad),
+    every coefficient finite (the fallback continues this plan)."""
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
+    obs, _ = shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    q0, qd0 = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
+    action, _ = shield.fallback.predict(obs)
+    shield.step(action)
+    assert shield.last_executed.dtype == np.float32
+    coeffs, params, t0, end = shield.executed_plan
+    assert np.all(np.isfinite(coeffs)) and t0 == 0.0
+    np.testing.assert_allclose(end, u.to_end(shield.last_executed), atol=1e-12)
+    np.testing.assert_allclose(params, u.to_params(shield.last_executed), atol=1e-12)
+    c = np.asarray(coeffs)  # the quintic's (J, 6): q(t) = sum_k c_k t^k
+    tf = float(params[-1])
+    np.testing.assert_allclose(c[:, 0], q0, atol=1e-12)
+    np.testing.assert_allclose(c[:, 1], qd0, atol=1e-12)
+    np.testing.assert_allclose(c @ tf ** np.arange(6), end, atol=1e-9)
+
+
+def test_the_default_planner_and_fallback_are_the_documented_ones():
+    """The default planner has the reference policy's settings in the env's family (SQP iteration limit
+    ``ONLINE_MAX_ITER``, tf >= ``TF_RANGE[0]``), and the default fallback plans with that same planner."""
+    from planners.reference import ONLINE_MAX_ITER
+
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", trajectory="spline"))
+    cfg = shield.planner.config
+    assert (cfg.max_iter, cfg.tf_min, cfg.family) == (ONLINE_MAX_ITER, TF_RANGE[0], "spline")
+    assert shield.fallback.planner is shield.planner
+
+
+def test_a_fresh_shield_has_executed_nothing_and_passes_reset_options_on():
+    shield = SafetyShield.make(difficulty=1)
+    assert shield.last_executed is None and shield.executed_plan is None
+    shield.reset(seed=SEED)
+    assert shield.last_executed is None and shield.executed_plan is None
+    with pytest.raises(ValueError, match="bogus"):  # the env checks its reset options: they reach it
+        shield.reset(seed=SEED, options={"bogus": 1})
+
+
+def test_the_request_uses_the_planners_model():
+    """The request is built on the planner's robot parameters (a planner for another arm plans for that arm)."""
+    from planners.optimal import OptimalPlanner
+    from planners.problem import PlannerConfig
+
+    base = gym.make("hfm_env/HFM-v0", end="action").unwrapped.params
+    slower = dataclasses.replace(base, qd_max=0.8 * base.qd_max)
+    planner = OptimalPlanner(params=slower, config=PlannerConfig(max_iter=20, tf_min=TF_RANGE[0]))
+    env = gym.make("hfm_env/HFM-v0", end="action")
+    answer = np.zeros(env.unwrapped.action_space.shape, np.float32)
+    # a stand-in fallback: the reference policy's database is built for the env's own arm (and says so)
+    shield = SafetyShield(env, planner=planner, fallback=_Fallback(answer, None))
+    shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    pb = shield.request(u.to_end(np.zeros(u.action_space.shape, np.float32)))
+    assert pb.params is slower
+
+
+def test_the_refinement_starts_from_the_agents_action():
+    """A failing action is refined from itself: the same coefficients, its tf moved into the action's range."""
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
+    obs, _ = shield.reset(seed=SEED)
+    u = shield.env.unwrapped
+    ref, _ = shield.fallback.predict(obs)
+    params, end = u.to_params(ref), u.to_end(ref)
+    fast = params.copy()
+    fast[-1] = TF_RANGE[0]  # the shortest motion the action carries: far too fast for this request
+    guesses = []
+    refine = shield.planner.refine
+
+    def spy(pb, guess, *args, **kwargs):
+        guesses.append(np.array(guess, dtype=float))
+        return refine(pb, guess, *args, **kwargs)
+
+    shield.planner.refine = spy
+    _, kind = shield.shielded(u.to_action(fast, end=end))
+    assert kind is not None and guesses  # the first refinement is the shield's (the fallback may refine after)
+    want = u.to_params(u.to_action(fast, end=end))  # the action's own parameters (float32 rounding)
+    want[-1] = min(max(want[-1], TF_RANGE[0]), TF_RANGE[1])
+    np.testing.assert_array_equal(guesses[0], want)
+
+
+def test_actions_are_taken_as_float32_numbers_clipped_into_the_box():
+    """The shield acts on what the env executes: float32 numbers in [-1, 1]; a (1, n) action is one action."""
+    shield = SafetyShield(gym.make("hfm_env/HFM-v0", end="action", difficulty=1))
+    obs, _ = shield.reset(seed=SEED)
+    n = shield.action_space.shape[0]
+    raw = np.linspace(-2.5, 2.5, n)
+    got = shield._as_action(raw)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, np.clip(raw, -1.0, 1.0).astype(np.float32))
+    ref, _ = shield.fallback.predict(obs)
+    wide = np.asarray(ref, dtype=np.float64) + 1e-9  # not float32 numbers
+    executed, kind = shield.shielded(wide)
+    assert kind is None and executed.dtype == np.float32
+    np.testing.assert_array_equal(executed, wide.astype(np.float32))
+    again, kind2 = shield.shielded(wide[None])
+    assert kind2 is None
+    np.testing.assert_array_equal(again, executed)

@@ -130,3 +130,133 @@ def test_a_sub_env_reset_by_hand_then_steps_normally():
     o, r, _, _, _ = env.step(a)
     np.testing.assert_allclose(vo[1], o, atol=1e-9)
     assert abs(vr[1] - r) <= 1e-9 and r != 0.0
+
+
+def _same_info(got: dict, want: dict, where: str) -> None:
+    """A sub-env's info (``sub_info``) against its single env's: the same keys, types and values."""
+    assert set(got) == set(want), f"{where}: keys {sorted(set(got) ^ set(want))}"
+    for key, w in want.items():
+        g = got[key]
+        if isinstance(w, dict):
+            assert g == w, f"{where}: {key}"
+        elif isinstance(w, np.ndarray):
+            assert isinstance(g, np.ndarray) and g.dtype == w.dtype, f"{where}: {key}"
+            np.testing.assert_allclose(g, w, atol=1e-9, err_msg=f"{where}: {key}")
+        else:
+            assert type(g) is type(w), f"{where}: {key} {type(g)} {type(w)}"
+            assert g == w or abs(g - w) <= 1e-9, f"{where}: {key} {g} {w}"
+
+
+def test_a_step_beside_an_autoreset_keeps_each_sub_envs_own_info_and_dtypes():
+    """Sub-env 0 reaches its step limit while sub-env 1 was reset by hand, so the next step autoresets 0
+    and steps 1 alone: each sub-env's info (values, types, the masks) is its single env's, the arrays
+    keep the dtypes of a full step (bool success, int counts), and the observations stay float32. At
+    difficulty 3 with a non-default hand noise, so that the trackers must be built with the env's."""
+    kw = {"difficulty": 3, "hand_noise": 0.005}
+    vec = HFMVectorEnv(num_envs=2, max_episode_steps=2, **kw)
+    rng = np.random.default_rng(8)
+    actions = rng.uniform(-1, 1, (3, 2, vec.single_action_space.shape[0])).astype(np.float32)
+    vec.reset(seed=[21, 22])
+    single0 = gym.make("hfm_env/HFM-v0", max_episode_steps=2, **kw)
+    single0.reset(seed=21)
+    single1 = gym.make("hfm_env/HFM-v0", **kw)
+
+    obs, _, _, _, full = vec.step(actions[0])  # both step
+    single0.step(actions[0, 0])
+    vec.reset_sub_env(1, seed=23)
+    single1.reset(seed=23)
+    obs, _, term, trunc, _ = vec.step(actions[1])  # 0 reaches its limit, 1 steps
+    _, _, te0, tr0, _ = single0.step(actions[1, 0])
+    _, _, _, _, info1 = single1.step(actions[1, 1])
+    assert trunc[0] and tr0 and not term[0] and not (term[1] or trunc[1])
+    _same_info(vec.sub_info(1), info1, "sub-env 1, step 2")
+
+    obs, rewards, _, _, infos = vec.step(actions[2])  # 0 autoresets, 1 steps alone
+    o0, reset0 = single0.reset()
+    o1, r1, _, _, info1 = single1.step(actions[2, 1])
+    assert obs.dtype == np.float32 and obs.shape == (2, *vec.single_observation_space.shape)
+    np.testing.assert_allclose(obs[0], o0, atol=1e-9)
+    np.testing.assert_allclose(obs[1], o1, atol=1e-9)
+    assert rewards[0] == 0.0 and abs(rewards[1] - r1) <= 1e-9
+    _same_info(vec.sub_info(0), reset0, "sub-env 0, autoreset")
+    _same_info(vec.sub_info(1), info1, "sub-env 1, step 3")
+    for key, value in infos.items():
+        if key.startswith("_"):
+            assert value.dtype == bool and value.shape == (2,), key
+        elif key in full:
+            if isinstance(value, dict):
+                assert all(v.dtype == full[key][k].dtype for k, v in value.items()), key
+            else:
+                assert value.dtype == full[key].dtype, key
+    assert infos["_reward_time"].tolist() == [False, True]  # a step key, not in a reset's info
+    assert infos["_is_success"].tolist() == [True, True]  # in both
+    assert infos["is_success"].dtype == bool and infos["actions_clipped"].dtype.kind == "i"
+    assert all(infos["violations"][k].dtype.kind == "i" for k in info1["violations"])
+    for key, value in reset0.items():  # the reset row's entries, as gymnasium's _add_info builds them
+        assert infos[f"_{key}"][0], key
+        if not isinstance(value, dict):
+            np.testing.assert_allclose(np.asarray(infos[key][0], dtype=float), np.asarray(value, dtype=float), atol=1e-9)
+
+
+def test_the_defaults_and_what_is_not_an_argument():
+    vec = HFMVectorEnv()
+    assert vec.num_envs == 1 and len(vec.envs) == 1
+    assert len(HFMVectorEnv(num_envs=3).envs) == 3
+    assert vec.metadata["render_fps"] == gym.make("hfm_env/HFM-v0").unwrapped.metadata["render_fps"]
+    message = r"^shared_model is not an argument of the vector env \(its sub-envs share their own\)$"
+    with pytest.raises(ValueError, match=message):
+        HFMVectorEnv(num_envs=2, shared_model=vec.envs[0].model)
+
+
+def test_bad_seeds_and_options_are_named_before_any_sub_env_resets():
+    import torch
+
+    vec = HFMVectorEnv(num_envs=2)
+    with pytest.raises(ValueError, match=r"^seed must hold one seed per sub-env, 2; got 3: \[1, 2, 3\]$"):
+        vec.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match=r"^seed must be None, an integer in \[0, inf\) or a sequence of 2"):
+        vec.reset(seed=torch.tensor([1, 2]))  # one-dimensional, but not a sequence
+    with pytest.raises(ValueError, match=r"^options has unknown keys 'a', 'b'; accepted: none$"):
+        vec.reset(seed=0, options={"b": 1, "a": 2})
+    with pytest.raises(RuntimeError, match=r"never reset: \[0, 1\]"):
+        vec.step(np.zeros((2, vec.single_action_space.shape[0]), np.float32))
+
+
+def test_reset_infos_are_each_sub_envs_own_and_none_before_reset():
+    """``reset``'s batched infos hold each sub-env's own reset info in its row (gymnasium's layout);
+    before any reset a sub-env has no info yet."""
+    vec = HFMVectorEnv(num_envs=3, difficulty=1)
+    assert vec.sub_info(1) == {}
+    _, infos = vec.reset(seed=[31, 32, 33])
+    for i, seed in enumerate((31, 32, 33)):
+        _, info = gym.make("hfm_env/HFM-v0", difficulty=1).reset(seed=seed)
+        _same_info(vec.sub_info(i), info, f"sub-env {i}")
+        for key, value in info.items():
+            assert infos[f"_{key}"][i], key
+            if isinstance(value, dict):
+                assert {k: int(v[i]) for k, v in infos[key].items() if not k.startswith("_")} == value, key
+            else:
+                np.testing.assert_allclose(np.asarray(infos[key][i], float), np.asarray(value, float), atol=1e-12)
+    assert len({float(infos["contact_error"][i]) for i in range(3)}) == 3  # three different reaches
+
+
+def test_the_trackers_use_the_envs_hand_noise():
+    """With a large hand noise (6 mm) the trackers' switch threshold and prior weight are the env's: over a
+    difficulty-2 episode the predictions of each sub-env equal its single env's."""
+    kw = {"difficulty": 2, "hand_noise": 0.006}
+    vec = HFMVectorEnv(num_envs=2, **kw)
+    singles = [gym.make("hfm_env/HFM-v0", **kw) for _ in range(2)]
+    vec.reset(seed=[41, 42])
+    for env, seed in zip(singles, (41, 42)):
+        env.reset(seed=seed)
+    a = np.zeros(vec.single_action_space.shape, np.float32)
+    for step in range(90):
+        _, _, term, trunc, infos = vec.step(np.stack([a, a]))
+        for i, env in enumerate(singles):
+            _, _, te, tr, info = env.step(a)
+            np.testing.assert_allclose(
+                infos["predicted_contact_point"][i], info["predicted_contact_point"], atol=1e-9, err_msg=f"{i} {step}"
+            )
+            assert abs(infos["predicted_contact_time"][i] - info["predicted_contact_time"]) <= 1e-9
+        if (term | trunc).any():
+            break
