@@ -98,3 +98,37 @@ def test_a_missing_package_is_named_not_installed(monkeypatch):
 
     monkeypatch.setattr(importlib.metadata, "version", version)
     assert "torch not installed" in report_header()
+
+
+def test_a_report_is_written_whole_after_the_command_even_over_its_own_file(tmp_path, capsys):
+    """The report replaces its file atomically when the command ends: a command that writes the same file
+    itself (``bench compare --out D --report D/compare.md``) leaves the report, header first; a command that
+    fails leaves the previous report as it was."""
+    import pytest
+
+    out = tmp_path / "compare.md"
+    parser = argparse.ArgumentParser()
+
+    def run(args: argparse.Namespace) -> int:
+        print("| table |")
+        out.write_text("the command's own copy, without a header\n")
+        return 0
+
+    add_report(parser, run)
+    args = parser.parse_args(["--report", str(out)])
+    assert args.func(args) == 0
+    text = out.read_text(encoding="utf-8")
+    assert text.startswith("Machine: ") and text.endswith("\n\n| table |\n") and "own copy" not in text
+
+    def fail(args: argparse.Namespace) -> int:
+        print("half a table")
+        raise RuntimeError("interrupted")
+
+    parser = argparse.ArgumentParser()
+    add_report(parser, fail)
+    args = parser.parse_args(["--report", str(out)])
+    with pytest.raises(RuntimeError):
+        args.func(args)
+    assert out.read_text(encoding="utf-8") == text
+    assert [p.name for p in tmp_path.iterdir()] == ["compare.md"]  # no temporary file left
+    capsys.readouterr()

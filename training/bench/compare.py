@@ -49,7 +49,7 @@ from tqdm import tqdm
 
 from training.figures import pyplot, save_figure
 from planners.predictors.min_jerk import MinJerkPredictor
-from planners.database import load
+from planners.database import atomic_write_text, load
 from planners.predictors.neural import DEFAULT_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
@@ -391,7 +391,7 @@ def bench_compare(
     table = _markdown(rows, env_rows, head)
     if peer_table:
         table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs, peer_counts)
-    (out / "compare.md").write_text(table + "\n")
+    atomic_write_text(out / "compare.md", table + "\n")
     print(table)
     _plot(points, out / "ef_vs_tt.png")
     lap("tables and figure")

@@ -124,16 +124,20 @@ def report_header(env: dict[str, Any] | None = None) -> str:
 
 @contextlib.contextmanager
 def _report(path: str | None) -> Iterator[None]:
-    """Copy stdout into ``path`` (nothing when None), after a header line (:func:`report_header`)."""
+    """Copy stdout into ``path`` (nothing when None), after a header line (:func:`report_header`), atomically."""
     if path is None:
         yield
         return
-    out = pathlib.Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", encoding="utf-8") as fh, contextlib.redirect_stdout(_Tee(sys.stdout, fh)):
+    from planners.database import atomic_write_text
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(_Tee(sys.stdout, buffer)):
         print(report_header())
         print()
         yield
+    # written whole when the command has finished (a failed or interrupted run leaves the old
+    # report), and after anything the command wrote itself to the same path
+    atomic_write_text(pathlib.Path(path), buffer.getvalue())
 
 
 def with_report(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
