@@ -183,6 +183,41 @@ def sample_reach(rng: np.random.Generator, difficulty: int = 1, params: HFMParam
     -------
     Reach
     """
+    start, target, duration, switch = draw_geometry(rng, difficulty, params)
+    if difficulty == 3:  # the draw is kept, so that a seed gives difficulty 2's geometry and switch
+        duration = fitts_duration(float(np.linalg.norm(target - start)))
+    if switch is None:
+        return Reach(start, target, duration)
+    fraction, new_target, factor = switch
+    t_switch = float(fraction * duration)
+    return Reach(start, target, duration, t_switch, new_target, float(factor * (duration - t_switch)))
+
+
+def draw_geometry(
+    rng: np.random.Generator, difficulty: int = 1, params: HFMParams | None = None
+) -> tuple[np.ndarray, np.ndarray, float, tuple[float, np.ndarray, float] | None]:
+    """The reach generator's draws: rest point, target (m), a deliberate duration (s) and the switch.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of randomness (the env's ``np_random``).
+    difficulty : int
+        As for :func:`sample_reach`.
+    params : HFMParams, optional
+        Supplies the panel.
+
+    Returns
+    -------
+    start, target : numpy.ndarray
+        Rest point and first target (m).
+    duration : float
+        Uniform in ``DURATION_RANGE`` (s), drawn at every difficulty.
+    switch : tuple or None
+        At difficulties 2-3 ``(fraction, new_target, factor)``: the switch comes at ``fraction``
+        (0.3-0.55) of the first movement, to ``new_target`` (m), its correction lasting ``factor``
+        (0.8-1.2) times the time left; None below.
+    """
     if difficulty not in DIFFICULTIES:
         raise ValueError(f"difficulty must be one of {list(DIFFICULTIES)}; got {difficulty!r}")
     panel = (params or default_params()).panel
@@ -201,12 +236,11 @@ def sample_reach(rng: np.random.Generator, difficulty: int = 1, params: HFMParam
         + panel.v_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
     )
     duration = float(rng.uniform(*DURATION_RANGE))
-    if difficulty == 3:  # the draw above is kept, so that a seed gives difficulty 2's geometry and switch
-        duration = fitts_duration(float(np.linalg.norm(target - start)))
     if difficulty < 2:
-        return Reach(start, target, duration)
-    t_switch = float(rng.uniform(0.3, 0.55) * duration)
-    return Reach(start, target, duration, t_switch, on_panel(), float(rng.uniform(0.8, 1.2) * (duration - t_switch)))
+        return start, target, duration, None
+    fraction = float(rng.uniform(0.3, 0.55))
+    new_target = on_panel()
+    return start, target, duration, (fraction, new_target, float(rng.uniform(0.8, 1.2)))
 
 
 def _min_jerk_and_rate(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -593,23 +627,32 @@ class Tracker:
 
 
 class ReachBatch:
-    """Several reaches' parameters as arrays, for :meth:`position` of all of them at once.
+    """Several reaches as arrays, for :meth:`position` of all of them at once.
+
+    Minimum-jerk reaches (:class:`Reach`) are evaluated as arrays; any other reach (a
+    ``hfm_env.hands`` part's: human-like, replayed) by its own ``position``.
 
     Parameters
     ----------
-    reaches : list of Reach
+    reaches : list of Reach (or any object with ``start`` and ``position(t)``)
     """
 
-    def __init__(self, reaches: list[Reach]) -> None:
+    def __init__(self, reaches: list) -> None:
         self.start = np.array([r.start for r in reaches])
-        self.target = np.array([r.target for r in reaches])
-        self.duration = np.array([r.duration for r in reaches])
-        self._switched = [(i, r) for i, r in enumerate(reaches) if r.new_target is not None]
+        self.target = np.array([r.target if isinstance(r, Reach) else r.start for r in reaches])
+        self.duration = np.array([r.duration if isinstance(r, Reach) else 1.0 for r in reaches])
+        self._switched = [(i, r) for i, r in enumerate(reaches) if isinstance(r, Reach) and r.new_target is not None]
+        self._other = [(i, r) for i, r in enumerate(reaches) if not isinstance(r, Reach)]
 
-    def set(self, i: int, reach: Reach) -> None:
+    def set(self, i: int, reach) -> None:
         """Replace reach ``i``."""
-        self.start[i], self.target[i], self.duration[i] = reach.start, reach.target, reach.duration
         self._switched = [(k, r) for k, r in self._switched if k != i]
+        self._other = [(k, r) for k, r in self._other if k != i]
+        if not isinstance(reach, Reach):  # evaluated by its own position(t); the arrays hold a still hand
+            self.start[i], self.target[i], self.duration[i] = reach.start, reach.start, 1.0
+            self._other.append((i, reach))
+            return
+        self.start[i], self.target[i], self.duration[i] = reach.start, reach.target, reach.duration
         if reach.new_target is not None:
             self._switched.append((i, reach))
 
@@ -624,6 +667,10 @@ class ReachBatch:
             k = int(slot[i])
             if k >= 0:
                 p[k] += (r.new_target - r.target) * _min_jerk_scalar((float(t[k]) - r.switch_time) / r.switch_duration)
+        for i, r in self._other:
+            k = int(slot[i])
+            if k >= 0:
+                p[k] = r.position(float(t[k]))
         return p
 
 

@@ -11,7 +11,8 @@ import mujoco.rollout
 import numpy as np
 from gymnasium import spaces, utils
 
-from hfm_env.hand import DIFFICULTIES, Reach, Tracker, sample_reach, tracker_time_scale
+from hfm_env.hand import DIFFICULTIES, Tracker, tracker_time_scale
+from hfm_env.hands import ReachLike, make_hand
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params, env_model
 from hfm_env.model import hand_model as model_hand_model
@@ -151,9 +152,12 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     ## Starting State
     The hand rests on the user's side; the arm starts from a configuration drawn from
-    SE at rest. The reach (target on the panel; duration 1.8-2.6 s, or at difficulty 3 by
-    Fitts' law of the start-to-target distance, 0.76-0.98 s: ``hfm_env.hand.fitts_duration``)
-    starts at t = 0.
+    SE at rest. With the default hand (``hand="min-jerk"``) the reach (target on the panel;
+    duration 1.8-2.6 s, or at difficulty 3 by Fitts' law of the start-to-target distance,
+    0.76-0.98 s: ``hfm_env.hand.fitts_duration``) starts at t = 0. The human-like hand
+    (``hand="human"``) starts a reaction time (about 0.32 s) later and reaches at human speed
+    whatever the difficulty (the difficulty sets the targets and the switch); a replayed reach
+    (``hand="replay"``) starts at its file's first sample.
 
     ## Episode End
     Terminated at the true contact time. Success: the button is within
@@ -176,6 +180,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
     | ``width``, ``height`` | 480, 480 | rgb_array size |
     | ``trajectory`` | ``"quintic"`` | the action's family: ``"quintic"`` (the table above) or ``"spline"`` |
     | ``end`` | ``"target"`` | where the motion ends: ``"target"``, IK(pc); ``"action"``, three more action numbers |
+    | ``hand`` | ``"min-jerk"`` | the hand (``hfm_env.hands``): ``"min-jerk"``, ``"human"``, ``"replay"``, a ``Hand`` |
+    | ``reaches`` | None | ``hand="replay"``: the reach file (CSV ``reach,t,x,y,z[,button]``, ``hfm_env.replay``) |
+    | ``frame`` | ``"world"`` | ``hand="replay"``: ``"world"`` (as given) or ``"fit"`` (mapped onto HFM-v0's geometry) |
     | ``shared_model`` | None | keyword only: another HFM-v0's ``model`` (same ``timestep``) to use, not a copy |
 
     With ``trajectory="spline"`` the action is ``Box(-1, 1, (16,))``: the 5 free control
@@ -212,6 +219,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
         height: int = 480,
         trajectory: str = "quintic",
         end: str = "target",
+        hand: str | Any = "min-jerk",
+        reaches: str | None = None,
+        frame: str = "world",
         *,
         shared_model: mujoco.MjModel | None = None,
     ) -> None:
@@ -230,6 +240,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
             height,
             trajectory,
             end,
+            hand,
+            reaches,
+            frame,
         )
         if end not in END_MODES:
             raise ValueError(f"end must be one of {list(END_MODES)}; got {end!r}")
@@ -245,6 +258,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None; got {render_mode!r}")
         self.params: HFMParams = default_params()
+        #: the hand part (``hfm_env.hands``): draws each episode's reach
+        self.hand = make_hand(hand, reaches, frame, self.params)
         self.period, self.frame_skip = float(period), round(steps)
         self.beta, self.alpha, self.difficulty = float(beta), float(alpha), int(difficulty)
         self.hand_noise, self.tolerance, self.t_s = float(hand_noise), float(success_tolerance), float(t_s)
@@ -307,7 +322,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.tracker = Tracker(prm.panel, noise=self.hand_noise, time_scale=tracker_time_scale(self.difficulty))
         self._renderer: Any = None
         self._viewer: Any = None
-        self.reach: Reach | None = None
+        self.reach: ReachLike | None = None
 
     # ------------------------------------------------------------------ API
     @property
@@ -393,7 +408,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         if unknown:
             raise ValueError(f"options has unknown keys {', '.join(unknown)}; accepted: {list(accepted) or 'none'}")
         super().reset(seed=seed)
-        self.reach = sample_reach(self.np_random, self.difficulty, self.params)
+        self.reach = self.hand.draw(self.np_random, self.difficulty, self.params)
         q0 = sample_initial_configurations(1, int(self.np_random.integers(2**31)), self.params)[0]
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q0

@@ -166,7 +166,7 @@ def test_a_step_beside_an_autoreset_keeps_each_sub_envs_own_info_and_dtypes():
     vec.reset_sub_env(1, seed=23)
     single1.reset(seed=23)
     obs, _, term, trunc, _ = vec.step(actions[1])  # 0 reaches its limit, 1 steps
-    _, _, te0, tr0, _ = single0.step(actions[1, 0])
+    _, _, _te0, tr0, _ = single0.step(actions[1, 0])
     _, _, _, _, info1 = single1.step(actions[1, 1])
     assert trunc[0] and tr0 and not term[0] and not (term[1] or trunc[1])
     _same_info(vec.sub_info(1), info1, "sub-env 1, step 2")
@@ -195,7 +195,9 @@ def test_a_step_beside_an_autoreset_keeps_each_sub_envs_own_info_and_dtypes():
     for key, value in reset0.items():  # the reset row's entries, as gymnasium's _add_info builds them
         assert infos[f"_{key}"][0], key
         if not isinstance(value, dict):
-            np.testing.assert_allclose(np.asarray(infos[key][0], dtype=float), np.asarray(value, dtype=float), atol=1e-9)
+            np.testing.assert_allclose(
+                np.asarray(infos[key][0], dtype=float), np.asarray(value, dtype=float), atol=1e-9
+            )
 
 
 def test_the_defaults_and_what_is_not_an_argument():
@@ -247,13 +249,13 @@ def test_the_trackers_use_the_envs_hand_noise():
     vec = HFMVectorEnv(num_envs=2, **kw)
     singles = [gym.make("hfm_env/HFM-v0", **kw) for _ in range(2)]
     vec.reset(seed=[41, 42])
-    for env, seed in zip(singles, (41, 42)):
+    for env, seed in zip(singles, (41, 42), strict=False):
         env.reset(seed=seed)
     a = np.zeros(vec.single_action_space.shape, np.float32)
     for step in range(90):
         _, _, term, trunc, infos = vec.step(np.stack([a, a]))
         for i, env in enumerate(singles):
-            _, _, te, tr, info = env.step(a)
+            _, _, _te, _tr, info = env.step(a)
             np.testing.assert_allclose(
                 infos["predicted_contact_point"][i], info["predicted_contact_point"], atol=1e-9, err_msg=f"{i} {step}"
             )

@@ -51,6 +51,10 @@ def _env_uses() -> dict[str, tuple[str, set[int]]]:
         "bench compare env columns": ("test", set(s.ENV_COMPARE_TEST_EPISODES)),
         "re-planning set (bench compare, bench beta --replan)": ("test", set(s.REPLAN_TEST_EPISODES)),
         "bench soak policy": ("test", set(s.SOAK_POLICY_EPISODES)),
+        # the human-like hand's own reaches: np.random.default_rng(s), the same integers as episodes
+        "hand model calibration": ("development", set(s.HAND_DEV_REACHES)),
+        "bench hand": ("test", set(s.HAND_TEST_REACHES)),
+        "example reach file": ("build", set(s.HAND_EXAMPLE_REACHES)),
     }
 
 
@@ -137,7 +141,7 @@ def _default(fn, name: str = "seed"):
 def test_functions_default_to_the_seeds_constants():
     from hfm_env.workspace import reachable_set
     from training import rollout, train_regressor, train_rl
-    from training.bench import beta, compare, env, nlp, paper, peers, reach, soak, time
+    from training.bench import beta, compare, env, hand, nlp, paper, peers, reach, soak, time
     from training.data import beta as beta_db
     from training.data import grid, replan
     from training.figures.workspace import plot_workspace
@@ -154,6 +158,7 @@ def test_functions_default_to_the_seeds_constants():
         (beta.bench_beta_replan, "seed", s.REPLAN_TEST_SEED),
         (time.bench_time, "seed", s.TIME_SEED),
         (reach.bench_reach, "seed", s.REACH_TEST_SEED),
+        (hand.bench_hand, "seed", s.HAND_TEST_REACHES.start),
         (nlp.bench_nlp, "seed", s.NLP_SEED),
         (env.bench_env, "seed", s.BENCH_ENV_SEED),
         (peers.measure, "seed", s.PEERS_SEED),
@@ -191,6 +196,7 @@ def test_functions_default_to_the_seeds_constants():
         (["bench", "compare"], "seed", "TEST_SEED"),
         (["bench", "time"], "seed", "TIME_SEED"),
         (["bench", "reach"], "seed", "REACH_TEST_SEED"),
+        (["bench", "hand"], "seed", "HAND_TEST_REACHES"),
         (["bench", "env"], "seed", "BENCH_ENV_SEED"),
         (["bench", "soak"], "seed", "SOAK_SEED"),
         (["build-db", "--out", "x.npz"], "seed", "GRID_DB_SEED"),
@@ -203,7 +209,8 @@ def test_functions_default_to_the_seeds_constants():
 def test_command_line_defaults_are_the_seeds_constants(argv, dest, want):
     from training.cli import build_parser
 
-    assert getattr(build_parser().parse_args(argv), dest) == getattr(seeds, want)
+    want = getattr(seeds, want)
+    assert getattr(build_parser().parse_args(argv), dest) == (want.start if isinstance(want, range) else want)
 
 
 def test_command_line_seeds_resolved_later_default_to_the_constants():

@@ -41,10 +41,13 @@ def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | 
     raise ValueError(f"policy must be one of {list(POLICIES)}; got {name!r}")
 
 
-def _make_env(difficulty: int, mode: str | None, trajectory: str, end: str, shield: bool) -> gym.Env:
+def _make_env(
+    difficulty: int, mode: str | None, trajectory: str, end: str, shield: bool, hand: dict[str, Any] | None = None
+) -> gym.Env:
     """HFM-v0 for a rollout; with ``shield`` through the safety shield, whose way out needs the motion's end
-    in the action: an agent of the default env acts through ``SafetyShield.make`` (``end="action"`` below)."""
-    kwargs = {"difficulty": difficulty, "render_mode": mode, "trajectory": trajectory}
+    in the action: an agent of the default env acts through ``SafetyShield.make`` (``end="action"`` below).
+    ``hand``: the env's hand arguments (``hand``, ``reaches``, ``frame``)."""
+    kwargs = {"difficulty": difficulty, "render_mode": mode, "trajectory": trajectory, **(hand or {})}
     if not shield:
         return gym.make("hfm_env/HFM-v0", end=end, **kwargs)
     from training.shield import SafetyShield
@@ -149,6 +152,9 @@ def rollout(
     trajectory: str = "quintic",
     end: str = "target",
     shield: bool = False,
+    hand: str = "min-jerk",
+    reaches: str | pathlib.Path | None = None,
+    frame: str = "world",
 ) -> dict[str, Any]:
     """Run episodes and print the table; return the figures.
 
@@ -176,6 +182,10 @@ def rollout(
     shield : bool
         Run the policy through :class:`training.shield.SafetyShield`: every action verified, an
         unsafe one replaced; the figures add the interventions per episode.
+    hand : {"min-jerk", "human", "replay"}
+        The env's hand (``hfm_env.hands``); ``reaches`` (a reach file) and ``frame`` are the replay
+        hand's. A replayed file runs its reaches in order, one per episode (the seeds still seed the
+        arm's start and the noise).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
@@ -185,7 +195,10 @@ def rollout(
             "use 'reference'"
         )
     mode = "rgb_array" if video else None
-    env = _make_env(difficulty, mode, trajectory, end, shield)
+    hand_kw: dict[str, Any] = {"hand": hand}
+    if reaches is not None or hand == "replay":
+        hand_kw.update(reaches=None if reaches is None else str(reaches), frame=frame)
+    env = _make_env(difficulty, mode, trajectory, end, shield, hand_kw)
     interventions: list[dict[str, int]] = []
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
@@ -246,7 +259,8 @@ def rollout(
         _print_table(
             out,
             f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
-            f"difficulty {difficulty}, trajectory {trajectory}, end {end}"
+            f"difficulty {difficulty}, trajectory {trajectory}, end {end}, hand {hand}"
+            + (f" ({reaches}, frame {frame})" if hand == "replay" else "")
             + (", through the safety shield" if shield else ""),
         )
     if video and frames:

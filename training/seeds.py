@@ -231,3 +231,15 @@ BETA_VALIDATION_SEED = 7200
 #: from the databases' episodes and from the re-planning test set
 REPLAN_VALIDATION_SEED = 830_000
 REPLAN_VALIDATION_EPISODES = range(REPLAN_VALIDATION_SEED, REPLAN_VALIDATION_SEED + 1000)
+
+# ----------------------------------------------------------------------------------------------
+# The human-like hand model (``hfm_env.human``): one reach per seed, ``np.random.default_rng(s)``
+# ----------------------------------------------------------------------------------------------
+
+#: development: the calibration of ``HumanHandParams`` (``training.experiments.hand_calibration``)
+HAND_DEV_REACHES = range(1_200_000, 1_210_000)
+#: test: ``hfm bench hand``'s published statistics only
+HAND_TEST_REACHES = range(1_300_000, 1_310_000)
+#: build: the shipped example reach file ``hfm_env/assets/human_reaches.csv``
+#: (``python -m training.data.reach_files``)
+HAND_EXAMPLE_REACHES = range(1_400_000, 1_400_100)

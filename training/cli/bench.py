@@ -15,6 +15,7 @@ from training.cli.options import add_report, pick, positive
 from training.seeds import (
     BENCH_ENV_SEED,
     BETA_TEST_SEED,
+    HAND_TEST_REACHES,
     NLP_SEED,
     REACH_TEST_SEED,
     REPLAN_TEST_SEED,
@@ -106,6 +107,14 @@ def _cmd_reach(args: argparse.Namespace) -> int:
 
     positive(args, "episodes")
     bench_reach(**pick(args, "episodes", "seed"), difficulties=tuple(args.difficulties))
+    return 0
+
+
+def _cmd_hand(args: argparse.Namespace) -> int:
+    from training.bench.hand import bench_hand
+
+    positive(args, "reaches")
+    bench_hand(**pick(args, "reaches", "seed"))
     return 0
 
 
@@ -226,7 +235,7 @@ def _compare_parser(p: argparse.ArgumentParser) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its sub-commands to the ``hfm`` sub-parsers."""
     bench = sub.add_parser(
-        "bench", help="benchmarks that print tables: nlp, paper, compare, time, reach, env, soak, beta"
+        "bench", help="benchmarks that print tables: nlp, paper, compare, time, reach, hand, env, soak, beta"
     )
     benches = bench.add_subparsers(dest="what", metavar="BENCH", required=True)
 
@@ -273,6 +282,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--difficulties", type=int, nargs="+", choices=[0, 1, 2, 3], default=[2, 3], help="difficulties (default 2 3)"
+    )
+
+    p = _add(benches, "hand", "the human-like hand model's reach statistics beside the recorded reaches'", _cmd_hand)
+    p.add_argument("--reaches", type=int, default=1000, help="reaches per column (default 1000)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=HAND_TEST_REACHES.start,
+        help=f"first seed (default {HAND_TEST_REACHES.start}: test reaches)",
     )
 
     p = _add(benches, "env", "HFM-v0 steps per second, random actions and the reference policy", _cmd_env)

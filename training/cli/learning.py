@@ -7,6 +7,7 @@ import argparse
 import pathlib
 
 from hfm_env.hand import DIFFICULTIES
+from hfm_env.hands import FRAMES, HANDS
 from training.cli.options import pick
 from training.seeds import ENV_DEV_SEED, REGRESSOR_SEED, SB3_SEED
 
@@ -14,7 +15,9 @@ from training.seeds import ENV_DEV_SEED, REGRESSOR_SEED, SB3_SEED
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from training.rollout import rollout
 
-    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end", "shield")
+    opts = pick(args, "episodes", "seed", "difficulty", "video", "model", "trajectory", "end", "shield", "hand")
+    if args.hand == "replay" or args.reaches is not None:
+        opts.update(reaches=args.reaches, frame=args.frame)
     run = dict(opts)
     if args.trust_model and not (args.policy == "sb3" and args.model):
         raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
@@ -270,6 +273,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["target", "action"],
         default="target",
         help="where the env's motions end: IK(pc) (default) or an end the action carries (reference policy)",
+    )
+    p.add_argument(
+        "--hand",
+        choices=list(HANDS),
+        default="min-jerk",
+        help="the env's hand (hfm_env.hands): min-jerk reaches (default), the human-like model, or a replayed file",
+    )
+    p.add_argument("--reaches", help="--hand replay: the reach file (CSV reach,t,x,y,z[,button]; docs/env.md)")
+    p.add_argument(
+        "--frame",
+        choices=list(FRAMES),
+        default="world",
+        help="--hand replay: positions in the env's world frame (default) or each reach fitted onto HFM-v0's geometry",
     )
     p.add_argument(
         "--shield", action="store_true", help="run the policy through the safety shield (training/shield.py)"

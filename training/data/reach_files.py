@@ -1,0 +1,62 @@
+"""Reach files (``hfm_env.replay``'s CSV format): writing them, and the shipped example.
+
+``python -m training.data.reach_files [OUT]`` writes the example file shipped as
+``hfm_env/assets/human_reaches.csv``: :data:`EXAMPLE_REACHES` reaches of the human-like hand
+model over HFM-v0's geometry (``sample_human_reach``, difficulty 1, seeds
+:data:`training.seeds.HAND_EXAMPLE_REACHES`), sampled at 120 Hz like a VR tracker from the go
+signal (t = 0) to the contact (the last sample, at the contact time exactly), in the env's
+world frame (m).
+
+Units: m, s.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from hfm_env.human import HumanReach, sample_human_reach
+from planners.database import atomic_write_text
+from training.seeds import HAND_EXAMPLE_REACHES
+
+#: the sampling rate of written reaches (Hz)
+RATE = 120.0
+EXAMPLE_REACHES = 20
+EXAMPLE = Path(__file__).resolve().parents[2] / "hfm_env" / "assets" / "human_reaches.csv"
+
+
+def samples(reach: HumanReach, rate: float = RATE) -> tuple[np.ndarray, np.ndarray]:
+    """The reach's times (s) from t = 0 every ``1 / rate`` s, then its contact time, and its positions (m)."""
+    tc = reach.contact_time
+    t = np.arange(0.0, tc, 1.0 / rate)
+    t = np.append(t[t < tc - 1e-6], tc)
+    return t, reach.position(t)
+
+
+def write_reaches(path: str | Path, reaches: Iterable[tuple[np.ndarray, np.ndarray, int | None]]) -> None:
+    """Write ``(t (s), p (m), button)`` reaches as a reach file, atomically; ids 0, 1, ... in order."""
+    lines = ["reach,t,x,y,z,button"]
+    for i, (t, p, button) in enumerate(reaches):
+        b = "" if button is None else str(int(button))
+        lines += [f"{i},{ti!r},{x!r},{y!r},{z!r},{b}" for ti, (x, y, z) in zip(t.tolist(), p.tolist(), strict=False)]
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def example_reaches(n: int = EXAMPLE_REACHES, difficulty: int = 1) -> list[HumanReach]:
+    """The example file's reaches (one per seed of ``HAND_EXAMPLE_REACHES``)."""
+    return [sample_human_reach(np.random.default_rng(s), difficulty) for s in HAND_EXAMPLE_REACHES[:n]]
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[0]) if argv else EXAMPLE
+    write_reaches(out, ((*samples(r), None) for r in example_reaches()))
+    print(f"wrote {EXAMPLE_REACHES} reaches to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
