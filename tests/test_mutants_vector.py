@@ -262,3 +262,30 @@ def test_the_trackers_use_the_envs_hand_noise():
             assert abs(infos["predicted_contact_time"][i] - info["predicted_contact_time"]) <= 1e-9
         if (term | trunc).any():
             break
+
+
+def test_the_vector_env_renders_sub_env_0_as_its_single_env():
+    """``render`` shows sub-env 0 at its current state and hand (the single env's frame, pixel for pixel,
+    whatever sub-env 1 does), and refuses while sub-env 0 was never reset (even when another one was)."""
+    import os
+
+    if os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
+        pytest.skip("headless rendering needs MUJOCO_GL=egl or osmesa (set by .ci/run)")
+    kw = {"difficulty": 1, "render_mode": "rgb_array", "width": 64, "height": 48}
+    vec = HFMVectorEnv(num_envs=2, **kw)
+    vec.reset_sub_env(1, seed=4)
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before render\(\)$"):
+        vec.render()
+    vec.reset(seed=[3, 4])
+    env = gym.make("hfm_env/HFM-v0", **kw)
+    env.reset(seed=3)
+    rng = np.random.default_rng(6)
+    for k in range(4):
+        if k == 2:
+            vec.reset_sub_env(1, seed=5)  # sub-env 1's clock starts again: its time is not sub-env 0's
+        a = rng.uniform(-1, 1, (2, vec.single_action_space.shape[0])).astype(np.float32)
+        vec.step(a)
+        env.step(a[0])
+        np.testing.assert_array_equal(vec.render(), env.render())
+    vec.close()
+    env.close()
