@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -399,9 +398,7 @@ class OptimalPlanner:
             ``FEASIBLE``); ``"full"``: the full objective, warm-started from the guess
             (result ``OPTIMAL``, a local optimum, or ``FEASIBLE`` if the SQP stopped
             early). The project's one vocabulary of refinements is
-            :data:`planners.problem.REFINE_MODES` (``"none"`` means no solve at all);
-            ``"warm"``, the earlier name of ``"full"``, is accepted with a
-            ``DeprecationWarning``.
+            :data:`planners.problem.REFINE_MODES` (``"none"`` means no solve at all).
         lam_g, lam_x : numpy.ndarray, optional
             Previous multipliers (e.g. of the neighbouring database entry).
 
@@ -409,9 +406,6 @@ class OptimalPlanner:
         -------
         PlanResult
         """
-        if mode == "warm":
-            warnings.warn('refine(mode="warm") is now mode="full"', DeprecationWarning, stacklevel=2)
-            mode = "full"
         if mode not in REFINE_MODES[1:]:
             raise ValueError(f"mode must be one of {list(REFINE_MODES[1:])}; got {mode!r}")
         try:

@@ -205,16 +205,15 @@ def test_stopped_warm_refinement_is_feasible_not_optimal():
 
 
 def test_one_refinement_vocabulary(planner):
-    """refine(mode=...) takes the project's words; "warm", the old name of "full", still works with a warning."""
+    """refine(mode=...) takes the project's words only ("warm", the old name of "full", is gone)."""
     from planners.problem import REFINE_MODES
 
     assert REFINE_MODES == ("none", "feasibility", "full")
     pb = Problem.make([-0.3, -0.2, -1.7], [1.3, 0.5, -0.9])
     guess = planner.solve(pb.replace(qc=[1.25, 0.45, -0.95])).params
     full = planner.refine(pb, guess, mode="full")
-    with pytest.warns(DeprecationWarning, match='mode="full"'):
-        old = planner.refine(pb, guess, mode="warm")
-    np.testing.assert_array_equal(old.params, full.params)
+    with pytest.raises(ValueError, match=r"mode must be one of \['feasibility', 'full'\]; got 'warm'"):
+        planner.refine(pb, guess, mode="warm")
     assert full.method == "refine (full)" and full.status is Status.OPTIMAL
     with pytest.raises(ValueError, match=r"mode must be one of \['feasibility', 'full'\]; got 'none'"):
         planner.refine(pb, guess, mode="none")
