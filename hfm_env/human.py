@@ -26,10 +26,14 @@ MacKenzie, Sellen and Buxton (1991), ``FITTS_B`` = 0.204 s/bit, W = 0.02 m, and 
 fitted so that reaches over the recorded data set's median distance (0.65 m) last its median
 (0.94 s, 5 %-to-5 % of peak speed): reaches over HFM-v0's shorter distances (0.30-0.65 m) are
 proportionally faster. Each reach's time is the law's times a person-and-trial factor drawn
-from a split log-normal (the recorded spread is skewed to slow reaches). Every other constant
-of :class:`HumanHandParams` was fitted to the recorded data set's statistics
-(:data:`hfm_env.reach_stats.RECORDED`) on calibration seeds; ``hfm bench hand`` prints the
-model's statistics beside them.
+from a split log-normal (the recorded spread is skewed to slow reaches). The other constants of
+:class:`HumanHandParams` were fitted to the recorded data set's statistics
+(:data:`hfm_env.reach_stats.RECORDED`) on the development reaches
+(:data:`training.seeds.HAND_DEV_REACHES`): a Nelder-Mead search
+(:mod:`training.experiments.hand_calibration`), then by hand where the search stalls on the
+discrete statistics (the share with a second speed peak, the homing time). On those reaches
+every statistic but one lies within 10 % of the recording's; the homing time is 0.099 s against
+0.12 s. ``hfm bench hand`` prints the model's statistics beside the recording's on test reaches.
 
 Units: m, s.
 """
@@ -53,43 +57,43 @@ class HumanHandParams:
 
     #: reaction time, log-normal: median (s) of the recorded data set, log-sd (an assumption:
     #: simple reaction times of 0.25-0.45 s are typical)
-    reaction_median: float = 0.265
+    reaction_median: float = 0.31
     reaction_log_sd: float = 0.15
     #: Fitts' law: the slope of MacKenzie et al. (1991); the intercept (s) is fitted so that the
     #: model's median 5 %-to-5 % duration at 0.65 m is the recorded 0.94 s
     fitts_b: float = FITTS_B
-    fitts_a: float = -0.093
+    fitts_a: float = -0.0924
     width: float = BUTTON_WIDTH
     #: the person-and-trial factor: split log-normal, log-sd below and above the median
-    spread_low: float = 0.12
-    spread_high: float = 0.22
+    spread_low: float = 0.1
+    spread_high: float = 0.16
     #: the primary stroke's duration over the law's 5 %-to-5 % time (a stroke's bell is
     #: longer than its 5 % window), and its beta exponents (peak at a / (a + b) of the stroke)
-    primary_scale: float = 0.95
-    primary_a: float = 1.5
-    primary_b: float = 3.0
+    primary_scale: float = 0.88
+    primary_a: float = 1.4251
+    primary_b: float = 3.1263
     #: the primary's share of the distance (it falls short, Meyer et al. 1988): mean, sd
-    primary_share: float = 0.92
-    primary_share_sd: float = 0.03
+    primary_share: float = 0.9
+    primary_share_sd: float = 0.0315
     #: the aiming error perpendicular to the movement, sd over the distance
     aim_sd: float = 0.012
     #: the bulge w over the distance: |N(mean, sd)|, in a random perpendicular direction
-    bulge_mean: float = 0.14
-    bulge_sd: float = 0.05
+    bulge_mean: float = 0.1459
+    bulge_sd: float = 0.0517
     #: the correction: its start (fraction of the primary), its duration (over the
     #: primary's), its beta exponents
-    correction_start: tuple[float, float] = (0.45, 0.75)
-    correction_duration: tuple[float, float] = (0.7, 1.2)
-    correction_a: float = 1.2
-    correction_b: float = 1.2
+    correction_start: tuple[float, float] = (0.35, 0.55)
+    correction_duration: tuple[float, float] = (1.0, 1.5)
+    correction_a: float = 1.0
+    correction_b: float = 2.0
     #: the share of reaches with a visible secondary submovement (Meyer et al. 1988: a primary
     #: that falls clearly short, then a distinct corrective movement), its primary's share of
     #: the distance (mean; sd ``primary_share_sd``), the secondary's start (fraction of the
     #: primary) and duration (over the primary's); its bell is the minimum-jerk one
-    visible_share: float = 0.15
-    visible_primary_share: float = 0.82
-    visible_start: tuple[float, float] = (0.75, 1.0)
-    visible_duration: tuple[float, float] = (0.5, 0.8)
+    visible_share: float = 0.1522
+    visible_primary_share: float = 0.8
+    visible_start: tuple[float, float] = (0.55, 0.8)
+    visible_duration: tuple[float, float] = (0.3, 0.45)
 
     def duration(self, distance: float) -> float:
         """The law's 5 %-to-5 % movement time (s) over ``distance`` (m), before the spread."""

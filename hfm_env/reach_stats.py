@@ -13,7 +13,10 @@ The definitions follow the recorded data set that the human-like hand model
 - the best minimum-jerk fit to the speed profile: ``A 30 u^2 (1 - u)^2`` with
   ``u = (t - t0) / T``, A linear, t0 and T searched;
 - the reaction time is the onset's time after the reach's go signal (t = 0);
-- homing: the end's time minus the first time the hand is within 10 mm of its end point;
+- homing: the end's time minus the first time the hand is within 10 mm of its end point (for
+  good);
+- the onset, end and homing times are interpolated linearly between the two samples on either
+  side of their threshold;
 - peaks: maxima of the speed between onset and end with a prominence of at least 10 % of
   the peak speed (:func:`scipy.signal.find_peaks`).
 
@@ -102,6 +105,14 @@ def _grid_fit(t: np.ndarray, y: np.ndarray, basis, t_lo: float, t_hi: float) -> 
     return best[0]
 
 
+def _crossing(t: np.ndarray, y: np.ndarray, i: int, j: int, level: float) -> float:
+    """The time between samples i and j = i + 1 where y crosses ``level`` (linear); t[j] without a sample i."""
+    if i < 0 or j >= len(t) or y[i] == y[j]:
+        return float(t[min(max(j, 0), len(t) - 1)])
+    w = float(np.clip((level - y[i]) / (y[j] - y[i]), 0.0, 1.0))
+    return float(t[i] + w * (t[j] - t[i]))
+
+
 def lowpass(x: np.ndarray, rate: float, cutoff: float = LOWPASS_HZ) -> np.ndarray:
     """Zero-phase 2nd-order Butterworth low-pass of ``x`` (along axis 0) sampled at ``rate`` (Hz)."""
     b, a = butter(2, cutoff / (0.5 * rate))
@@ -142,18 +153,24 @@ def reach_stats(t: np.ndarray, p: np.ndarray) -> ReachStats:
     ts = t[on : end + 1]
     r2_path = _grid_fit(ts, seg, _min_jerk, ts[0], ts[-1])
     r2_speed = _grid_fit(ts, v[on : end + 1, None], _min_jerk_speed, ts[0], ts[-1])
-    far = np.nonzero(np.linalg.norm(pf[: end + 1] - pf[end], axis=1) > HOMING_RADIUS)[0]
+    dist = np.linalg.norm(pf[: end + 1] - pf[end], axis=1)
+    far = np.nonzero(dist > HOMING_RADIUS)[0]
     inside = int(far[-1]) + 1 if len(far) else 0
+    # the crossing times, interpolated linearly between the samples on either side (the sampling
+    # period, 8 ms at 120 Hz, is not small against the homing time)
+    t_on = _crossing(t, v, on - 1, on, thr)
+    t_end = _crossing(t, v, end - 1, end, thr)
+    t_in = _crossing(t, dist, inside - 1, inside, HOMING_RADIUS)
     peaks, _ = find_peaks(v[on : end + 1], prominence=PEAK_PROMINENCE * vmax)
     return ReachStats(
-        duration=float(t[end] - t[on]),
+        duration=float(t_end - t_on),
         distance=distance,
         peak_speed=vmax,
         path_ratio=path / distance if distance > 0 else float("nan"),
         r2_path=r2_path,
         r2_speed=r2_speed,
-        reaction_time=float(t[on]),
-        homing=float(t[end] - t[inside]),
+        reaction_time=float(t_on),
+        homing=float(t_end - t_in),
         peaks=max(len(peaks), 1),
     )
 

@@ -113,11 +113,9 @@ def test_a_replayed_file_of_human_reaches_gives_the_human_hands_episodes(reach_f
     for s in SEEDS:
         oh, _ = human.reset(seed=s)
         orp, _ = replay.reset(seed=s)
-        np.testing.assert_allclose(orp, oh, atol=1e-6)
-        assert abs(replay.unwrapped.reach.contact_time - human.unwrapped.reach.contact_time) <= 1e-12
-        np.testing.assert_allclose(
-            replay.unwrapped.reach.contact_point, human.unwrapped.reach.contact_point, atol=1e-12
-        )
+        np.testing.assert_allclose(orp, oh, atol=1e-5)  # the file holds times to 1 us, positions to 1 um
+        assert abs(replay.unwrapped.reach.contact_time - human.unwrapped.reach.contact_time) <= 1e-6
+        np.testing.assert_allclose(replay.unwrapped.reach.contact_point, human.unwrapped.reach.contact_point, atol=1e-6)
         while True:
             a = rng.uniform(-1, 1, human.action_space.shape).astype(np.float32)
             oh, rh, th, trh, _ih = human.step(a)
@@ -218,3 +216,22 @@ def test_a_fitted_reach_keeps_its_timing_and_meets_the_given_points(reach_file):
     env.reset(seed=5)
     assert isinstance(env.unwrapped.reach, SampledReach)
     assert env.unwrapped.params.panel.signed_distance(env.unwrapped.reach.contact_point) == pytest.approx(0, abs=1e-12)
+
+
+def test_the_shipped_example_file_is_the_scripts_and_replays(tmp_path):
+    """``hfm_env/assets/human_reaches.csv`` is what ``python -m training.data.reach_files`` writes (20
+    human-model reaches at 120 Hz, to the last sample at the contact), and HFM-v0 replays it."""
+    from training.data.reach_files import EXAMPLE, EXAMPLE_REACHES, main
+
+    again = tmp_path / "again.csv"
+    assert main([str(again)]) == 0
+    shipped, made = read_recordings(EXAMPLE), read_recordings(again)
+    assert len(shipped) == len(made) == EXAMPLE_REACHES
+    for a, b in zip(shipped, made, strict=True):
+        np.testing.assert_allclose(a.t, b.t, atol=1e-9)
+        np.testing.assert_allclose(a.p, b.p, atol=1e-9)
+    env = gym.make("hfm_env/HFM-v0", hand="replay", reaches=str(EXAMPLE))
+    env.reset(seed=0)
+    assert env.unwrapped.reach.contact_time == pytest.approx(shipped[0].t[-1])
+    _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert not (terminated or truncated)

@@ -61,7 +61,9 @@ def _recorded(rec: tuple) -> str:
     med, lo, hi = rec
     if lo is None and hi is None:
         return f"{med:g}"
-    return f"{med:g} ({lo if lo is not None else '-'}-{hi if hi is not None else '-'})"
+    if hi is None:
+        return f"{med:g} (p10 {lo:g})"
+    return f"{med:g} ({lo:g}-{hi:g})"
 
 
 def within(model: tuple[float, float, float], recorded: tuple) -> bool:

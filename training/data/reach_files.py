@@ -37,11 +37,13 @@ def samples(reach: HumanReach, rate: float = RATE) -> tuple[np.ndarray, np.ndarr
 
 
 def write_reaches(path: str | Path, reaches: Iterable[tuple[np.ndarray, np.ndarray, int | None]]) -> None:
-    """Write ``(t (s), p (m), button)`` reaches as a reach file, atomically; ids 0, 1, ... in order."""
+    """Write ``(t (s), p (m), button)`` reaches as a reach file, atomically; ids 0, 1, ... in order (1 us, 1 um)."""
     lines = ["reach,t,x,y,z,button"]
     for i, (t, p, button) in enumerate(reaches):
         b = "" if button is None else str(int(button))
-        lines += [f"{i},{ti!r},{x!r},{y!r},{z!r},{b}" for ti, (x, y, z) in zip(t.tolist(), p.tolist(), strict=False)]
+        lines += [
+            f"{i},{ti:.6f},{x:.6f},{y:.6f},{z:.6f},{b}" for ti, (x, y, z) in zip(t.tolist(), p.tolist(), strict=True)
+        ]
     atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 

@@ -7,7 +7,8 @@ from its current defaults, on the development reaches :data:`training.seeds.HAND
 squared relative errors of every recorded statistic (:data:`hfm_env.reach_stats.RECORDED`,
 medians and p10 / p90), the R^2 figures weighted by 10 (their relative error is small at any
 fit). It prints the fitted constants, which are then written into ``HumanHandParams`` by
-hand; ``hfm bench hand`` checks them on the test reaches.
+hand (and adjusted by hand where the search stalls: the multi-peak share and the homing time
+are step functions of the constants); ``hfm bench hand`` checks them on the test reaches.
 
 Reaches are drawn over the recorded data set's geometry (:func:`recorded_geometry`): a start
 at the origin, a random direction, and a start-to-button distance of N(0.69, 0.135) m clipped
