@@ -53,6 +53,94 @@ def test_layers_import_only_downwards(package, forbidden):
     assert {k: v for k, v in bad.items() if v} == {}
 
 
+def _module_graph() -> dict[str, set[str]]:
+    """Our modules (dotted names) and the modules of ours each imports, lazy imports inside functions
+    included (``from a.b import c`` counts as importing ``a.b.c`` when that is a module, else ``a.b``)."""
+    files = {}
+    for package in PACKAGES:
+        for path in _modules(package):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            files[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+
+    def ours(name: str) -> str | None:
+        parts = name.split(".")
+        return next((".".join(parts[:k]) for k in range(len(parts), 0, -1) if ".".join(parts[:k]) in files), None)
+
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        here = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                found |= {ours(a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = here.split(".")[: len(here.split(".")) - node.level + 1]
+                    base = ".".join([*up, base] if base else up)
+                found |= {ours(f"{base}.{a.name}") or ours(base) for a in node.names}
+        graph[name] = {m for m in found if m and m != name}
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, children = work[-1]
+            w = next(children, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return out
+
+
+def test_no_import_cycle():
+    """No module of ours imports, directly or through others, one that imports it back (lazy imports
+    inside functions count: they only hide a cycle)."""
+    assert _cycles(_module_graph()) == []
+
+
+def test_the_cycle_check_finds_a_planted_cycle():
+    graph = _module_graph()
+    graph["training.rollout"] = {*graph["training.rollout"], "training.train_rl"}
+    graph["training.train_rl"] = {*graph["training.train_rl"], "training.rollout"}
+    assert ["training.rollout", "training.train_rl"] in _cycles(graph)
+    # the graph holds top-level imports and lazy ones inside functions
+    assert "training.seeds" in graph["training.rollout"] and "training.shield" in graph["training.rollout"]
+    assert {"hfm_env.hfm_v0", "planners.reference", "training.cli"} <= set(graph)
+
+
 def test_planning_imports_no_plotting_library():
     code = "import planners.online, planners.reference, planners.evaluate, sys; assert 'matplotlib' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

@@ -82,7 +82,7 @@ class SB3Policy:
     (deterministic actions)."""
 
     def __init__(self, path: str | pathlib.Path | Any) -> None:
-        from training.train_rl import load_agent
+        from training.agent_io import load_agent
 
         self.model = load_agent(path) if isinstance(path, (str, pathlib.Path)) else path
         self.latencies: list[float] = []

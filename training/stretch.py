@@ -13,7 +13,7 @@ normalised path (:meth:`hfm_env.trajectory.Quintic.stretched`), k the larger of
   makes feasible count as unreachable). The smallest k that reaches the level: the least
   cost for that feasibility.
 
-The validation requests never include a benchmark's: at rest, :func:`training.bench.beta.draw`
+The validation requests never include a benchmark's: at rest, :func:`training.requests.draw_rest_to_rest`
 with :data:`training.seeds.BETA_CALIBRATION_SEED` (q0 from SE, qc from SC, t_max uniform in the
 network's range); re-planning, the reference policy's requests in HFM-v0 episodes from
 :data:`training.seeds.REPLAN_CALIBRATION_SEED` (approach and settle alike), each at every grid beta.
@@ -122,7 +122,7 @@ def validation_requests(pred: NeuralPredictor, n: int, seed: int, replan: bool) 
         from training.bench.compare import replanning_requests
 
         return replanning_requests(n, seed=seed)
-    from training.bench.beta import draw
+    from training.requests import draw_rest_to_rest as draw
 
     q0, qc, t_max = draw(n, seed, dom.t_max_range or (2.0, 3.0))
     return [Problem.make(q0[i], qc[i], alpha=dom.alpha, t_max=float(t_max[i])) for i in range(n)]

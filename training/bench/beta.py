@@ -56,7 +56,6 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners.database import load
 from planners.domain import Domain, domain_of
 from planners.evaluate import evaluate
@@ -66,6 +65,7 @@ from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MO
 from planners.predictors.regression import CMkNN
 from planners.problem import PlannerConfig, Problem
 from training.bench.paper import EF
+from training.requests import draw_rest_to_rest
 from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
 
 #: the betas of the table (-)
@@ -80,12 +80,8 @@ TARGETS = {"ef_raw": 1.0, "raw": 70.0, "after": 100.0, "ef_after": 1.0, "tr_us":
 OUTPUTS = ("conservative", "plain", "both")
 
 
-def draw(n: int, seed: int, t_max_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``n`` seeded inputs: q0 (N, 3) from SE (seed), qc (N, 3) from SC (seed + 1), t_max (N,; s) uniform (seed + 2)."""
-    q0 = sample_initial_configurations(n, seed)
-    qc = sample_objective_configurations(n, seed + 1)
-    t_max = np.random.default_rng(seed + 2).uniform(t_max_range[0], t_max_range[1], n)
-    return q0, qc, t_max
+#: the held-out inputs' draw (:func:`training.requests.draw_rest_to_rest`)
+draw = draw_rest_to_rest
 
 
 def _fa(planner: OptimalPlanner, problems: list[Problem], desc: str) -> np.ndarray:

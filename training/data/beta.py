@@ -41,30 +41,20 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners import codegen
 from planners.database import REPLAN_FORMAT, ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
+from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_beta_range, check_range
 from training.data.replan import solve_requests
 from training.seeds import BETA_DB_SEED
 
-#: the ``kind`` of the metadata of a database sampled over beta
-KIND = "beta"
-#: range of beta (-) of the requests
-BETA_RANGE = (0.0, 1.0)
-#: range of t_max (s) of the requests: every time-optimal SE -> SC motion fits (see the module docstring)
-T_MAX_RANGE = (2.0, 3.0)
-
-
-def _check_range(rng: tuple[float, float], name: str, lo: float, hi: float, unit: str) -> tuple[float, float]:
-    try:
-        a, b = (float(v) for v in rng)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {rng!r}") from exc
-    if not (np.isfinite(a) and np.isfinite(b) and lo <= a <= b <= hi):
-        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {tuple(rng)!r}")
-    return a, b
-
-
-def check_beta_range(beta_range: tuple[float, float]) -> tuple[float, float]:
-    """``beta_range`` as a validated interval (low, high) within [0, 1] (ValueError naming it otherwise)."""
-    return _check_range(beta_range, "beta_range", 0.0, 1.0, "")
+__all__ = [
+    "BETA_RANGE",
+    "KIND",
+    "T_MAX_RANGE",
+    "build",
+    "check_beta_range",
+    "is_beta_database",
+    "make_meta",
+    "sample_requests",
+]
 
 
 def _count(n: int) -> int:
@@ -78,7 +68,7 @@ def _ranges(
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """The validated sampling intervals: beta within [0, 1], t_max within (0, 3] s (ValueError naming them)."""
     b = check_beta_range(beta_range)
-    t = _check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
+    t = check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
     if t[0] <= 0.0:
         raise ValueError(f"t_max_range must be an interval of positive times within (0, {TF_RANGE[1]:g}] s; got {t!r}")
     return b, t

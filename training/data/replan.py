@@ -45,6 +45,7 @@ from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
 from planners.problem import ALPHA, BETA, PlannerConfig, Problem
+from training.data.beta_ranges import KIND, check_beta_range
 from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
 from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
@@ -128,8 +129,6 @@ def _beta_range(beta_range: tuple[float, float] | None) -> tuple[float, float] |
     """``None``, or the validated interval of the sampled beta (within [0, 1]; ValueError naming it)."""
     if beta_range is None:
         return None
-    from training.data.beta import check_beta_range
-
     return check_beta_range(beta_range)
 
 
@@ -229,8 +228,6 @@ def build(
         "planner": dataclasses.asdict(cfg),
     }
     if b_rng is not None:  # beta varies: the requests hold it; the episodes' beta is the env's
-        from training.data.beta import KIND
-
         meta["env_beta"] = meta.pop("beta")
         meta.update(
             kind=KIND,

@@ -1,0 +1,35 @@
+"""The ranges of the databases sampled over beta, their checks and their metadata kind.
+
+Shared by the database over beta and t_max (:mod:`training.data.beta`) and the re-planning
+database over beta (:mod:`training.data.replan` with ``--beta-range``), so that neither imports
+the other for them.
+
+Units: beta dimensionless, t_max in s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: the ``kind`` of the metadata of a database sampled over beta
+KIND = "beta"
+#: range of beta (-) of the requests
+BETA_RANGE = (0.0, 1.0)
+#: range of t_max (s) of the requests: every time-optimal SE -> SC motion fits (training.data.beta)
+T_MAX_RANGE = (2.0, 3.0)
+
+
+def check_range(rng: tuple[float, float], name: str, lo: float, hi: float, unit: str) -> tuple[float, float]:
+    """``rng`` as a validated interval (low, high) within [lo, hi] (ValueError naming ``name`` otherwise)."""
+    try:
+        a, b = (float(v) for v in rng)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {rng!r}") from exc
+    if not (np.isfinite(a) and np.isfinite(b) and lo <= a <= b <= hi):
+        raise ValueError(f"{name} must be an interval (low, high) within [{lo:g}, {hi:g}]{unit}; got {tuple(rng)!r}")
+    return a, b
+
+
+def check_beta_range(beta_range: tuple[float, float]) -> tuple[float, float]:
+    """``beta_range`` as a validated interval (low, high) within [0, 1] (ValueError naming it otherwise)."""
+    return check_range(beta_range, "beta_range", 0.0, 1.0, "")
