@@ -41,7 +41,7 @@ Units: m, s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import beta as beta_fn
@@ -151,7 +151,6 @@ class HumanReach:
     onset: float
     new_target: np.ndarray | None = None
     switch_time: float = float("inf")
-    meta: dict = field(default_factory=dict, compare=False)
 
     @property
     def contact_point(self) -> np.ndarray:

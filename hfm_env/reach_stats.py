@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, filtfilt, find_peaks
 
+from hfm_env.hand import min_jerk, min_jerk_rate
+
 #: the recorded data set's figures (median, p10, p90; reaction time median only; the
 #: multi-peak share as a fraction): the statistics a human-like hand must reproduce
 RECORDED = {
@@ -63,15 +65,6 @@ class ReachStats:
     reaction_time: float
     homing: float
     peaks: int
-
-
-def _min_jerk(u: np.ndarray) -> np.ndarray:
-    u = np.clip(u, 0.0, 1.0)
-    return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
-
-
-def _min_jerk_speed(u: np.ndarray) -> np.ndarray:
-    return np.where((u >= 0.0) & (u <= 1.0), 30.0 * u**2 * (1.0 - u) ** 2, 0.0)
 
 
 def _grid_fit(t: np.ndarray, y: np.ndarray, basis, t_lo: float, t_hi: float) -> float:
@@ -151,8 +144,8 @@ def reach_stats(t: np.ndarray, p: np.ndarray) -> ReachStats:
     distance = float(np.linalg.norm(seg[-1] - seg[0]))
     path = float(np.linalg.norm(np.diff(seg, axis=0), axis=1).sum())
     ts = t[on : end + 1]
-    r2_path = _grid_fit(ts, seg, _min_jerk, ts[0], ts[-1])
-    r2_speed = _grid_fit(ts, v[on : end + 1, None], _min_jerk_speed, ts[0], ts[-1])
+    r2_path = _grid_fit(ts, seg, min_jerk, ts[0], ts[-1])
+    r2_speed = _grid_fit(ts, v[on : end + 1, None], min_jerk_rate, ts[0], ts[-1])
     dist = np.linalg.norm(pf[: end + 1] - pf[end], axis=1)
     far = np.nonzero(dist > HOMING_RADIUS)[0]
     inside = int(far[-1]) + 1 if len(far) else 0

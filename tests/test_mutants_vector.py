@@ -61,18 +61,10 @@ def _compare_rows(vec_steps, singles):
 def test_sub_envs_in_different_situations_each_step_like_their_single_env():
     """One sub-env succeeds at contact, the other (same reach, random actions) is far from it: arrival,
     margin and success are each row's own, not the batch's."""
-    from planners.reference import ReferencePolicy
+    from episodes import reference_episode
 
     seed, kw = 600_020, {"difficulty": 0}
-    env = gym.make("hfm_env/HFM-v0", **kw)
-    policy = ReferencePolicy(env)
-    obs, _ = env.reset(seed=seed)
-    good, done = [], False
-    while not done:
-        a, _ = policy.predict(obs)
-        good.append(a)
-        obs, _, terminated, truncated, info = env.step(a)
-        done = terminated or truncated
+    env, good, terminated, info = reference_episode(seed, **kw)
     assert terminated and info["is_success"]  # the reference policy succeeds at difficulty 0
     rng = np.random.default_rng(12)
     # random actions, half of their entries beyond [-1, 1] (clipped and counted, in this row only)
@@ -264,6 +256,7 @@ def test_the_trackers_use_the_envs_hand_noise():
             break
 
 
+@pytest.mark.recorded  # pixel for pixel: states equal to 1e-9 could, in principle, move an edge pixel
 def test_the_vector_env_renders_sub_env_0_as_its_single_env():
     """``render`` shows sub-env 0 at its current state and hand (the single env's frame, pixel for pixel,
     whatever sub-env 1 does), and refuses while sub-env 0 was never reset (even when another one was)."""

@@ -17,7 +17,7 @@ import pytest
 import hfm_env  # noqa: F401  (registers the env)
 import hfm_env.hfm_v0 as hfm_v0
 import hfm_env.vector as vector
-from planners.reference import ReferencePolicy
+from episodes import reference_episode
 
 SEED = 600_020
 KW = {"difficulty": 0}
@@ -26,15 +26,7 @@ KW = {"difficulty": 0}
 @pytest.fixture(scope="module")
 def episode():
     """A successful reference episode: its actions, and the margin, tip speed and error at contact."""
-    env = gym.make("hfm_env/HFM-v0", **KW)
-    policy = ReferencePolicy(env)
-    obs, _ = env.reset(seed=SEED)
-    actions, done = [], False
-    while not done:
-        a, _ = policy.predict(obs)
-        actions.append(a)
-        obs, _, terminated, truncated, info = env.step(a)
-        done = terminated or truncated
+    env, actions, terminated, info = reference_episode(SEED, **KW)
     u = env.unwrapped
     assert terminated and info["is_success"], "the reference policy should succeed at difficulty 0"
     speed = float(np.linalg.norm(u.data.sensordata[u._vel_adr : u._vel_adr + 3]))

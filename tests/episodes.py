@@ -1,0 +1,26 @@
+"""Helpers the tests share for recording HFM-v0 episodes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+import hfm_env  # noqa: F401  (registers the env)
+
+
+def reference_episode(seed: int, **env_kwargs: Any) -> tuple[gym.Env, list, bool, dict]:
+    """One HFM-v0 episode under the reference policy: the env (at its end), the actions, whether it
+    terminated (rather than truncated) and the last step's info."""
+    from planners.reference import ReferencePolicy
+
+    env = gym.make("hfm_env/HFM-v0", **env_kwargs)
+    policy = ReferencePolicy(env)
+    obs, _ = env.reset(seed=seed)
+    actions, done, terminated, info = [], False, False, {}
+    while not done:
+        a, _ = policy.predict(obs)
+        actions.append(a)
+        obs, _, terminated, truncated, info = env.step(a)
+        done = terminated or truncated
+    return env, actions, terminated, info
