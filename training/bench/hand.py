@@ -29,7 +29,7 @@ from tqdm import tqdm
 from hfm_env.hand import sample_reach
 from hfm_env.human import HumanHandParams, sample_human_reach
 from hfm_env.reach_stats import RECORDED, reach_stats, summarize
-from training.experiments.hand_calibration import RATE, model_stats
+from training.experiments.hand_calibration import DISTANCE, RATE, model_stats
 from training.seeds import HAND_TEST_REACHES
 
 #: what "within" means: a relative difference of at most 10 %
@@ -89,9 +89,14 @@ def bench_hand(reaches: int = 1000, seed: int = HAND_TEST_REACHES.start) -> dict
     panel = summarize(_sampled_stats([sample_human_reach(np.random.default_rng(s), 1, None, hp) for s in seeds]))
     jerk = summarize(_sampled_stats([sample_reach(np.random.default_rng(s), 3) for s in seeds]))
     verdict = {name: within(model[name], rec) for name, rec in RECORDED.items()}
+    mean, sd, (lo, hi) = DISTANCE
     print(
-        f'Human-like hand (`hand="human"`), {reaches} reaches per column, seeds {seeds.start}-{seeds.stop - 1} '
-        f"(training.seeds.HAND_TEST_REACHES); median (p10-p90), measured at {RATE:g} Hz as on the recording.\n"
+        f'Human-like hand (`hand="human"`), {reaches} reaches per column, one per seed {seeds.start}-'
+        f"{seeds.stop - 1} (training.seeds.HAND_TEST_REACHES), positions at {RATE:g} Hz from the go signal, "
+        "measured as on the recording; median (p10-p90). Columns: the model over the recording's geometry (start "
+        f"at the origin, a random direction, start-to-button distance N({mean:g}, {sd:g}) m clipped to "
+        f"[{lo:g}, {hi:g}] m); the model over HFM-v0's geometry at difficulty 1 (sample_human_reach); the min-jerk "
+        "hand at difficulty 3 (sample_reach); the same seeds in each.\n"
     )
     print(
         "| statistic | recorded (1,540 reaches) | model, recorded geometry | within 10 % | model, HFM-v0 "
