@@ -34,7 +34,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hfm_env.spec import TF_MIN
+from hfm_env.spec import C2_MAX, C3_MAX, SPLINE_CONTROL_MARGIN, TF_MIN
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +158,11 @@ class TrajectoryFamily(abc.ABC):
     name: str
     #: length of the decision vector
     n_vars: int
+    #: every quintic is one of the family's motions (:meth:`from_quintic`, :meth:`quintic_shadow`); the
+    #: quintic itself says False: it has nothing to convert
+    contains_quintic = False
+    #: the family's parameters can be learnt as the quintic's time-scaled vector (``Quintic.tf_powers``)
+    time_scaled = False
 
     @abc.abstractmethod
     def symbolic(self, z: Any, q0: Any, qd0: Any, qc: Any, s: float) -> tuple[Any, Any, Any]:
@@ -221,6 +226,35 @@ class TrajectoryFamily(abc.ABC):
     def guesses(self, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray, tfs: Any) -> np.ndarray:
         """Deterministic initial guesses: (G, n_vars) scaled vectors for the durations ``tfs`` (s)."""
 
+    #: polynomial pieces of a motion (the spline's first lasts tf / segments)
+    segments = 1
+
+    def stretched(self, params: Any, k: float) -> np.ndarray | None:
+        """The parameters of the same path run ``k`` times slower; None: the family has no such map."""
+        return None
+
+    def from_quintic(self, z_quintic: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
+        """A quintic (its scaled vector) as this family's decision vector (``contains_quintic`` families)."""
+        raise NotImplementedError(f"the {self.name} family does not represent the quintic")
+
+    def quintic_shadow(self, z: Any, q0: Any, qd0: Any, qc: Any) -> np.ndarray:
+        """The quintic (scaled vector) nearest a motion of this family (``contains_quintic`` families)."""
+        raise NotImplementedError(f"the {self.name} family does not represent the quintic")
+
+    @abc.abstractmethod
+    def action_box(self, q_min: np.ndarray, q_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The centre and half-width of each parameter but tf that an action in [-1, 1] spans (SI)."""
+
+    def first_piece(self, params: np.ndarray, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray) -> np.ndarray:
+        """Ascending-power coefficients of the first piece of each motion, (R, 6, n_joints).
+
+        ``params`` (R, n_vars) in SI; ``q0``, ``qd0``, ``qc`` (R, n_joints): rad, rad/s, rad.
+        """
+        out = np.empty((len(params), 6, self.n_joints))
+        for k, c in enumerate(params):
+            out[k] = self.trajectory(self.from_params(c), q0[k], qd0[k], qc[k]).coeffs[0].T
+        return out
+
 
 class Quintic(TrajectoryFamily):
     """The paper's quintic (Eq. 4-6) with free (c2, c3) per joint and tf.
@@ -232,6 +266,7 @@ class Quintic(TrajectoryFamily):
     """
 
     name = "quintic"
+    time_scaled = True
 
     def __init__(self, n_joints: int = 3) -> None:
         self.n_joints = n_joints
@@ -241,6 +276,14 @@ class Quintic(TrajectoryFamily):
         powers.setflags(write=False)
         #: the power of tf in each entry of the scaled vector, z = C tf^k (2 for c2, 3 for c3, 0 for tf)
         self.tf_powers = powers
+
+    def action_box(self, q_min: np.ndarray, q_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """|c2| <= C2_MAX (rad/s^2), |c3| <= C3_MAX (rad/s^3), centred on 0."""
+        half = self.join(np.full(self.n_joints, C2_MAX), np.full(self.n_joints, C3_MAX), 1.0)[:-1]
+        return np.zeros_like(half), half
+
+    def first_piece(self, params: np.ndarray, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray) -> np.ndarray:
+        return self.coefficients_of_params(params, q0, qd0, qc).transpose(0, 2, 1)
 
     @staticmethod
     def scaled_coeffs(z: Any, q0: Any, qd0: Any, qc: Any, xp: Any = np) -> list[Any]:
@@ -370,7 +413,7 @@ class Quintic(TrajectoryFamily):
         return self.shifted(coeffs, float(np.asarray(params)[-1]), s)
 
     @staticmethod
-    def stretched(params: Any, k: float) -> np.ndarray:
+    def stretched(params: Any, k: float) -> np.ndarray:  # type: ignore[override]
         """The paper's C of the same path run ``k`` times slower: c2 / k^2, c3 / k^3, tf k."""
         c2, c3, tf = Quintic.split(params)
         return Quintic.join(c2 / k**2, c3 / k**3, tf * k)
@@ -420,6 +463,8 @@ class QuinticSpline(TrajectoryFamily):
         Number of polynomial pieces K (>= 1).
     """
 
+    contains_quintic = True
+
     def __init__(self, n_joints: int = 3, segments: int = 4) -> None:
         if not (isinstance(segments, int) and segments >= 1):
             raise ValueError(f"segments must be an integer in [1, inf); got {segments!r}")
@@ -448,6 +493,11 @@ class QuinticSpline(TrajectoryFamily):
         self._fit_u = np.linspace(0.0, 1.0, 41)
         self._fit_basis = np.stack([self._basis_at(x, 0) for x in self._fit_u])  # (41, n_ctrl)
         self._cache: dict[tuple[float, int], np.ndarray] = {}
+
+    def action_box(self, q_min: np.ndarray, q_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each free control point on [q_min - margin, q_max + margin] of its joint (``SPLINE_CONTROL_MARGIN``)."""
+        mid, half = (q_min + q_max) / 2, (q_max - q_min) / 2 + SPLINE_CONTROL_MARGIN
+        return np.repeat(mid, self.n_free), np.repeat(half, self.n_free)
 
     def _basis_at(self, s: float, order: int) -> np.ndarray:
         """``B_i^(order)(s)``, (n_ctrl,), right-continuous at the breaks (left at s = 1)."""
@@ -586,6 +636,8 @@ class QuinticSpline(TrajectoryFamily):
 
 #: trajectory families by name (``PlannerConfig.family``)
 FAMILIES = ("quintic", "spline")
+#: the paper's family, every setting's default
+PAPER_FAMILY = FAMILIES[0]
 #: segments of the ``"spline"`` family (chosen by measurement: ``hfm bench time``)
 SPLINE_SEGMENTS = 4
 
@@ -603,3 +655,9 @@ def make_family(name: str, n_joints: int = 3) -> TrajectoryFamily:
     if name == "spline":
         return QuinticSpline(n_joints, SPLINE_SEGMENTS)
     raise ValueError(f"family must be one of {list(FAMILIES)}; got {name!r}")
+
+
+def takes(planner_family: str, given: str) -> bool:
+    """Whether a planner of ``planner_family`` takes parameters of the family ``given`` (both ``FAMILIES``
+    names): its own, or the quintic's when it contains the quintic."""
+    return given == planner_family or (given == "quintic" and make_family(planner_family).contains_quintic)

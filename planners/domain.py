@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env.trajectory import PAPER_FAMILY, takes
 from planners.problem import Problem
 
 #: two settings are the same when they agree to this (beta and alpha are read from JSON)
@@ -102,7 +103,7 @@ class Domain:
         else:
             t = "t_max an input"
         start = "moving starts" if self.moving else "at rest"
-        family = "" if self.family == "quintic" else f", {self.family} family"
+        family = "" if self.family == PAPER_FAMILY else f", {self.family} family"
         return f"{self.source}: {b}, alpha {self.alpha:g}, {t}, {start}{family}"
 
     def check_planner(self, planner: Any) -> None:
@@ -122,7 +123,7 @@ class Domain:
             Naming the predictor's family and the planner's.
         """
         have = str(planner.config.family)
-        if self.family == have or (self.family == "quintic" and hasattr(planner.family, "from_quintic")):
+        if takes(have, self.family):
             return
         raise ValueError(
             f"the predictor gives parameters of the {self.family!r} family ({self.describe()}), which a planner "

@@ -337,14 +337,13 @@ class OptimalPlanner:
     def _quintic_optimum(self, problem: Problem) -> tuple[RawSolution, Verification] | None:
         """For a family that contains the quintic: the quintic's verified optimum in this family's
         variables, with its verification (None for the quintic itself, or when it has none)."""
-        from_quintic = getattr(self.family, "from_quintic", None)
-        if from_quintic is None:
+        if not self.family.contains_quintic:
             return None
         quintic = self._quintic_planner()
         res = quintic.solve(problem)
         if not res.feasible:
             return None
-        z = from_quintic(quintic.family.from_params(res.params), problem.q0, problem.qd0, problem.qc)
+        z = self.family.from_quintic(quintic.family.from_params(res.params), problem.q0, problem.qd0, problem.qc)
         ver = self.verify(problem, z)
         if not ver.feasible:
             return None
@@ -443,7 +442,7 @@ class OptimalPlanner:
         res = self.make_result(problem, raw, ver, status, f"refine ({mode})", timing, iters)
         if not raw.success and res.feasible:
             res.method += f" [solver: {raw.status}]"
-        if not res.feasible and hasattr(self.family, "quintic_shadow"):
+        if not res.feasible and self.family.contains_quintic:
             res = self._refine_as_quintic(problem, self.family.from_params(guess), mode, res, t0)
         return res
 
@@ -464,7 +463,7 @@ class OptimalPlanner:
         mode : {"feasibility", "full"}
             As for :meth:`refine`.
         """
-        if not hasattr(self.family, "quintic_shadow"):
+        if not self.family.contains_quintic:
             return self.refine(problem, guess, mode=mode)
         guess = np.asarray(guess, dtype=float)
         if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)) or not guess[-1] > 0:
@@ -491,13 +490,13 @@ class OptimalPlanner:
         far off), the quintic's 215.
         """
         quintic = self._quintic_planner()
-        shadow = self.family.quintic_shadow(z0, problem.q0, problem.qd0, problem.qc)  # type: ignore[attr-defined]
+        shadow = self.family.quintic_shadow(z0, problem.q0, problem.qd0, problem.qc)
         if not (np.all(np.isfinite(shadow)) and shadow[-1] > 0):
             return failed
         rq = quintic.refine(problem, shadow, mode=mode)
         if not rq.feasible:
             return failed
-        z = self.family.from_quintic(quintic.family.from_params(rq.params), problem.q0, problem.qd0, problem.qc)  # type: ignore[attr-defined]
+        z = self.family.from_quintic(quintic.family.from_params(rq.params), problem.q0, problem.qd0, problem.qc)
         ver = self.verify(problem, z)
         if not ver.feasible:
             return failed

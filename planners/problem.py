@@ -72,6 +72,7 @@ def check_starts(starts: Any, name: str = "starts") -> int:
     """
     return integer_in(starts, name, *STARTS_RANGE)
 
+
 #: refinements of a predicted C, everywhere in the project: none (verify it as predicted),
 #: feasibility (the paper's Eq. 27, objective removed), full (the full objective, warm-started)
 REFINE_MODES = ("none", "feasibility", "full")

@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env.core import TaskView
 from hfm_env.kinematics import tip_velocity
-from hfm_env.spec import C3_MAX, REST_SPEED, TF_MIN, TF_RANGE, TIME_MARGIN, replan_t_max
-from hfm_env.trajectory import QUINTIC
+from hfm_env.spec import REST_SPEED, TF_MIN, TF_RANGE, TIME_MARGIN, replan_t_max
 from planners.nlp import RawSolution
 from planners.online import OnlinePlanner
 from planners.optimal import OptimalPlanner
@@ -194,9 +194,9 @@ class ReferencePolicy:
 
     Parameters
     ----------
-    env : gymnasium.Env
-        The environment (wrapped or not); supplies the observation layout and the
-        action mapping.
+    task : hfm_env.core.TaskView
+        What the policy needs of the env (``env.unwrapped.task``): the action map, the observation
+        layout and the task's beta, alpha, period and t_s. :meth:`for_env` takes an env.
     db : str or pathlib.Path, optional
         Database file (default: the shipped 100 x 25).
     method : {"knn", "k0kc", "lwr"}
@@ -221,7 +221,7 @@ class ReferencePolicy:
 
     def __init__(
         self,
-        env: Any,
+        task: TaskView,
         db: Any = None,
         method: str = "knn",
         refine: str = "full",
@@ -231,10 +231,15 @@ class ReferencePolicy:
     ) -> None:
         if refine not in ("feasibility", "full"):
             raise ValueError(f"refine must be one of ['feasibility', 'full']; got {refine!r}")
-        self.env: Any = env.unwrapped  # hfm_env.hfm_v0.HFMEnv
+        if not isinstance(task, TaskView) and hasattr(task, "unwrapped"):  # TEMPORARY: an env
+            self.env = task.unwrapped
+            task = task.unwrapped.task
+        if not isinstance(task, TaskView):
+            raise TypeError(f"task must be an HFM-v0 env's TaskView (env.unwrapped.task); got {task!r}")
+        self.task = task
+        self._map, self._layout = task.action_map, task.layout
         # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s), in the env's family
-        family = getattr(self.env, "trajectory", "quintic")
-        config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=family)
+        config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=task.trajectory)
         self.planner = planner or OptimalPlanner(config=config)
         #: the same planner with the full SQP iteration limit, for the global fallback
         full = self.planner.config.replace(max_iter=PlannerConfig().max_iter)
@@ -244,16 +249,21 @@ class ReferencePolicy:
         else:
             self.online = OnlinePlanner(predictor, refine=refine, planner=self.planner)
         if self.online.domain is not None:  # the env's objective must be the database's
-            self.online.domain.check_objective(self.env.beta, self.env.alpha)
+            self.online.domain.check_objective(task.beta, task.alpha)
         #: the period's first (deadline) request, for logs and datasets
         self.last_problem: Problem | None = None
         self.mode = refine  # "full" (warm-started full objective) or "feasibility"
-        self.t_s = self.env.t_s
+        self.t_s = task.t_s
         #: whether the env's action carries the motion's end (``HFMEnv(end="action")``)
-        self._free_end = getattr(self.env, "end", "target") == "action"
+        self._free_end = self._map.end == "action"
         self.latencies: list[float] = []
         self.paths: dict[str, int] = {}
         self.reset()
+
+    @classmethod
+    def for_env(cls, env: Any, **kwargs: Any) -> ReferencePolicy:
+        """The policy for an HFM-v0 env (wrapped or not): ``ReferencePolicy(env.unwrapped.task, **kwargs)``."""
+        return cls(env.unwrapped.task, **kwargs)
 
     def reset(self) -> None:
         """Forget the previous plan (call at the start of each episode)."""
@@ -319,7 +329,7 @@ class ReferencePolicy:
         -------
         Pending
         """
-        st = self.env.observation_structure
+        st = self._layout
         obs = np.asarray(observation, dtype=float)
         elapsed = float(obs[st["elapsed"]][0])
         if elapsed < self._last_elapsed or (episode_start is not None and np.any(episode_start)):
@@ -357,8 +367,8 @@ class ReferencePolicy:
         self.paths[path] = self.paths.get(path, 0) + 1
         self._plan = answer.plan
         self._end = answer.end
-        c = answer.params
-        return self.env.to_action(c, end=self._end) if self._free_end else self.env.to_action(c)
+        end = pending.inp.qc if self._end is None else self._end  # no end of its own: IK(pc), as observed
+        return self._map.to_action(answer.params, end)
 
     def _first_answer(self, req: Request) -> tuple[Answer, str]:
         """The first stage's answer that is a verified executable plan, else :meth:`_stage_keep`'s.
@@ -442,7 +452,7 @@ class ReferencePolicy:
         Phase
         """
         ending = inp.ttc - self.t_s - TIME_MARGIN < SETTLE_TIME and inp.dist < 2 * SETTLE_RADIUS and inp.at_rest
-        arrived = inp.dist < SETTLE_RADIUS and (inp.shifted is None or inp.shifted[-1] < 2 * self.env.period)
+        arrived = inp.dist < SETTLE_RADIUS and (inp.shifted is None or inp.shifted[-1] < 2 * self.task.period)
         if ending or arrived:
             return Phase.SETTLED  # the motion to the contact point is over
         if inp.dist > 2 * SETTLE_RADIUS:
@@ -457,14 +467,14 @@ class ReferencePolicy:
         with the least power and a receding horizon of ``SETTLE_TIME``, so that the button
         is at rest at contact.
         """
-        t_max, beta = (SETTLE_TIME, 0.0) if phase is Phase.SETTLED else (inp.t_max, self.env.beta)
+        t_max, beta = (SETTLE_TIME, 0.0) if phase is Phase.SETTLED else (inp.t_max, self.task.beta)
         try:
             return Problem.make(
                 inp.q,
                 inp.qc,
                 qd0=inp.qd,
                 beta=beta,
-                alpha=self.env.alpha,
+                alpha=self.task.alpha,
                 t_max=t_max,
                 params=self.planner.params,
                 keep_out=inp.keep_out,
@@ -496,7 +506,7 @@ class ReferencePolicy:
         prm = self.planner.params
         inp, phase, pb = pending.inp, pending.phase, pending.problem
         settled = phase is Phase.SETTLED
-        t_max, beta = (SETTLE_TIME, 0.0) if settled else (inp.t_max, self.env.beta)
+        t_max, beta = (SETTLE_TIME, 0.0) if settled else (inp.t_max, self.task.beta)
         if pb is None:
             return Request(inp, phase, t_max, beta, None, None, None, False)
         q, qd, qc, shifted = inp.q, inp.qd, inp.qc, inp.shifted
@@ -577,7 +587,7 @@ class ReferencePolicy:
                 end,
                 qd0=inp.qd,
                 beta=0.0,
-                alpha=self.env.alpha,
+                alpha=self.task.alpha,
                 t_max=TF_RANGE[1],
                 params=self.planner.params,
                 keep_out=inp.keep_out,
@@ -588,7 +598,7 @@ class ReferencePolicy:
         fam, shifted = self.planner.family, inp.shifted
         if (
             shifted is not None
-            and self.env.carries(shifted)
+            and self._map.carries(shifted)
             and self.planner.verify(pb, fam.from_params(shifted)).feasible
         ):
             return Answer(shifted, plan, None, end.copy()), "continue"
@@ -620,7 +630,7 @@ class ReferencePolicy:
         chosen, verified = candidates[0], False
         if req.late is not None:
             for c in candidates:
-                if self.env.carries(c) and self.planner.verify(req.late, fam.from_params(c)).feasible:
+                if self._map.carries(c) and self.planner.verify(req.late, fam.from_params(c)).feasible:
                     chosen, verified = c, True
                     break
         plan = req.inp.plan if chosen is shifted else None
@@ -657,14 +667,14 @@ class ReferencePolicy:
         guess[-1] = min(max(guess[-1], TF_MIN), pb.t_max)
         # settling (least power, receding horizon): within the quintic, which a containing family
         # represents exactly (OptimalPlanner.refine_as_quintic says why)
-        settle_as_quintic = self._settled and self.planner.family.name != QUINTIC.name
+        settle_as_quintic = self._settled and self.planner.family.contains_quintic
         refine = self.planner.refine_as_quintic if settle_as_quintic else self.planner.refine
         return self._executable(refine(pb, guess, mode=self.mode))
 
     def _executable(self, res: Any) -> Any:
         """A verified plan counts only if the action can carry it unclipped (else
         :meth:`_within_action`'s replacement, or None)."""
-        if res.feasible and not self.env.carries(res.params):
+        if res.feasible and not self._map.carries(res.params):
             return self._within_action(res)
         return res
 
@@ -675,27 +685,17 @@ class ReferencePolicy:
         env), then feasibility refinements of the plan stretched in time by ``STRETCH``
         (c3 scales as 1/tf^3); None when none passes the verifier.
         """
-        if self.planner.family.name != "quintic":
-            # the SQP meets tf's bound to its tolerance (tf = 0.1 - 1e-8): snap tf into the action's
-            # range and verify that motion; control points beyond the action's range are not repaired
-            c = res.params.copy()
-            c[-1] = min(max(c[-1], TF_RANGE[0]), TF_RANGE[1])
-            repaired = self._verified_as(res, c)
-            if repaired is None:
-                self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
-            return repaired
-        c2, c3, tf = QUINTIC.split(res.params)
-        # the SQP meets tf's bound to its tolerance (tf = 3 + 4e-16 s): tf snapped into the action's range too
-        tf = min(max(tf, TF_RANGE[0]), TF_RANGE[1])
-        repaired = self._verified_as(res, QUINTIC.join(c2, np.clip(c3, -C3_MAX, C3_MAX), tf))
+        # clipped into the action's box; the SQP meets tf's bound to its tolerance (tf = 3 + 4e-16 s,
+        # 0.1 - 1e-8 s), so tf is snapped into the action's range too
+        repaired = self._verified_as(res, self._map.clip(res.params))
         if repaired is not None:
             return repaired
         for k in STRETCH:
-            g = QUINTIC.stretched(res.params, k)
-            if g[6] > min(res.problem.t_max, TF_RANGE[1]):
+            g = self.planner.family.stretched(res.params, k)
+            if g is None or g[-1] > min(res.problem.t_max, TF_RANGE[1]):
                 break
             r2 = self.planner.refine(res.problem, g, mode="feasibility")
-            if r2.feasible and self.env.representable(r2.params):
+            if r2.feasible and self._map.carries(r2.params):
                 self.paths["stretched"] = self.paths.get("stretched", 0) + 1
                 return r2
         self.paths["not-representable"] = self.paths.get("not-representable", 0) + 1
@@ -704,7 +704,7 @@ class ReferencePolicy:
     def _verified_as(self, res: Any, c: np.ndarray) -> Any:
         """``res`` with its parameters replaced by the repaired ``c``, verified (None when the action
         cannot carry ``c`` or the verifier refuses it); counted as ``clipped-verified``."""
-        if not self.env.carries(c):
+        if not self._map.carries(c):
             return None
         z = self.planner.family.from_params(c)
         ver = self.planner.verify(res.problem, z)

@@ -161,6 +161,49 @@ def test_one_home_for_the_trajectory_layout_and_the_cost():
     assert [o for o in offenders if "verify.py" not in o] == []
 
 
+#: what a branch on a trajectory family would name: a family's name, or a family's own method or attribute
+FAMILY_NAMES = {"quintic", "spline", "spline4"}
+FAMILY_MEMBERS = {"from_quintic", "quintic_shadow", "tf_powers", "segments", "stretched", "n_free"}
+
+
+def _family_branches(tree: ast.AST) -> list[int]:
+    """Lines that compare something with a family's name, or ask ``hasattr``/``getattr`` for a family member."""
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Compare):
+            values = [node.left, *node.comparators]
+            strings = {v.value for v in values if isinstance(v, ast.Constant) and isinstance(v.value, str)}
+            for v in values:  # x in ("quintic", ...)
+                if isinstance(v, ast.Tuple | ast.List | ast.Set):
+                    strings |= {e.value for e in v.elts if isinstance(e, ast.Constant) and isinstance(e.value, str)}
+            if strings & FAMILY_NAMES:
+                lines.append(node.lineno)
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in {"hasattr", "getattr"}:
+            name = node.args[1] if len(node.args) > 1 else None
+            if isinstance(name, ast.Constant) and name.value in FAMILY_MEMBERS:
+                lines.append(node.lineno)
+    return lines
+
+
+def test_no_module_outside_the_trajectory_module_branches_on_a_family():
+    """What differs between families lives on the family (hfm_env/trajectory.py) or the action map."""
+    home = ROOT / "hfm_env" / "trajectory.py"
+    offenders = [
+        f"{path.relative_to(ROOT)}:{line}"
+        for package in PACKAGES
+        for path in _modules(package)
+        if path != home
+        for line in _family_branches(ast.parse(path.read_text()))
+    ]
+    assert offenders == []
+
+
+def test_the_family_branch_check_finds_planted_branches():
+    planted = 'if family.name == "quintic":\n    pass\nok = hasattr(f, "quintic_shadow")\nx = f in ("spline",)\n'
+    assert _family_branches(ast.parse(planted)) == [1, 3, 4]
+    assert _family_branches(ast.parse("if family == PAPER_FAMILY:\n    pass\n")) == []
+
+
 def test_obs_dim_follows_the_layout():
     from hfm_env.hfm_v0 import OBS_DIM, OBS_LAYOUT
 
@@ -175,9 +218,14 @@ def test_the_env_and_the_planner_share_the_papers_settings():
     from hfm_env.hfm_v0 import HFMEnv
     from planners.problem import PlannerConfig, Problem
 
-    env = inspect.signature(HFMEnv.__init__).parameters
-    assert (env["beta"].default, env["alpha"].default, env["t_s"].default) == (spec.BETA, spec.ALPHA, spec.T_S)
-    assert env["period"].default == spec.PERIOD
+    from hfm_env.core import HFMCore
+
+    # HFMEnv passes its settings to its core (HFMCore's keywords): the defaults in effect, and the core's
+    env = HFMEnv()
+    assert (env.beta, env.alpha, env.t_s, env.period) == (spec.BETA, spec.ALPHA, spec.T_S, spec.PERIOD)
+    core = inspect.signature(HFMCore.__init__).parameters
+    assert (core["beta"].default, core["alpha"].default, core["t_s"].default) == (spec.BETA, spec.ALPHA, spec.T_S)
+    assert core["period"].default == spec.PERIOD
     cfg = PlannerConfig()
     assert (cfg.t_s, cfg.a_s, cfg.tf_min) == (spec.T_S, spec.A_S, spec.TF_MIN)
     pb = inspect.signature(Problem.make).parameters

@@ -120,8 +120,9 @@ def test_the_tracker_runs_on_the_reaches_time_scale():
     k = tracker_time_scale(3)
     assert [tracker_time_scale(d) for d in (0, 1, 2)] == [1.0, 1.0, 1.0]
     assert k == pytest.approx(np.mean(FITTS_DURATION_RANGE) / 2.2, rel=1e-12)
-    assert gym.make("hfm_env/HFM-v0", difficulty=3).unwrapped.tracker.time_scale == k
-    assert gym.make("hfm_env/HFM-v0", difficulty=2).unwrapped.tracker.time_scale == 1.0
+    for difficulty, scale in ((3, k), (2, 1.0)):  # the core's trackers (one TrackerBatch, a Tracker per arm)
+        batch = gym.make("hfm_env/HFM-v0", difficulty=difficulty).unwrapped.core.trackers
+        assert [tr.time_scale for tr in batch.trackers] == [scale]
     panel = HFMEnv().params.panel
     errors: dict[float, list[float]] = {1.0: [], k: []}
     tc_errors: dict[float, list[float]] = {1.0: [], k: []}

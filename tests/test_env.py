@@ -12,6 +12,7 @@ import pytest
 
 import hfm_env
 from hfm_env.hfm_v0 import OBS_DIM, HFMEnv
+from hfm_env.period import reference
 
 #: warnings the checkers may raise, with why they are acceptable
 ALLOWED = [
@@ -178,7 +179,7 @@ def test_controller_tracks_the_commanded_quintic():
     errors = []
     for k in range(60):
         q0, qd0 = env.data.qpos.copy(), env.data.qvel.copy()  # the float64 state
-        qc = env._q_target.copy()
+        qc = env.q_target
         action = np.r_[rng.uniform(-0.05, 0.05, 6), -0.3 if k < 30 else 0.2].astype(np.float32)
         c = env.params_from_action(action)
         tf, T = c[6], env.period
@@ -203,11 +204,10 @@ def test_reference_fast_path_equals_the_general_one():
     env.reset(seed=0)
     coeffs = np.random.default_rng(1).normal(size=(6, 3))
     for tf in (1.0, 0.013):  # precomputed powers; then a plan ending inside the period
-        env._plan = (coeffs, tf)
-        q, qd, qdd = env._reference()
-        s = np.minimum(env._s, tf)
+        q, qd, qdd = (x[0] for x in reference(env.core.grid, coeffs[None], np.array([tf])))
+        s = np.minimum(env.core.grid.s, tf)
         poly = np.polynomial.polynomial
-        held = (env._s >= tf)[:, None]
+        held = (env.core.grid.s >= tf)[:, None]
         np.testing.assert_allclose(q, poly.polyval(s, coeffs).T, atol=1e-12)
         np.testing.assert_allclose(qd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs)).T), atol=1e-12)
         np.testing.assert_allclose(qdd, np.where(held, 0, poly.polyval(s, poly.polyder(coeffs, 2)).T), atol=1e-10)
@@ -270,9 +270,11 @@ def test_reset_observation_and_info():
     st = env.observation_structure
     assert obs.dtype == np.float32 and obs.shape == (OBS_DIM,)
     np.testing.assert_array_equal(obs[st["qd"]], 0)
-    assert obs[st["elapsed"]][0] == 0 and obs[st["time_to_contact"]][0] == pytest.approx(env._tc, abs=1e-6)
-    np.testing.assert_allclose(obs[st["pc"]], env._pc, atol=1e-6)
-    np.testing.assert_allclose(obs[st["q_target"]], env._q_target, atol=1e-6)
+    assert obs[st["elapsed"]][0] == 0 and obs[st["time_to_contact"]][0] == pytest.approx(
+        env.predicted_contact[1], abs=1e-6
+    )
+    np.testing.assert_allclose(obs[st["pc"]], env.predicted_contact[0], atol=1e-6)
+    np.testing.assert_allclose(obs[st["q_target"]], env.q_target, atol=1e-6)
     np.testing.assert_array_equal(obs[st["hand_velocity"]], 0)
     assert info["violations"] == dict.fromkeys(
         ("v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration"), 0
@@ -282,9 +284,9 @@ def test_reset_observation_and_info():
     assert info["contact_error"] == pytest.approx(
         np.linalg.norm(env.data.site_xpos[env._site] - env.reach.contact_point)
     )
-    assert info["prediction_error"] == pytest.approx(np.linalg.norm(env._pc - env.reach.contact_point))
-    np.testing.assert_array_equal(info["predicted_contact_point"], env._pc)
-    assert info["predicted_contact_time"] == float(env._tc)
+    assert info["prediction_error"] == pytest.approx(np.linalg.norm(env.predicted_contact[0] - env.reach.contact_point))
+    np.testing.assert_array_equal(info["predicted_contact_point"], env.predicted_contact[0])
+    assert info["predicted_contact_time"] == env.predicted_contact[1]
     obs, *_ = env.step(np.zeros(7, np.float32))
     assert obs[st["elapsed"]][0] == pytest.approx(0.02, abs=1e-7)
 

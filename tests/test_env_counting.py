@@ -17,15 +17,50 @@ import mujoco
 import numpy as np
 import pytest
 
+from hfm_env.core import is_success, row_info
 from hfm_env.hand import Reach
-from hfm_env.hfm_v0 import PENALTY, REST_SPEED, SUCCESS_REWARD, HFMEnv, hand_model
+from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv, hand_model
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian, tip_velocity
 from hfm_env.model import SP_TOLERANCE, default_params
+from hfm_env.period import KINDS, reference, violations
+from hfm_env.spec import REST_SPEED
 
 PRM = default_params()
 P = np.polynomial.polynomial
 #: the env's slack on the joint range (rad)
 Q_SLACK = 1e-6
+#: the single env's one arm (a row of its core's arrays)
+ROW = np.array([0])
+
+
+def _safety(env: HFMEnv, qs, vs, tips, saturated, qds=None, qdds=None) -> tuple[dict[str, int], int]:
+    """The steps of hand-made per-step arrays (each (n, 3)) in violation, by kind, and of any kind, as the
+    env's core counts them (:func:`hfm_env.period.violations` with the core's range, SP level and limits);
+    no speeds given: zero (the arm at rest)."""
+    core = env.core
+    qds = np.zeros(qs.shape) if qds is None else qds
+    qdds = np.zeros(qs.shape) if qdds is None else qdds
+    counts, unsafe = violations(
+        qs[None],
+        vs[None],
+        tips[None],
+        saturated[None],
+        PRM.v_max_ee,
+        core.q_lo,
+        core.q_hi,
+        PRM.panel.normal,
+        core.sp_level,
+        qds[None],
+        qdds[None],
+        PRM.qd_max,
+        PRM.qdd_max,
+    )
+    return {k: int(v) for k, v in zip(KINDS, counts[0], strict=True)}, int(unsafe[0])
+
+
+def _set_state(env: HFMEnv, q, qd) -> None:
+    """Script the arm's state: the core's explicit state (``env.data`` is only its view)."""
+    env.core.state[0, 1:4], env.core.state[0, 4:7] = q, qd
 
 
 class Replay:
@@ -68,12 +103,12 @@ class Replay:
     def period(self, env: HFMEnv, action) -> dict:
         """Simulate the period that ``env.step(action)`` is about to run."""
         m, d = self.m, self.d
-        st = np.empty(mujoco.mj_stateSize(env.model, self.spec))
-        mujoco.mj_getState(env.model, env.data, st, self.spec)
+        st = env.core.state[0]  # the core's explicit state (mjSTATE_FULLPHYSICS)
+        assert st.shape == (mujoco.mj_stateSize(m, self.spec),)
         mujoco.mj_setState(m, d, st, self.spec)
         mujoco.mj_forward(m, d)
         c = HFMEnv.params_from_action(np.clip(np.asarray(action, float), -1, 1))
-        co, tf = self.quintic(d.qpos.copy(), d.qvel.copy(), env._q_target.copy(), c)
+        co, tf = self.quintic(d.qpos.copy(), d.qvel.copy(), env.q_target, c)
         mass = np.zeros((3, 3))
         mujoco.mj_fullM(m, d, mass)
         kp, kd = 900.0 * np.diag(mass), 60.0 * np.diag(mass)
@@ -178,8 +213,14 @@ def test_too_fast_counts_tip_speed_steps():
     env.reset(seed=0)
     totals, per_period = _drive(env, [0, 0, 1, 0, 0, 0, 1], 16)
     # the shoulder passes qd_max = 100 deg/s (1.745 rad/s) after 0.116 s at 15 rad/s^2: period 6 on
-    assert totals == {"v_ee": 29, "torque": 0, "joint_limit": 0, "prohibited": 0, "joint_speed": 101,
-                      "joint_acceleration": 0}
+    assert totals == {
+        "v_ee": 29,
+        "torque": 0,
+        "joint_limit": 0,
+        "prohibited": 0,
+        "joint_speed": 101,
+        "joint_acceleration": 0,
+    }
     assert [c["joint_speed"] for c in per_period[4:7]] == [0, 1, 10]
     assert [c["v_ee"] for c in per_period[12:]] == [0, 9, 10, 10]
 
@@ -192,8 +233,14 @@ def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
     # the feed-forward is the rigid body's (no push against the stop): the motors saturate only
     # as the PD term grows against it (was 19 torque steps while ff added the stop's force)
     # the stop brakes the shoulder far beyond qdd_max (joint_acceleration), after it ran past qd_max
-    assert totals == {"v_ee": 0, "torque": 12, "joint_limit": 15, "prohibited": 0, "joint_speed": 7,
-                      "joint_acceleration": 13}
+    assert totals == {
+        "v_ee": 0,
+        "torque": 12,
+        "joint_limit": 15,
+        "prohibited": 0,
+        "joint_speed": 7,
+        "joint_acceleration": 13,
+    }
     assert [c["joint_limit"] for c in per_period[5:]] == [0, 5, 10]
     assert [c["torque"] for c in per_period[5:]] == [0, 4, 8]
 
@@ -203,8 +250,14 @@ def test_too_strong_counts_saturated_steps_of_one_joint():
     env = HFMEnv(difficulty=0)
     env.reset(seed=0)
     totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
-    assert totals == {"v_ee": 0, "torque": 7, "joint_limit": 16, "prohibited": 0, "joint_speed": 7,
-                      "joint_acceleration": 12}
+    assert totals == {
+        "v_ee": 0,
+        "torque": 7,
+        "joint_limit": 16,
+        "prohibited": 0,
+        "joint_speed": 7,
+        "joint_acceleration": 12,
+    }
     assert per_period[10] == {
         "v_ee": 0,
         "torque": 4,
@@ -223,19 +276,25 @@ def test_into_sp_counts_prohibited_steps():
     env.reset(seed=0)
     panel = PRM.panel
     q = inverse_kinematics(panel.center - 0.01 * panel.normal, PRM)
-    env.data.qpos[:], env.data.qvel[:] = q, 0.0
-    mujoco.mj_forward(env.model, env.data)
+    _set_state(env, q, 0.0)
     c2 = np.linalg.pinv(jacobian(q, PRM)) @ (2.0 * panel.normal) / 2.0
     action = np.zeros(7)
     action[0:6:2], action[6] = c2 / 7.5, 1.0
     totals, per_period = _drive(env, action, 8)
-    assert totals == {"v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 27, "joint_speed": 0,
-                      "joint_acceleration": 0}
+    assert totals == {
+        "v_ee": 0,
+        "torque": 0,
+        "joint_limit": 0,
+        "prohibited": 27,
+        "joint_speed": 0,
+        "joint_acceleration": 0,
+    }
     assert [c["prohibited"] for c in per_period[4:]] == [0, 7, 10, 10]
 
 
 def test_safety_counts_each_kind_at_its_threshold():
-    """``_safety`` on hand-made steps: strict thresholds, a step counts once whatever the joints."""
+    """The core's counting (``period.violations``) on hand-made steps: strict thresholds, a step counts once
+    whatever the joints."""
     env = HFMEnv()
     v, tau = PRM.v_max_ee, PRM.tau_max
     q_in = (PRM.q_min + PRM.q_max) / 2
@@ -265,11 +324,17 @@ def test_safety_counts_each_kind_at_its_threshold():
     qdds[0, 2] = PRM.qdd_max[2]  # on the limit
     qdds[3, 1] = -PRM.qdd_max[1] * (1 + 1e-9)
     qdds[4] = PRM.qdd_max * 2
-    counts = env._safety(qs, vs, tips, sat, qds, qdds)
-    assert counts == {"v_ee": 2, "torque": 3, "joint_limit": 2, "prohibited": 2, "joint_speed": 2,
-                      "joint_acceleration": 2}
-    assert env._unsafe_steps == 5  # steps 1-5 (step 0 is on every limit)
-    counts = env._safety(qs, vs, tips, sat)  # no speeds given: at rest
+    counts, unsafe = _safety(env, qs, vs, tips, sat, qds, qdds)
+    assert counts == {
+        "v_ee": 2,
+        "torque": 3,
+        "joint_limit": 2,
+        "prohibited": 2,
+        "joint_speed": 2,
+        "joint_acceleration": 2,
+    }
+    assert unsafe == 5  # steps 1-5 (step 0 is on every limit)
+    counts, _ = _safety(env, qs, vs, tips, sat)  # no speeds given: at rest
     assert counts["joint_speed"] == counts["joint_acceleration"] == 0
     assert np.array_equal(PRM.panel.in_prohibited(tips), [False, False, True, False, True, False])
     assert tau[0] == 180.0
@@ -283,11 +348,11 @@ def _hold_episode(offset: float, duration: float, t_s: float = 0.1, tolerance: f
     env.reset(seed=3)
     tip = env.data.site_xpos[env._site].copy()
     panel = PRM.panel
-    env.reach = Reach(start=tip + 0.3 * panel.normal, target=tip + offset * panel.u_axis, duration=duration)
+    env.core.set_reach(0, Reach(start=tip + 0.3 * panel.normal, target=tip + offset * panel.u_axis, duration=duration))
     q_hold = env.data.qpos.copy()
     rewards, infos, terminated = [], [], False
     while not terminated:
-        env._q_target = q_hold.copy()
+        env.core.q_target[0] = q_hold
         _, reward, terminated, truncated, info = env.step(np.array([0, 0, 0, 0, 0, 0, 1], np.float32))
         assert not truncated
         rewards.append(reward)
@@ -330,59 +395,86 @@ def test_arrival_margin_boundary():
     assert infos[-1]["arrived"] and not infos[-1]["is_success"]
 
 
+def _success(env: HFMEnv, arrived_at: float) -> bool:
+    """The core's success criterion (:func:`hfm_env.core.is_success`) of the arm's state now: its button's
+    speed as the core measures it (FK of the state) and the true contact time of its reach."""
+    core = env.core
+    speed = np.linalg.norm(tip_velocity(core.state[:1, 1:4], core.state[:1, 4:7], PRM), axis=1)
+    ok = is_success(np.array([arrived_at]), core.contact_time[:1], speed, env.t_s)
+    assert ok.shape == (1,) and ok.dtype == bool
+    return bool(ok[0])
+
+
 def test_success_needs_the_button_at_rest():
-    """``_success`` directly: within tolerance and early, with the tip at 0.049 / 0.051 m/s."""
+    """The success criterion directly: within tolerance and early, with the tip at 0.049 / 0.051 m/s."""
     env = HFMEnv(difficulty=0)
     env.reset(seed=3)
     tip = env.data.site_xpos[env._site].copy()
-    env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip.copy(), duration=0.5)
-    env.t = 0.5
-    env._arrived_at = 0.3
-    direction = np.linalg.pinv(jacobian(env.data.qpos, PRM)) @ PRM.panel.u_axis
+    env.core.set_reach(0, Reach(start=tip + 0.3 * PRM.panel.normal, target=tip.copy(), duration=0.5))
+    env.core.t[0] = 0.5
+    assert env.core.contact_time[0] == 0.5
+    q = env.core.state[0, 1:4].copy()
+    direction = np.linalg.pinv(jacobian(q, PRM)) @ PRM.panel.u_axis
     outcomes = []
     for speed in (0.0, 0.049, 0.051, 0.2):
-        env.data.qvel[:] = direction * speed
+        _set_state(env, q, direction * speed)
+        # the speed the core measures is MuJoCo's velocity sensor's
+        mujoco.mj_setState(env.model, env.data, env.core.state[0], env.core.state_spec)
         mujoco.mj_forward(env.model, env.data)
-        assert env._tip_speed() == pytest.approx(speed, abs=1e-9)
-        outcomes.append(env._success())
+        adr = env.model.sensor("button_linvel").adr[0]
+        assert np.linalg.norm(env.data.sensordata[adr : adr + 3]) == pytest.approx(speed, abs=1e-9)
+        assert np.linalg.norm(tip_velocity(q, direction * speed, PRM)) == pytest.approx(speed, abs=1e-9)
+        outcomes.append(_success(env, 0.3))
     assert outcomes == [True, True, False, False]
-    env.data.qvel[:] = 0.0
-    mujoco.mj_forward(env.model, env.data)
-    env._arrived_at = None
-    assert env._success() is False
-    env._arrived_at = 0.5 - 0.1 + 0.5e-9  # margin short of t_s by less than the 1e-9 slack
-    assert env._success() is True
-    env._arrived_at = 0.5 - 0.1 + 2e-9
-    assert env._success() is False
+    _set_state(env, q, 0.0)
+    assert _success(env, np.nan) is False  # not arrived
+    assert _success(env, 0.5 - 0.1 + 0.5e-9) is True  # margin short of t_s by less than the 1e-9 slack
+    assert _success(env, 0.5 - 0.1 + 2e-9) is False
+
+
+def _hold_step(env: HFMEnv, q_hold: np.ndarray) -> dict:
+    """One period of the arm held at ``q_hold`` (the plan's target); its info."""
+    env.core.q_target[0] = q_hold
+    *_, terminated, truncated, info = env.step(np.array([0, 0, 0, 0, 0, 0, 1], np.float32))
+    assert not (terminated or truncated)
+    return info
 
 
 def test_arrival_is_tracked_and_forgotten():
+    """Through the core's step: the button within the tolerance of the contact point after a period
+    (0.0099 m, 0 m), outside (0.0101 m), within again; ``arrived_at`` keeps the first entry, forgets it
+    outside (nan)."""
     env = HFMEnv(difficulty=0, success_tolerance=0.01)
     env.reset(seed=3)
-    tip = env.data.site_xpos[env._site].copy()
+    q_hold = env.core.state[0, 1:4].copy()
     u = PRM.panel.u_axis
-    outcomes = []
-    for t, offset in ((0.1, 0.0099), (0.2, 0.0), (0.3, 0.0101), (0.4, 0.0)):
-        env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip + offset * u, duration=1.0)
-        env.t = t
-        env._track_arrival()
-        outcomes.append(env._arrived_at)
-    assert outcomes == [0.1, 0.1, None, 0.4]
+    outcomes, times = [], []
+    for offset in (0.0099, 0.0, 0.0101, 0.0):
+        tip = env.core.tip[0].copy()  # the arm holds still: its button stays here to well under 1e-4 m
+        env.core.set_reach(0, Reach(start=tip + 0.3 * PRM.panel.normal, target=tip + offset * u, duration=1.0))
+        info = _hold_step(env, q_hold)
+        assert info["contact_error"] == pytest.approx(offset, abs=1e-5)
+        times.append(env.t)
+        outcomes.append(env.core.arrived_at[0])
+        assert info["arrived"] == (not np.isnan(outcomes[-1]))
+    assert outcomes[0] == times[0] and outcomes[1] == times[0]
+    assert np.isnan(outcomes[2])
+    assert outcomes[3] == times[3]
 
 
 def test_success_thresholds_are_inclusive():
     """Exactly at the rest speed, and exactly t_s - 1e-9 before contact: still a success."""
     env = HFMEnv(difficulty=0)
     env.reset(seed=3)
-    tip = env.data.site_xpos[env._site].copy()
-    env.reach = Reach(start=tip + 0.3 * PRM.panel.normal, target=tip.copy(), duration=0.5)
-    adr = env._vel_adr
-    env._arrived_at = 0.3
-    env.data.sensordata[adr : adr + 3] = [REST_SPEED, 0.0, 0.0]
-    assert env._tip_speed() == REST_SPEED and env._success() is True
-    env.data.sensordata[adr : adr + 3] = [np.nextafter(REST_SPEED, 1.0), 0.0, 0.0]
-    assert env._success() is False
-    env.data.sensordata[adr : adr + 3] = 0.0
+    contact, t_s = np.array([0.5]), env.t_s
+
+    def success(arrived_at: float, speed: float) -> bool:
+        ok = is_success(np.array([arrived_at]), contact, np.array([speed]), t_s)
+        assert ok.dtype == bool
+        return bool(ok[0])
+
+    assert success(0.3, REST_SPEED) is True
+    assert success(0.3, np.nextafter(REST_SPEED, 1.0)) is False
     target = env.t_s - 1e-9
     arrived = 0.5 - target
     for _ in range(64):  # the float whose margin is exactly t_s - 1e-9
@@ -390,8 +482,7 @@ def test_success_thresholds_are_inclusive():
             break
         arrived = np.nextafter(arrived, -np.inf if 0.5 - arrived < target else np.inf)
     assert 0.5 - arrived == target
-    env._arrived_at = float(arrived)
-    assert env._success() is True
+    assert success(float(arrived), 0.0) is True
 
 
 # ------------------------------------------------------------------ boundaries and action handling
@@ -402,43 +493,72 @@ def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
     qs = np.tile(inverse_kinematics(PRM.panel.center - 0.05 * PRM.panel.normal, PRM), (n, 1))
     vs, sat = np.zeros((n, 3)), np.zeros((n, 3), bool)
     tips = np.tile(PRM.panel.center - 0.05 * PRM.panel.normal, (n, 1))
-    qs[0, 0] = env._q_lo[0]  # exactly on the slackened limits: allowed
-    qs[1, 1] = env._q_hi[1]
+    qs[0, 0] = env.core.q_lo[0]  # exactly on the slackened limits: allowed
+    qs[1, 1] = env.core.q_hi[1]
     tips[2] = PRM.panel.center + 0.01 * PRM.panel.normal
-    level = env._sp_level
-    env._sp_level = float(tips[2] @ PRM.panel.normal)  # exactly on the SP level: allowed
-    assert env._safety(qs, vs, tips, sat) == {
-        "v_ee": 0, "torque": 0, "joint_limit": 0, "prohibited": 0, "joint_speed": 0, "joint_acceleration": 0
+    level = env.core.sp_level
+    env.core.sp_level = float(tips[2] @ PRM.panel.normal)  # exactly on the SP level: allowed
+    counts, unsafe = _safety(env, qs, vs, tips, sat)
+    assert counts == {
+        "v_ee": 0,
+        "torque": 0,
+        "joint_limit": 0,
+        "prohibited": 0,
+        "joint_speed": 0,
+        "joint_acceleration": 0,
     }
-    assert env._unsafe_steps == 0
-    env._sp_level = level  # the real SP level again
+    assert unsafe == 0
+    env.core.sp_level = level  # the real SP level again
     qs[3, 2] = PRM.q_max[2] + 0.01  # step 3: joint limit, SP and saturation at once
     tips[3] = PRM.panel.center + 0.01 * PRM.panel.normal
     sat[3, 0] = True
     vs[4] = [0.0, 0.0, 2 * PRM.v_max_ee]  # step 4: tip speed only
-    counts = env._safety(qs, vs, tips, sat)
-    assert counts == {"v_ee": 1, "torque": 1, "joint_limit": 1, "prohibited": 2, "joint_speed": 0,
-                      "joint_acceleration": 0}  # tips[2] is in SP now
-    assert env._unsafe_steps == 3  # steps 2, 3, 4: the triple breach of step 3 counts once
+    counts, unsafe = _safety(env, qs, vs, tips, sat)
+    assert counts == {
+        "v_ee": 1,
+        "torque": 1,
+        "joint_limit": 1,
+        "prohibited": 2,
+        "joint_speed": 0,
+        "joint_acceleration": 0,
+    }  # tips[2] is in SP now
+    assert unsafe == 3  # steps 2, 3, 4: the triple breach of step 3 counts once
 
 
 def test_info_reports_the_period_unsafe_steps():
     env = HFMEnv(difficulty=0)
-    env.reset(seed=3)
-    info = env._info({}, None)
+    _, info = env.reset(seed=3)
     assert info["unsafe_steps"] == 0
-    env._unsafe_steps = 7
-    counts = {"v_ee": 7, "torque": 7, "joint_limit": 0, "prohibited": 0, "joint_speed": 0, "joint_acceleration": 0}
-    assert env._info({}, counts)["unsafe_steps"] == 7
+    counts = np.array([[7, 7, 0, 0, 0, 0]])  # KINDS: v_ee, torque, ...
+    values = env.core._values(ROW, counts, np.array([7]), np.zeros(1, bool))
+    info = row_info(values, 0)
+    assert info["unsafe_steps"] == 7 and type(info["unsafe_steps"]) is int
+    assert info["violations"] == {
+        "v_ee": 7,
+        "torque": 7,
+        "joint_limit": 0,
+        "prohibited": 0,
+        "joint_speed": 0,
+        "joint_acceleration": 0,
+    }
 
 
 def test_arrival_at_exactly_the_tolerance_counts():
+    """Through the core's step: a tolerance exactly the button's distance after the period counts as arrived."""
+    probe = HFMEnv(difficulty=0)  # the same episode, to measure the distance the period ends at
+    probe.reset(seed=3)
+    _hold_step(probe, probe.core.state[0, 1:4].copy())
+    distance = float(np.linalg.norm(probe.core.tip[0] - probe.core.contact_point[0]))
     env = HFMEnv(difficulty=0)
     env.reset(seed=3)
-    env.tolerance = math.dist(env.data.site_xpos[env._site], env.reach.contact_point)
-    env._arrived_at = None
-    env._track_arrival()
-    assert env._arrived_at == env.t
+    env.core.tolerance = distance
+    info = _hold_step(env, env.core.state[0, 1:4].copy())
+    assert np.linalg.norm(env.core.tip[0] - env.core.contact_point[0]) == distance
+    assert env.core.arrived_at[0] == env.t and info["arrived"]
+    env.core.tolerance = np.nextafter(distance, 0.0)  # a tolerance just short of the distance: not arrived
+    env.reset(seed=3)
+    info = _hold_step(env, env.core.state[0, 1:4].copy())
+    assert np.isnan(env.core.arrived_at[0]) and not info["arrived"]
 
 
 def test_step_before_reset_is_refused():
@@ -480,10 +600,9 @@ def test_reference_holds_the_end_state_from_tf_on():
     env.reset(seed=3)
     rng = np.random.default_rng(8)
     coeffs = rng.normal(0.0, 1.0, (6, 3))
-    s = env._s
+    s = env.core.grid.s
     for tf in (s[5], 0.5 * (s[-2] + s[-1])):  # on a simulation instant; inside the last step
-        env._plan = (coeffs, tf)
-        q, qd, qdd = env._reference()
+        q, qd, qdd = (x[0] for x in reference(env.core.grid, coeffs[None], np.array([tf])))
         t = np.minimum(s, tf)
         want_q = np.stack([P.polyval(t, coeffs[:, j]) for j in range(3)], axis=1)
         want_qd = np.stack([P.polyval(t, P.polyder(coeffs[:, j])) for j in range(3)], axis=1)
@@ -514,10 +633,10 @@ def test_observed_hand_velocity_is_the_finite_difference_of_the_observed_positio
     prev = obs[st["hand"]].astype(float)
     for _ in range(3):
         obs, *_ = env.step(np.zeros(7))
-        want = (env._hand_obs - prev) / env.period
+        want = (env.core.hand_obs[0] - prev) / env.period
         np.testing.assert_allclose(obs[st["hand_velocity"]], want, rtol=1e-6, atol=1e-4)
         assert np.linalg.norm(want) > 0.01  # the hand is moving: a zero would not pass
-        prev = env._hand_obs.copy()
+        prev = env.core.hand_obs[0].copy()
 
 
 def test_reward_is_the_sum_of_its_terms_plus_the_contact_bonus():
@@ -557,10 +676,9 @@ def test_the_arm_follows_a_hard_braking_plan():
     env = HFMEnv()
     env.reset(seed=3)
     q0, qd0 = np.array([0.08, 0.05, -1.54]), np.array([-0.76, 0.31, 1.35])
-    env.data.qpos[:], env.data.qvel[:] = q0, qd0
-    mujoco.mj_forward(env.model, env.data)
-    env._q_target = q0 + np.array([-0.05, 0.03, 0.1])
-    pb = Problem.make(q0, env._q_target, qd0=qd0, beta=0.5, t_max=0.2)
+    _set_state(env, q0, qd0)
+    env.core.q_target[0] = q0 + np.array([-0.05, 0.03, 0.1])
+    pb = Problem.make(q0, env.q_target, qd0=qd0, beta=0.5, t_max=0.2)
     res = OptimalPlanner(config=PlannerConfig(tf_min=0.1)).solve(pb)
     assert res.feasible and HFMEnv.representable(res.params)  # the action carries it unclipped
     qdd = res.trajectory.evaluate(np.linspace(0.0, res.tf, 201), 2)

@@ -41,11 +41,17 @@ FAST = np.array([0, 0, 1, 0, 0, 0, 1], np.float32)
 INTO_STOP = np.array([0, 0, -1, 0, 0, 0, 1], np.float32)
 
 
-def _sim_speeds_and_accelerations(u: HFMEnv) -> tuple[np.ndarray, np.ndarray]:
+def _sim_speeds_and_accelerations(u: HFMEnv, qvel0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The last period's simulated joint speeds at each step's start and accelerations over each step,
-    read from MuJoCo's raw state buffers (qvel in columns 4-6 of ``mjSTATE_FULLPHYSICS``)."""
-    qvel = np.vstack([u._state0[0, 4:7], u._states[0, :, 4:7]])
+    read from MuJoCo's raw state buffers (the core's rollout states: qvel in columns 4-6 of
+    ``mjSTATE_FULLPHYSICS``); ``qvel0``: the joint speeds at the period's start (rad/s)."""
+    qvel = np.vstack([qvel0, u.core._states[0, :, 4:7]])
     return qvel[:-1], np.diff(qvel, axis=0) / u.model.opt.timestep
+
+
+def _qvel(u: HFMEnv) -> np.ndarray:
+    """The arm's joint speeds now (rad/s): the core's explicit state."""
+    return u.core.state[0, 4:7].copy()
 
 
 def _executed(u: HFMEnv, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> tuple[PolynomialTrajectory, np.ndarray]:
@@ -64,8 +70,9 @@ def test_a_scripted_speed_overrun_is_counted_in_info_unsafe_steps_and_reward():
     seen_over = False
     for _ in range(12):
         start_over = bool(np.any(np.abs(env.data.qvel) > PRM.qd_max))
+        qvel0 = _qvel(env)
         obs, _, _, _, info = env.step(FAST)
-        qd, qdd = _sim_speeds_and_accelerations(env)
+        qd, qdd = _sim_speeds_and_accelerations(env, qvel0)
         want_speed = int(np.any(np.abs(qd) > PRM.qd_max, axis=1).sum())
         want_acc = int(np.any(np.abs(qdd) > PRM.qdd_max, axis=1).sum())
         v = info["violations"]
@@ -84,8 +91,9 @@ def test_a_joint_stop_counts_the_acceleration_it_causes():
     env.reset(seed=0)
     total = dict.fromkeys(KINDS, 0)
     for _ in range(8):
+        qvel0 = _qvel(env)
         _, _, _, _, info = env.step(INTO_STOP)
-        _, qdd = _sim_speeds_and_accelerations(env)
+        _, qdd = _sim_speeds_and_accelerations(env, qvel0)
         assert info["violations"]["joint_acceleration"] == int(np.any(np.abs(qdd) > PRM.qdd_max, axis=1).sum())
         for k, n in info["violations"].items():
             total[k] += n
@@ -242,7 +250,9 @@ def _overrunning_state(env: HFMEnv, seed: int, over: float = 0.003) -> np.ndarra
             if v < PRM.v_max_ee and (best is None or v < best[0]):
                 best = (v, qd)
     assert best is not None
-    env.data.qvel[:] = best[1]
+    env.core.state[0, 4:7] = best[1]  # the core's explicit state; then its view ``data`` (the shield reads it)
+    mujoco.mj_setState(env.model, env.data, env.core.state[0], env.core.state_spec)
+    env.data.mocap_pos[env.core.mocap] = env.core.hand_position(0)
     mujoco.mj_forward(env.model, env.data)
     return best[1]
 
@@ -320,6 +330,7 @@ def _check_episode(env, pol, seed: int) -> dict[str, int]:
     done, total, overruns = False, dict.fromkeys(KINDS, 0), 0
     while not done:
         q0, qd0 = u.data.qpos.copy(), u.data.qvel.copy()
+        qvel0 = _qvel(u)
         before = dict(pol.paths)
         action, _ = pol.predict(obs)
         path = next(k for k, v in pol.paths.items() if v != before.get(k, 0))
@@ -333,7 +344,7 @@ def _check_episode(env, pol, seed: int) -> dict[str, int]:
             assert ver.violations["qdd"] <= 1e-6 * PRM.qdd_max.max(), (seed, u.t, path, ver.violations)
             assert _falls_back_at_once(traj, qd0), (seed, u.t, path)
         overruns += int(np.any(np.abs(qd0) > PRM.qd_max))
-        qd, qdd = _sim_speeds_and_accelerations(u)
+        qd, qdd = _sim_speeds_and_accelerations(u, qvel0)
         assert info["violations"]["joint_speed"] == int(np.any(np.abs(qd) > PRM.qd_max, axis=1).sum())
         assert info["violations"]["joint_acceleration"] == int(np.any(np.abs(qdd) > PRM.qdd_max, axis=1).sum())
         for k, n in info["violations"].items():

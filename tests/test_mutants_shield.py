@@ -201,7 +201,7 @@ def test_the_agents_own_end_is_kept_without_agent_end():
     u = shield.env.unwrapped
     q0 = u.data.qpos[:3].copy()
     hold = u.to_action(np.r_[np.zeros(6), 1.0], end=q0)
-    assert np.abs(u.to_end(hold) - u._q_target).max() > 0.1  # not the paper's end
+    assert np.abs(u.to_end(hold) - u.q_target).max() > 0.1  # not the paper's end
     executed, kind = shield.shielded(hold)
     assert kind is None
     np.testing.assert_array_equal(executed, hold)

@@ -194,12 +194,11 @@ def test_a_step_beside_an_autoreset_keeps_each_sub_envs_own_info_and_dtypes():
 
 def test_the_defaults_and_what_is_not_an_argument():
     vec = HFMVectorEnv()
-    assert vec.num_envs == 1 and len(vec.envs) == 1
-    assert len(HFMVectorEnv(num_envs=3).envs) == 3
+    assert vec.num_envs == 1 and vec.core.num == 1
+    assert HFMVectorEnv(num_envs=3).core.num == 3
     assert vec.metadata["render_fps"] == gym.make("hfm_env/HFM-v0").unwrapped.metadata["render_fps"]
-    message = r"^shared_model is not an argument of the vector env \(its sub-envs share their own\)$"
-    with pytest.raises(ValueError, match=message):
-        HFMVectorEnv(num_envs=2, shared_model=vec.envs[0].model)
+    with pytest.raises(TypeError, match="shared_model"):
+        HFMVectorEnv(num_envs=2, shared_model=None)
 
 
 def test_bad_seeds_and_options_are_named_before_any_sub_env_resets():

@@ -69,8 +69,19 @@ def test_violations_count_like_a_loop():
     qdds = rng.normal(0, 10, (n, steps, 3))
     level = P.sp_level(PRM)
     counts, unsafe = P.violations(
-        qs, vs, tips, sat, PRM.v_max_ee, PRM.q_min, PRM.q_max, PRM.panel.normal, level,
-        qds, qdds, PRM.qd_max, PRM.qdd_max,
+        qs,
+        vs,
+        tips,
+        sat,
+        PRM.v_max_ee,
+        PRM.q_min,
+        PRM.q_max,
+        PRM.panel.normal,
+        level,
+        qds,
+        qdds,
+        PRM.qd_max,
+        PRM.qdd_max,
     )
     for i in range(n):
         rows = []

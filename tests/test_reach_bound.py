@@ -28,17 +28,19 @@ def _policy_episode(difficulty: int, seed: int) -> dict:
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
     u = env.unwrapped
     peak = {"v": 0.0, "a": 0.0}
-    finish = u._finish_period
+    core = u.core
+    step = core.step
 
-    def watched(ctrl):  # the joint speeds of every simulation step of the period
-        out = finish(ctrl)
-        vs = np.asarray(out[1])
-        peak["v"] = max(peak["v"], float(np.max(np.abs(vs) / u.params.qd_max)))
-        acc = np.diff(vs, axis=0) / u.model.opt.timestep
+    def watched(rows, actions):  # the joint speeds of every simulation step of the period
+        qd0 = core.state[0, 4:7].copy()
+        out = step(rows, actions)
+        qvel = np.vstack([qd0, core._states[0, :, 4:7]])  # the rollout's states after each step (qvel: 4-6)
+        peak["v"] = max(peak["v"], float(np.max(np.abs(qvel[:-1]) / u.params.qd_max)))
+        acc = np.diff(qvel, axis=0) / u.model.opt.timestep
         peak["a"] = max(peak["a"], float(np.max(np.abs(acc) / u.params.qdd_max)))
         return out
 
-    u._finish_period = watched
+    core.step = watched
     policy = ReferencePolicy(env)
     obs, _ = env.reset(seed=seed)
     policy.reset()

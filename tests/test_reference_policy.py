@@ -75,12 +75,29 @@ def test_seed_200014_stays_out_of_sp(check_stage_paths):
 
 def test_env_and_planner_share_one_definition_of_sp():
     from hfm_env.model import SP_TOLERANCE
+    from hfm_env.period import KINDS, violations
     from planners.verify import SP_TOL
 
     env = gym.make("hfm_env/HFM-v0").unwrapped
     panel = env.params.panel
     inside = panel.center + 0.999 * SP_TOLERANCE * panel.normal
     outside = panel.center + 1.001 * SP_TOLERANCE * panel.normal
-    counts = env._safety(np.zeros((2, 3)), np.zeros((2, 3)), np.stack([inside, outside]), np.zeros((2, 3), bool))
-    assert counts["prohibited"] == 1 and SP_TOL == SP_TOLERANCE
+    prm, z = env.params, np.zeros((1, 2, 3))
+    tips = np.stack([inside, outside])[None]
+    counts, _ = violations(  # the env's counting, with its core's range and SP level
+        z,
+        z,
+        tips,
+        z.astype(bool),
+        prm.v_max_ee,
+        env.core.q_lo,
+        env.core.q_hi,
+        panel.normal,
+        env.core.sp_level,
+        z,
+        z,
+        prm.qd_max,
+        prm.qdd_max,
+    )
+    assert dict(zip(KINDS, counts[0], strict=True))["prohibited"] == 1 and SP_TOL == SP_TOLERANCE
     assert not panel.in_prohibited(inside) and panel.in_prohibited(outside)

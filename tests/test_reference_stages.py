@@ -21,6 +21,7 @@ import hfm_env  # noqa: F401  (registers the env)
 import planners.reference as reference
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from hfm_env.model import default_params
+from hfm_env.period import reference as period_reference
 from planners.optimal import OptimalPlanner, PlanResult, Status
 from planners.reference import Pending, Answer, Phase, ReferencePolicy
 
@@ -411,7 +412,9 @@ def test_within_action_clips_a_verified_plan(monkeypatch, tilted):
     j = int(np.argmax(np.abs(res.params[1:6:2])))
     sign = np.sign(res.params[1 + 2 * j])
     assert sign == (-1.0 if tilted else 1.0)
-    monkeypatch.setattr(reference, "C3_MAX", float(abs(res.params[1 + 2 * j])))
+    half = policy.env.action_map.half.copy()  # the action's c3 bound made that plan's
+    half[1 + 2 * j] = float(abs(res.params[1 + 2 * j]))
+    monkeypatch.setattr(policy.env.action_map, "half", half)
     bad = res.params.copy()
     bad[1 + 2 * j] = sign * 150.0
     for count in (1, 2):
@@ -882,14 +885,16 @@ def test_free_end_action_maps_and_ends_the_motion_there():
         np.testing.assert_allclose(u.to_params(a), params, atol=1e-5)
         q0, qd0 = u.data.qpos[:3].copy(), u.data.qvel[:3].copy()
         to_end = u.family.trajectory(u.family.from_params(u.to_params(a)), q0, qd0, u.to_end(a))
-        to_target = u.family.trajectory(u.family.from_params(u.to_params(a)), q0, qd0, u._q_target)
-        u._start_plan(u._action_params(a), u._q_end)  # what step does first
-        q_ref = u._reference()[0]  # the period's commanded angles: the motion to ``end``, not to IK(pc)
-        np.testing.assert_allclose(q_ref, to_end.evaluate(u._s), atol=1e-12)
+        to_target = u.family.trajectory(u.family.from_params(u.to_params(a)), q0, qd0, u.q_target)
+        c = u.to_params(a)  # what step does first: the first piece of the motion to the action's end
+        first = u.family.first_piece(c[None], q0[None], qd0[None], u.to_end(a)[None])
+        q_ref = period_reference(u.core.grid, first, c[None, -1])[0][0]  # the motion to ``end``, not to IK(pc)
+        s = u.core.grid.s
+        np.testing.assert_allclose(q_ref, to_end.evaluate(s), atol=1e-12)
         if family == "quintic":  # (a spline's end moves only its last pieces: the first one is the same)
-            assert np.abs(q_ref - to_target.evaluate(u._s)).max() > 1e-9
+            assert np.abs(q_ref - to_target.evaluate(s)).max() > 1e-9
         u.step(a)
-        np.testing.assert_allclose(u.to_end(u.to_action(params)), u._q_target, atol=1e-6)  # default: IK(pc)
+        np.testing.assert_allclose(u.to_end(u.to_action(params)), u.q_target, atol=1e-6)  # default: IK(pc)
     with pytest.raises(ValueError, match="end must be one of"):
         gym.make("hfm_env/HFM-v0", end="free")
 

@@ -290,7 +290,7 @@ def test_make_shows_the_agent_the_papers_action():
     u = env.unwrapped
     action = np.zeros(7, np.float32)
     action[6] = 0.2
-    target = u._q_target.copy()  # IK(pc) of this period
+    target = u.q_target  # IK(pc) of this period (a copy)
     env.step(action)
     np.testing.assert_allclose(u.to_end(env.last_executed), target, atol=1e-5)  # the motion ended there
     with pytest.raises(ValueError, match="agent_end 'target' needs an env with end='action'"):

@@ -8,6 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hfm_env  # noqa: F401
+from hfm_env.period import reference as period_reference
 from hfm_env.trajectory import QUINTIC, QuinticSpline
 
 
@@ -49,14 +50,17 @@ def test_action_and_parameters_map_both_ways(spline_env, params):
 def test_the_commanded_motion_is_the_splines_first_piece(spline_env):
     u = spline_env.unwrapped
     spline_env.reset(seed=3)
-    c = u.to_params(np.random.default_rng(1).uniform(-0.3, 0.3, 16))
-    q0, qd0, qc = u.data.qpos.copy(), u.data.qvel.copy(), u._q_target.copy()
-    u._start_plan(c)
-    q_ref, qd_ref, qdd_ref = u._reference()
+    a = np.random.default_rng(1).uniform(-0.3, 0.3, 16)
+    c = u.to_params(a)
+    q0, qd0, qc = u.data.qpos.copy(), u.data.qvel.copy(), u.q_target
+    coeffs, tf = u.core._motions(np.array([0]), a[None])  # the motion a step commands (in range: not clipped)
+    np.testing.assert_array_equal(tf, c[None, -1])
+    q_ref, qd_ref, qdd_ref = (x[0] for x in period_reference(u.core.grid, coeffs, tf))
     traj = u.family.trajectory(u.family.from_params(c), q0, qd0, qc)
-    np.testing.assert_allclose(q_ref, traj.evaluate(u._s), atol=1e-12)
-    np.testing.assert_allclose(qd_ref, traj.evaluate(u._s, 1), atol=1e-10)
-    np.testing.assert_allclose(qdd_ref, traj.evaluate(u._s, 2), atol=1e-8)
+    s = u.core.grid.s
+    np.testing.assert_allclose(q_ref, traj.evaluate(s), atol=1e-12)
+    np.testing.assert_allclose(qd_ref, traj.evaluate(s, 1), atol=1e-10)
+    np.testing.assert_allclose(qdd_ref, traj.evaluate(s, 2), atol=1e-8)
 
 
 def test_the_remaining_spline_follows_the_motion():

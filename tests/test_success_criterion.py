@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
-import hfm_env.hfm_v0 as hfm_v0
-import hfm_env.vector as vector
+import hfm_env.core as core
 from episodes import reference_episode
 
 SEED = 600_020
@@ -29,7 +28,9 @@ def episode():
     env, actions, terminated, info = reference_episode(SEED, **KW)
     u = env.unwrapped
     assert terminated and info["is_success"], "the reference policy should succeed at difficulty 0"
-    speed = float(np.linalg.norm(u.data.sensordata[u._vel_adr : u._vel_adr + 3]))
+    adr = u.model.sensor("button_linvel").adr[0]  # MuJoCo's velocity sensor (``data`` is the core's synced view)
+    speed = float(np.linalg.norm(u.data.sensordata[adr : adr + 3]))
+    assert speed == pytest.approx(float(np.linalg.norm(u.core.tip_v[0])), abs=1e-12)  # the speed success reads
     return actions, info["arrival_margin"], speed, info["contact_error"]
 
 
@@ -71,9 +72,9 @@ def test_the_tolerance_counts(episode, run):
 @pytest.mark.parametrize("run", [_single, _vector], ids=["single", "vector"])
 def test_the_rest_speed_counts(episode, run, monkeypatch):
     actions, _, speed, _ = episode
-    assert speed < hfm_v0.REST_SPEED  # the episode came to rest
+    assert speed < core.REST_SPEED  # the episode came to rest
     assert run(actions)
     # a rest speed just below the button's speed at contact: the same contact is 'moving'
-    monkeypatch.setattr(hfm_v0, "REST_SPEED", speed * 0.5)
-    monkeypatch.setattr(vector, "REST_SPEED", speed * 0.5)
+    # (one criterion for the single and the vector env: ``hfm_env.core.is_success``)
+    monkeypatch.setattr(core, "REST_SPEED", speed * 0.5)
     assert not run(actions)

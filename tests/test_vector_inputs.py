@@ -28,8 +28,9 @@ def _vec(num_envs=N, **kw):
 def _snapshot(vec) -> list[np.ndarray]:
     """Everything a reset changes: the arrays of the vector env and each sub-env's random stream."""
     u = vec.unwrapped
-    arrays = [u._state, u._t, u._p2, u._steps, u._hand_obs, u._contact_point, u._ready, u._autoreset]
-    streams = [np.array(e.np_random.bit_generator.state["state"]["state"], dtype=object) for e in u.envs]
+    c = u.core
+    arrays = [c.state, c.t, c.p2, u._steps, c.hand_obs, c.contact_point, u._ready, u._autoreset]
+    streams = [np.array(None if r is None else r.bit_generator.state["state"]["state"], dtype=object) for r in c.rngs]
     return [a.copy() for a in arrays] + streams
 
 
@@ -196,7 +197,6 @@ def test_num_envs_accepts_numpy_integers(num_envs):
             r"render_mode must be one of \['rgb_array'\] or None; got 'human'",
         ),
         ({"num_envs": 2, "render_mode": "rgb"}, r"render_mode must be one of \['rgb_array'\] or None; got 'rgb'"),
-        ({"num_envs": 2, "shared_model": None}, r"shared_model is not an argument of the vector env"),
     ],
 )
 def test_bad_constructor_arguments_raise_value_error_naming_value_and_range(kwargs, message):
@@ -243,16 +243,16 @@ def test_a_pickled_or_deep_copied_vector_env_runs_the_same_episodes(clone):
     other = clone(vec)
     u, w = vec.unwrapped, other.unwrapped
     assert isinstance(w, HFMVectorEnv) and w is not u
-    assert (w.num_envs, w.max_episode_steps, w.envs[0].difficulty, w.envs[0].trajectory) == (N, 7, 2, "spline")
+    assert (w.num_envs, w.max_episode_steps, w.core.difficulty, w.core.family.name) == (N, 7, 2, "spline4")
     assert w.spec == u.spec and w.spec.id == "hfm_env/HFM-v0"
-    assert w.envs[0].model is not u.envs[0].model and w._model is not u._model  # its own models
+    assert w.core.model is not u.core.model  # its own model
     actions = np.random.default_rng(9).uniform(-1, 1, (9, N, 16)).astype(np.float32)  # across a truncation
     a, b = _episode(vec, actions), _episode(other, actions)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
-    before = u._state.copy()
+    before = u.core.state.copy()
     other.step(actions[0])  # the copy is independent of the original
-    np.testing.assert_array_equal(u._state, before)
+    np.testing.assert_array_equal(u.core.state, before)
 
 
 def test_an_unreset_copy_still_refuses_to_step():

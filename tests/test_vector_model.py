@@ -9,7 +9,6 @@ from __future__ import annotations
 import gymnasium as gym
 import mujoco
 import numpy as np
-import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.hfm_v0 import HFMEnv
@@ -28,17 +27,16 @@ def _arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
     return out
 
 
-def test_the_sub_envs_share_one_model_and_no_model_is_written_while_stepping():
+def test_the_arms_share_one_model_and_no_model_is_written_while_stepping():
     vec = gym.make_vec("hfm_env/HFM-v0", num_envs=4, vectorization_mode="vector_entry_point")
-    u = vec.unwrapped
-    assert len({id(e.model) for e in u.envs}) == 1  # one model, not one per sub-env
-    assert u._model is not u.envs[0].model and all(m is u._model for m in u._models)
-    periods, shared = _arrays(u._model), _arrays(u.envs[0].model)
-    vec.reset(seed=2)
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        vec.step(rng.uniform(-1, 1, (4, 7)).astype(np.float32))
-    for before, model in ((periods, u._model), (shared, u.envs[0].model)):
+    single = HFMEnv()
+    for env, shape in ((vec, (4, 7)), (single, (7,))):
+        model = env.unwrapped.core.model
+        before = _arrays(model)
+        env.reset(seed=2)
+        rng = np.random.default_rng(0)
+        for _ in range(20):
+            env.step(rng.uniform(-1, 1, shape).astype(np.float32))
         after = _arrays(model)
         assert before.keys() == after.keys()
         for name, value in before.items():
@@ -82,13 +80,3 @@ def test_hand_model_gives_independent_copies_of_one_compile():
     assert (c.actuator_biasprm[:, 1] == 0).all() and c.opt.timestep == b.opt.timestep != 0.001
     for name, value in _arrays(b).items():
         np.testing.assert_array_equal(_arrays(c)[name], value, err_msg=name)
-
-
-def test_shared_model_hook_of_the_single_env():
-    first = HFMEnv()
-    other = HFMEnv(difficulty=2, shared_model=first.model)
-    assert other.model is first.model and other.data is not first.data
-    with pytest.raises(ValueError, match=r"shared_model must be an HFM-v0 model with timestep 0.001 s"):
-        HFMEnv(timestep=0.001, shared_model=first.model)
-    with pytest.raises(ValueError, match="shared_model must be an HFM-v0 model"):
-        HFMEnv(shared_model="model")

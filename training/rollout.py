@@ -16,6 +16,7 @@ from tqdm import tqdm
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.hfm_v0 import PENALTY
 from hfm_env.spec import replan_t_max
+from hfm_env.trajectory import PAPER_FAMILY
 from training.seeds import ENV_DEV_SEED
 
 POLICIES = ("reference", "random", "min-jerk", "sb3")
@@ -189,7 +190,7 @@ def rollout(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
-    if (trajectory != "quintic" or end != "target") and policy != "reference":
+    if (trajectory != PAPER_FAMILY or end != "target") and policy != "reference":
         raise ValueError(
             f"policy {policy!r} acts with the quintic to IK(pc); with trajectory {trajectory!r} and end {end!r} "
             "use 'reference'"

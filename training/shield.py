@@ -79,19 +79,21 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.utils.RecordConstructorArgs.__init__(self, agent_end=agent_end)  # a re-created shield: default planner
         gym.Wrapper.__init__(self, env)
         u = env.unwrapped
+        #: the env's action map, observation layout and settings (``HFMEnv.task``)
+        self.task = task = u.task
+        self._map = task.action_map
         if agent_end not in (None, "target"):
             raise ValueError(f"agent_end must be None or 'target'; got {agent_end!r}")
         if agent_end == "target":
-            if getattr(u, "end", "target") != "action":
+            if self._map.end != "action":
                 raise ValueError("agent_end 'target' needs an env with end='action' (the shield's way out)")
             # the agent sees the family's parameters only; its motions end at IK(pc)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, (u.family.n_vars,), np.float32)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (self._map.family.n_vars,), np.float32)
         self.agent_end = agent_end
-        family = getattr(u, "trajectory", "quintic")
         self.planner = planner or OptimalPlanner(
-            config=PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=family)
+            config=PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=task.trajectory)
         )
-        self.fallback = fallback or ReferencePolicy(env, planner=self.planner)
+        self.fallback = fallback or ReferencePolicy(task, planner=self.planner)
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
         self.nonfinite = 0  # the episode's non-finite actions
         self._obs: np.ndarray | None = None
@@ -153,8 +155,8 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 q,
                 end,
                 qd0=qd,
-                beta=u.beta,
-                alpha=u.alpha,
+                beta=self.task.beta,
+                alpha=self.task.alpha,
                 t_max=TF_RANGE[1],
                 params=prm,
                 keep_out=not bool(prm.panel.in_prohibited(tip)),
@@ -165,8 +167,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def verified(self, pb: Problem | None, params: np.ndarray) -> bool:
         """Whether the action carries ``params`` unclipped and their motion passes the verifier."""
-        u = self.env.unwrapped
-        if pb is None or not u.carries(params):
+        if pb is None or not self._map.carries(params):
             return False
         return bool(self.planner.verify(pb, self.planner.family.from_params(params)).feasible)
 
@@ -182,13 +183,13 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ValueError
             The action is not numbers, or not as many as the shield's action space holds.
         """
-        u = self.env.unwrapped
+        amap, target = self._map, self.env.unwrapped.q_target
         a = self._as_action(action)
         if not np.all(np.isfinite(a)):
             return self._fall_back()
         if self.agent_end == "target" and a.shape == self.action_space.shape:
-            a = u.to_action(u.to_params(a))  # the paper's action: the motion ends at IK(pc)
-        params, end = u.to_params(a), u.to_end(a)
+            a = amap.to_action(amap.to_params(a), target)  # the paper's action: the motion ends at IK(pc)
+        params, end = amap.to_params(a), amap.to_end(a, target)
         pb = self.request(end)
         if self.verified(pb, params):
             return a, None
@@ -245,7 +246,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         u = self.env.unwrapped
         fam = self.planner.family
         try:
-            params, end = u.to_params(action), u.to_end(action)
+            params, end = self._map.to_params(action), self._map.to_end(action, u.q_target)
             traj = fam.trajectory(fam.from_params(params), u.data.qpos[:3].copy(), u.data.qvel[:3].copy(), end)
         except ValueError:
             return None
@@ -253,7 +254,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _elapsed(self) -> float:
         """The episode time (s) of the last observation, as the reference policy reads it."""
-        return float(np.asarray(self._obs)[self.env.unwrapped.observation_structure["elapsed"]][0])
+        return float(np.asarray(self._obs)[self.task.layout["elapsed"]][0])
 
     def _hand_over(self) -> None:
         """Give the fallback the executed motion as its plan in progress (it may not have proposed it).
@@ -265,8 +266,7 @@ class SafetyShield(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self.fallback.adopt(self.executed_plan, self._elapsed())
 
     def _action(self, params: np.ndarray, end: np.ndarray) -> np.ndarray:
-        u = self.env.unwrapped
-        return u.to_action(params, end=end) if getattr(u, "end", "target") == "action" else u.to_action(params)
+        return self._map.to_action(params, end)
 
 
 class InterventionPenalty(gym.Wrapper):

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from hfm_env.model import limits_hash
-from hfm_env.trajectory import QUINTIC
+from hfm_env.trajectory import QUINTIC, make_family
 from planners.database import Database, ReplanDatabase, load_any
 from planners.predictors.neural import OUTPUTS, NeuralPredictor
 
@@ -71,12 +71,12 @@ def time_scale(params: np.ndarray) -> np.ndarray:
 def _outputs(db: Database | ReplanDatabase, outputs: str | None, y: np.ndarray) -> tuple[str, np.ndarray]:
     """The outputs setting of :func:`train` (its default resolved) and the training targets for it."""
     if outputs is None:
-        outputs = "time-scaled" if samples_beta(db) and db.family == "quintic" else "params"
+        outputs = "time-scaled" if samples_beta(db) and make_family(db.family).time_scaled else "params"
     if outputs not in OUTPUTS:
         raise ValueError(f"outputs must be one of {list(OUTPUTS)}; got {outputs!r}")
     if outputs == "params":
         return outputs, y
-    if db.family != "quintic":
+    if not make_family(db.family).time_scaled:
         raise ValueError(f"time-scaled outputs are the quintic's C; the database's family is {db.family!r}")
     return outputs, time_scale(y)
 

@@ -63,16 +63,16 @@ class SB3VecEnv(VecEnv):
         self.vec.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self.vec.envs[i], attr_name) for i in self._get_indices(indices)]
+        """A sub-env setting (the same in every sub-env: ``single_env``'s), once per index."""
+        return [getattr(self.vec.single_env, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        for i in self._get_indices(indices):
-            setattr(self.vec.envs[i], attr_name, value)
+        raise NotImplementedError("the native vector env's sub-envs are rows of one core: no attribute to set")
 
     def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
-        return [
-            getattr(self.vec.envs[i], method_name)(*method_args, **method_kwargs) for i in self._get_indices(indices)
-        ]
+        """A sub-env's settings method (``single_env``'s: ``to_action``, ...), once per index."""
+        method = getattr(self.vec.single_env, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

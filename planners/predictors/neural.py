@@ -58,7 +58,7 @@ from hfm_env import strict_json
 from hfm_env.spec import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
-from hfm_env.trajectory import QUINTIC, make_family
+from hfm_env.trajectory import PAPER_FAMILY, QUINTIC, make_family
 
 #: feature sets and their sizes
 INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10, "q0,qd0,qc,t_max,beta": 11}
@@ -197,14 +197,14 @@ class NeuralPredictor:
             raise ValueError(f"activation must be one of {list(ACTIVATIONS)}; got {self.activation!r}")
         n_out = make_family(self.family).n_vars
         if self.weights[0][0].shape[0] != INPUTS[self.inputs] or self.weights[-1][0].shape[1] != n_out:
-            family = "" if self.family == "quintic" else f" of the {self.family} family"
+            family = "" if self.family == PAPER_FAMILY else f" of the {self.family} family"
             raise ValueError(
                 f"the network maps {self.weights[0][0].shape[0]} features to {self.weights[-1][0].shape[1]} "
                 f"outputs; inputs {self.inputs!r} need {INPUTS[self.inputs]} features to {n_out} outputs{family}"
             )
         if self.outputs not in OUTPUTS:
             raise ValueError(f"outputs must be one of {list(OUTPUTS)}; got {self.outputs!r}")
-        if self.outputs == "time-scaled" and self.family != "quintic":
+        if self.outputs == "time-scaled" and not make_family(self.family).time_scaled:
             raise ValueError(f"time-scaled outputs are the quintic's C; the network's family is {self.family!r}")
         self._check_arrays()
         if not isinstance(self.meta.get(STRETCH_KEY, {}), dict | type(None)):

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from hfm_env.trajectory import PAPER_FAMILY
 from hfm_env.validate import as_vectors, positive_scalar
 from planners.database import Database, check_grid
 
@@ -89,7 +90,7 @@ class RegressionPredictor(abc.ABC):
     @property
     def family(self) -> str:
         """The trajectory family of the predictions: the database's (``"quintic"`` before :meth:`fit`)."""
-        return self.db.family if hasattr(self, "db") else "quintic"
+        return self.db.family if hasattr(self, "db") else PAPER_FAMILY
 
     def predict(self, q0: Any, qc: Any, qd0: Any = None, t_max: Any = None, beta: Any = None) -> np.ndarray:
         """Predicted parameters for one input (shape (n,)) or a batch ((N, n)); n = 7 for the quintic.

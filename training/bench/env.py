@@ -48,12 +48,11 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
     vec = gym.make_vec("hfm_env/HFM-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread)
     vec.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    u = vec.unwrapped
-    first = u.envs[0]
-    n = first.frame_skip
-    model = u._model  # the one model every arm's periods run on (gains as controls)
+    core = vec.unwrapped.core
+    n = core.frame_skip
+    model = core.model  # the one model every arm's periods run on (gains as controls)
     ctrl = np.zeros((num_envs, n, model.nu))
-    states = np.empty((num_envs, n, first._nstate))
+    states = np.empty((num_envs, n, core.state.shape[1]))
     sensors = np.empty((num_envs, n, model.nsensordata))
     models = [model] * num_envs
     scratch = [mujoco.MjData(model) for _ in range(max(1, nthread))]
@@ -66,7 +65,7 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
         for a in actions:
             vec.step(a)
         env_rates.append(num_envs * per_block / (time.perf_counter() - t0))
-        state0 = u._state.copy()
+        state0 = core.state.copy()
         t0 = time.perf_counter()
         for _ in range(per_block):
             roll.rollout(
@@ -74,7 +73,7 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
                 scratch,
                 state0,
                 ctrl,
-                control_spec=first._ctrl_spec,
+                control_spec=core.ctrl_spec,
                 skip_checks=True,
                 nstep=n,
                 state=states,

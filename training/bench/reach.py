@@ -55,6 +55,7 @@ import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics
 from hfm_env.model import HFMParams
 from hfm_env.spec import REST_SPEED, TF_RANGE
+from hfm_env.trajectory import FAMILIES
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
 from training.seeds import REACH_TEST_SEED
@@ -245,9 +246,7 @@ def bench_reach(
     dict
         ``(difficulty, row)`` -> ``{"ok": share in [0, 1], "slack": median slack (s)}``.
     """
-    planners = {
-        fam: OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0], family=fam)) for fam in ("quintic", "spline")
-    }
+    planners = {fam: OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0], family=fam)) for fam in FAMILIES}
     out: dict[Any, dict[str, float]] = {}
     for difficulty in difficulties:
         env = gym.make("hfm_env/HFM-v0", difficulty=difficulty).unwrapped

@@ -16,7 +16,7 @@ import numpy as np
 
 from hfm_env import strict_json
 from hfm_env.hand import DIFFICULTIES
-from hfm_env.trajectory import FAMILIES
+from hfm_env.trajectory import FAMILIES, PAPER_FAMILY
 from planners import problem as pdefs
 from training.cli.options import add_report, pick
 
@@ -116,7 +116,7 @@ def _planner(family: str) -> Any:
     """The shared default planner for the quintic, a planner of ``family`` otherwise."""
     from planners.optimal import OptimalPlanner, default_planner
 
-    return default_planner() if family == "quintic" else OptimalPlanner(config=pdefs.PlannerConfig(family=family))
+    return default_planner() if family == PAPER_FAMILY else OptimalPlanner(config=pdefs.PlannerConfig(family=family))
 
 
 #: the longest reason a batch answer quotes (characters): a huge line must not give a huge answer
@@ -285,7 +285,7 @@ def _cmd_build_db(args: argparse.Namespace) -> int:
     keys = ("seed", "workers", "beta", "t_max", "executor", "address", "family")
     db = build(args.out, args.n0, args.nc, **pick(args, *keys))
     ok = int(db.valid.sum())
-    family = "" if db.family == "quintic" else f" of the {db.family} family"
+    family = "" if db.family == PAPER_FAMILY else f" of the {db.family} family"
     print(
         f"wrote {args.out}: {db.shape[0]} x {db.shape[1]} entries{family}, {ok} verified optima, "
         f"median solve {np.median(db.solve_ms):.2f} ms"
