@@ -78,7 +78,7 @@ def main() -> int:
     # the shipped shielded SAC agent (PyTorch): its actions on 64 observations of the env
     try:
         from hfm_checkpoints import path as checkpoint
-        from training.rollout import SB3Policy
+        from training.policies import SB3Policy
 
         agent = SB3Policy(checkpoint("sac_hfm_shielded.zip"))
         space = gym.make("hfm_env/HFM-v0").observation_space

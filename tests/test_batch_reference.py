@@ -8,7 +8,7 @@ import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 from planners.reference import ReferencePolicy
-from training.rollout import batch_reference_policy
+from training.policies import batch_reference_policy
 
 N = 3
 

@@ -63,7 +63,7 @@ def paper_run(tmp_path_factory):
 
 
 def test_bench_paper_scores_at_the_databases_beta_and_tunes_on_its_own_draw(paper_run, planner):
-    from training.bench.nlp import random_problems
+    from training.requests import random_problems
 
     res, text, out = paper_run
     assert res["drawn"] == 5 and res["n"] + res["dropped"] == 5
@@ -115,7 +115,8 @@ def test_bench_paper_refuses_tuning_on_the_test_draw(tmp_path):
 
 
 def test_bench_compare_keeps_every_request(tmp_path, planner):
-    from training.bench.compare import SETTLE_SET, bench_compare, replanning_requests
+    from training.bench.compare import SETTLE_SET, bench_compare
+    from training.requests import replanning_requests
 
     res = bench_compare(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc", toppra_inputs=1)
     text = (tmp_path / "bc" / "compare.md").read_text()

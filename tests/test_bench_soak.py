@@ -9,22 +9,23 @@ import pytest
 
 from hfm_env.kinematics import tip_velocity
 from training.bench import soak as bs
+from training.requests import soak_requests
 
 
 @pytest.fixture(scope="module")
 def requests():
-    return bs.soak_requests(800, seed=3)
+    return soak_requests(800, seed=3)
 
 
 def test_requests_are_seeded_and_sliceable(requests):
-    again = bs.soak_requests(10, seed=3, start=400)
+    again = soak_requests(10, seed=3, start=400)
     for a, b in zip(requests[400:410], again, strict=True):
         assert np.array_equal(a.q0, b.q0) and np.array_equal(a.qc, b.qc) and np.array_equal(a.qd0, b.qd0)
         assert (a.beta, a.t_max) == (b.beta, b.t_max)
-    other = bs.soak_requests(10, seed=4, start=400)
+    other = soak_requests(10, seed=4, start=400)
     assert not any(np.array_equal(a.q0, b.q0) for a, b in zip(again, other, strict=True))
     with pytest.raises(ValueError, match="seed"):
-        bs.soak_requests(1, seed=-1)
+        soak_requests(1, seed=-1)
 
 
 def test_requests_follow_the_repro_distribution(requests, params):

@@ -12,6 +12,7 @@ from planners.domain import domain_of
 from planners.online import OnlinePlanner
 from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.problem import Problem
+from training import requests
 from training.data import beta as beta_db
 from training.data import replan as replan_db
 from training.train_regressor import dataset, train
@@ -33,8 +34,8 @@ def tiny(tmp_path_factory):
 
 
 def test_sampler_is_seeded_at_rest_and_in_its_ranges():
-    a = beta_db.sample_requests(40, seed=9)
-    b = beta_db.sample_requests(40, seed=9)
+    a = requests.beta_requests(40, seed=9)
+    b = requests.beta_requests(40, seed=9)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
     assert a["q0"].shape == a["qc"].shape == a["qd0"].shape == (40, 3)
@@ -42,11 +43,11 @@ def test_sampler_is_seeded_at_rest_and_in_its_ranges():
     assert (a["beta"] >= 0).all() and (a["beta"] <= 1).all() and np.ptp(a["beta"]) > 0.5
     lo, hi = beta_db.T_MAX_RANGE
     assert (a["t_max"] >= lo).all() and (a["t_max"] <= hi).all()
-    assert not np.array_equal(beta_db.sample_requests(40, seed=10)["q0"], a["q0"])
+    assert not np.array_equal(requests.beta_requests(40, seed=10)["q0"], a["q0"])
     with pytest.raises(ValueError, match=r"beta_range must be an interval .* within \[0, 1\]; got \(0\.0, 1\.5\)"):
-        beta_db.sample_requests(4, beta_range=(0.0, 1.5))
+        requests.beta_requests(4, beta_range=(0.0, 1.5))
     with pytest.raises(ValueError, match="t_max_range"):
-        beta_db.sample_requests(4, t_max_range=(0.0, 2.0))
+        requests.beta_requests(4, t_max_range=(0.0, 2.0))
     with pytest.raises(ValueError, match=r"n must be an integer in \[1, inf\); got 0"):
         beta_db.build("unused.npz", 0)
 
@@ -59,7 +60,7 @@ def test_build_records_the_sampling_and_every_optimum_verifies(tiny, planner):
     assert back.meta["kind"] == "beta" and back.meta["n"] == 12 and back.meta["seed"] == 77
     assert back.meta["beta_range"] == [0.0, 1.0] and back.meta["t_max_range"] == list(beta_db.T_MAX_RANGE)
     assert "beta" not in back.meta  # it varies: the requests hold it
-    req = beta_db.sample_requests(12, seed=77)
+    req = requests.beta_requests(12, seed=77)
     for k in ("q0", "qd0", "qc", "t_max", "beta", "keep_out"):
         np.testing.assert_array_equal(getattr(back, k), req[k])
     assert back.valid.all()  # every request of the range has an optimum

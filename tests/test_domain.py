@@ -102,7 +102,7 @@ def test_plan_cli_refuses_another_beta(capsys):
 
 
 def test_fixed_beta_draw_keeps_the_rest_of_the_draw():
-    from training.bench.nlp import random_problems
+    from training.requests import random_problems
 
     free = random_problems(6, 77, moving=0.5)
     fixed = random_problems(6, 77, moving=0.5, beta=0.5, alpha=10.0)

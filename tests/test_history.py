@@ -88,7 +88,7 @@ def test_the_poison_sequence_changes_what_the_stateful_qpoases_solver_answers():
     on over 40 requests of the soak sequence, and skips, saying so, only when no run differs (e.g. a
     casadi whose qpOASES forgets between calls). ``reset`` then drops that memory: the history's own
     instance, reset, gives each differing run the fresh answer."""
-    from training.bench.soak import soak_requests
+    from training.requests import soak_requests
 
     planner = OptimalPlanner(config=PlannerConfig(qpsol="qpoases"))
     found = _history_dependent(planner, [*_requests(), PROBE])

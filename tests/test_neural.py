@@ -13,7 +13,7 @@ from training.data import grid
 from planners.predictors.neural import DEFAULT_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.online import OnlinePlanner
 from planners.problem import Problem
-from training.bench.nlp import random_problems
+from training.requests import random_problems
 from training.train_regressor import train
 
 
@@ -167,7 +167,8 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
 
 def test_train_rl_smoke(tmp_path):
     from training.rollout import rollout
-    from training.train_rl import load_agent, train_rl
+    from training.agent_io import load_agent
+    from training.train_rl import train_rl
 
     res = train_rl(
         "ppo",

@@ -11,7 +11,7 @@ from planners.database import load
 from planners.online import DEFAULT_DB, OnlinePlanner
 from planners.problem import Problem
 from planners.predictors.regression import CMkNN
-from training.bench.nlp import random_problems
+from training.requests import random_problems
 from training.cli import main
 
 

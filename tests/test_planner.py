@@ -8,7 +8,7 @@ import pytest
 from planners.optimal import OptimalPlanner, Status
 from planners.problem import Problem
 from training.experiments.table5 import PAPER, table5
-from training.bench.nlp import random_problems
+from training.requests import random_problems
 
 
 def test_optima_are_verified_and_no_worse_than_random_starts(planner):

@@ -150,7 +150,7 @@ def test_curves_writes_png(tmp_path, capsys, planner):
 
 
 def test_bench_nlp_runs_small(capsys, planner):
-    from training.bench.nlp import random_problems
+    from training.requests import random_problems
 
     assert main(["bench", "nlp", "--n", "3", "--seed", "5"]) == 0
     out = capsys.readouterr().out

@@ -9,6 +9,7 @@ from planners import database as dbm
 from planners.domain import domain_of
 from planners.predictors.neural import REPLAN_BETA_MODEL, NeuralPredictor
 from training.data import replan as replan_db
+from training.requests import replan_request_arrays
 from training.train_regressor import dataset, train
 
 Q0, QC, QD0 = np.array([0.2, 0.1, -1.5]), np.array([0.1, 0.3, -1.3]), np.array([0.8, -0.5, 0.4])
@@ -18,8 +19,8 @@ Q0, QC, QD0 = np.array([0.2, 0.1, -1.5]), np.array([0.1, 0.3, -1.3]), np.array([
 def requests():
     """The requests of one short-strided episode, as the policy asked and with beta sampled in [0.2, 0.6]."""
     return (
-        replan_db.sample_requests(1, seed=0, stride=8),
-        replan_db.sample_requests(1, seed=0, stride=8, beta_range=(0.2, 0.6), beta_seed=3),
+        replan_request_arrays(1, seed=0, stride=8),
+        replan_request_arrays(1, seed=0, stride=8, beta_range=(0.2, 0.6), beta_seed=3),
     )
 
 
@@ -33,7 +34,7 @@ def test_sampler_draws_beta_in_range_and_keeps_the_rest(requests):
     for k in ("q0", "qd0", "qc", "t_max", "keep_out"):  # the same episodes: only beta changes
         np.testing.assert_array_equal(sampled[k], asked[k], err_msg=k)
     with pytest.raises(ValueError, match=r"beta_range must be an interval .* within \[0, 1\]; got \(0\.5, 0\.2\)"):
-        replan_db.sample_requests(1, stride=8, beta_range=(0.5, 0.2))
+        replan_request_arrays(1, stride=8, beta_range=(0.5, 0.2))
     with pytest.raises(ValueError, match="beta_range must be an interval"):
         replan_db.build("unused.npz", episodes=1, beta_range=(0.0, 2.0))
 
@@ -47,7 +48,7 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch)
     meta = back.meta
     assert meta["kind"] == "beta" and meta["beta_range"] == [0.0, 1.0] and meta["t_max_range"] == [0.1, 3.0]
     assert meta["env_beta"] == 0.5 and "beta" not in meta and meta["beta_seed"] == 5100
-    req = replan_db.sample_requests(1, seed=0, stride=8, beta_range=(0.0, 1.0))
+    req = replan_request_arrays(1, seed=0, stride=8, beta_range=(0.0, 1.0))
     for k in ("q0", "qd0", "qc", "t_max", "beta", "keep_out"):
         np.testing.assert_array_equal(getattr(back, k), req[k], err_msg=k)
     assert (back.beta >= 0.0).all() and (back.beta <= 1.0).all() and np.ptp(back.beta) > 0.3

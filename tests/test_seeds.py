@@ -140,7 +140,7 @@ def _default(fn, name: str = "seed"):
 
 def test_functions_default_to_the_seeds_constants():
     from hfm_env.workspace import reachable_set
-    from training import rollout, train_regressor, train_rl
+    from training import requests, rollout, train_regressor, train_rl
     from training.bench import beta, compare, env, hand, nlp, paper, peers, reach, soak, time
     from training.data import beta as beta_db
     from training.data import grid, replan
@@ -153,7 +153,9 @@ def test_functions_default_to_the_seeds_constants():
         (compare.bench_compare, "seed", s.TEST_SEED),
         (compare.bench_compare, "env_seed", s.ENV_TEST_SEED),
         (compare.bench_compare, "replan_seed", s.REPLAN_TEST_SEED),
-        (compare.replanning_requests, "seed", s.REPLAN_TEST_SEED),
+        (requests.replanning_requests, "seed", s.REPLAN_TEST_SEED),
+        (requests.random_problems, "seed", s.NLP_SEED),
+        (requests.soak_requests, "seed", s.SOAK_SEED),
         (beta.bench_beta, "seed", s.BETA_TEST_SEED),
         (beta.bench_beta_replan, "seed", s.REPLAN_TEST_SEED),
         (time.bench_time, "seed", s.TIME_SEED),
@@ -172,11 +174,11 @@ def test_functions_default_to_the_seeds_constants():
         (train_regressor.train, "seed", s.REGRESSOR_SEED),
         (grid.build, "seed", s.GRID_DB_SEED),
         (beta_db.build, "seed", s.BETA_DB_SEED),
-        (beta_db.sample_requests, "seed", s.BETA_DB_SEED),
+        (requests.beta_requests, "seed", s.BETA_DB_SEED),
         (replan.build, "seed", s.REPLAN_DB_EPISODES.start),
-        (replan.sample_requests, "seed", s.REPLAN_DB_EPISODES.start),
+        (requests.replan_request_arrays, "seed", s.REPLAN_DB_EPISODES.start),
         (replan.build, "beta_seed", s.REPLAN_BETA_DB_SEED),
-        (replan.sample_requests, "beta_seed", s.REPLAN_BETA_DB_SEED),
+        (requests.replan_request_arrays, "beta_seed", s.REPLAN_BETA_DB_SEED),
         (reachable_set, "seed", s.ILLUSTRATION_SEED),
         (plot_workspace, "seed", s.ILLUSTRATION_SEED),
     ]

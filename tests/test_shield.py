@@ -99,7 +99,8 @@ def test_rollout_through_the_shield_reports_its_interventions(capsys):
 
 
 def test_sb3_trains_through_the_shield(tmp_path):
-    from training.train_rl import load_agent, train_rl
+    from training.agent_io import load_agent
+    from training.train_rl import train_rl
 
     res = train_rl(
         "ppo",
@@ -170,7 +171,7 @@ def test_the_shipped_agent_on_seed_600109_has_no_unverified_period():
     (Which periods need the fallback depends on the machine's last bits; the dead end itself is built
     on purpose in :func:`test_the_fallback_continues_the_executed_motion`.)"""
     from hfm_checkpoints import path as checkpoint
-    from training.rollout import SB3Policy
+    from training.policies import SB3Policy
 
     agent = SB3Policy(checkpoint("sac_hfm_shielded.zip"))
     for env in (SafetyShield(gym.make("hfm_env/HFM-v0")), SafetyShield.make()):
@@ -303,7 +304,8 @@ def test_dagger_iteration_through_the_cli(tmp_path, capsys):
     """``hfm train-rl --dagger-iterations 1 --dagger-episodes 1``: the clone of one reference episode,
     one agent episode through the shield labelled by the reference policy, aggregated and re-cloned."""
     from training.cli import main
-    from training.train_rl import load_agent, train_rl
+    from training.agent_io import load_agent
+    from training.train_rl import train_rl
 
     out = tmp_path / "d.zip"
     args = ["train-rl", "--algo", "sac", "--shield", "--n-envs", "1", "--bc-episodes", "1", "--bc-epochs", "1"]

@@ -84,7 +84,7 @@ def test_gymnasium_vector_checks_and_sb3():
 def test_train_rl_on_the_native_vector_env(tmp_path, capsys):
     """``hfm train-rl --vec native``: SB3 trains on the native vector env (a few hundred steps)."""
     from training.cli import main
-    from training.train_rl import load_agent
+    from training.agent_io import load_agent
 
     out = tmp_path / "native.zip"
     args = ["train-rl", "--vec", "native", "--n-envs", "2", "--timesteps", "256", "--eval-freq", "128"]

@@ -19,7 +19,7 @@ the functions and the command line default to these constants).
 
 Two seed spaces, which share nothing:
 
-* **sampler seeds**: :func:`training.bench.nlp.random_problems` with seed ``s`` draws q0 from
+* **sampler seeds**: :func:`training.requests.random_problems` with seed ``s`` draws q0 from
   ``s``, qc from ``s + 1`` and the rest from ``s + 2`` (:func:`sampler_seeds`);
   ``hfm build-db --seed s`` draws q0 from ``s`` and qc from ``s + 1``;
 * **HFM-v0 episode seeds**: ``env.reset(seed=s)`` (the reach is
@@ -201,7 +201,7 @@ SOAK_SEED = 0
 
 
 def sampler_seeds(seed: int) -> range:
-    """The sampler seeds a :func:`training.bench.nlp.random_problems` draw with ``seed`` uses.
+    """The sampler seeds a :func:`training.requests.random_problems` draw with ``seed`` uses.
 
     Parameters
     ----------

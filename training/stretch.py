@@ -33,6 +33,7 @@ from hfm_env.trajectory import QUINTIC
 from planners.optimal import OptimalPlanner
 from planners.predictors.neural import END_DIRECTION, STRETCH_KEY, NeuralPredictor
 from planners.problem import Problem
+from training.requests import validation_requests
 
 #: the betas at which k is fitted (-)
 BETA_GRID = tuple(i / 8 for i in range(9))
@@ -110,22 +111,6 @@ def fit_k(ks: np.ndarray, level: float) -> float:
     pool = np.sort(ks) if np.mean(np.isfinite(ks)) >= level else fin
     i = max(math.ceil(level * len(pool) - 1e-9) - 1, 0)  # the least k with a share >= level of pool at most k
     return float(max(1.0, pool[i]))
-
-
-def validation_requests(pred: NeuralPredictor, n: int, seed: int, replan: bool) -> list[Problem]:
-    """The calibration's requests (at the network's alpha; beta set per grid point later)."""
-    from planners.domain import domain_of
-
-    dom = domain_of(pred)
-    assert dom is not None
-    if replan:
-        from training.bench.compare import replanning_requests
-
-        return replanning_requests(n, seed=seed)
-    from training.requests import draw_rest_to_rest as draw
-
-    q0, qc, t_max = draw(n, seed, dom.t_max_range or (2.0, 3.0))
-    return [Problem.make(q0[i], qc[i], alpha=dom.alpha, t_max=float(t_max[i])) for i in range(n)]
 
 
 def calibrate(

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
+from training.episode import run_episode
 from training.seeds import SB3_BC_SEED, SB3_EVAL_SEED, SB3_SEED
 
 ALGOS = ("ppo", "sac")
@@ -37,26 +38,6 @@ def algo_class(algo: str) -> Any:
     return PPO if algo == "ppo" else SAC
 
 
-def load_agent(path: str | pathlib.Path, env: Any = None, trust_model: bool = False) -> Any:
-    """Load a saved agent (PPO or SAC, whichever the file holds) without running code from the file.
-
-    :func:`training.agent_io.load_agent`: the agent is rebuilt from the file's plain fields and
-    its weights (``torch.load(weights_only=True)``) on ``env``'s spaces (default HFM-v0's);
-    ``trust_model=True`` uses stable-baselines3's plain load instead, which unpickles the file
-    and so runs any code in it (trusted files only).
-
-    Raises
-    ------
-    ValueError
-        Naming the file and what is wrong (missing, not a zip or truncated, weights that do not
-        fit, non-finite weights); :class:`training.agent_io.UntrustedAgentError` (a ValueError)
-        for a file only the plain load could rebuild.
-    """
-    from training.agent_io import load_agent as _load
-
-    return _load(path, env=env, trust_model=trust_model)
-
-
 def reference_demonstrations(
     episodes: int, seed: int, difficulty: int = 1, gamma: float = 0.99
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -68,17 +49,13 @@ def reference_demonstrations(
     env = gym.make(ENV_ID, difficulty=difficulty)
     policy = ReferencePolicy(env)
     obs_list, act_list, ret_list = [], [], []
+
+    def record(step: int, obs: np.ndarray, action: np.ndarray, *_: Any) -> None:
+        obs_list.append(obs)
+        act_list.append(action)
+
     for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        policy.reset()
-        done, rewards = False, []
-        while not done:
-            action, _ = policy.predict(obs, deterministic=True)
-            obs_list.append(obs)
-            act_list.append(action)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            rewards.append(float(reward))
-            done = terminated or truncated
+        rewards = run_episode(env, policy, seed + ep, record).rewards
         g, returns = 0.0, []
         for r in reversed(rewards):  # episodes end at contact: no bootstrap
             g = r + gamma * g
@@ -183,6 +160,24 @@ def behaviour_clone(
     return loss_value
 
 
+class _Labelled:
+    """The agent acting (deterministically), with the labeller asked first on the same observation
+    (:func:`_dagger_collect`); ``label`` holds the last label."""
+
+    def __init__(self, model: Any, env: Any, labeller: Any) -> None:
+        self.model, self.env, self.labeller = model, env, labeller
+        self.label: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.labeller.reset()
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        if self.env.executed_plan is not None:  # continue the executed motion, not the labeller's own
+            self.labeller.adopt(self.env.executed_plan)
+        self.label, _ = self.labeller.predict(obs, deterministic=True)
+        return self.model.predict(obs, deterministic=True)
+
+
 def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[np.ndarray, np.ndarray]:
     """(observations, reference labels) of the agent's episodes ``seeds`` through the shield ``env``.
 
@@ -192,19 +187,9 @@ def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[
     to its fallback): the label is what the reference policy would command from the visited state.
     """
     obs_list, act_list = [], []
+    agent = _Labelled(model, env, labeller)
     for s in seeds:
-        obs, _ = env.reset(seed=s)
-        labeller.reset()
-        done = False
-        while not done:
-            if env.executed_plan is not None:  # continue the executed motion, not the labeller's own
-                labeller.adopt(env.executed_plan)
-            label, _ = labeller.predict(obs, deterministic=True)
-            action, _ = model.predict(obs, deterministic=True)
-            obs_list.append(obs)
-            act_list.append(label)
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+        run_episode(env, agent, s, lambda _, o, *__: (obs_list.append(o), act_list.append(agent.label)))
     return np.array(obs_list, dtype=np.float32), np.array(act_list, dtype=np.float32)
 
 
@@ -244,7 +229,8 @@ def dagger(
     from tqdm import tqdm
 
     from planners.reference import ReferencePolicy
-    from training.rollout import SB3Policy, rollout
+    from training.policies import SB3Policy
+    from training.rollout import rollout
     from training.seeds import SB3_DAGGER_EPISODES
     from training.shield import SafetyShield
 

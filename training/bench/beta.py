@@ -29,7 +29,7 @@ eF mean <= 1 %, single-input TR median <= 30 us.
 ``hfm bench beta --replan`` (:func:`bench_beta_replan`): the re-planning network for every beta
 (``hfm build-replan-db --beta-range 0,1``; shipped as
 ``checkpoints/neural_replan_beta.safetensors``) on the requests the reference policy makes in
-held-out HFM-v0 episodes (:func:`training.bench.compare.replanning_requests`, seeds from
+held-out HFM-v0 episodes (:func:`training.requests.replanning_requests`, seeds from
 :data:`training.seeds.REPLAN_TEST_SEED`; moving starts, shrinking deadlines, keep-out), split
 as ``hfm bench compare`` splits them: 're-planning' (asked while approaching, at the env's
 beta) and 're-planning, settle' (asked once arrived, at beta 0, t_max 0.3 s); each set at every
@@ -65,7 +65,7 @@ from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MO
 from planners.predictors.regression import CMkNN
 from planners.problem import PlannerConfig, Problem
 from training.bench.paper import EF
-from training.requests import draw_rest_to_rest
+from training.requests import draw_rest_to_rest, replanning_requests
 from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
 
 #: the betas of the table (-)
@@ -78,10 +78,6 @@ TARGETS = {"ef_raw": 1.0, "raw": 70.0, "after": 100.0, "ef_after": 1.0, "tr_us":
 #: the predictions scored (``output``): the checkpoint's conservative output, the network's plain
 #: prediction (its conservative output off), or both, on the same requests
 OUTPUTS = ("conservative", "plain", "both")
-
-
-#: the held-out inputs' draw (:func:`training.requests.draw_rest_to_rest`)
-draw = draw_rest_to_rest
 
 
 def _fa(planner: OptimalPlanner, problems: list[Problem], desc: str) -> np.ndarray:
@@ -200,7 +196,7 @@ def bench_beta(
     path = pathlib.Path(model) if model is not None else BETA_MODEL
     nets, dom, note = networks((path, *peers), planner, betas, output)
     t_range = dom.t_max_range or (2.0, 3.0)
-    q0, qc, t_max = draw(inputs, seed, t_range)
+    q0, qc, t_max = draw_rest_to_rest(inputs, seed, t_range)
     rows: list[dict[str, Any]] = []
     counts: dict[str, tuple[int, int]] = {}
     t0 = time.perf_counter()
@@ -352,7 +348,7 @@ def bench_beta_replan(
         and ``table``.
     """
     from hfm_env.spec import TF_RANGE
-    from training.bench.compare import SETTLE_SET, replanning_requests
+    from training.bench.compare import SETTLE_SET
 
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")

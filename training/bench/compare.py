@@ -59,8 +59,8 @@ from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
-from training.bench.nlp import random_problems
 from training.bench.paper import EF, database_domain
+from training.requests import random_problems, replanning_requests
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
 
 MODES = ("none", "feasibility", "full")
@@ -82,24 +82,6 @@ def _global(planner: OptimalPlanner, problems: list[Problem]) -> tuple[np.ndarra
         if res.feasible:
             fa[i] = res.cost
     return fa, tt
-
-
-def replanning_requests(episodes: int, seed: int = REPLAN_TEST_SEED) -> list[Problem]:
-    """The reference policy's requests over held-out HFM-v0 episodes (every 4th period)."""
-    from training.data.replan import sample_requests
-
-    req = sample_requests(episodes, seed=seed, stride=4)
-    return [
-        Problem.make(
-            req["q0"][i],
-            req["qc"][i],
-            qd0=req["qd0"][i],
-            t_max=float(req["t_max"][i]),
-            beta=float(req["beta"][i]),
-            keep_out=bool(req["keep_out"][i]),
-        )
-        for i in range(len(req["t_max"]))
-    ]
 
 
 def global_policy(env: Any) -> Any:
@@ -274,7 +256,7 @@ def bench_compare(
 
     import hfm_env  # noqa: F401  (registers the env)
     from planners.reference import ReferencePolicy
-    from training.rollout import MinJerkPolicy, SB3Policy
+    from training.policies import MinJerkPolicy, SB3Policy
 
     if peer_inputs is not None and peer_inputs < 1:
         raise ValueError(f"peer_inputs must be None or an integer in [1, inf); got {peer_inputs}")

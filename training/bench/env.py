@@ -17,7 +17,7 @@ import mujoco.rollout
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
-from training.rollout import make_policy
+from training.policies import make_policy
 from training.seeds import BENCH_ENV_SEED
 
 
@@ -87,7 +87,7 @@ def _vector(num_envs: int, periods: int, seed: int, nthread: int, blocks: int) -
 
 def _batched_reference(num_envs: int, workers: int, periods: int, seed: int) -> float:
     """Env steps/s of the vector env driven by the batched reference policy (its start-up not timed)."""
-    from training.rollout import batch_reference_policy
+    from training.policies import batch_reference_policy
 
     vec = gym.make_vec("hfm_env/HFM-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
     policy = batch_reference_policy(num_envs, workers=workers)

@@ -28,51 +28,14 @@ from scipy.optimize import minimize
 from tqdm import tqdm
 
 from hfm_env.trajectory import QUINTIC, cost
-from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners.nlp import TrajectoryNLP
 from planners.optimal import DEFAULT_STARTS, OptimalPlanner, PlanResult
 from planners.problem import PlannerConfig, Problem
 from planners.verify import Verifier
+from training.requests import random_problems
 from training.seeds import NLP_SEED
 
 GAP_TOL = 1e-4  # relative cost gap counted as "missed the global optimum"
-
-
-def random_problems(
-    n: int,
-    seed: int = 0,
-    t_max: float = 2.0,
-    moving: float = 0.5,
-    beta: float | None = None,
-    alpha: float | None = None,
-) -> list[Problem]:
-    """``n`` seeded requests: q0 from SE, qc from SC, beta ~ U[0, 1] unless ``beta`` is given.
-
-    A share ``moving`` of them starts in motion, as re-planning does: qd0 uniform
-    in +-50 % of the speed limit (scaled down if the tip would exceed Vs). ``alpha``
-    (1/s): the time-term scale (default the paper's). q0 is drawn from seed ``seed``,
-    qc from ``seed + 1``, beta and qd0 from ``seed + 2`` (the beta draw is made even
-    when ``beta`` is fixed, so the rest of a draw does not depend on it).
-    """
-    q0 = sample_initial_configurations(n, seed)
-    qc = sample_objective_configurations(n, seed + 1)
-    rng = np.random.default_rng(seed + 2)
-    drawn = rng.uniform(0.0, 1.0, n)
-    betas = drawn if beta is None else np.full(n, float(beta))
-    extra = {} if alpha is None else {"alpha": float(alpha)}
-    out = []
-    for i in range(n):
-        pb = Problem.make(q0[i], qc[i], beta=float(betas[i]), t_max=t_max, **extra)
-        qd0 = rng.uniform(-0.5, 0.5, 3) * pb.params.qd_max
-        if rng.uniform() < moving:
-            for scale in (1.0, 0.5, 0.25):
-                try:
-                    pb = pb.replace(qd0=scale * qd0)
-                    break
-                except ValueError:
-                    continue
-        out.append(pb)
-    return out
 
 
 @dataclass

@@ -28,7 +28,7 @@ from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 from planners.predictors.regression import CMLWR, CMkNN
-from training.bench.nlp import random_problems
+from training.requests import random_problems
 from training.seeds import TEST_SEED, VALIDATION_SEED
 
 SIZES = ("100x25", "60x15", "20x5")

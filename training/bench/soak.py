@@ -4,7 +4,7 @@ One process serves many requests in order, as a deployed planner does, and the b
 watches what changes with the history of that process:
 
 * ``planner``: one :class:`planners.optimal.OptimalPlanner` solves ``n`` requests of
-  :func:`soak_requests` (the distribution of the reported qpOASES failure) in order;
+  :func:`training.requests.soak_requests` (the distribution of the reported qpOASES failure) in order;
 * ``online``: one :class:`planners.online.OnlinePlanner` (CM-k-NN on the shipped
   100 x 25 database, feasibility refinement, global fallback) plans the same requests;
 * ``policy``: one :class:`planners.reference.ReferencePolicy` drives ``HFM-v0``
@@ -51,26 +51,12 @@ import numpy as np
 from tqdm import tqdm
 
 from hfm_env.strict_json import dumps as strict_dumps
-from hfm_env.kinematics import tip_velocity
-from hfm_env.model import HFMParams, default_params
 from planners.problem import PlannerConfig, Problem
+from training.episode import run_episode
+from training.requests import MOVING_SHARE, ON_LIMIT_SHARE, soak_requests
 from training.seeds import SOAK_POLICY_SEED_BASE, SOAK_SEED
 
 TARGETS = ("planner", "online", "policy", "all")
-#: share of requests with one joint of q0 exactly on a limit
-ON_LIMIT_SHARE = 0.25
-#: share of requests that start in motion
-MOVING_SHARE = 0.5
-#: a moving start has |qd0_i| <= this share of qd_max ...
-SPEED_SHARE = 0.9
-#: ... and a tip speed <= this share of Vs
-TIP_SHARE = 0.9
-#: range of beta
-BETA_RANGE = (0.0, 1.0)
-#: range of t_max (s)
-T_MAX_RANGE = (0.3, 3.0)
-#: factor by which a too fast qd0 is shrunk, repeatedly
-SHRINK = 0.8
 #: default requests per block (planner, online) and episodes per block (policy)
 DEFAULT_BLOCK = {"planner": 1000, "online": 1000, "policy": 100}
 #: policy episodes use env seeds POLICY_SEED_BASE + seed + i (test episodes: training.seeds.SOAK_POLICY_EPISODES)
@@ -85,63 +71,6 @@ N_PARAMS = 7
 COUNTED = ("status", "reason", "path")
 #: failures printed per target
 SHOW_FAILURES = 10
-
-
-# ------------------------------------------------------------------ requests ---
-def soak_requests(n: int, seed: int = 0, start: int = 0, params: HFMParams | None = None) -> list[Problem]:
-    """Requests ``start .. start + n - 1`` of the seeded soak sequence.
-
-    Request ``i`` is drawn from its own generator ``numpy.random.default_rng([seed, i])``,
-    so any slice can be regenerated on its own (a fresh process re-runs one block) and
-    does not depend on ``n``. The distribution is the one of the reported 3,000-request input that
-    broke the stateful qpOASES solver:
-
-    * q0 and qc uniform over the joint box ``[q_min, q_max]`` (rad); with probability
-      :data:`ON_LIMIT_SHARE` one random joint of q0 is set exactly to one of its limits;
-    * beta ~ U[0, 1]; t_max ~ U[0.3, 3] s;
-    * with probability :data:`MOVING_SHARE` the arm starts in motion: qd0 uniform in
-      +-90 % of ``qd_max`` (rad/s), shrunk by :data:`SHRINK` until the tip speed is at
-      most 90 % of Vs (``v_max_ee``, m/s); otherwise qd0 = 0.
-
-    Parameters
-    ----------
-    n : int
-        Number of requests (>= 0).
-    seed : int
-        Seed of the sequence (>= 0).
-    start : int
-        Index of the first request (>= 0).
-    params : HFMParams, optional
-        Robot parameters (default the shipped ones).
-
-    Returns
-    -------
-    list of Problem
-    """
-    for name, v in (("n", n), ("seed", seed), ("start", start)):
-        if not (isinstance(v, int | np.integer) and v >= 0):
-            raise ValueError(f"{name} must be an integer in [0, inf); got {v!r}")
-    prm = params or default_params()
-    lo, hi = np.asarray(prm.q_min, float), np.asarray(prm.q_max, float)
-    qd_max = np.asarray(prm.qd_max, float)
-    v_lim = TIP_SHARE * prm.v_max_ee
-    out = []
-    for i in range(start, start + n):
-        rng = np.random.default_rng([seed, i])
-        q0 = rng.uniform(lo, hi)
-        qc = rng.uniform(lo, hi)
-        if rng.uniform() < ON_LIMIT_SHARE:
-            j = int(rng.integers(3))
-            q0[j] = lo[j] if rng.uniform() < 0.5 else hi[j]
-        beta = float(rng.uniform(*BETA_RANGE))
-        t_max = float(rng.uniform(*T_MAX_RANGE))
-        qd0 = np.zeros(3)
-        if rng.uniform() < MOVING_SHARE:
-            qd0 = rng.uniform(-SPEED_SHARE, SPEED_SHARE, 3) * qd_max
-            while np.linalg.norm(tip_velocity(q0, qd0, prm)) > v_lim:
-                qd0 = SHRINK * qd0
-        out.append(Problem.make(q0, qc, qd0=qd0, beta=beta, t_max=t_max, params=prm))
-    return out
 
 
 # ------------------------------------------------------------------- helpers ---
@@ -817,30 +746,16 @@ def _make_policy(env: Any, qpsol: str) -> Any:
 
 def _episode(env: Any, pol: Any, env_seed: int) -> dict[str, Any]:
     """One HFM-v0 episode as in :func:`training.rollout.rollout`; its success, violations, cost, latencies."""
-    from hfm_env.hfm_v0 import PENALTY
-
-    obs, _ = env.reset(seed=env_seed)
-    pol.reset()
     n_lat = len(pol.latencies)
-    done, cost, steps = False, 0.0, 0
-    counts = dict.fromkeys(PENALTY, 0)
-    info: dict[str, Any] = {}
-    while not done:
-        action, _ = pol.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        done = terminated or truncated
-        cost -= info["reward_time"] + info["reward_power"]
-        for k, v in info["violations"].items():
-            counts[k] += int(v)
+    ep = run_episode(env, pol, env_seed)
     lat = [float(x) for x in pol.latencies[n_lat:]]
     del pol.latencies[n_lat:]  # the bench keeps them itself (the policy's list grows without bound)
     return {
         "seed": env_seed,
-        "success": bool(info.get("is_success", False)),
-        "violations": counts,
-        "steps": steps,
-        "cost": float(cost),
+        "success": ep.success,
+        "violations": ep.violations,
+        "steps": ep.length,
+        "cost": float(ep.cost),
         "latencies": lat,
     }
 

@@ -22,7 +22,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     if args.trust_model and not (args.policy == "sb3" and args.model):
         raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
     if args.policy == "sb3" and args.model:
-        from training.train_rl import load_agent
+        from training.agent_io import load_agent
 
         # safe unless --trust-model: the agent is rebuilt without unpickling anything from the file
         run["model"] = load_agent(args.model, trust_model=args.trust_model)

@@ -5,7 +5,7 @@ F = beta alpha tf + (1 - beta) P, at one beta (0.5) and one t_max (2 s); a predi
 on it predicts for that beta only. This database samples beta and t_max too, so that one
 predictor (the neural regressor with inputs ``"q0,qd0,qc,t_max,beta"``) serves every beta.
 
-Sampling (documented, seeded; :func:`sample_requests`), N independent requests:
+Sampling (documented, seeded; :func:`training.requests.beta_requests`), N independent requests:
 
 * q0 from SE (:func:`hfm_env.workspace.sample_initial_configurations`, seed ``seed``),
 * qc from SC (:func:`hfm_env.workspace.sample_objective_configurations`, seed ``seed + 1``),
@@ -33,16 +33,13 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
-import numpy as np
-
 from hfm_env.model import default_params, limits_hash
-from hfm_env.spec import TF_RANGE
-from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners import codegen
 from planners.database import REPLAN_FORMAT, ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
-from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_beta_range, check_range
+from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_beta_range, check_count, check_ranges
 from training.data.replan import solve_requests
+from training.requests import beta_requests
 from training.seeds import BETA_DB_SEED
 
 __all__ = [
@@ -53,68 +50,7 @@ __all__ = [
     "check_beta_range",
     "is_beta_database",
     "make_meta",
-    "sample_requests",
 ]
-
-
-def _count(n: int) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be an integer in [1, inf); got {n!r}")
-    return int(n)
-
-
-def _ranges(
-    beta_range: tuple[float, float], t_max_range: tuple[float, float]
-) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The validated sampling intervals: beta within [0, 1], t_max within (0, 3] s (ValueError naming them)."""
-    b = check_beta_range(beta_range)
-    t = check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
-    if t[0] <= 0.0:
-        raise ValueError(f"t_max_range must be an interval of positive times within (0, {TF_RANGE[1]:g}] s; got {t!r}")
-    return b, t
-
-
-def sample_requests(
-    n: int,
-    seed: int = BETA_DB_SEED,
-    beta_range: tuple[float, float] = BETA_RANGE,
-    t_max_range: tuple[float, float] = T_MAX_RANGE,
-) -> dict[str, np.ndarray]:
-    """``n`` seeded rest-to-rest requests over beta and t_max (see the module docstring).
-
-    Parameters
-    ----------
-    n : int
-        Number of requests (>= 1).
-    seed : int
-        q0 from ``seed``, qc from ``seed + 1``, beta and t_max from ``seed + 2``.
-    beta_range : (float, float)
-        Interval of beta (-), within [0, 1].
-    t_max_range : (float, float)
-        Interval of t_max (s), within (0, 3] (the env's longest motion,
-        :data:`hfm_env.spec.TF_RANGE`).
-
-    Returns
-    -------
-    dict
-        ``q0``, ``qd0`` (zero), ``qc`` (N, 3; rad, rad/s), ``t_max`` (N,; s), ``beta`` (N,),
-        ``keep_out`` (N,; False).
-    """
-    n = _count(n)
-    (b_lo, b_hi), (t_lo, t_hi) = _ranges(beta_range, t_max_range)
-    q0 = sample_initial_configurations(n, seed)
-    qc = sample_objective_configurations(n, seed + 1)
-    rng = np.random.default_rng(seed + 2)
-    beta = rng.uniform(b_lo, b_hi, n)
-    t_max = rng.uniform(t_lo, t_hi, n)
-    return {
-        "q0": q0,
-        "qd0": np.zeros((n, 3)),
-        "qc": qc,
-        "t_max": t_max,
-        "beta": beta,
-        "keep_out": np.zeros(n, dtype=bool),
-    }
 
 
 def make_meta(
@@ -171,7 +107,7 @@ def build(
     n : int
         Number of requests.
     seed : int
-        Sampler seed (default :data:`training.seeds.BETA_DB_SEED`), see :func:`sample_requests`.
+        Sampler seed (default :data:`training.seeds.BETA_DB_SEED`), see :func:`training.requests.beta_requests`.
     workers : int, optional
         Worker processes (default: all cores); 1 runs in this process.
     alpha : float
@@ -188,14 +124,14 @@ def build(
     ReplanDatabase
         With ``meta["kind"] == "beta"``.
     """
-    n = _count(n)
-    b_rng, t_rng = _ranges(beta_range, t_max_range)
+    n = check_count(n)
+    b_rng, t_rng = check_ranges(beta_range, t_max_range)
     cfg = config or PlannerConfig()
     meta = make_meta(n, seed, alpha, b_rng, t_rng, cfg)
     return solve_requests(
         out,
         meta,
-        lambda: sample_requests(n, seed, b_rng, t_rng),
+        lambda: beta_requests(n, seed, b_rng, t_rng),
         alpha=float(alpha),
         config=cfg,
         workers=workers,

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hfm_env.spec import TF_RANGE
+
 #: the ``kind`` of the metadata of a database sampled over beta
 KIND = "beta"
 #: range of beta (-) of the requests
@@ -33,3 +35,21 @@ def check_range(rng: tuple[float, float], name: str, lo: float, hi: float, unit:
 def check_beta_range(beta_range: tuple[float, float]) -> tuple[float, float]:
     """``beta_range`` as a validated interval (low, high) within [0, 1] (ValueError naming it otherwise)."""
     return check_range(beta_range, "beta_range", 0.0, 1.0, "")
+
+
+def check_count(n: int) -> int:
+    """``n`` as a count of requests (an integer >= 1; ValueError naming it otherwise)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be an integer in [1, inf); got {n!r}")
+    return int(n)
+
+
+def check_ranges(
+    beta_range: tuple[float, float], t_max_range: tuple[float, float]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The validated sampling intervals: beta within [0, 1], t_max within (0, 3] s (ValueError naming them)."""
+    b = check_beta_range(beta_range)
+    t = check_range(t_max_range, "t_max_range", 0.0, TF_RANGE[1], " s")
+    if t[0] <= 0.0:
+        raise ValueError(f"t_max_range must be an interval of positive times within (0, {TF_RANGE[1]:g}] s; got {t!r}")
+    return b, t

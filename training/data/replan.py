@@ -3,9 +3,10 @@
 The paper's database holds requests from rest with one time bound (qd0 = 0,
 t_max = 2 s). Re-planning every period asks other questions: the arm moves
 (qd0 != 0) and the deadline shrinks (t_max = tc - t - Ts - margin). This
-module samples exactly those requests and solves each globally.
+module solves exactly those requests globally.
 
-Sampling (documented, seeded): ``episodes`` episodes of ``hfm_env/HFM-v0``
+Sampling (documented, seeded; :func:`training.requests.replan_request_arrays`): ``episodes``
+episodes of ``hfm_env/HFM-v0``
 (seeds ``seed .. seed + episodes - 1``, the given difficulty) run by
 :class:`planners.reference.ReferencePolicy`; every ``stride``-th period the
 policy's request is recorded: the joint state (q, qd) clipped to the limits,
@@ -47,89 +48,11 @@ from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, 
 from planners.problem import ALPHA, BETA, PlannerConfig, Problem
 from training.data.beta_ranges import KIND, check_beta_range
 from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
+from training.requests import replan_request_arrays
 from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
 #: requests per resumable chunk
 CHUNK = 64
-
-
-def sample_requests(
-    episodes: int,
-    seed: int = REPLAN_DB_EPISODES.start,
-    stride: int = 4,
-    difficulty: int = 1,
-    beta: float = BETA,
-    beta_range: tuple[float, float] | None = None,
-    beta_seed: int = REPLAN_BETA_DB_SEED,
-) -> dict[str, np.ndarray]:
-    """Record the reference policy's requests in HFM-v0 episodes (see the module docstring).
-
-    Parameters
-    ----------
-    episodes : int
-        Episodes (seeds ``seed ..``).
-    seed : int
-        First episode seed.
-    stride : int
-        Record every ``stride``-th period.
-    difficulty : int
-        Env difficulty.
-    beta : float
-        The env's time/power weight (the policy's, in the episodes).
-    beta_range : (float, float), optional
-        Sample the requests' beta: each request's beta uniform in this interval (within
-        [0, 1]) instead of the one the policy asked; ``None`` (default) keeps the policy's.
-    beta_seed : int
-        Seed of the generator of those betas (one draw per request, in request order).
-
-    Returns
-    -------
-    dict
-        ``q0``, ``qd0``, ``qc`` (N, 3), ``t_max``, ``beta``, ``keep_out`` (N,).
-    """
-    import gymnasium as gym
-
-    import hfm_env  # noqa: F401  (registers the env)
-    from planners import reference
-
-    if episodes < 1 or stride < 1:
-        raise ValueError(f"episodes and stride must be integers in [1, inf); got {episodes}, {stride}")
-    b_rng = _beta_range(beta_range)
-    env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, beta=beta)
-    policy = reference.ReferencePolicy(env)
-    recorded: list[Problem] = []
-    try:
-        for ep in range(episodes):
-            obs, _ = env.reset(seed=seed + ep)
-            policy.reset()
-            done, period = False, 0
-            while not done:
-                action, _ = policy.predict(obs)
-                if period % stride == 0 and policy.last_problem is not None:
-                    recorded.append(policy.last_problem)
-                obs, _, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
-                period += 1
-    finally:
-        env.close()
-    req = {
-        "q0": np.array([p.q0 for p in recorded]).reshape(-1, 3),
-        "qd0": np.array([p.qd0 for p in recorded]).reshape(-1, 3),
-        "qc": np.array([p.qc for p in recorded]).reshape(-1, 3),
-        "t_max": np.array([p.t_max for p in recorded]),
-        "beta": np.array([p.beta for p in recorded]),
-        "keep_out": np.array([p.keep_out for p in recorded], dtype=bool),
-    }
-    if b_rng is not None:
-        req["beta"] = np.random.default_rng(beta_seed).uniform(b_rng[0], b_rng[1], len(recorded))
-    return req
-
-
-def _beta_range(beta_range: tuple[float, float] | None) -> tuple[float, float] | None:
-    """``None``, or the validated interval of the sampled beta (within [0, 1]; ValueError naming it)."""
-    if beta_range is None:
-        return None
-    return check_beta_range(beta_range)
 
 
 def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, dict[str, np.ndarray]]:
@@ -184,7 +107,7 @@ def build(
     out : str or pathlib.Path
         Output ``.npz``; finished chunks live in ``<out>.parts/`` until the end.
     episodes, seed, stride, difficulty
-        Sampling, see :func:`sample_requests`.
+        Sampling, see :func:`training.requests.replan_request_arrays`.
     workers : int, optional
         Worker processes (default: all cores); 1 runs in this process.
     beta, alpha : float
@@ -212,7 +135,7 @@ def build(
 
     from hfm_env.spec import TF_RANGE
 
-    b_rng = _beta_range(beta_range)
+    b_rng = None if beta_range is None else check_beta_range(beta_range)
     cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
     meta: dict[str, Any] = {
         "format": REPLAN_FORMAT,
@@ -238,7 +161,7 @@ def build(
     return solve_requests(
         out,
         meta,
-        lambda: sample_requests(episodes, seed, stride, difficulty, beta=beta, beta_range=b_rng, beta_seed=beta_seed),
+        lambda: replan_request_arrays(episodes, seed, stride, difficulty, beta, b_rng, beta_seed),
         alpha=alpha,
         config=cfg,
         workers=workers,
