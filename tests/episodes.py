@@ -13,14 +13,9 @@ def reference_episode(seed: int, **env_kwargs: Any) -> tuple[gym.Env, list, bool
     """One HFM-v0 episode under the reference policy: the env (at its end), the actions, whether it
     terminated (rather than truncated) and the last step's info."""
     from planners.reference import ReferencePolicy
+    from training.episode import run_episode
 
     env = gym.make("hfm_env/HFM-v0", **env_kwargs)
-    policy = ReferencePolicy(env)
-    obs, _ = env.reset(seed=seed)
-    actions, done, terminated, info = [], False, False, {}
-    while not done:
-        a, _ = policy.predict(obs)
-        actions.append(a)
-        obs, _, terminated, truncated, info = env.step(a)
-        done = terminated or truncated
-    return env, actions, terminated, info
+    actions: list = []
+    ep = run_episode(env, ReferencePolicy(env), seed, lambda _, __, action, *___: actions.append(action))
+    return env, actions, ep.terminated, ep.info

@@ -115,7 +115,8 @@ def test_bench_paper_refuses_tuning_on_the_test_draw(tmp_path):
 
 
 def test_bench_compare_keeps_every_request(tmp_path, planner):
-    from training.bench.compare import SETTLE_SET, bench_compare
+    from training.bench.compare import bench_compare
+    from training.requests import SETTLE_SET
     from training.requests import replanning_requests
 
     res = bench_compare(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc", toppra_inputs=1)

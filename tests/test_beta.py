@@ -14,6 +14,7 @@ from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_MODEL, 
 from planners.problem import Problem
 from training import requests
 from training.data import beta as beta_db
+from training.data import beta_ranges
 from training.data import replan as replan_db
 from training.train_regressor import dataset, train
 
@@ -41,7 +42,7 @@ def test_sampler_is_seeded_at_rest_and_in_its_ranges():
     assert a["q0"].shape == a["qc"].shape == a["qd0"].shape == (40, 3)
     assert not a["qd0"].any() and not a["keep_out"].any() and a["keep_out"].dtype == bool
     assert (a["beta"] >= 0).all() and (a["beta"] <= 1).all() and np.ptp(a["beta"]) > 0.5
-    lo, hi = beta_db.T_MAX_RANGE
+    lo, hi = beta_ranges.T_MAX_RANGE
     assert (a["t_max"] >= lo).all() and (a["t_max"] <= hi).all()
     assert not np.array_equal(requests.beta_requests(40, seed=10)["q0"], a["q0"])
     with pytest.raises(ValueError, match=r"beta_range must be an interval .* within \[0, 1\]; got \(0\.0, 1\.5\)"):
@@ -58,7 +59,7 @@ def test_build_records_the_sampling_and_every_optimum_verifies(tiny, planner):
     back = dbm.load_replan(out)
     np.testing.assert_array_equal(back.params, db.params)
     assert back.meta["kind"] == "beta" and back.meta["n"] == 12 and back.meta["seed"] == 77
-    assert back.meta["beta_range"] == [0.0, 1.0] and back.meta["t_max_range"] == list(beta_db.T_MAX_RANGE)
+    assert back.meta["beta_range"] == [0.0, 1.0] and back.meta["t_max_range"] == list(beta_ranges.T_MAX_RANGE)
     assert "beta" not in back.meta  # it varies: the requests hold it
     req = requests.beta_requests(12, seed=77)
     for k in ("q0", "qd0", "qc", "t_max", "beta", "keep_out"):

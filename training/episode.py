@@ -1,7 +1,4 @@
-"""One HFM-v0 episode under a policy: the loop every rollout, demonstration, database and soak runs.
-
-Units: s (times), periods (steps).
-"""
+"""One HFM-v0 episode under a policy: the loop of every rollout, demonstration, database and soak episode."""
 
 from __future__ import annotations
 
@@ -9,8 +6,6 @@ import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
-
-import numpy as np
 
 from hfm_env.hfm_v0 import PENALTY
 
@@ -21,24 +16,16 @@ class Episode:
 
     Attributes
     ----------
-    seed : int
-        The reset's seed.
-    length : int
-        Steps (periods) run.
-    rewards : list of float
-        The reward of every step.
-    cost : float
-        The executed motion's cost F, ``-sum(reward_time + reward_power)`` over the steps.
-    violations : dict of str to int
-        Simulation steps in violation, per kind (:data:`hfm_env.hfm_v0.PENALTY`'s keys).
-    unsafe_steps : int
-        Simulation steps in violation of any kind (each step once).
-    info : dict
-        The last step's info.
-    terminated, truncated : bool
-        How the episode ended.
+    seed, length : int
+        The reset's seed; the steps (periods) run.
+    rewards, cost : list of float, float
+        Every step's reward; the executed motion's cost F, ``-sum(reward_time + reward_power)``.
+    violations, unsafe_steps : dict of str to int, int
+        Simulation steps in violation per kind (:data:`hfm_env.hfm_v0.PENALTY`), and of any kind.
+    info, terminated, truncated, success : dict, bool, bool, bool
+        The last step's info; how the episode ended; its ``is_success``.
     step_seconds : float
-        Wall time spent in ``env.step`` (s).
+        Wall time in ``env.step`` (s).
     """
 
     seed: int
@@ -50,36 +37,25 @@ class Episode:
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
     terminated: bool = False
     truncated: bool = False
+    success: bool = False
     step_seconds: float = 0.0
 
-    @property
-    def success(self) -> bool:
-        """The env's ``is_success`` at the end."""
-        return bool(self.info.get("is_success", False))
 
-
-def run_episode(
-    env: Any,
-    policy: Any,
-    seed: int,
-    callback: Callable[[int, np.ndarray, np.ndarray, float, dict[str, Any]], None] | None = None,
-) -> Episode:
-    """Reset ``env`` with ``seed`` and step ``policy`` (deterministic actions) until the episode ends.
+def run_episode(env: Any, policy: Any, seed: int, callback: Callable[..., Any] | None = None) -> Episode:
+    """Reset ``env`` with ``seed``, then step ``policy``'s deterministic actions until the episode ends.
 
     Parameters
     ----------
     env : gymnasium.Env
-        HFM-v0, or a wrapper of it (its infos carry ``reward_time``, ``reward_power``,
-        ``violations`` and ``unsafe_steps``).
+        HFM-v0 or a wrapper of it (its infos carry the reward terms, ``violations``, ``unsafe_steps``).
     policy : object
-        ``reset()`` (called after the env's reset) and ``predict(obs, deterministic=True) ->
-        (action, state)``. A callback that needs the policy's per-step extras (its request, its
-        stage, its label) reads them from the policy: ``predict`` has just run for this step.
+        ``reset()`` (after the env's) and ``predict(obs, deterministic=True) -> (action, state)``.
+        A callback reads the policy's extras (its request, stage, label): ``predict`` has just run.
     seed : int
         The reset's seed.
     callback : callable, optional
-        ``callback(step, obs, action, reward, info)`` after every ``env.step``: the step's index
-        (from 0), the observation the action answered, the action, the reward and the step's info.
+        ``callback(step, obs, action, reward, info)`` after every ``env.step``: the step's index (from
+        0), the observation the action answered, the action, the reward and the step's info.
 
     Returns
     -------
@@ -88,8 +64,7 @@ def run_episode(
     obs, _ = env.reset(seed=seed)
     policy.reset()
     ep = Episode(seed=seed)
-    done = False
-    while not done:
+    while not (ep.terminated or ep.truncated):
         action, _ = policy.predict(obs, deterministic=True)
         t0 = time.perf_counter()
         next_obs, reward, ep.terminated, ep.truncated, ep.info = env.step(action)
@@ -103,5 +78,5 @@ def run_episode(
             callback(ep.length, obs, action, reward, ep.info)
         ep.length += 1
         obs = next_obs
-        done = ep.terminated or ep.truncated
+    ep.success = bool(ep.info.get("is_success", False))
     return ep

@@ -1,6 +1,5 @@
-"""The policies of ``hfm rollout`` and the benches behind one interface: ``predict(obs) -> (action,
-state)``, ``reset()`` and ``latencies`` (ms per call): the reference policy (one, or a batch for
-a vector env), random actions, the minimum-jerk baseline and a stable-baselines3 agent.
+"""The policies of ``hfm rollout`` and the benches: ``predict(obs) -> (action, state)``, ``reset()`` and
+``latencies`` (ms per call): reference (one, or a batch), random, minimum-jerk, stable-baselines3.
 """
 
 from __future__ import annotations
@@ -14,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from hfm_env.spec import replan_t_max
+from training.agent_io import load_agent
 
 POLICIES = ("reference", "random", "min-jerk", "sb3")
 
@@ -63,8 +63,6 @@ class SB3Policy:
     (deterministic actions)."""
 
     def __init__(self, path: str | pathlib.Path | Any) -> None:
-        from training.agent_io import load_agent
-
         self.model = load_agent(path) if isinstance(path, (str, pathlib.Path)) else path
         self.latencies: list[float] = []
 

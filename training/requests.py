@@ -1,20 +1,11 @@
-"""Every request set of the benchmarks, the databases and the calibrations, in one place.
-
-* the paper's draw and its variants (:func:`random_problems`; ``hfm bench paper``, ``nlp``,
-  ``compare``);
-* rest-to-rest draws on t_max (:func:`draw_rest_to_rest`; ``hfm bench beta``, the conservative
-  output's validation draws) and over beta and t_max (:func:`beta_requests`; ``hfm build-beta-db``);
-* the reference policy's re-planning requests in HFM-v0 episodes (:func:`replan_request_arrays`;
-  ``hfm build-replan-db``, and as problems :func:`replanning_requests`: the re-planning set);
-* the soak stream (:func:`soak_requests`; ``hfm bench soak``);
-* the conservative output's calibration requests (:func:`validation_requests`).
-
-Their default seeds are :mod:`training.seeds`'s. Units: rad, rad/s, s.
-"""
+"""Every request set, seeded from :mod:`training.seeds`: the paper's (:func:`random_problems`), rest to rest
+(:func:`draw_rest_to_rest`, :func:`beta_requests`), re-planning (:func:`replan_request_arrays`,
+:func:`replanning_requests`), soak (:func:`soak_requests`) and validation (:func:`validation_requests`).
+Units: rad, rad/s, s."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -22,14 +13,14 @@ from hfm_env.kinematics import tip_velocity
 from hfm_env.model import HFMParams, default_params
 from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners.domain import domain_of
-from planners.problem import BETA, Problem
+from planners.predictors.neural import NeuralPredictor
+from planners.problem import ALPHA, BETA, Problem
 from training.data.beta_ranges import BETA_RANGE, T_MAX_RANGE, check_beta_range, check_count, check_ranges
 from training.episode import run_episode
 from training.seeds import BETA_DB_SEED, NLP_SEED, REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES, REPLAN_TEST_SEED, SOAK_SEED
 
-if TYPE_CHECKING:
-    from planners.predictors.neural import NeuralPredictor
-
+#: the re-planning requests of the settle stage (beta 0) among :func:`replanning_requests`
+SETTLE_SET = "re-planning, settle"
 #: share of soak requests with one joint of q0 exactly on a limit
 ON_LIMIT_SHARE = 0.25
 #: share of soak requests that start in motion
@@ -192,14 +183,9 @@ def replan_request_arrays(
             run_episode(env, policy, seed + ep, record)
     finally:
         env.close()
-    req = {
-        "q0": np.array([p.q0 for p in recorded]).reshape(-1, 3),
-        "qd0": np.array([p.qd0 for p in recorded]).reshape(-1, 3),
-        "qc": np.array([p.qc for p in recorded]).reshape(-1, 3),
-        "t_max": np.array([p.t_max for p in recorded]),
-        "beta": np.array([p.beta for p in recorded]),
-        "keep_out": np.array([p.keep_out for p in recorded], dtype=bool),
-    }
+    keys = ("q0", "qd0", "qc", "t_max", "beta", "keep_out")
+    req = {k: np.array([getattr(p, k) for p in recorded], dtype=bool if k == "keep_out" else float) for k in keys}
+    req.update({k: req[k].reshape(-1, 3) for k in ("q0", "qd0", "qc")})
     if b_rng is not None:
         req["beta"] = np.random.default_rng(beta_seed).uniform(b_rng[0], b_rng[1], len(recorded))
     return req
@@ -208,17 +194,16 @@ def replan_request_arrays(
 def replanning_requests(episodes: int, seed: int = REPLAN_TEST_SEED) -> list[Problem]:
     """The reference policy's requests over held-out HFM-v0 episodes (every 4th period), as problems:
     the re-planning set of ``hfm bench compare`` and ``hfm bench beta --replan``."""
-    req = replan_request_arrays(episodes, seed=seed, stride=4)
+    return problems_of(replan_request_arrays(episodes, seed=seed, stride=4))
+
+
+def problems_of(req: dict[str, np.ndarray], alpha: float = ALPHA) -> list[Problem]:
+    """The requests ``req`` (``q0``, ``qd0``, ``qc``, ``t_max``, ``beta``, ``keep_out``: the arrays of
+    :func:`replan_request_arrays` and :func:`beta_requests`) as problems at ``alpha`` (1/s)."""
+    rows = zip(req["q0"], req["qd0"], req["qc"], req["t_max"], req["beta"], req["keep_out"], strict=True)
     return [
-        Problem.make(
-            req["q0"][i],
-            req["qc"][i],
-            qd0=req["qd0"][i],
-            t_max=float(req["t_max"][i]),
-            beta=float(req["beta"][i]),
-            keep_out=bool(req["keep_out"][i]),
-        )
-        for i in range(len(req["t_max"]))
+        Problem.make(q0, qc, qd0=qd0, beta=float(b), alpha=alpha, t_max=float(t), keep_out=bool(k))
+        for q0, qd0, qc, t, b, k in rows
     ]
 
 

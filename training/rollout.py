@@ -91,48 +91,36 @@ def rollout(
     if reaches is not None or hand == "replay":
         hand_kw.update(reaches=None if reaches is None else str(reaches), frame=frame)
     env = _make_env(difficulty, mode, trajectory, end, shield, hand_kw)
-    interventions: list[dict[str, int]] = []
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
-    success, margins, costs, steps = [], [], [], 0
-    # per kind (hfm_env.period.KINDS, the env's info['violations']: joint speed and acceleration included)
-    violations = {k: [] for k in PENALTY}
-    unsafe: list[int] = []  # per episode: simulation steps in violation of any kind
     frames: list[np.ndarray] = []
-    t_env = 0.0
-    for ep in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet):
-        record = video and ep == 0
-        e = run_episode(env, pol, seed + ep, (lambda *_: frames.append(env.render())) if record else None)
-        t_env += e.step_seconds
-        steps += e.length
-        success.append(e.success)
-        if shield:
-            interventions.append({k: v for k, v in e.info["shield"].items() if k != "intervention"})
-        if e.info["arrived"]:
-            margins.append(e.info["arrival_margin"])
-        costs.append(e.cost)
-        for k in PENALTY:
-            violations[k].append(e.violations[k])
-        unsafe.append(e.unsafe_steps)
+    eps = [
+        run_episode(env, pol, seed + i, (lambda *_: frames.append(env.render())) if video and i == 0 else None)
+        for i in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet)
+    ]
     env.close()
+    margins = [e.info["arrival_margin"] for e in eps if e.info["arrived"]]
+    unsafe = [e.unsafe_steps for e in eps]  # per episode: simulation steps in violation of any kind
     lat = np.array(pol.latencies) if pol.latencies else np.array([np.nan])
     out = {
-        "success": float(np.mean(success)),
-        "violations": {k: float(np.mean(v)) for k, v in violations.items()},
+        "success": float(np.mean([e.success for e in eps])),
+        # per kind (hfm_env.period.KINDS, the env's info['violations']: joint speed and acceleration included)
+        "violations": {k: float(np.mean([e.violations[k] for e in eps])) for k in PENALTY},
         # mean simulation steps per episode in violation of any kind (each step once)
         "unsafe_steps": float(np.mean(unsafe)),
         "arrival_margin": float(np.median(margins)) if margins else float("nan"),
-        "cost": float(np.mean(costs)),
+        "cost": float(np.mean([e.cost for e in eps])),
         "latency_ms": (float(np.median(lat)), float(np.percentile(lat, 99))),
-        "env_steps_per_s": steps / max(t_env, 1e-9),
+        "env_steps_per_s": sum(e.length for e in eps) / max(sum(e.step_seconds for e in eps), 1e-9),
         # episodes with a step in violation of any kind (a step breaking two limits counts once)
         "episodes_with_violations": int(np.count_nonzero(unsafe)),
-        "failed_seeds": [seed + i for i, ok in enumerate(success) if not ok],
+        "failed_seeds": [e.seed for e in eps if not e.success],
     }
     if hasattr(pol, "paths"):
         out["paths"] = dict(sorted(pol.paths.items()))
     if shield:
-        out["interventions"] = {k: float(np.mean([i[k] for i in interventions])) for k in interventions[0]}
+        kinds = [k for k in eps[0].info["shield"] if k != "intervention"]
+        out["interventions"] = {k: float(np.mean([e.info["shield"][k] for e in eps])) for k in kinds}
     if not quiet:
         _print_table(
             out,

@@ -161,20 +161,18 @@ def behaviour_clone(
 
 
 class _Labelled:
-    """The agent acting (deterministically), with the labeller asked first on the same observation
-    (:func:`_dagger_collect`); ``label`` holds the last label."""
+    """The agent acting (deterministically) through the shield ``env``, the labeller asked first on
+    every observation (:func:`_dagger_collect`); ``obs`` and ``labels`` collect both."""
 
     def __init__(self, model: Any, env: Any, labeller: Any) -> None:
-        self.model, self.env, self.labeller = model, env, labeller
-        self.label: np.ndarray | None = None
-
-    def reset(self) -> None:
-        self.labeller.reset()
+        self.model, self.env, self.labeller, self.reset = model, env, labeller, labeller.reset
+        self.obs, self.labels = [], []  # the observations and the labels, in order
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, Any]:
         if self.env.executed_plan is not None:  # continue the executed motion, not the labeller's own
             self.labeller.adopt(self.env.executed_plan)
-        self.label, _ = self.labeller.predict(obs, deterministic=True)
+        self.obs.append(obs)
+        self.labels.append(self.labeller.predict(obs, deterministic=True)[0])
         return self.model.predict(obs, deterministic=True)
 
 
@@ -186,11 +184,10 @@ def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[
     order, with the motion the shield executed last as its plan in progress (as the shield hands it
     to its fallback): the label is what the reference policy would command from the visited state.
     """
-    obs_list, act_list = [], []
     agent = _Labelled(model, env, labeller)
     for s in seeds:
-        run_episode(env, agent, s, lambda _, o, *__: (obs_list.append(o), act_list.append(agent.label)))
-    return np.array(obs_list, dtype=np.float32), np.array(act_list, dtype=np.float32)
+        run_episode(env, agent, s)
+    return np.array(agent.obs, dtype=np.float32), np.array(agent.labels, dtype=np.float32)
 
 
 def dagger(

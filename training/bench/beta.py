@@ -65,7 +65,7 @@ from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MO
 from planners.predictors.regression import CMkNN
 from planners.problem import PlannerConfig, Problem
 from training.bench.paper import EF
-from training.requests import draw_rest_to_rest, replanning_requests
+from training.requests import SETTLE_SET, draw_rest_to_rest, replanning_requests
 from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
 
 #: the betas of the table (-)
@@ -348,7 +348,6 @@ def bench_beta_replan(
         and ``table``.
     """
     from hfm_env.spec import TF_RANGE
-    from training.bench.compare import SETTLE_SET
 
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
@@ -421,8 +420,6 @@ def _replan_header(
     per_beta: Any,
     seconds: float,
 ) -> str:
-    from training.bench.compare import SETTLE_SET
-
     seen = set(range(seed, seed + episodes))
     built = set(REPLAN_DB_EPISODES) | set(REPLAN_BETA_DB_EPISODES)
     lo, hi = min(built), max(built)

@@ -60,15 +60,13 @@ from planners.evaluate import evaluate
 from training.bench import peer_rows
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
 from training.bench.paper import EF, database_domain
-from training.requests import random_problems, replanning_requests
+from training.requests import SETTLE_SET, random_problems, replanning_requests
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
 
 MODES = ("none", "feasibility", "full")
 #: CM-k-NN and CM-LWR settings: the best for feasibility refinement on 100 x 25 on the tuning draw of
 #: ``hfm bench paper`` (seed training.seeds.VALIDATION_SEED), never on the inputs scored here
 KNN_K, LWR_LAMBDA = 3, 0.2
-#: the re-planning requests of the settle stage (beta 0)
-SETTLE_SET = "re-planning, settle"
 SB3_MODEL = checkpoint("ppo_hfm.zip")
 
 

@@ -434,7 +434,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.set_defaults(func=_cmd_build_replan_db)
 
-    from training.data.beta import BETA_RANGE, T_MAX_RANGE
+    from training.data.beta_ranges import BETA_RANGE, T_MAX_RANGE
     from training.seeds import BETA_DB_SEED
 
     p = sub.add_parser(

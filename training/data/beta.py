@@ -37,20 +37,10 @@ from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
-from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_beta_range, check_count, check_ranges
+from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_count, check_ranges
 from training.data.replan import solve_requests
 from training.requests import beta_requests
 from training.seeds import BETA_DB_SEED
-
-__all__ = [
-    "BETA_RANGE",
-    "KIND",
-    "T_MAX_RANGE",
-    "build",
-    "check_beta_range",
-    "is_beta_database",
-    "make_meta",
-]
 
 
 def make_meta(

@@ -45,10 +45,10 @@ import numpy as np
 from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
-from planners.problem import ALPHA, BETA, PlannerConfig, Problem
+from planners.problem import ALPHA, BETA, PlannerConfig
 from training.data.beta_ranges import KIND, check_beta_range
 from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
-from training.requests import replan_request_arrays
+from training.requests import problems_of, replan_request_arrays
 from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
 #: requests per resumable chunk
@@ -67,16 +67,7 @@ def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, d
         "status": np.full(n, STATUS_INFEASIBLE, dtype=np.int8),
         "solve_ms": np.zeros(n, dtype=np.float32),
     }
-    for i in range(n):
-        pb = Problem.make(
-            req["q0"][i],
-            req["qc"][i],
-            qd0=req["qd0"][i],
-            beta=float(req["beta"][i]),
-            alpha=alpha,
-            t_max=float(req["t_max"][i]),
-            keep_out=bool(req["keep_out"][i]),
-        )
+    for i, pb in enumerate(problems_of(req, alpha)):
         t0 = time.perf_counter()
         res = planner.solve(pb, starts=WORKER["starts"])
         out["solve_ms"][i] = 1e3 * (time.perf_counter() - t0)
