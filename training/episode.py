@@ -1,4 +1,4 @@
-"""One HFM-v0 episode under a policy: the loop of every rollout, demonstration, database and soak episode."""
+"""The loop of every HFM-v0 rollout, demonstration, database and soak episode (:func:`run_episode`). Units: s."""
 
 from __future__ import annotations
 
