@@ -6,8 +6,7 @@ t_max = 2 s). Re-planning every period asks other questions: the arm moves
 module solves exactly those requests globally.
 
 Sampling (documented, seeded; :func:`training.requests.replan_request_arrays`): ``episodes``
-episodes of ``hfm_env/HFM-v0``
-(seeds ``seed .. seed + episodes - 1``, the given difficulty) run by
+episodes of ``hfm_env/HFM-v0`` (seeds ``seed .. seed + episodes - 1``, the given difficulty) run by
 :class:`planners.reference.ReferencePolicy`; every ``stride``-th period the
 policy's request is recorded: the joint state (q, qd) clipped to the limits,
 the objective configuration IK(pc), the time bound
