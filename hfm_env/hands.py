@@ -3,7 +3,7 @@
 ``gym.make("hfm_env/HFM-v0", hand=...)`` takes a name of :data:`HANDS` or a :class:`Hand`:
 
 ==============  =============================================================================
-``"min-jerk"``  the default: minimum-jerk reaches (:func:`hfm_env.hand.sample_reach`), the
+``"min-jerk"``  the default: minimum-jerk reaches (:func:`hfm_env.reach.sample_reach`), the
                 env's difficulties 0-3 as they always were (bit for bit)
 ``"human"``     the human-like model (:mod:`hfm_env.human`): a reaction time, a curved path,
                 an asymmetric speed profile, a homing phase, sometimes a second speed peak
@@ -24,9 +24,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hfm_env.hand import DIFFICULTIES, draw_geometry, sample_reach
 from hfm_env.human import HumanHandParams, sample_human_reach
 from hfm_env.model import HFMParams, default_params
+from hfm_env.reach import DIFFICULTIES, draw_geometry, sample_reach
 from hfm_env.replay import fit_reach, read_recordings, world_reach
 
 FRAMES = ("world", "fit")
@@ -55,6 +55,12 @@ class Hand(abc.ABC):
     name: str = ""
     #: whether every reach starts moving at t = 0 (the tracker's clock is the movement's clock)
     onset_at_zero: bool = False
+
+    @property
+    def onset(self) -> str:
+        """How the tracker knows the movement's onset (:data:`hfm_env.tracker.ONSETS`): ``"zero"``
+        when every reach starts at t = 0 (the task's "go" signal), else ``"detect"`` (from the data)."""
+        return "zero" if self.onset_at_zero else "detect"
 
     @abc.abstractmethod
     def sample(self, rng: np.random.Generator, difficulty: int, params: HFMParams) -> ReachLike:

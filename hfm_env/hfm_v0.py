@@ -11,7 +11,6 @@ import mujoco.rollout
 import numpy as np
 from gymnasium import spaces, utils
 
-from hfm_env.hand import DIFFICULTIES, Tracker, tracker_time_scale
 from hfm_env.hands import ReachLike, make_hand
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import SCENE_XML, TIP_SITE, HFMParams, default_params, env_model
@@ -27,7 +26,9 @@ from hfm_env.period import (
     sp_level,
     violations,
 )
+from hfm_env.reach import DIFFICULTIES
 from hfm_env.spec import ALPHA, BETA, C2_MAX, C3_MAX, PERIOD, REST_SPEED, SPLINE_CONTROL_MARGIN, T_S, TF_RANGE
+from hfm_env.tracker import Tracker, tracker_time_scale
 from hfm_env.trajectory import QUINTIC, cost_terms, make_family
 from hfm_env.workspace import sample_initial_configurations
 
@@ -154,7 +155,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     The hand rests on the user's side; the arm starts from a configuration drawn from
     SE at rest. With the default hand (``hand="min-jerk"``) the reach (target on the panel;
     duration 1.8-2.6 s, or at difficulty 3 by Fitts' law of the start-to-target distance,
-    0.76-0.98 s: ``hfm_env.hand.fitts_duration``) starts at t = 0. The human-like hand
+    0.76-0.98 s: ``hfm_env.reach.fitts_duration``) starts at t = 0. The human-like hand
     (``hand="human"``) starts a reaction time (about 0.32 s) later and reaches at human speed
     whatever the difficulty (the difficulty sets the targets and the switch); a replayed reach
     (``hand="replay"``) starts at its file's first sample.
@@ -319,7 +320,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self._obs_low, self._obs_high = low, high
         self._q_lo, self._q_hi = prm.q_min - 1e-6, prm.q_max + 1e-6  # the joint range, 1e-6 rad of slack
         self._sp_level = sp_level(prm)  # the button is in SP beyond SP_TOLERANCE (PanelArea.in_prohibited)
-        self.tracker = Tracker(prm.panel, noise=self.hand_noise, time_scale=tracker_time_scale(self.difficulty))
+        self.tracker = Tracker(
+            prm.panel, noise=self.hand_noise, time_scale=tracker_time_scale(self.difficulty), onset=self.hand.onset
+        )
         self._renderer: Any = None
         self._viewer: Any = None
         self.reach: ReachLike | None = None

@@ -1,7 +1,7 @@
 """A stochastic human-like reach: reaction time, an asymmetric primary stroke, a curved path,
 and a slow corrective submovement that homes in on the button.
 
-A minimum-jerk reach (:mod:`hfm_env.hand`) is straight, symmetric in time and starts at
+A minimum-jerk reach (:mod:`hfm_env.reach`) is straight, symmetric in time and starts at
 t = 0. Recorded human pointing reaches are not: their paths curve, their speed peaks before
 mid-movement, they end in a slow homing phase, about one in seven has a second speed peak,
 and they start a reaction time after the go signal. This model builds a reach from strokes
@@ -47,8 +47,8 @@ import numpy as np
 from scipy.special import beta as beta_fn
 from scipy.special import betainc
 
-from hfm_env.hand import BUTTON_WIDTH, FITTS_B, draw_geometry
 from hfm_env.model import HFMParams
+from hfm_env.reach import BUTTON_WIDTH, FITTS_B, draw_geometry
 
 
 @dataclass(frozen=True)
@@ -262,7 +262,7 @@ def sample_human_reach(
     """A random human-like reach over HFM-v0's geometry.
 
     The rest point, the target and (at difficulties 2-3) the switch are those of
-    :func:`hfm_env.hand.sample_reach` for the same generator state (the same draws, in the same
+    :func:`hfm_env.reach.sample_reach` for the same generator state (the same draws, in the same
     order); the timing is the human model's (its Fitts law replaces the difficulty's duration,
     so difficulties 2 and 3 give the same reaches), drawn after them.
 
@@ -271,7 +271,7 @@ def sample_human_reach(
     rng : numpy.random.Generator
         Source of randomness (the env's ``np_random``).
     difficulty : int
-        0-3, as for :func:`hfm_env.hand.sample_reach`.
+        0-3, as for :func:`hfm_env.reach.sample_reach`.
     params : HFMParams, optional
         Supplies the panel.
     hand : HumanHandParams, optional

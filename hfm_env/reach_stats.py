@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, filtfilt, find_peaks
 
-from hfm_env.hand import min_jerk, min_jerk_rate
+from hfm_env.reach import min_jerk, min_jerk_rate
 
 #: the recorded data set's figures (median, p10, p90; reaction time median only; the
 #: multi-peak share as a fraction): the statistics a human-like hand must reproduce

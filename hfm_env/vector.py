@@ -6,8 +6,8 @@ as array operations over N (:mod:`hfm_env.period` for the reference, the control
 and the safety counts, the same functions the single env calls with N = 1): the actions'
 motions, the reference, the gains and feed-forward (one batched inverse-dynamics call), ONE
 ``mujoco.rollout`` call of every arm's period (``nthread`` threads), the results, safety counts
-and power, the hands (:class:`hfm_env.hand.ReachBatch`), the trackers
-(:class:`hfm_env.hand.TrackerBatch`), the IK of the predicted contact points, arrival, reward,
+and power, the hands (:class:`hfm_env.reach.ReachBatch`), the trackers
+(:class:`hfm_env.tracker.TrackerBatch`), the IK of the predicted contact points, arrival, reward,
 observation and the info arrays. What stays per arm: its random stream (the observation noise
 of its own generator), its PD gains (controls of the one shared model,
 ``hfm_env.model.env_model(split_gains=True)``, whose actuators take -Kp, -Kd and the force as
@@ -49,12 +49,13 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hfm_env.hand import Reach, ReachBatch, Tracker, TrackerBatch
 from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
 from hfm_env.model import env_model
 from hfm_env.period import KINDS, accelerations, controls, reference, results, violations
+from hfm_env.reach import Reach, ReachBatch
 from hfm_env.spec import REST_SPEED
+from hfm_env.tracker import Tracker, TrackerBatch
 from hfm_env.trajectory import QUINTIC
 from hfm_env.validate import count, integer_in
 
@@ -160,7 +161,7 @@ class HFMVectorEnv(VectorEnv):
     @staticmethod
     def _new_tracker(env: HFMEnv) -> Tracker:
         t = env.tracker
-        return Tracker(env.params.panel, noise=env.hand_noise, time_scale=t.time_scale)
+        return Tracker(env.params.panel, noise=env.hand_noise, time_scale=t.time_scale, onset=t.onset)
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple:

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
-from hfm_env.hand import (
+from hfm_env.hfm_v0 import HFMEnv
+from hfm_env.reach import (
     BUTTON_WIDTH,
     DIFFICULTIES,
     FITTS_A,
@@ -20,7 +21,6 @@ from hfm_env.hand import (
     fitts_duration,
     sample_reach,
 )
-from hfm_env.hfm_v0 import HFMEnv
 
 REACHES = 200
 
@@ -115,7 +115,7 @@ def test_the_tracker_runs_on_the_reaches_time_scale():
     """At difficulty 3 the env's tracker has every time scaled to the Fitts reaches. Measured on 300
     reaches (seeds 0-299): the contact-point error 0.3 s before contact drops from 47 to 31 mm
     (median), the contact-time error from 31 to 12 ms."""
-    from hfm_env.hand import Tracker, tracker_time_scale
+    from hfm_env.tracker import Tracker, tracker_time_scale
 
     k = tracker_time_scale(3)
     assert [tracker_time_scale(d) for d in (0, 1, 2)] == [1.0, 1.0, 1.0]

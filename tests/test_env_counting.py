@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from hfm_env.hand import Reach
 from hfm_env.hfm_v0 import PENALTY, REST_SPEED, SUCCESS_REWARD, HFMEnv, hand_model
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian, tip_velocity
 from hfm_env.model import SP_TOLERANCE, default_params
+from hfm_env.reach import Reach
 
 PRM = default_params()
 P = np.polynomial.polynomial

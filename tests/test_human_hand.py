@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hfm_env.hand import min_jerk, min_jerk_rate
 from hfm_env.human import HumanHandParams, Stroke, human_reach
+from hfm_env.reach import min_jerk, min_jerk_rate
 from hfm_env.reach_stats import reach_stats
 
 RATE = 240.0

@@ -167,7 +167,7 @@ def rollout(
     seed : int
         First seed.
     difficulty : int
-        Env difficulty (0-3, ``hfm_env.hand.DIFFICULTIES``).
+        Env difficulty (0-3, ``hfm_env.reach.DIFFICULTIES``).
     video : str or pathlib.Path, optional
         Write the first episode as an animated GIF (needs ``MUJOCO_GL=egl`` headless).
     model : str or pathlib.Path, optional

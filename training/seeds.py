@@ -104,11 +104,11 @@ REPRO_EPISODES = (range(779_004, 779_005), range(781_000, 781_025))
 #: episodes 300000-300039, 400000-400199 and 500000-500199
 POLICY_TUNING_EPISODES = (range(300_000, 300_040), range(400_000, 400_200), range(500_000, 500_200))
 #: development: the tracker's tuning reaches (``sample_reach(np.random.default_rng(seed), d)``,
-#: seeds 0-299, N(0, 2 mm) noise; :class:`hfm_env.hand.Tracker`, docs/env.md), the reaches of
+#: seeds 0-299, N(0, 2 mm) noise; :class:`hfm_env.tracker.Tracker`, docs/env.md), the reaches of
 #: episodes 0-299
 TRACKER_TUNING_REACHES = range(0, 300)
 #: development: the 10,000 reaches over which the difficulty-3 movement times were measured
-#: (``hfm_env.hand``'s module docstring and ``FITTS_DURATION_RANGE``), seeds 0-9999
+#: (``hfm_env.reach``'s module docstring and ``FITTS_DURATION_RANGE``), seeds 0-9999
 REACH_STATISTICS_REACHES = range(0, 10_000)
 #: development: ``hfm bench env`` (steps per second only: no success figure is read from these
 #: episodes), env seed 0 and its stream; vector sub-env i seeded ``seed + i``

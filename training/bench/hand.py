@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from hfm_env.hand import sample_reach
 from hfm_env.human import HumanHandParams, sample_human_reach
+from hfm_env.reach import sample_reach
 from hfm_env.reach_stats import RECORDED, reach_stats, summarize
 from training.experiments.hand_calibration import DISTANCE, RATE, model_stats
 from training.seeds import HAND_TEST_REACHES

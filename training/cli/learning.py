@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-from hfm_env.hand import DIFFICULTIES
 from hfm_env.hands import FRAMES, HANDS
+from hfm_env.reach import DIFFICULTIES
 from training.cli.options import pick
 from training.seeds import ENV_DEV_SEED, REGRESSOR_SEED, SB3_SEED
 

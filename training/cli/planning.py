@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hfm_env import strict_json
-from hfm_env.hand import DIFFICULTIES
+from hfm_env.reach import DIFFICULTIES
 from hfm_env.trajectory import FAMILIES
 from planners import problem as pdefs
 from training.cli.options import add_report, pick

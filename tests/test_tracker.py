@@ -1,11 +1,12 @@
-"""Minimum-jerk reaches and the contact tracker."""
+"""Minimum-jerk reaches (hfm_env.reach) and the contact tracker (hfm_env.tracker)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hfm_env.hand import Tracker, min_jerk, sample_reach
+from hfm_env.reach import ReachBatch, min_jerk, sample_reach
+from hfm_env.tracker import Tracker, TrackerBatch, tracker_time_scale
 from hfm_env.workspace import Region, classify
 
 
@@ -123,9 +124,9 @@ def test_tracker_statistics_equal_a_direct_fit(params):
     (dn,), *_ = np.linalg.lstsq((s - 1)[:, None], y[:, 2] - h, rcond=None)
     end = np.array([*(start + disp), h])
     pc, tc = tr.predict()
-    np.testing.assert_allclose(pc, tr._project(ps[0] + end @ frame), atol=1e-12)
+    np.testing.assert_allclose(pc, tr.batch._to_panel(np.array([0]), end[None])[0], atol=1e-12)
     assert tc == r.duration
-    assert tr._single()[2][2] == pytest.approx(dn, abs=1e-12)
+    assert tr.batch.single(np.array([0]))[3][0, 2] == pytest.approx(dn, abs=1e-12)
 
 
 def test_tracker_follows_a_target_switch(params):
@@ -181,8 +182,6 @@ def test_tracker_sees_no_switch_in_plain_reaches(params):
 def test_tracker_batch_predicts_as_separate_trackers(params, difficulty):
     """N reaches in one TrackerBatch (fed in two groups of rows) predict as N Trackers, to 1e-9, before
     and after their target switches; ReachBatch positions equal Reach.position."""
-    from hfm_env.hand import ReachBatch, TrackerBatch, tracker_time_scale
-
     k, n = tracker_time_scale(difficulty), 6
     rng = np.random.default_rng(100 + difficulty)
     reaches = [sample_reach(rng, difficulty, params) for _ in range(n)]
@@ -203,5 +202,5 @@ def test_tracker_batch_predicts_as_separate_trackers(params, difficulty):
             np.testing.assert_allclose(batch.pc[i], pc, atol=1e-9)
             assert abs(batch.tc[i] - tc) <= 1e-9
     switched = [tr.switched_at is not None for tr in singles]
-    assert switched == batch._switched.tolist()
+    assert switched == (~np.isnan(batch.switched_at)).tolist()
     assert any(switched) == (difficulty >= 2)
