@@ -40,6 +40,17 @@ def tracker_time_scale(difficulty: int) -> float:
     return float(np.mean(FITTS_DURATION_RANGE) / np.mean(DURATION_RANGE)) if difficulty == 3 else 1.0
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Each row of a (R, 3) times b: ``b @ a_i`` for a matrix b (3, 3), ``a_i . b`` for a vector b (3,).
+
+    Row by row as one reach's arithmetic (a stacked matmul, a dot summed in order), whatever the other
+    rows: BLAS's matrix product of all rows at once rounds a row differently with the batch's size.
+    """
+    if b.ndim == 2:
+        return np.matmul(b[None], a[:, :, None])[:, :, 0]
+    return a[:, 0] * b[0] + a[:, 1] * b[1] + a[:, 2] * b[2]
+
+
 class TrackerBatch:
     """Least-squares minimum-jerk fits of N observed reaches, vectorised over N: predicts (pc, tc).
 
@@ -264,8 +275,8 @@ class TrackerBatch:
         new = rows[n == 0]
         if len(new):
             self._p0[new] = p[n == 0]
-            self._h[new] = (self._center - self._p0[new]) @ self.panel.normal
-        y = (p - self._p0[sel]) @ self._frame.T
+            self._h[new] = _dot(self._center - self._p0[new], self.panel.normal)
+        y = _dot(p - self._p0[sel], self._frame)
         s = min_jerk((t[:, None, None] - self._onsets[sel][:, :, None]) * self._inv_d).reshape(len(rows), -1)
         self._s1[sel] += s
         self._ss[sel] += s * s
@@ -378,9 +389,9 @@ class TrackerBatch:
     def _to_panel(self, rows: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Panel-frame points y (R, 3) of ``rows`` (relative to their first observations) as
         points of the panel rectangle (m)."""
-        rel = self._p0[rows] + y @ self._frame - self._center
-        u = np.clip(rel @ self._u, -self._half[0], self._half[0])
-        v = np.clip(rel @ self._v, -self._half[1], self._half[1])
+        rel = self._p0[rows] + _dot(y, self._frame.T) - self._center
+        u = np.clip(_dot(rel, self._u), -self._half[0], self._half[0])
+        v = np.clip(_dot(rel, self._v), -self._half[1], self._half[1])
         return self._center + u[:, None] * self._u + v[:, None] * self._v
 
     def _predict_two(self, i: int) -> tuple[np.ndarray, float]:

@@ -178,29 +178,93 @@ def test_tracker_sees_no_switch_in_plain_reaches(params):
         assert tr.switched_at is None
 
 
-@pytest.mark.parametrize("difficulty", [1, 2, 3])
-def test_tracker_batch_predicts_as_separate_trackers(params, difficulty):
-    """N reaches in one TrackerBatch (fed in two groups of rows) predict as N Trackers, to 1e-9, before
-    and after their target switches; ReachBatch positions equal Reach.position."""
+class _Idle:
+    """A reach that starts ``idle`` s late: the hand rests at its start until then (m, s)."""
+
+    def __init__(self, reach, idle: float) -> None:
+        self.reach, self.idle, self.start = reach, idle, reach.start
+        self.contact_point, self.contact_time = reach.contact_point, reach.contact_time + idle
+
+    def position(self, t: float) -> np.ndarray:
+        return self.reach.position(max(float(t) - self.idle, 0.0))
+
+
+@pytest.mark.parametrize(("difficulty", "onset"), [(1, "zero"), (2, "zero"), (3, "zero"), (1, "detect"), (2, "detect")])
+def test_tracker_batch_rows_are_trackers(params, difficulty, onset):
+    """N reaches in one TrackerBatch (fed in two groups of rows) predict exactly as N Trackers (bit for bit),
+    before and after their target switches, with the onset known or detected (then each reach rests
+    first for its own time); ReachBatch positions equal Reach.position."""
     k, n = tracker_time_scale(difficulty), 6
     rng = np.random.default_rng(100 + difficulty)
     reaches = [sample_reach(rng, difficulty, params) for _ in range(n)]
-    singles = [Tracker(params.panel, time_scale=k) for _ in range(n)]
-    batch = TrackerBatch([Tracker(params.panel, time_scale=k) for _ in range(n)])
+    idle = rng.uniform(0.1, 0.8, n) if onset == "detect" else np.zeros(n)
+    singles = [Tracker(params.panel, time_scale=k, onset=onset) for _ in range(n)]
+    batch = TrackerBatch([Tracker(params.panel, time_scale=k, onset=onset) for _ in range(n)])
+    assert batch.size == n and batch.onset == onset and batch.time_scale == k
     hands = ReachBatch(reaches)
     groups = (np.array([0, 2, 4]), np.array([1, 3, 5]))
-    for step in range(int(max(r.contact_time for r in reaches) / 0.02)):
+    for step in range(int(max(r.contact_time for r in reaches) / 0.02 + idle.max() / 0.02)):
         t = np.full(n, 0.02 * step)
-        p = hands.position(t)
-        np.testing.assert_allclose(p, [r.position(float(ti)) for r, ti in zip(reaches, t, strict=True)], atol=1e-15)
+        p = hands.position(np.maximum(t - idle, 0.0))
+        np.testing.assert_allclose(
+            p, [r.position(float(ti)) for r, ti in zip(reaches, t - idle, strict=True)], atol=1e-15
+        )
         p = p + rng.normal(0, 0.002, (n, 3))
         for g in groups:  # the vector env observes its live sub-envs: any subset of rows
             batch.observe(t[g], p[g], g)
         for i, tr in enumerate(singles):
             tr.observe(float(t[i]), p[i])
             pc, tc = tr.predict()
-            np.testing.assert_allclose(batch.pc[i], pc, atol=1e-9)
-            assert abs(batch.tc[i] - tc) <= 1e-9
+            np.testing.assert_array_equal(batch.pc[i], pc)
+            assert batch.tc[i] == tc
     switched = [tr.switched_at is not None for tr in singles]
     assert switched == (~np.isnan(batch.switched_at)).tolist()
     assert any(switched) == (difficulty >= 2)
+    batch.reset(np.array([1]))
+    np.testing.assert_array_equal(batch.pc[1], params.panel.center)
+    assert np.isnan(batch.switched_at[1]) and batch.tc[0] == singles[0].predict()[1]
+
+
+def _idle_reach_errors(panel, onset: str, reaches: int = 20) -> np.ndarray:
+    """Contact point (m) and time (s) errors 0.3 s before contact, and the onset error (s), of a tracker
+    observing difficulty-1 reaches that start after an idle time of 0.2-1.0 s (N(0, 2 mm) noise every
+    0.02 s; seeds 0-19). Rows: reaches; columns: point, time, onset error (nan: no onset estimate)."""
+    out = []
+    for seed in range(reaches):
+        rng = np.random.default_rng(seed)
+        r = _Idle(sample_reach(rng, 1), float(rng.uniform(0.2, 1.0)))
+        tr = Tracker(panel, onset=onset)
+        for t in np.arange(0.0, r.contact_time - 0.3, 0.02):
+            tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
+        pc, tc = tr.predict()
+        onset_at = np.nan if tr.onset_at is None else tr.onset_at
+        out.append((np.linalg.norm(pc - r.contact_point), abs(tc - r.contact_time), abs(onset_at - r.idle)))
+    return np.array(out)
+
+
+def test_the_tracker_detects_the_movement_onset(params):
+    """A reach after an idle time (a reaction time, a recording's idle prefix): with the onset detected the
+    prediction 0.3 s before contact is as good as for a reach from t = 0; a tracker that takes t = 0 for the
+    onset is off by the idle time. Measured here (20 reaches): detected, median / p90 point error 0.7 / 1.5 mm,
+    median time error 7 ms; onset at 0: 1.9 / 25 mm and 390 ms."""
+    detect = _idle_reach_errors(params.panel, "detect")
+    assert np.median(detect[:, 0]) < 0.002 and np.percentile(detect[:, 0], 90) < 0.005  # m
+    assert np.median(detect[:, 1]) < 0.03  # s
+    assert np.median(detect[:, 2]) < 0.05  # s: the onset estimate
+    zero = _idle_reach_errors(params.panel, "zero")
+    assert np.median(zero[:, 1]) > 0.1 and np.percentile(zero[:, 0], 90) > 0.01  # what detection fixes
+
+
+def test_a_resting_hand_is_not_a_movement(params):
+    """Before the hand leaves its rest position the detecting tracker keeps the prior (the panel centre,
+    contact a prior duration from now) and has no onset: 3 s of a hand at rest with 2 mm noise."""
+    rng = np.random.default_rng(4)
+    tr = Tracker(params.panel, onset="detect")
+    rest = sample_reach(rng, 1).start
+    for t in np.arange(0.0, 3.0, 0.02):
+        tr.observe(t, rest + rng.normal(0, 0.002, 3))
+    pc, tc = tr.predict()
+    np.testing.assert_array_equal(pc, params.panel.center)
+    assert tr.onset_at is None and tc == pytest.approx(2.98 + tr.batch.prior_duration)
+    with pytest.raises(ValueError, match="onset must be one of"):
+        Tracker(params.panel, onset="guess")
