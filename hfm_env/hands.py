@@ -53,14 +53,9 @@ class Hand(abc.ABC):
 
     #: the name ``gym.make(..., hand=name)`` knows it by
     name: str = ""
-    #: whether every reach starts moving at t = 0 (the tracker's clock is the movement's clock)
-    onset_at_zero: bool = False
-
-    @property
-    def onset(self) -> str:
-        """How the tracker knows the movement's onset (:data:`hfm_env.tracker.ONSETS`): ``"zero"``
-        when every reach starts at t = 0 (the task's "go" signal), else ``"detect"`` (from the data)."""
-        return "zero" if self.onset_at_zero else "detect"
+    #: how the tracker knows the movement's onset (:data:`hfm_env.tracker.ONSETS`): ``"zero"`` when
+    #: every reach starts at t = 0 (the task's "go" signal), ``"detect"`` from the observed hand
+    onset: str = "detect"
 
     @abc.abstractmethod
     def sample(self, rng: np.random.Generator, difficulty: int, params: HFMParams) -> ReachLike:
@@ -85,7 +80,7 @@ class MinJerkHand(Hand):
     """Minimum-jerk reaches (Flash and Hogan 1985), HFM-v0's original hand."""
 
     name = "min-jerk"
-    onset_at_zero = True
+    onset = "zero"
 
     def sample(self, rng: np.random.Generator, difficulty: int, params: HFMParams) -> ReachLike:
         return sample_reach(rng, difficulty, params)

@@ -169,18 +169,7 @@ class TrackerBatch:
             trackers = list(panel)
             self.__init__(trackers[0].panel, len(trackers), **trackers[0].batch.settings)
             return
-        self.settings = {
-            "durations": durations,
-            "min_travel": min_travel,
-            "prior_duration": prior_duration,
-            "prior_std": prior_std,
-            "noise": noise,
-            "switch_threshold": switch_threshold,
-            "switch_count": switch_count,
-            "time_scale": time_scale,
-            "onset": onset,
-            "onset_threshold": onset_threshold,
-        }
+        self.settings = {k: v for k, v in locals().items() if k not in ("self", "panel", "size", "__class__")}
         if not time_scale > 0:
             raise ValueError(f"time_scale must be > 0; got {time_scale!r}")
         if onset not in ONSETS:
@@ -227,28 +216,23 @@ class TrackerBatch:
         """Forget the observations of ``rows`` (default: all)."""
         n, j, d = self.size, 1 if self._onset_lags is None else len(self._onset_lags), len(self.durations)
         if rows is None:
-            self._n = np.zeros(n, dtype=int)
-            self._t_last = np.zeros(n)
-            self._p0 = np.zeros((n, 3))
-            self._h = np.zeros(n)  # height of the panel plane above p0 along the normal (m, negative)
-            self._y_last = np.zeros((n, 3))
             # sufficient statistics of the least-squares fits, a column per candidate (onset t0,
             # duration D), with y_i = frame (p_i - p_0) and s_i = min_jerk((t_i - t0) / D): n,
-            # sum_i s_i, sum_i s_i^2, sum_i y_i and sum_i s_i y_i
-            self._onsets = np.zeros((n, j))  # s; inf: not yet moving (s_i = 0)
-            self._s1, self._ss = np.zeros((n, j * d)), np.zeros((n, j * d))
-            self._sy, self._sr = np.zeros((n, 3)), np.zeros((n, j * d, 3))
+            # sum_i s_i, sum_i s_i^2, sum_i y_i and sum_i s_i y_i; _onsets (s), inf: not yet moving
+            self._onsets, self._s1, self._ss = np.zeros((n, j)), np.zeros((n, j * d)), np.zeros((n, j * d))
+            self._sr = np.zeros((n, j * d, 3))
+            self._n, self._outliers, self._since_grid = (np.zeros(n, dtype=int) for _ in range(3))
+            # _h: height of the panel plane above p0 along the normal (m, negative); _first_*: the
+            # last consistent single fit (duration, onset (s), start, displacement (m, panel frame))
+            self._t_last, self._h, self._first_dur, self._first_onset = (np.zeros(n) for _ in range(4))
+            self._p0, self._y_last, self._sy, self._first_start, self._first_d = (np.zeros((n, 3)) for _ in range(5))
+            self._has_first = np.zeros(n, dtype=bool)
             # raw history (for the onset and the two-movement fit), panel frame relative to p0
             self._hist_t, self._hist_p = np.empty((n, 512)), np.empty((n, 512, 3))
-            self._outliers = np.zeros(n, dtype=int)
-            # the last consistent single fit: duration (s), start, displacement (m; panel frame), onset (s)
-            self._has_first = np.zeros(n, dtype=bool)
-            self._first_dur, self._first_start, self._first_d = np.ones(n), np.zeros((n, 3)), np.zeros((n, 3))
-            self._first_onset = np.zeros(n)
-            self.switched_at, self.onset_at = np.full(n, np.nan), np.zeros(n)
-            self._theta = np.full((n, 3), np.nan)  # (t1, onset, dur2) of the two-movement fit (s)
-            self._since_grid = np.zeros(n, dtype=int)
-            self.pc, self.tc = np.tile(self._center, (n, 1)), np.full(n, self.prior_duration)
+            # _theta: (t1, onset, dur2) of the two-movement fit (s)
+            self.switched_at, self.onset_at, self._theta, self.pc, self.tc = (
+                np.zeros(s) for s in (n, n, (n, 3), (n, 3), n)
+            )
             rows = np.arange(n)
         for arr in (self._n, self._t_last, self._p0, self._h, self._y_last, self._s1, self._ss, self._sy, self._sr):
             arr[rows] = 0
@@ -350,12 +334,8 @@ class TrackerBatch:
         candidate (t0, D); along the normal the end lies on the panel (``start_n + d_n = h``),
         leaving d_n alone.
 
-        Returns
-        -------
-        duration, onset : numpy.ndarray
-            D and t0 (s), (R,).
-        start, displacement : numpy.ndarray
-            (m), (R, 3), panel frame relative to each row's first observation.
+        Returns (D, t0) (s, (R,)) and (start, displacement) (m, (R, 3), panel frame relative to each
+        row's first observation).
         """
         # Measured (300 reaches, difficulty 1, error 0.5 s before contact, median / p90):
         # anchoring the fit at the first observation gave 2.5 / 6.3 mm, a free start
@@ -549,30 +529,18 @@ class Tracker:
     """
 
     def __init__(self, panel: PanelArea, **settings) -> None:
-        self.panel = panel
-        self.batch = TrackerBatch(panel, 1, **settings)
-
-    @property
-    def time_scale(self) -> float:
-        """The tracker's time scale (dimensionless): :class:`TrackerBatch`'s ``time_scale``."""
-        return self.batch.time_scale
-
-    @property
-    def onset(self) -> str:
-        """``"zero"`` or ``"detect"``: how the tracker knows the movement's onset."""
-        return self.batch.onset
+        self.panel, self.batch = panel, TrackerBatch(panel, 1, **settings)
+        self.time_scale, self.onset = self.batch.time_scale, self.batch.onset
 
     @property
     def switched_at(self) -> float | None:
         """Time (s) at which a target switch was detected, None before."""
-        t = float(self.batch.switched_at[0])
-        return None if math.isnan(t) else t
+        return None if np.isnan(self.batch.switched_at[0]) else float(self.batch.switched_at[0])
 
     @property
     def onset_at(self) -> float | None:
         """Time (s) of the movement's onset in the current fit (0 with ``onset="zero"``), None before."""
-        t = float(self.batch.onset_at[0])
-        return None if math.isnan(t) else t
+        return None if np.isnan(self.batch.onset_at[0]) else float(self.batch.onset_at[0])
 
     def reset(self) -> None:
         """Forget the observations."""
