@@ -46,9 +46,7 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Row by row as one reach's arithmetic (a stacked matmul, a dot summed in order), whatever the other
     rows: BLAS's matrix product of all rows at once rounds a row differently with the batch's size.
     """
-    if b.ndim == 2:
-        return np.matmul(b[None], a[:, :, None])[:, :, 0]
-    return a[:, 0] * b[0] + a[:, 1] * b[1] + a[:, 2] * b[2]
+    return np.matmul(b[None], a[:, :, None])[:, :, 0] if b.ndim == 2 else (a * b).sum(axis=-1)
 
 
 class TrackerBatch:
@@ -201,6 +199,7 @@ class TrackerBatch:
         self.onset_threshold = max(min_travel, 10.0 * noise) if onset_threshold is None else float(onset_threshold)
         # the movement onset's candidates (s before the travel threshold is crossed)
         self._onset_lags = k * np.arange(self.ONSET_WINDOW, -1e-9, -self.ONSET_STEP) if onset == "detect" else None
+        self._onsets_n = 1 if self._onset_lags is None else len(self._onset_lags)
         # rows: the panel frame (orthonormal: PanelArea comes from a rotation)
         self._frame = np.array([panel.u_axis, panel.v_axis, panel.normal], dtype=float)
         self._center, self._u, self._v = panel.center, panel.u_axis, panel.v_axis
@@ -209,12 +208,13 @@ class TrackerBatch:
         # 1.2 x 0.7 x 2.6 = 2.2 s
         self._t2_grid = k * np.arange(0.4, 2.4 + 1e-9, self.GRID_DUR2_STEP)
         self._inv_d = 1.0 / self.durations
-        self._prior_term = self._prior_weight * (self.durations - self.prior_duration) ** 2
+        # (a column per candidate (onset, duration), as the statistics)
+        self._prior_term = np.tile(self._prior_weight * (self.durations - self.prior_duration) ** 2, self._onsets_n)
         self.reset()
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         """Forget the observations of ``rows`` (default: all)."""
-        n, j, d = self.size, 1 if self._onset_lags is None else len(self._onset_lags), len(self.durations)
+        n, j, d = self.size, self._onsets_n, len(self.durations)
         if rows is None:
             # sufficient statistics of the least-squares fits, a column per candidate (onset t0,
             # duration D), with y_i = frame (p_i - p_0) and s_i = min_jerk((t_i - t0) / D): n,
@@ -253,11 +253,11 @@ class TrackerBatch:
         grid search every ``REGRID_EVERY`` observations O(grid x observations).
         """
         rows = np.arange(self.size) if rows is None else np.asarray(rows)
-        sel = slice(None) if len(rows) == self.size else rows  # all rows: views, not copies
+        sel = self._ix(rows)
         t, p = np.asarray(t, dtype=float), np.asarray(p, dtype=float)
-        n = self._n[rows]
-        new = rows[n == 0]
-        if len(new):
+        n = self._n[sel]
+        if n.min() == 0:
+            new = rows[n == 0]
             self._p0[new] = p[n == 0]
             self._h[new] = _dot(self._center - self._p0[new], self.panel.normal)
         y = _dot(p - self._p0[sel], self._frame)
@@ -271,10 +271,14 @@ class TrackerBatch:
             self._hist_t = np.concatenate([self._hist_t, np.empty_like(self._hist_t)], axis=1)
             self._hist_p = np.concatenate([self._hist_p, np.empty_like(self._hist_p)], axis=1)
         self._hist_t[rows, n], self._hist_p[rows, n] = t, y
-        self._n[rows] += 1
+        self._n[sel] += 1
         if self._onset_lags is not None:
             self._detect_onsets(rows)
         self._update(rows)
+
+    def _ix(self, rows: np.ndarray) -> slice | np.ndarray:
+        """``rows`` as an index: a slice when they are all the rows, in order (views, not copies)."""
+        return slice(None) if len(rows) == self.size else rows
 
     def _detect_onsets(self, rows: np.ndarray) -> None:
         """Start the onset fit of the resting ``rows`` whose hand has now left its first position."""
@@ -288,9 +292,10 @@ class TrackerBatch:
     def _update(self, rows: np.ndarray) -> None:
         """The predictions of ``rows`` after a new observation: the prior, the single fit and
         switch test, or the two-movement fit."""
-        moving = ~np.isinf(self._onsets[rows, -1])
-        prior = (self._n[rows] < 3) | (np.hypot.reduce(self._y_last[rows], axis=1) < self.min_travel) | ~moving
-        switched = ~np.isnan(self.switched_at[rows])
+        ix = self._ix(rows)
+        moving = ~np.isinf(self._onsets[ix, -1])
+        prior = (self._n[ix] < 3) | (np.hypot.reduce(self._y_last[ix], axis=1) < self.min_travel) | ~moving
+        switched = ~np.isnan(self.switched_at[ix])
         if prior.any():
             r = rows[prior]
             # the onset so far: 0 (known), the first candidate (detected) or now (still at rest)
@@ -305,25 +310,32 @@ class TrackerBatch:
 
     def _single_rows(self, rows: np.ndarray) -> None:
         """The single-movement fits of ``rows``, and their switch test."""
+        ix = self._ix(rows)
         dur, onset, start, disp = self.single(rows)
-        has = self._has_first[rows]
-        ref_dur = np.where(has, self._first_dur[rows], dur)
-        ref_onset = np.where(has, self._first_onset[rows], onset)
-        ref_start = np.where(has[:, None], self._first_start[rows], start)
-        ref_d = np.where(has[:, None], self._first_d[rows], disp)
-        t_last, y_last = self._t_last[rows], self._y_last[rows]
+        has = self._has_first[ix]
+        ref = (self._first_dur[ix], self._first_onset[ix], self._first_start[ix], self._first_d[ix])
+        if not has.all():  # a row's first fit is its own reference
+            h, h3 = has, has[:, None]
+            ref = (
+                np.where(h, ref[0], dur),
+                np.where(h, ref[1], onset),
+                np.where(h3, ref[2], start),
+                np.where(h3, ref[3], disp),
+            )
+        ref_dur, ref_onset, ref_start, ref_d = ref
+        t_last, y_last = self._t_last[ix], self._y_last[ix]
         # does the newest observation still follow the last consistent fit (an innovation test:
         # the current fit bends towards the new data and would hide a switch)?
         miss = y_last - ref_start - ref_d * min_jerk((t_last - ref_onset) / ref_dur)[:, None]
         out = (t_last - ref_onset >= self._watch_from) & (np.hypot.reduce(miss, axis=1) > self.switch_threshold)
-        self._outliers[rows] = np.where(out, self._outliers[rows] + 1, 0)
-        keep = rows[~out]
-        self._first_dur[keep], self._first_start[keep], self._first_d[keep] = dur[~out], start[~out], disp[~out]
-        self._first_onset[keep], self._has_first[keep] = onset[~out], True
-        self.onset_at[rows] = onset
-        self.pc[rows] = self._to_panel(rows, start + disp)
-        self.tc[rows] = np.maximum(onset + dur, t_last)
-        for i in rows[out & (self._outliers[rows] >= self.switch_count) & has]:
+        self._outliers[ix] = np.where(out, self._outliers[ix] + 1, 0)
+        keep, k = (rows[~out], ~out) if out.any() else (ix, slice(None))
+        self._first_dur[keep], self._first_start[keep], self._first_d[keep] = dur[k], start[k], disp[k]
+        self._first_onset[keep], self._has_first[keep] = onset[k], True
+        self.onset_at[ix] = onset
+        self.pc[ix] = self._to_panel(ix, start + disp)
+        self.tc[ix] = np.maximum(onset + dur, t_last)
+        for i in rows[out & (self._outliers[ix] >= self.switch_count) & has]:
             self.switched_at[i] = self._t_last[i]
             self.pc[i], self.tc[i] = self._predict_two(i)
 
@@ -341,7 +353,7 @@ class TrackerBatch:
         # anchoring the fit at the first observation gave 2.5 / 6.3 mm, a free start
         # 1.4 / 3.8 mm, plus the panel-plane end 1.4 / 3.4 mm (and a contact-time error
         # 0.3 s before contact, difficulty 2, of 3 / 26 ms instead of 13 / 38 ms).
-        sel = slice(None) if len(rows) == self.size else rows  # all rows: views, not copies
+        sel = self._ix(rows)
         n = self._n[sel].astype(float)[:, None]
         s1, ss, sy, sr, h = self._s1[sel], self._ss[sel], self._sy[sel], self._sr[sel], self._h[sel]
         det = np.maximum(n * ss - s1 * s1, 1e-12)
@@ -352,12 +364,12 @@ class TrackerBatch:
         # residual minus the common sum |y|^2 (with y_n - h): minus the fitted part, the in-plane
         # one (ss |sy|^2 - 2 s1 sr.sy + n |sr|^2) / det
         fitted = (
-            ss * np.einsum("rk,rk->r", syi, syi)[:, None]
-            - 2.0 * s1 * np.einsum("rdk,rk->rd", sri, syi)
-            + n * np.einsum("rdk,rdk->rd", sri, sri)
+            ss * (syi * syi).sum(axis=1, keepdims=True)
+            - 2.0 * s1 * (sri * syi[:, None, :]).sum(axis=2)
+            + n * (sri * sri).sum(axis=2)
         ) / det
         d = len(self.durations)
-        k = np.argmin(np.tile(self._prior_term, s1.shape[1] // d) - fitted - num * num / den, axis=1)
+        k = np.argmin(self._prior_term - fitted - num * num / den, axis=1)
         r = np.arange(len(rows))
         a, b, c = ss[r, k][:, None], s1[r, k][:, None], det[r, k][:, None]
         start, disp = (a * syi - b * sri[r, k]) / c, (n * sri[r, k] - b * syi) / c
@@ -366,13 +378,13 @@ class TrackerBatch:
         start3[:, :2], start3[:, 2], disp3[:, :2], disp3[:, 2] = start, h - dn, disp, dn
         return self.durations[k % d], self._onsets[rows, k // d], start3, disp3
 
-    def _to_panel(self, rows: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def _to_panel(self, rows: np.ndarray | slice, y: np.ndarray) -> np.ndarray:
         """Panel-frame points y (R, 3) of ``rows`` (relative to their first observations) as
         points of the panel rectangle (m)."""
         rel = self._p0[rows] + _dot(y, self._frame.T) - self._center
-        u = np.clip(_dot(rel, self._u), -self._half[0], self._half[0])
-        v = np.clip(_dot(rel, self._v), -self._half[1], self._half[1])
-        return self._center + u[:, None] * self._u + v[:, None] * self._v
+        uv = (rel[:, None, :] * self._frame[:2]).sum(axis=2)  # (R, 2): the in-plane coordinates, each summed in order
+        uv = np.minimum(np.maximum(uv, -self._half), self._half)
+        return self._center + uv[:, 0:1] * self._u + uv[:, 1:2] * self._v
 
     def _predict_two(self, i: int) -> tuple[np.ndarray, float]:
         """Row ``i``'s fit of two superposed minimum-jerk movements after its switch: (pc (m), tc (s))."""
