@@ -41,11 +41,8 @@ def tracker_time_scale(difficulty: int) -> float:
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Each row of a (R, 3) times b: ``b @ a_i`` for a matrix b (3, 3), ``a_i . b`` for a vector b (3,).
-
-    Row by row as one reach's arithmetic (a stacked matmul, a dot summed in order), whatever the other
-    rows: BLAS's matrix product of all rows at once rounds a row differently with the batch's size.
-    """
+    """``b @ a_i`` (b (3, 3)) or ``a_i . b`` (b (3,)) of each row of a (R, 3), as for one row whatever the
+    others (BLAS's product of all rows at once rounds a row differently with the batch's size)."""
     return np.matmul(b[None], a[:, :, None])[:, :, 0] if b.ndim == 2 else (a * b).sum(axis=-1)
 
 
@@ -115,15 +112,11 @@ class TrackerBatch:
 
     Attributes
     ----------
-    pc : numpy.ndarray
-        Predicted contact points (m, on the panel), (N, 3).
-    tc : numpy.ndarray
-        Predicted contact times (s, on the observations' clock), (N,).
-    switched_at : numpy.ndarray
-        Time (s) at which each row's target switch was detected, nan before, (N,).
-    onset_at : numpy.ndarray
-        Time (s) of each row's movement onset in its current single-movement fit (0 with
-        ``onset="zero"``; nan before the onset is detected), (N,).
+    pc, tc : numpy.ndarray
+        Predicted contact points (m, on the panel), (N, 3), and times (s, the observations' clock), (N,).
+    switched_at, onset_at : numpy.ndarray
+        Times (s) at which each row's target switch was detected (nan before) and of its movement
+        onset in the current single-movement fit (0 with ``onset="zero"``; nan before detected), (N,).
 
     Notes
     -----
@@ -183,8 +176,7 @@ class TrackerBatch:
         self.panel, self.size, self.onset = panel, int(size), onset
         # candidate durations: the plausible human range around the generator's, every 0.05 s
         self.durations = k * np.linspace(1.2, 4.0, 57) if durations is None else np.asarray(durations, dtype=float)
-        self.min_travel = min_travel
-        self.prior_duration = k * prior_duration
+        self.min_travel, self.prior_duration = min_travel, k * prior_duration
         # residual units (m^2) per unit of squared prior deviation (s^2)
         self._prior_weight = max(noise, 1e-4) ** 2 / (k * prior_std) ** 2
         # the fit's other times (s), scaled with the reaches: switch watch, least correction,
@@ -194,8 +186,8 @@ class TrackerBatch:
         self._onset_step, self._onset_window = k * self.GRID_ONSET_STEP, k * 0.8
         # the refinement stops when a step would lower the cost by less than this (m^2)
         self._tolerance = 1e-3 * max(noise, 1e-4) ** 2
-        self.switch_threshold = max(0.01, 5.0 * noise) if switch_threshold is None else float(switch_threshold)
         self.switch_count = int(switch_count)
+        self.switch_threshold = max(0.01, 5.0 * noise) if switch_threshold is None else float(switch_threshold)
         self.onset_threshold = max(min_travel, 10.0 * noise) if onset_threshold is None else float(onset_threshold)
         # the movement onset's candidates (s before the travel threshold is crossed)
         self._onset_lags = k * np.arange(self.ONSET_WINDOW, -1e-9, -self.ONSET_STEP) if onset == "detect" else None
@@ -549,11 +541,6 @@ class Tracker:
         """Time (s) at which a target switch was detected, None before."""
         return None if np.isnan(self.batch.switched_at[0]) else float(self.batch.switched_at[0])
 
-    @property
-    def onset_at(self) -> float | None:
-        """Time (s) of the movement's onset in the current fit (0 with ``onset="zero"``), None before."""
-        return None if np.isnan(self.batch.onset_at[0]) else float(self.batch.onset_at[0])
-
     def reset(self) -> None:
         """Forget the observations."""
         self.batch.reset()
@@ -563,10 +550,6 @@ class Tracker:
         self.batch.observe(np.array([float(t)]), np.asarray(p, dtype=float)[None])
 
     def predict(self) -> tuple[np.ndarray, float]:
-        """Predicted contact point (m, on the panel) and contact time (s), as of the last observation.
-
-        The most probable (onset and) duration D among the candidates (least squares plus the
-        Gaussian prior) and, for it, the least-squares start and end point; after a detected
-        target switch, the two-movement fit.
-        """
+        """Predicted contact point (m, on the panel) and time (s) after the last observation: the MAP
+        single-movement fit (:meth:`TrackerBatch.single`), after a detected switch the two-movement fit."""
         return self.batch.pc[0].copy(), float(self.batch.tc[0])

@@ -237,7 +237,7 @@ def _idle_reach_errors(panel, onset: str, reaches: int = 20) -> np.ndarray:
         for t in np.arange(0.0, r.contact_time - 0.3, 0.02):
             tr.observe(t, r.position(t) + rng.normal(0, 0.002, 3))
         pc, tc = tr.predict()
-        onset_at = np.nan if tr.onset_at is None else tr.onset_at
+        onset_at = tr.batch.onset_at[0]  # nan: none
         out.append((np.linalg.norm(pc - r.contact_point), abs(tc - r.contact_time), abs(onset_at - r.idle)))
     return np.array(out)
 
@@ -265,6 +265,6 @@ def test_a_resting_hand_is_not_a_movement(params):
         tr.observe(t, rest + rng.normal(0, 0.002, 3))
     pc, tc = tr.predict()
     np.testing.assert_array_equal(pc, params.panel.center)
-    assert tr.onset_at is None and tc == pytest.approx(2.98 + tr.batch.prior_duration)
+    assert np.isnan(tr.batch.onset_at[0]) and tc == pytest.approx(2.98 + tr.batch.prior_duration)
     with pytest.raises(ValueError, match="onset must be one of"):
         Tracker(params.panel, onset="guess")
