@@ -253,7 +253,10 @@ class TrackerBatch:
             self._p0[new] = p[n == 0]
             self._h[new] = _dot(self._center - self._p0[new], self.panel.normal)
         y = _dot(p - self._p0[sel], self._frame)
-        s = min_jerk((t[:, None, None] - self._onsets[sel][:, :, None]) * self._inv_d).reshape(len(rows), -1)
+        if self._onset_lags is None:  # the onset at t = 0 (t - 0 = t)
+            s = min_jerk(t[:, None] * self._inv_d)
+        else:
+            s = min_jerk((t[:, None, None] - self._onsets[sel][:, :, None]) * self._inv_d).reshape(len(rows), -1)
         self._s1[sel] += s
         self._ss[sel] += s * s
         self._sy[sel] += y
@@ -288,6 +291,9 @@ class TrackerBatch:
         moving = ~np.isinf(self._onsets[ix, -1])
         prior = (self._n[ix] < 3) | (np.hypot.reduce(self._y_last[ix], axis=1) < self.min_travel) | ~moving
         switched = ~np.isnan(self.switched_at[ix])
+        if not (prior.any() or switched.any()):  # the usual step: every row's single fit
+            self._single_rows(rows)
+            return
         if prior.any():
             r = rows[prior]
             # the onset so far: 0 (known), the first candidate (detected) or now (still at rest)
@@ -363,11 +369,9 @@ class TrackerBatch:
         d = len(self.durations)
         k = np.argmin(self._prior_term - fitted - num * num / den, axis=1)
         r = np.arange(len(rows))
-        a, b, c = ss[r, k][:, None], s1[r, k][:, None], det[r, k][:, None]
-        start, disp = (a * syi - b * sri[r, k]) / c, (n * sri[r, k] - b * syi) / c
-        dn = num[r, k] / den[r, k]
-        start3, disp3 = np.empty((len(rows), 3)), np.empty((len(rows), 3))
-        start3[:, :2], start3[:, 2], disp3[:, :2], disp3[:, 2] = start, h - dn, disp, dn
+        a, b, c, nu, de = np.stack([ss, s1, det, num, den])[:, r, k, None]  # (R, 1) each, at the MAP candidates
+        start, disp, dn = (a * syi - b * sri[r, k]) / c, (n * sri[r, k] - b * syi) / c, nu / de
+        start3, disp3 = np.concatenate([start, h[:, None] - dn], axis=1), np.concatenate([disp, dn], axis=1)
         return self.durations[k % d], self._onsets[rows, k // d], start3, disp3
 
     def _to_panel(self, rows: np.ndarray | slice, y: np.ndarray) -> np.ndarray:
