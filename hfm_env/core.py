@@ -4,8 +4,8 @@
 streams) as arrays and runs a reset of one arm or a step of any of them: the actions' motions
 (the family's :class:`hfm_env.action_map.ActionMap`), the reference, the gains and feed-forward
 (:mod:`hfm_env.period`), ONE ``mujoco.rollout`` call of every arm's period, the results, the
-safety counts, the power, the hands (:class:`hfm_env.hand.ReachBatch`), the trackers
-(:class:`hfm_env.hand.TrackerBatch`), the IK of the predicted contact points, arrival, success,
+safety counts, the power, the hands (:class:`hfm_env.reach.ReachBatch`), the trackers
+(:class:`hfm_env.tracker.TrackerBatch`), the IK of the predicted contact points, arrival, success,
 reward (through :func:`hfm_env.trajectory.cost_terms`) and the observation. The single env
 :class:`hfm_env.hfm_v0.HFMEnv` is its N = 1 case, the vector env
 :class:`hfm_env.vector.HFMVectorEnv` its N case; both only check arguments, seed and format.
@@ -25,10 +25,11 @@ import mujoco.rollout
 import numpy as np
 
 from hfm_env.action_map import ActionMap
-from hfm_env.hand import DIFFICULTIES, Reach, ReachBatch, Tracker, TrackerBatch, tracker_time_scale
 from hfm_env.hands import ReachLike, make_hand
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_velocity
 from hfm_env.model import HFMParams, default_params, env_model
+from hfm_env.reach import DIFFICULTIES, Reach, ReachBatch
+from hfm_env.tracker import TrackerBatch, tracker_time_scale
 from hfm_env.period import (
     KINDS,
     PeriodGrid,
@@ -244,7 +245,7 @@ class HFMCore:
         self.rngs: list[np.random.Generator | None] = [None] * num
         self._batch = ReachBatch([Reach(np.zeros(3), np.zeros(3), 1.0)] * num)
         scale = tracker_time_scale(self.difficulty)
-        self.trackers = TrackerBatch([Tracker(prm.panel, noise=self.hand_noise, time_scale=scale) for _ in range(num)])
+        self.trackers = TrackerBatch(prm.panel, num, noise=self.hand_noise, time_scale=scale, onset=first.onset)
 
     # ------------------------------------------------------------------ reset
     def reset(self, i: int, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, Any]]:

@@ -118,7 +118,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     The hand rests on the user's side; the arm starts from a configuration drawn from
     SE at rest. With the default hand (``hand="min-jerk"``) the reach (target on the panel;
     duration 1.8-2.6 s, or at difficulty 3 by Fitts' law of the start-to-target distance,
-    0.76-0.98 s: ``hfm_env.hand.fitts_duration``) starts at t = 0. The human-like hand
+    0.76-0.98 s: ``hfm_env.reach.fitts_duration``) starts at t = 0. The human-like hand
     (``hand="human"``) starts a reaction time (about 0.32 s) later and reaches at human speed
     whatever the difficulty (the difficulty sets the targets and the switch); a replayed reach
     (``hand="replay"``) starts at its file's first sample.

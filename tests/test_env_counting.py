@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from hfm_env.core import is_success, row_info
-from hfm_env.hand import Reach
 from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv, hand_model
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian, tip_velocity
 from hfm_env.model import SP_TOLERANCE, default_params
+from hfm_env.reach import Reach
 from hfm_env.period import KINDS, reference, violations
 from hfm_env.spec import REST_SPEED
 
