@@ -231,9 +231,6 @@ class ReferencePolicy:
     ) -> None:
         if refine not in ("feasibility", "full"):
             raise ValueError(f"refine must be one of ['feasibility', 'full']; got {refine!r}")
-        if not isinstance(task, TaskView) and hasattr(task, "unwrapped"):  # TEMPORARY: an env
-            self.env = task.unwrapped
-            task = task.unwrapped.task
         if not isinstance(task, TaskView):
             raise TypeError(f"task must be an HFM-v0 env's TaskView (env.unwrapped.task); got {task!r}")
         self.task = task

@@ -17,5 +17,5 @@ def reference_episode(seed: int, **env_kwargs: Any) -> tuple[gym.Env, list, bool
 
     env = gym.make("hfm_env/HFM-v0", **env_kwargs)
     actions: list = []
-    ep = run_episode(env, ReferencePolicy(env), seed, lambda _, __, action, *___: actions.append(action))
+    ep = run_episode(env, ReferencePolicy.for_env(env), seed, lambda _, __, action, *___: actions.append(action))
     return env, actions, ep.terminated, ep.info

@@ -23,7 +23,7 @@ def test_batched_policy_acts_as_one_policy_per_sub_env():
     with no unsafe step."""
     vec = _vec()
     batch = batch_reference_policy(N, env_kwargs={"difficulty": 0})
-    singles = [ReferencePolicy(gym.make("hfm_env/HFM-v0", difficulty=0)) for _ in range(N)]
+    singles = [ReferencePolicy.for_env(gym.make("hfm_env/HFM-v0", difficulty=0)) for _ in range(N)]
     predictor = singles[0].online.predictor
     obs, _ = vec.reset(seed=40)
     unsafe, ended, success = 0, 0, 0

@@ -90,7 +90,7 @@ def test_reference_policy_refuses_an_env_of_another_objective():
 
     env = gym.make("hfm_env/HFM-v0", beta=0.3)
     with pytest.raises(ValueError, match=r"beta = 0\.3 is outside .*db_100x25\.npz"):
-        ReferencePolicy(env)
+        ReferencePolicy.for_env(env)
     env.close()
 
 

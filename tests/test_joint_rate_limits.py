@@ -279,7 +279,7 @@ def test_the_reference_policy_plans_from_an_overrunning_speed_as_it_is(seed):
     from planners.reference import ReferencePolicy
 
     env = HFMEnv(difficulty=1)
-    pol = ReferencePolicy(env)
+    pol = ReferencePolicy.for_env(env)
     env.reset(seed=seed)
     qd0 = _overrunning_state(env, seed)
     q0 = env.data.qpos.copy()
@@ -356,7 +356,7 @@ def test_difficulty_2_spline_seed_779004_plans_every_period_from_the_true_speed(
     from planners.reference import ReferencePolicy
 
     env = gym.make("hfm_env/HFM-v0", difficulty=2, trajectory="spline")
-    res = _check_episode(env, ReferencePolicy(env), 779_004)
+    res = _check_episode(env, ReferencePolicy.for_env(env), 779_004)
     assert res["success"] == 1
     # what the servo's tracking error leaves: a few steps above the limits, not most of them
     assert res["joint_speed"] + res["joint_acceleration"] <= 20
@@ -367,7 +367,7 @@ def test_difficulty_3_spline_free_end_plans_every_period_from_the_true_speed(see
     from planners.reference import ReferencePolicy
 
     env = gym.make("hfm_env/HFM-v0", difficulty=3, trajectory="spline", end="action")
-    pol = ReferencePolicy(env)
+    pol = ReferencePolicy.for_env(env)
     for seed in seeds:
         res = _check_episode(env, pol, seed)
         assert res["joint_speed"] + res["joint_acceleration"] <= 20, (seed, res)

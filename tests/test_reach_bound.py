@@ -41,7 +41,7 @@ def _policy_episode(difficulty: int, seed: int) -> dict:
         return out
 
     core.step = watched
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     obs, _ = env.reset(seed=seed)
     policy.reset()
     q0, pc, tc = u.data.qpos[:3].copy(), u.reach.contact_point.copy(), u.reach.contact_time

@@ -23,7 +23,7 @@ STAGES = ("_stage_refine", "_stage_refine_late", "_stage_global", "_stage_contin
 def policy_mid_episode():
     """A reference policy a few periods into an ``end="action"`` episode (it has a plan in progress)."""
     env = gym.make("hfm_env/HFM-v0", end="action", difficulty=1)
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     obs, _ = env.reset(seed=600_030)
     for _ in range(5):
         a, _ = policy.predict(obs)

@@ -24,7 +24,7 @@ def _check_safe(totals: dict) -> None:
 
 def test_reference_policy_succeeds_on_an_easy_seed(check_stage_paths):
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
-    policy = planners.ReferencePolicy(env, planner=OptimalPlanner())  # a fresh solver: reproducible
+    policy = planners.ReferencePolicy.for_env(env, planner=OptimalPlanner())  # a fresh solver: reproducible
     obs, _ = env.reset(seed=1)
     done, periods, totals = False, 0, {}
     while not done:
@@ -46,7 +46,7 @@ def test_reference_policy_succeeds_on_an_easy_seed(check_stage_paths):
 
 def _episode(difficulty: int, seed: int) -> tuple[dict, dict, dict, int]:
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty)
-    policy = planners.ReferencePolicy(env, planner=OptimalPlanner())
+    policy = planners.ReferencePolicy.for_env(env, planner=OptimalPlanner())
     obs, _ = env.reset(seed=seed)
     totals = {}
     done, periods = False, 0

@@ -19,6 +19,7 @@ import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 import planners.reference as reference
+from hfm_env.action_map import params_from_action, representable
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from hfm_env.model import default_params
 from hfm_env.period import reference as period_reference
@@ -68,22 +69,22 @@ class NaNPredictor:
 
 def _policy(fail=None, rescue_fail=None, difficulty=0, predictor=None, **kw):
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, **kw)
-    policy = ReferencePolicy(env, planner=Scripted(OptimalPlanner(), fail), predictor=predictor)
+    policy = ReferencePolicy.for_env(env, planner=Scripted(OptimalPlanner(), fail), predictor=predictor)
     policy.rescue = Scripted(policy.rescue, rescue_fail or fail)
     return env, policy
 
 
 def _c(policy, action):
-    return policy.env.params_from_action(action)
+    return params_from_action(action)
 
 
 def _verified(policy, pb, c):
-    return policy.env.representable(c) and policy.planner.verify(pb, policy.planner.family.from_params(c)).feasible
+    return representable(c) and policy.planner.verify(pb, policy.planner.family.from_params(c)).feasible
 
 
 def _obs(policy, pc, dist, qd=None, ttc=1.5, elapsed=0.5, side=-1.0):
     """An observation with the button ``dist`` (m) from ``pc`` along the panel normal."""
-    st = policy.env.observation_structure
+    st = policy.task.layout
     q = inverse_kinematics(pc + side * dist * PANEL.normal, PRM)
     obs = np.zeros(23)
     obs[st["q"]], obs[st["qd"]] = q, np.zeros(3) if qd is None else qd
@@ -176,7 +177,7 @@ def test_an_unverified_plan_is_never_executed():
 
 def _following(policy, obs, s):
     """``obs`` moved on by ``s`` along the stored plan (the arm tracked it exactly)."""
-    st = policy.env.observation_structure
+    st = policy.task.layout
     coeffs, _, t0, _ = policy._plan
     poly = np.polynomial.polynomial
     q = np.array([poly.polyval(s, coeffs[j]) for j in range(3)])
@@ -247,7 +248,7 @@ def test_invalid_state_keeps_a_slow_motion():
     """Joint speeds whose tip speed exceeds Vs: the request is invalid, nothing is solved."""
     env, policy = _policy()
     env.reset(seed=1)
-    st = policy.env.observation_structure
+    st = policy.task.layout
     q = np.array([0.0, 0.3, -0.3])  # the arm nearly stretched
     signs = [np.array([a, b, c]) for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]
     qd = max((PRM.qd_max * sg for sg in signs), key=lambda v: np.linalg.norm(jacobian(q, PRM) @ v))
@@ -394,7 +395,7 @@ def _fake(res, params):
 
 def _tilted_obs(policy):
     """Starting 5 cm above the target on the panel: the largest c3 of the plan is negative."""
-    st = policy.env.observation_structure
+    st = policy.task.layout
     obs = _obs(policy, PC, 0.05)
     q = inverse_kinematics(PC - 0.05 * PANEL.normal + 0.05 * PANEL.v_axis, PRM)
     obs[st["q"]], obs[st["tip"]] = q, forward_kinematics(q, PRM)
@@ -412,9 +413,9 @@ def test_within_action_clips_a_verified_plan(monkeypatch, tilted):
     j = int(np.argmax(np.abs(res.params[1:6:2])))
     sign = np.sign(res.params[1 + 2 * j])
     assert sign == (-1.0 if tilted else 1.0)
-    half = policy.env.action_map.half.copy()  # the action's c3 bound made that plan's
+    half = policy.task.action_map.half.copy()  # the action's c3 bound made that plan's
     half[1 + 2 * j] = float(abs(res.params[1 + 2 * j]))
-    monkeypatch.setattr(policy.env.action_map, "half", half)
+    monkeypatch.setattr(policy.task.action_map, "half", half)
     bad = res.params.copy()
     bad[1 + 2 * j] = sign * 150.0
     for count in (1, 2):
@@ -433,7 +434,7 @@ def test_invalid_state_continues_the_running_plan_unverified():
     obs = _obs(policy, PC, 0.1, ttc=1.5)
     policy.predict(obs)
     t0 = policy._plan[2]
-    st = policy.env.observation_structure
+    st = policy.task.layout
     for k in (1, 2):
         bad = _following(policy, obs, 0.02 * k)
         bad[st["q_target"]] = PRM.q_max + 0.1  # outside the joint range: the request is invalid
@@ -454,7 +455,7 @@ def test_within_action_stretches_or_gives_up():
     bad[1] = 150.0  # clipped to 100: far from the plan, fails verification; stretched 1.3x: c3 = 68
     out = policy._executable(_fake(res, bad))
     assert policy.paths == {"refine": 1, "stretched": 1}
-    assert out.feasible and policy.env.representable(out.params)
+    assert out.feasible and representable(out.params)
     assert ("refine", round(pb.t_max, 4), 0.5, "feasibility") == policy.planner.calls[-1]
     # too long to stretch within t_max: given up
     bad[6] = pb.t_max / 1.2
@@ -509,7 +510,7 @@ def test_target_switch_episode(check_stage_paths):
     """Difficulty 2, seed 1: the predicted contact point jumps 0.31 m in period 64; the policy
     re-plans to the new target (every executed plan verified) and succeeds."""
     env = gym.make("hfm_env/HFM-v0", difficulty=2)
-    policy = ReferencePolicy(env, planner=OptimalPlanner())
+    policy = ReferencePolicy.for_env(env, planner=OptimalPlanner())
     obs, _ = env.reset(seed=1)
     st = env.unwrapped.observation_structure
     pcs, done = [], False
@@ -531,26 +532,26 @@ def test_default_planners_and_predictor():
     from planners.predictors.regression import make_predictor
 
     env = gym.make("hfm_env/HFM-v0")
-    policy = ReferencePolicy(env, method="lwr")
+    policy = ReferencePolicy.for_env(env, method="lwr")
     assert policy.planner.config.max_iter == reference.ONLINE_MAX_ITER == 20
     assert policy.planner.config.tf_min == 0.1
     assert policy.rescue.config == policy.planner.config.replace(max_iter=PlannerConfig().max_iter)
     assert policy.rescue.params is policy.planner.params
     assert policy.online.predictor.name == make_predictor("lwr").name != make_predictor("knn").name
-    assert policy.mode == "full" and ReferencePolicy(env, planner=policy.planner, refine="feasibility").mode == (
-        "feasibility"
-    )
+    assert policy.mode == "full" and ReferencePolicy.for_env(
+        env, planner=policy.planner, refine="feasibility"
+    ).mode == ("feasibility")
 
 
 def test_database_and_regression_settings_reach_the_predictor():
     from planners.online import DEFAULT_DB
 
     env = gym.make("hfm_env/HFM-v0")
-    policy = ReferencePolicy(env, db=DEFAULT_DB.with_name("db_20x5.npz"), method="knn", k=2)
+    policy = ReferencePolicy.for_env(env, db=DEFAULT_DB.with_name("db_20x5.npz"), method="knn", k=2)
     assert policy.last_problem is None and policy.paths == {} and policy.latencies == []
     assert policy.online.domain.source == "db_20x5.npz" and policy.online.predictor.db.shape == (20, 5)
     assert policy.online.predictor.k == 2
-    lwr = ReferencePolicy(env, method="lwr", lam=0.3)
+    lwr = ReferencePolicy.for_env(env, method="lwr", lam=0.3)
     assert lwr.online.predictor.lam == 0.3 and lwr.online.domain.source == "db_100x25.npz"
 
 
@@ -567,7 +568,7 @@ def test_observation_precision_does_not_change_the_action():
 
 def _settled_obs(policy):
     """After a reset: the button 4 mm from pc, at rest, no plan running (the policy settles)."""
-    policy.env.reset(seed=1)
+    policy.reset()
     return _obs(policy, PC, 0.004, elapsed=0.54)
 
 
@@ -680,13 +681,13 @@ def test_latency_is_the_predict_wall_time_in_ms(monkeypatch):
 def test_refinement_mode_is_checked():
     env = gym.make("hfm_env/HFM-v0")
     with pytest.raises(ValueError, match=r"refine must be one of \['feasibility', 'full'\]; got 'none'"):
-        ReferencePolicy(env, refine="none")
+        ReferencePolicy.for_env(env, refine="none")
 
 
 # ------------------------------------------------------------------ each stage on its own
 def _request(policy, obs, phase=Phase.APPROACH):
     """The policy's reading and request for ``obs`` in ``phase``, without running a stage."""
-    st = policy.env.observation_structure
+    st = policy.task.layout
     inp = policy._read(obs, st, float(obs[st["elapsed"]][0]))
     pb = policy._deadline_problem(inp, phase)
     query = None if pb is None else {"q0": pb.q0, "qc": pb.qc, "qd0": pb.qd0, "t_max": pb.t_max, "beta": pb.beta}
@@ -702,7 +703,7 @@ def test_read_changes_nothing_and_keeps_the_measured_state():
     env, policy = _policy()
     env.reset(seed=1)
     obs = _obs(policy, PC, 0.004, ttc=1.0, elapsed=0.3)
-    st = policy.env.observation_structure
+    st = policy.task.layout
     obs[st["q"]][0] = PRM.q_max[0] + 0.2
     before = _state(policy)
     inp = policy._read(obs, st, 0.3)
@@ -716,10 +717,10 @@ def test_next_phase_transitions():
     """The settle rule on constructed readings: arrival, ending, hysteresis and a switch."""
     env, policy = _policy()
     env.reset(seed=1)
-    st = policy.env.observation_structure
+    st = policy.task.layout
     base = policy._read(_obs(policy, PC, 0.05, ttc=1.5), st, 0.5)
-    running = np.r_[np.zeros(6), 2 * policy.env.period + 0.01]  # a plan still running for 2+ periods
-    ending = np.r_[np.zeros(6), 2 * policy.env.period - 0.01]
+    running = np.r_[np.zeros(6), 2 * policy.task.period + 0.01]  # a plan still running for 2+ periods
+    ending = np.r_[np.zeros(6), 2 * policy.task.period - 0.01]
 
     def nxt(phase, **kw):
         return policy._next_phase(phase, dataclasses.replace(base, **kw))
@@ -753,7 +754,7 @@ def test_request_in_each_phase():
     req = _request(policy, obs, Phase.SETTLED)
     assert (req.t_max, req.beta, req.problem.t_max, req.problem.beta) == (0.3, 0.0, 0.3, 0.0)
     assert (req.late.t_max, req.late.beta) == (3.0, 0.0)
-    st = policy.env.observation_structure
+    st = policy.task.layout
     obs[st["q_target"]] = PRM.q_max + 0.1  # not a valid request
     req = _request(policy, obs)
     assert (req.problem, req.late, req.guess, req.reachable) == (None, None, None, False)
@@ -830,7 +831,7 @@ def test_stage_keep_returns_a_verified_slow_motion_or_the_running_plan():
     assert path == "fallback-verified" and answer.params is req.inp.shifted and answer.plan is policy._plan
     # no valid request: nothing to verify against
     bad = _following(policy, obs, 0.02)
-    bad[policy.env.observation_structure["q_target"]] = PRM.q_max + 0.1
+    bad[policy.task.layout["q_target"]] = PRM.q_max + 0.1
     answer, path = policy._stage_keep(_request(policy, bad))
     assert path == "invalid-state-unverified" and answer.plan is policy._plan
     assert policy.paths == {"refine": 1}
@@ -943,7 +944,7 @@ def test_a_verified_plan_a_rounding_step_beyond_the_action_range_is_kept():
 
     env = gym.make("hfm_env/HFM-v0", difficulty=1)
     env.reset(seed=600_040)
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     u = env.unwrapped
     pb = Problem.make(
         q0=[-0.3, -0.2, -1.7], qc=[0.3, 0.2, -1.0], beta=0.0, t_max=TF_RANGE[1], params=policy.planner.params

@@ -53,7 +53,7 @@ def test_the_shield_replaces_an_unsafe_action_by_a_verified_motion(family):
 def test_a_verified_action_passes_unchanged_and_an_episode_stays_safe():
     env = SafetyShield(gym.make("hfm_env/HFM-v0", difficulty=1))
     obs, _ = env.reset(seed=2)
-    ref = ReferencePolicy(env)
+    ref = ReferencePolicy.for_env(env)
     action, _ = ref.predict(obs)
     assert len(ref.paths) >= 1 and not any(k.endswith("-unverified") for k in ref.paths)  # a verified plan
     _, _, _, _, info = env.step(action)
@@ -215,7 +215,7 @@ def _dead_end_shield(env):
     its fallback that solves fail, so the fallback has only its stored plan and slow motions to offer."""
     shield = SafetyShield(env)
     shield.planner = _NoSolutions(shield.planner)
-    shield.fallback = ReferencePolicy(env, planner=shield.planner)
+    shield.fallback = ReferencePolicy.for_env(env, planner=shield.planner)
     shield.fallback.rescue = _NoSolutions(shield.fallback.rescue)
     return shield
 
@@ -230,7 +230,7 @@ def _after_one_motion(make_env, seed):
     unchanged), and the observation of the next period."""
     shield = _dead_end_shield(make_env())
     obs, _ = shield.reset(seed=seed)
-    action, _ = ReferencePolicy(shield.env).predict(obs)
+    action, _ = ReferencePolicy.for_env(shield.env).predict(obs)
     obs, _, _, _, info = shield.step(action)
     assert info["shield"]["intervention"] is None and shield.executed_plan is not None
     return shield, obs
@@ -239,7 +239,7 @@ def _after_one_motion(make_env, seed):
 def _fallback_path(shield, obs, hand_over):
     """The fallback's path for ``obs`` from the shield's state, with or without the executed motion
     (a fresh fallback: the shield is not changed)."""
-    fb = ReferencePolicy(shield.env, planner=shield.planner)
+    fb = ReferencePolicy.for_env(shield.env, planner=shield.planner)
     fb.rescue = _NoSolutions(fb.rescue)
     if hand_over:
         fb.adopt(shield.executed_plan, shield._elapsed())

@@ -86,7 +86,7 @@ def test_the_remaining_spline_follows_the_motion():
 def test_the_reference_policy_follows_the_envs_family(spline_env):
     from planners.reference import ReferencePolicy
 
-    policy = ReferencePolicy(spline_env)
+    policy = ReferencePolicy.for_env(spline_env)
     assert policy.planner.family.name == "spline4" and policy.rescue.family.name == "spline4"
     obs, _ = spline_env.reset(seed=600_001)
     done, unsafe = False, 0

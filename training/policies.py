@@ -26,7 +26,7 @@ def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | 
     if name == "reference":
         from planners.reference import ReferencePolicy
 
-        return ReferencePolicy(env)
+        return ReferencePolicy.for_env(env)
     if name == "random":
         return _RandomPolicy(env, seed)
     if name == "min-jerk":
@@ -47,7 +47,7 @@ def reference_policy(env_kwargs: dict[str, Any] | None = None, **policy_kwargs: 
     from hfm_env.hfm_v0 import HFMEnv
     from planners.reference import ReferencePolicy
 
-    return ReferencePolicy(HFMEnv(**(env_kwargs or {})), **policy_kwargs)
+    return ReferencePolicy.for_env(HFMEnv(**(env_kwargs or {})), **policy_kwargs)
 
 
 def batch_reference_policy(num: int, workers: int = 0, env_kwargs: dict[str, Any] | None = None) -> Any:

@@ -171,7 +171,7 @@ def replan_request_arrays(
         raise ValueError(f"episodes and stride must be integers in [1, inf); got {episodes}, {stride}")
     b_rng = None if beta_range is None else check_beta_range(beta_range)
     env = gym.make("hfm_env/HFM-v0", difficulty=difficulty, beta=beta)
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     recorded: list[Problem] = []
 
     def record(period: int, *_: Any) -> None:

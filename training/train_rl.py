@@ -47,7 +47,7 @@ def reference_demonstrations(
     from planners.reference import ReferencePolicy
 
     env = gym.make(ENV_ID, difficulty=difficulty)
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     obs_list, act_list, ret_list = [], [], []
 
     def record(step: int, obs: np.ndarray, action: np.ndarray, *_: Any) -> None:
@@ -238,7 +238,7 @@ def dagger(
             f"{len(eval_seeds)}; got {iterations} x {episodes} and {eval_episodes}"
         )
     env = SafetyShield.make(difficulty=difficulty)
-    labeller = ReferencePolicy(gym.make(ENV_ID, difficulty=difficulty))
+    labeller = ReferencePolicy.for_env(gym.make(ENV_ID, difficulty=difficulty))
     agent = SB3Policy(model)
     history: list[dict[str, Any]] = []
     best_key, best_state, best_row = None, None, {}

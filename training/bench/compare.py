@@ -356,7 +356,7 @@ def bench_compare(
     env = gym.make("hfm_env/HFM-v0")
     env_rows: dict[str, dict[str, float]] = {}
     for name, pred in tqdm(predictors.items(), desc="env rollouts", leave=False):
-        env_rows[f"{name}|full"] = _env_row(ReferencePolicy(env, predictor=pred), episodes, env_seed)
+        env_rows[f"{name}|full"] = _env_row(ReferencePolicy.for_env(env, predictor=pred), episodes, env_seed)
     env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, env_seed)  # the online settings
     env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, env_seed)
     agent = pathlib.Path(sb3_model) if sb3_model else SB3_MODEL

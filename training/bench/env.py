@@ -108,7 +108,7 @@ def _one_at_a_time(num_envs: int, periods: int, seed: int) -> float:
     from planners.reference import ReferencePolicy
 
     env = gym.make("hfm_env/HFM-v0")
-    policy = ReferencePolicy(env)
+    policy = ReferencePolicy.for_env(env)
     elapsed = 0.0
     for i in range(num_envs):
         obs, _ = env.reset(seed=seed + i)  # the vector env seeds sub-env i with seed + i

@@ -740,8 +740,8 @@ def _make_policy(env: Any, qpsol: str) -> Any:
     from planners.reference import ReferencePolicy
 
     if qpsol == PlannerConfig().qpsol:  # exactly the shipped policy
-        return ReferencePolicy(env)
-    return ReferencePolicy(env, planner=_optimal_planner(qpsol, online_limits=True))
+        return ReferencePolicy.for_env(env)
+    return ReferencePolicy.for_env(env, planner=_optimal_planner(qpsol, online_limits=True))
 
 
 def _episode(env: Any, pol: Any, env_seed: int) -> dict[str, Any]:
