@@ -2,7 +2,7 @@
 
 The HFM robot model (one MJCF, one parameter object), its kinematics and dynamics, the
 ISO/TS 15066 limits, the workspace regions, the user's hand, the trajectory math
-(:mod:`hfm_env.trajectory`), the paper's settings (:mod:`hfm_env.spec`) and the MuJoCo
+(:mod:`hfm_env.trajectory`), the paper's settings (:mod:`hfm_env.settings`) and the MuJoCo
 Gymnasium environment ``hfm_env/HFM-v0`` (registered on import).
 
 This package knows nothing of :mod:`planners` or :mod:`training`.

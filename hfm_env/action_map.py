@@ -14,7 +14,7 @@ import functools
 import numpy as np
 
 from hfm_env.model import HFMParams, default_params
-from hfm_env.spec import TF_RANGE
+from hfm_env.settings import TF_RANGE
 from hfm_env.trajectory import QUINTIC, TrajectoryFamily
 
 #: where a motion ends: ``"target"``, IK(pc) (the paper's action); ``"action"``, an end configuration the

@@ -3,7 +3,7 @@
 :class:`HFMCore` holds the state of N arms (physics, power, arrival, hands, trackers, random
 streams) as arrays and runs a reset of one arm or a step of any of them: the actions' motions
 (the family's :class:`hfm_env.action_map.ActionMap`), the reference, the gains and feed-forward
-(:mod:`hfm_env.period`), ONE ``mujoco.rollout`` call of every arm's period, the results, the
+(:mod:`hfm_env.batch_control`), ONE ``mujoco.rollout`` call of every arm's period, the results, the
 safety counts, the power, the hands (:class:`hfm_env.reach.ReachBatch`), the trackers
 (:class:`hfm_env.tracker.TrackerBatch`), the IK of the predicted contact points, arrival, success,
 reward (through :func:`hfm_env.trajectory.cost_terms`) and the observation. The single env
@@ -30,7 +30,7 @@ from hfm_env.kinematics import forward_kinematics, inverse_kinematics, tip_veloc
 from hfm_env.model import HFMParams, default_params, env_model
 from hfm_env.reach import DIFFICULTIES, Reach, ReachBatch
 from hfm_env.tracker import TrackerBatch, tracker_time_scale
-from hfm_env.period import (
+from hfm_env.batch_control import (
     KINDS,
     PeriodGrid,
     accelerations,
@@ -41,7 +41,7 @@ from hfm_env.period import (
     sp_level,
     violations,
 )
-from hfm_env.spec import ALPHA, BETA, PERIOD, REST_SPEED, T_S, TF_RANGE
+from hfm_env.settings import ALPHA, BETA, PERIOD, REST_SPEED, T_S, TF_RANGE
 from hfm_env.trajectory import cost_terms, make_family
 from hfm_env.workspace import sample_initial_configurations
 

@@ -94,7 +94,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
     ``info["violations"]`` counts the period's simulation steps in violation, by kind;
     ``info["unsafe_steps"]`` counts the steps in violation of any kind (a step that breaks two
     limits counts once). Every limit is strict (a value on it is allowed); each is measured on
-    the simulated arm at every simulation step (:func:`hfm_env.period.violations`):
+    the simulated arm at every simulation step (:func:`hfm_env.batch_control.violations`):
 
     | kind | a simulation step counts when (measured at the step's start, unless said) |
     |---|---|

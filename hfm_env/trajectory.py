@@ -34,7 +34,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hfm_env.spec import C2_MAX, C3_MAX, SPLINE_CONTROL_MARGIN, TF_MIN
+from hfm_env.settings import C2_MAX, C3_MAX, SPLINE_CONTROL_MARGIN, TF_MIN
 
 
 @dataclass(frozen=True, eq=False)

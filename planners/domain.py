@@ -5,7 +5,7 @@ one objective, F = beta alpha tf + (1 - beta) P (paper Eq. 8-9), for one beta an
 alpha, and either one bound t_max with starts at rest (the paper's grid) or t_max
 and qd0 as inputs (the re-planning database). A predictor built on it (the
 classified regressions, a neural regressor trained on it) predicts optima of that
-objective only. A database sampled over beta (:mod:`training.data.beta`) holds every
+objective only. A database sampled over beta (:mod:`training.data.beta_db`) holds every
 beta in [0, 1] of one alpha: a network trained on it takes beta as an input
 (:attr:`Domain.beta` ``None``) and serves any beta in its range
 (:attr:`Domain.beta_range`). :func:`domain_of` reads the settings back; :meth:`Domain.check`

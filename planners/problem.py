@@ -15,7 +15,7 @@ import numpy as np
 from hfm_env.validate import as_vectors, integer_in
 from hfm_env.kinematics import check_configuration, tip_velocity
 from hfm_env.model import HFMParams, default_params
-from hfm_env.spec import A_S, ALPHA, BETA, T_MAX, T_S, TF_MIN
+from hfm_env.settings import A_S, ALPHA, BETA, T_MAX, T_S, TF_MIN
 from hfm_env.trajectory import FAMILIES
 
 __all__ = [

@@ -32,7 +32,7 @@ import numpy as np
 
 from hfm_env.core import TaskView
 from hfm_env.kinematics import tip_velocity
-from hfm_env.spec import REST_SPEED, TF_MIN, TF_RANGE, TIME_MARGIN, replan_t_max
+from hfm_env.settings import REST_SPEED, TF_MIN, TF_RANGE, TIME_MARGIN, replan_t_max
 from planners.nlp import RawSolution
 from planners.online import OnlinePlanner
 from planners.optimal import OptimalPlanner
@@ -389,7 +389,7 @@ class ReferencePolicy:
         difference). A speed above its limit gets a request with ``overrun=True`` (the verified
         motion brings the joint back at once); an angle outside the joint range is no valid request
         (the period's path is then ``invalid-state``). The deadline is
-        :func:`hfm_env.spec.replan_t_max` of the predicted time to contact.
+        :func:`hfm_env.settings.replan_t_max` of the predicted time to contact.
 
         Parameters
         ----------

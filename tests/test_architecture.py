@@ -214,7 +214,7 @@ def test_obs_dim_follows_the_layout():
 def test_the_env_and_the_planner_share_the_papers_settings():
     import inspect
 
-    from hfm_env import spec
+    from hfm_env import settings as spec
     from hfm_env.hfm_v0 import HFMEnv
     from planners.problem import PlannerConfig, Problem
 

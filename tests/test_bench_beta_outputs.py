@@ -9,7 +9,7 @@ import pytest
 from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners.optimal import default_planner
 from planners.predictors.neural import BETA_MODEL, REPLAN_BETA_MODEL
-from training.bench.beta import BETAS, networks
+from training.bench.beta_network import BETAS, networks
 from training.seeds import BETA_VALIDATION_SEED
 
 

@@ -13,7 +13,7 @@ from planners.online import OnlinePlanner
 from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.problem import Problem
 from training import requests
-from training.data import beta as beta_db
+from training.data import beta_db
 from training.data import beta_ranges
 from training.data import replan as replan_db
 from training.train_regressor import dataset, train

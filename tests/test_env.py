@@ -12,7 +12,7 @@ import pytest
 
 import hfm_env
 from hfm_env.hfm_v0 import OBS_DIM, HFMEnv
-from hfm_env.period import reference
+from hfm_env.batch_control import reference
 
 #: warnings the checkers may raise, with why they are acceptable
 ALLOWED = [

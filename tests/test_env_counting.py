@@ -22,8 +22,8 @@ from hfm_env.hfm_v0 import PENALTY, SUCCESS_REWARD, HFMEnv, hand_model
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian, tip_velocity
 from hfm_env.model import SP_TOLERANCE, default_params
 from hfm_env.reach import Reach
-from hfm_env.period import KINDS, reference, violations
-from hfm_env.spec import REST_SPEED
+from hfm_env.batch_control import KINDS, reference, violations
+from hfm_env.settings import REST_SPEED
 
 PRM = default_params()
 P = np.polynomial.polynomial
@@ -35,7 +35,7 @@ ROW = np.array([0])
 
 def _safety(env: HFMEnv, qs, vs, tips, saturated, qds=None, qdds=None) -> tuple[dict[str, int], int]:
     """The steps of hand-made per-step arrays (each (n, 3)) in violation, by kind, and of any kind, as the
-    env's core counts them (:func:`hfm_env.period.violations` with the core's range, SP level and limits);
+    env's core counts them (:func:`hfm_env.batch_control.violations` with the core's range, SP level and limits);
     no speeds given: zero (the arm at rest)."""
     core = env.core
     qds = np.zeros(qs.shape) if qds is None else qds

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hfm_env.hfm_v0 import OBS_DIM, OBS_LAYOUT, PENALTY, SUCCESS_REWARD, HFMEnv
-from hfm_env.period import reference, results
+from hfm_env.batch_control import reference, results
 
 
 @pytest.fixture

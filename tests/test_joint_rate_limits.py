@@ -25,8 +25,8 @@ import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.hfm_v0 import PENALTY, HFMEnv
 from hfm_env.kinematics import tip_velocity
 from hfm_env.model import default_params
-from hfm_env.period import KINDS
-from hfm_env.spec import TF_RANGE
+from hfm_env.batch_control import KINDS
+from hfm_env.settings import TF_RANGE
 from hfm_env.trajectory import PolynomialTrajectory
 from planners.problem import OVERRUN_MAX, Problem, min_time_bound
 from planners.verify import Verifier, overrun_speed_violation

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
-from hfm_env.spec import TF_RANGE
+from hfm_env.settings import TF_RANGE
 from training.shield import INTERVENTIONS, NONFINITE, InterventionPenalty, SafetyShield
 
 #: development seed (training.seeds)

@@ -75,7 +75,7 @@ def test_seed_200014_stays_out_of_sp(check_stage_paths):
 
 def test_env_and_planner_share_one_definition_of_sp():
     from hfm_env.model import SP_TOLERANCE
-    from hfm_env.period import KINDS, violations
+    from hfm_env.batch_control import KINDS, violations
     from planners.verify import SP_TOL
 
     env = gym.make("hfm_env/HFM-v0").unwrapped

@@ -22,7 +22,7 @@ import planners.reference as reference
 from hfm_env.action_map import params_from_action, representable
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from hfm_env.model import default_params
-from hfm_env.period import reference as period_reference
+from hfm_env.batch_control import reference as period_reference
 from planners.optimal import OptimalPlanner, PlanResult, Status
 from planners.reference import Pending, Answer, Phase, ReferencePolicy
 
@@ -938,7 +938,7 @@ def test_continue_stage_goes_on_to_the_plans_end_when_no_motion_reaches_the_new_
 def test_a_verified_plan_a_rounding_step_beyond_the_action_range_is_kept():
     """The SQP meets tf's bound to its tolerance: a verified least-power plan with tf one ulp above
     TF_RANGE[1] = 3 s is snapped into the action's range and re-verified, not dropped."""
-    from hfm_env.spec import TF_RANGE
+    from hfm_env.settings import TF_RANGE
     from hfm_env.trajectory import QUINTIC
     from planners.problem import Problem
 

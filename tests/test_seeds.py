@@ -69,7 +69,6 @@ def _sampler_uses() -> dict[str, tuple[str, set[int]]]:
         "beta network tuning": ("development", set(three(s.BETA_TUNING_SEED))),
         "bench nlp": ("development", set(three(s.NLP_SEED)) | {s.NLP_SEED + 5, s.NLP_SEED + 7}),
         "examples and workspace figure": ("development", {s.ILLUSTRATION_SEED}),
-        "peers' table": ("development", set(range(s.PEERS_SEED, s.PEERS_SEED + 2))),  # q0, qc
         "bench paper tuning (k, lambda)": ("validation", set(three(s.VALIDATION_SEED))),
         "beta calibration": ("validation", set(three(s.BETA_CALIBRATION_SEED))),
         "bench paper and compare paper set": ("test", set(three(s.TEST_SEED))),
@@ -141,8 +140,8 @@ def _default(fn, name: str = "seed"):
 def test_functions_default_to_the_seeds_constants():
     from hfm_env.workspace import reachable_set
     from training import requests, rollout, train_regressor, train_rl
-    from training.bench import beta, compare, env, hand, nlp, paper, peers, reach, soak, time
-    from training.data import beta as beta_db
+    from training.bench import beta_network as beta, compare, env, hand, nlp, paper, reach, soak, time
+    from training.data import beta_db
     from training.data import grid, replan
     from training.figures.workspace import plot_workspace
 
@@ -163,7 +162,6 @@ def test_functions_default_to_the_seeds_constants():
         (hand.bench_hand, "seed", s.HAND_TEST_REACHES.start),
         (nlp.bench_nlp, "seed", s.NLP_SEED),
         (env.bench_env, "seed", s.BENCH_ENV_SEED),
-        (peers.measure, "seed", s.PEERS_SEED),
         (soak.soak_planner, "seed", s.SOAK_SEED),
         (soak.soak_policy, "seed", s.SOAK_SEED),
         (soak.bench_soak, "seed", s.SOAK_SEED),
@@ -220,7 +218,7 @@ def test_command_line_seeds_resolved_later_default_to_the_constants():
 
     parser = build_parser()
     assert parser.parse_args(["build-replan-db", "--out", "x.npz"]).seed == seeds.REPLAN_DB_EPISODES.start
-    # None: the command picks the constant of its mode (training.cli.bench._cmd_beta, training.stretch)
+    # None: the command picks the constant of its mode (training.cli.bench._cmd_beta, training.conservative_output)
     assert parser.parse_args(["bench", "beta"]).seed is None
     assert parser.parse_args(["calibrate-stretch", "--model", "x.safetensors"]).seed is None
 

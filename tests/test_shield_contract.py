@@ -14,7 +14,7 @@ import pytest
 
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.model import TIP_SITE
-from hfm_env.spec import TF_RANGE
+from hfm_env.settings import TF_RANGE
 from planners.problem import Problem
 from training.shield import SafetyShield
 
@@ -140,7 +140,7 @@ def test_a_refinement_the_action_cannot_carry_is_not_executed(monkeypatch):
     refinement reported feasible whose parameters lie beyond the action's range goes to the fallback."""
     import dataclasses
 
-    from hfm_env.spec import C3_MAX
+    from hfm_env.settings import C3_MAX
     from hfm_env.trajectory import QUINTIC
 
     shield = SafetyShield(gym.make("hfm_env/HFM-v0", difficulty=1))

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hfm_env  # noqa: F401
-from hfm_env.period import reference as period_reference
+from hfm_env.batch_control import reference as period_reference
 from hfm_env.trajectory import QUINTIC, QuinticSpline
 
 

@@ -69,7 +69,7 @@ def test_gymnasium_vector_checks_and_sb3():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecEnv
 
-    from training.vec_env import SB3VecEnv
+    from training.sb3_vec_env import SB3VecEnv
 
     a, b = _vec(), _vec()
     assert data_equivalence(a.reset(seed=11), b.reset(seed=11))  # reproducible from a seed

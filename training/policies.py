@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from hfm_env.spec import replan_t_max
+from hfm_env.settings import replan_t_max
 from training.agent_io import load_agent
 
 POLICIES = ("reference", "random", "min-jerk", "sb3")
@@ -78,7 +78,7 @@ class SB3Policy:
 
 class MinJerkPolicy:
     """Naive baseline: every period the minimum-jerk quintic to IK(pc), timed to end Ts + ``TIME_MARGIN``
-    before the predicted contact (:func:`hfm_env.spec.replan_t_max`; unverified: the limits are not checked)."""
+    before the predicted contact (:func:`hfm_env.settings.replan_t_max`; unverified: the limits are not checked)."""
 
     def __init__(self, env: gym.Env) -> None:
         from planners.predictors.min_jerk import MinJerkPredictor

@@ -78,7 +78,7 @@ def draw_rest_to_rest(n: int, seed: int, t_max_range: tuple[float, float]) -> tu
     """``n`` seeded inputs: q0 (N, 3) from SE (seed), qc (N, 3) from SC (seed + 1), t_max (N,; s) uniform (seed + 2).
 
     ``hfm bench beta``'s held-out inputs and the conservative output's validation draws
-    (:mod:`training.stretch`), on their own seeds.
+    (:mod:`training.conservative_output`), on their own seeds.
     """
     q0 = sample_initial_configurations(n, seed)
     qc = sample_objective_configurations(n, seed + 1)
@@ -92,7 +92,7 @@ def beta_requests(
     beta_range: tuple[float, float] = BETA_RANGE,
     t_max_range: tuple[float, float] = T_MAX_RANGE,
 ) -> dict[str, np.ndarray]:
-    """``n`` seeded rest-to-rest requests over beta and t_max (:mod:`training.data.beta`'s module docstring).
+    """``n`` seeded rest-to-rest requests over beta and t_max (:mod:`training.data.beta_db`'s module docstring).
 
     Parameters
     ----------
@@ -104,7 +104,7 @@ def beta_requests(
         Interval of beta (-), within [0, 1].
     t_max_range : (float, float)
         Interval of t_max (s), within (0, 3] (the env's longest motion,
-        :data:`hfm_env.spec.TF_RANGE`).
+        :data:`hfm_env.settings.TF_RANGE`).
 
     Returns
     -------
@@ -264,7 +264,7 @@ def soak_requests(n: int, seed: int = SOAK_SEED, start: int = 0, params: HFMPara
 
 
 def validation_requests(pred: NeuralPredictor, n: int, seed: int, replan: bool) -> list[Problem]:
-    """``hfm calibrate-stretch``'s requests (:mod:`training.stretch`; at the network's alpha, beta set
+    """``hfm calibrate-stretch``'s requests (:mod:`training.conservative_output`; at the network's alpha, beta set
     per grid point later): :func:`replanning_requests` with ``replan``, else :func:`draw_rest_to_rest`."""
     dom = domain_of(pred)
     assert dom is not None

@@ -105,7 +105,7 @@ def rollout(
     lat = np.array(pol.latencies) if pol.latencies else np.array([np.nan])
     out = {
         "success": float(np.mean([e.success for e in eps])),
-        # per kind (hfm_env.period.KINDS, the env's info['violations']: joint speed and acceleration included)
+        # per kind (hfm_env.batch_control.KINDS, the env's info['violations']: joint speed and acceleration included)
         "violations": {k: float(np.mean([e.violations[k] for e in eps])) for k in PENALTY},
         # mean simulation steps per episode in violation of any kind (each step once)
         "unsafe_steps": float(np.mean(unsafe)),

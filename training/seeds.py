@@ -157,7 +157,7 @@ REPLAN_TEST_EPISODES = range(REPLAN_TEST_SEED, REPLAN_TEST_SEED + 1000)
 
 #: build: ``hfm build-db`` (the shipped 100 x 25, 60 x 15, 20 x 5 grids), sampler seeds 0 and 1
 GRID_DB_SEED = 0
-#: build: ``hfm build-beta-db`` (:mod:`training.data.beta`): q0 from 5000, qc from 5001, beta and
+#: build: ``hfm build-beta-db`` (:mod:`training.data.beta_db`): q0 from 5000, qc from 5001, beta and
 #: t_max from 5002
 BETA_DB_SEED = 5000
 #: build: ``hfm build-replan-db --beta-range``, the generator of the requests' beta (one draw per
@@ -183,10 +183,6 @@ BETA_TUNING_SEED = 7000
 NLP_SEED = 0
 #: development: ``hfm sample`` and ``hfm workspace`` (examples and the workspace figure)
 ILLUSTRATION_SEED = 0
-#: development: the peers' table (:func:`training.bench.peers.measure`, q0 from 0, qc from 1). Its
-#: requests share sampler seeds 0-1 with the draw of ``hfm bench nlp`` (:data:`NLP_SEED`), on which
-#: the global solve's number of starts was chosen, so its figures are development figures too
-PEERS_SEED = 0
 #: test: the draw of ``hfm bench paper`` and the paper set of ``hfm bench compare`` (sampler
 #: seeds 1000-1002)
 TEST_SEED = 1000

@@ -48,7 +48,7 @@ import gymnasium as gym
 import numpy as np
 
 from hfm_env.model import TIP_SITE
-from hfm_env.spec import TF_RANGE
+from hfm_env.settings import TF_RANGE
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem
 from planners.reference import ONLINE_MAX_ITER, ReferencePolicy

@@ -3,7 +3,7 @@
 Data: the verified entries of a paper database (``hfm build-db``; features
 (q0, qc)), of a re-planning database (``training.data.replan``; features
 (q0, qd0, qc, t_max)) or of a database sampled over beta (``hfm build-beta-db``,
-``training.data.beta``; features (q0, qd0, qc, t_max, beta): one network for every
+``training.data.beta_db``; features (q0, qd0, qc, t_max, beta): one network for every
 beta). Features and outputs (the optima's parameters in the database's
 trajectory family: the paper's C for the quintic) are standardised;
 the loss is the mean squared error of the standardised outputs. A seeded
@@ -37,7 +37,7 @@ def samples_beta(db: Database | ReplanDatabase) -> bool:
     re-planning database of one beta also holds two betas (the env's, and 0 for the settle
     requests), but its network is built for the env's beta and keeps the features (q0, qd0, qc, t_max).
     """
-    from training.data.beta import is_beta_database
+    from training.data.beta_db import is_beta_database
 
     return isinstance(db, ReplanDatabase) and is_beta_database(db)
 

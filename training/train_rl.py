@@ -25,7 +25,7 @@ ALGOS = ("ppo", "sac")
 ENV_ID = "hfm_env/HFM-v0"
 #: how the training envs are vectorised: SB3's ``make_vec_env`` over single envs, or the native
 #: vector env (:mod:`hfm_env.vector`, all sub-envs' physics in one batched call) through
-#: :class:`training.vec_env.SB3VecEnv` (unshielded only: the shield wraps single envs)
+#: :class:`training.sb3_vec_env.SB3VecEnv` (unshielded only: the shield wraps single envs)
 VEC_MODES = ("sb3", "native")
 
 
@@ -315,7 +315,7 @@ def _train_envs(n_envs: int, seed: int, difficulty: int, shield: bool, penalty: 
         import gymnasium as gym
         from stable_baselines3.common.vec_env import VecMonitor
 
-        from training.vec_env import SB3VecEnv
+        from training.sb3_vec_env import SB3VecEnv
 
         venv = SB3VecEnv(gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs))
         venv.seed(seed)  # sub-envs seed, seed + 1, ... like make_vec_env's

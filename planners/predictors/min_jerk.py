@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env.spec import T_MAX
+from hfm_env.settings import T_MAX
 from hfm_env.trajectory import QUINTIC
 from hfm_env.validate import as_vectors, positive_array, positive_scalar
 
@@ -38,7 +38,7 @@ class MinJerkPredictor:
         """The paper's C (SI) of the minimum-jerk quintic, (7,) or (N, 7) (see :class:`.base.Predictor`).
 
         ``qd0`` and ``beta`` are ignored (the shape is the rest-to-rest one, whatever the
-        objective); ``t_max`` (s, default :data:`hfm_env.spec.T_MAX`) is the motion time when
+        objective); ``t_max`` (s, default :data:`hfm_env.settings.T_MAX`) is the motion time when
         ``t_fixed`` is not set.
         """
         a, c = as_vectors(q0, "q0"), as_vectors(qc, "qc")

@@ -16,7 +16,7 @@ Inputs (features, in this order):
 * ``"q0,qc"``: (q0, qc), rad, as the paper's database;
 * ``"q0,qd0,qc,t_max"``: also the initial speeds (rad/s) and the bound on tf (s);
 * ``"q0,qd0,qc,t_max,beta"``: also the objective's weight beta (-), for a network trained
-  on a database sampled over beta (:mod:`training.data.beta`): one network for every beta
+  on a database sampled over beta (:mod:`training.data.beta_db`): one network for every beta
   in [0, 1]; :meth:`NeuralPredictor.predict` then needs ``beta``.
 
 Outputs: the parameters of the trajectory family of the database it was trained on
@@ -29,7 +29,7 @@ motion's shape in normalised time and its duration; :meth:`NeuralPredictor.predi
 dividing by the clipped tf (a tf clipped to t_max keeps the predicted shape).
 
 A conservative output (``meta["stretch"]``, :data:`STRETCH_KEY`; written by ``hfm calibrate-stretch``,
-:mod:`training.stretch`): a time-scaled quintic network may carry a calibration that runs each
+:mod:`training.conservative_output`): a time-scaled quintic network may carry a calibration that runs each
 prediction k times slower on the same normalised path (:meth:`hfm_env.trajectory.Quintic.stretched`:
 c2 / k^2, c3 / k^3, tf k, tf still at most t_max). k is the larger of k(beta), a piecewise-linear
 function of beta fitted on a validation draw of requests, and the least k that brings the
@@ -55,7 +55,7 @@ import numpy as np
 from hfm_checkpoints import path as checkpoint
 
 from hfm_env import strict_json
-from hfm_env.spec import T_MAX, TF_MIN
+from hfm_env.settings import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
 from hfm_env.trajectory import PAPER_FAMILY, QUINTIC, make_family
@@ -392,7 +392,7 @@ class NeuralPredictor:
         See :class:`~planners.predictors.base.Predictor`; n is the length of :attr:`family`
         (7, the paper's C, for the quintic).
 
-        ``qd0`` (rad/s, default zero) and ``t_max`` (s, default :data:`hfm_env.spec.T_MAX`)
+        ``qd0`` (rad/s, default zero) and ``t_max`` (s, default :data:`hfm_env.settings.T_MAX`)
         are inputs of the re-planning networks; ``t_max`` also clips tf to [``TF_MIN``, t_max].
         ``beta`` (-, in [0, 1]; one number, or (N,) for a batch) is an input of the networks
         trained over beta (:attr:`uses_beta`), which raise ``ValueError`` without it; the

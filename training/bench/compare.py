@@ -266,7 +266,7 @@ def bench_compare(
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    from hfm_env.spec import TF_RANGE
+    from hfm_env.settings import TF_RANGE
     from planners.problem import PlannerConfig
 
     planner = default_planner()

@@ -54,7 +54,7 @@ from tqdm import tqdm
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics
 from hfm_env.model import HFMParams
-from hfm_env.spec import REST_SPEED, TF_RANGE
+from hfm_env.settings import REST_SPEED, TF_RANGE
 from hfm_env.trajectory import FAMILIES
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound

@@ -333,7 +333,7 @@ def _optimal_planner(qpsol: str, online_limits: bool = False) -> Any:
     from planners.optimal import OptimalPlanner
 
     if online_limits:  # the reference policy's own settings, with the chosen QP solver
-        from hfm_env.spec import TF_RANGE
+        from hfm_env.settings import TF_RANGE
         from planners.reference import ONLINE_MAX_ITER
 
         return OptimalPlanner(config=PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], qpsol=qpsol))

@@ -135,10 +135,10 @@ def _cmd_env(args: argparse.Namespace) -> int:
 
 
 def _cmd_beta(args: argparse.Namespace) -> int:
-    from training.bench.beta import bench_beta
+    from training.bench.beta_network import bench_beta
 
     if args.replan:
-        from training.bench.beta import bench_beta_replan
+        from training.bench.beta_network import bench_beta_replan
 
         positive(args, "episodes")
         seed = REPLAN_TEST_SEED if args.seed is None else args.seed

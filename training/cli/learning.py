@@ -84,7 +84,7 @@ def _cmd_train_regressor(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate_stretch(args: argparse.Namespace) -> int:
-    from training.stretch import calibrate
+    from training.conservative_output import calibrate
 
     if not 0.0 < args.level <= 1.0:
         raise ValueError(f"--level must be in (0, 1]; got {args.level}")

@@ -265,7 +265,7 @@ def _cmd_build_replan_db(args: argparse.Namespace) -> int:
 
 
 def _cmd_build_beta_db(args: argparse.Namespace) -> int:
-    from training.data import beta
+    from training.data import beta_db as beta
 
     if args.n < 1:
         raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")

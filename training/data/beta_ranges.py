@@ -1,6 +1,6 @@
 """The ranges of the databases sampled over beta, their checks and their metadata kind.
 
-Shared by the database over beta and t_max (:mod:`training.data.beta`) and the re-planning
+Shared by the database over beta and t_max (:mod:`training.data.beta_db`) and the re-planning
 database over beta (:mod:`training.data.replan` with ``--beta-range``), so that neither imports
 the other for them.
 
@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from hfm_env.spec import TF_RANGE
+from hfm_env.settings import TF_RANGE
 
 #: the ``kind`` of the metadata of a database sampled over beta
 KIND = "beta"
 #: range of beta (-) of the requests
 BETA_RANGE = (0.0, 1.0)
-#: range of t_max (s) of the requests: every time-optimal SE -> SC motion fits (training.data.beta)
+#: range of t_max (s) of the requests: every time-optimal SE -> SC motion fits (training.data.beta_db)
 T_MAX_RANGE = (2.0, 3.0)
 
 

@@ -13,7 +13,7 @@ finishes; a re-run with the same arguments skips finished rows, and the final
 file is assembled atomically. Every array but ``solve_ms`` is then identical
 to an uninterrupted run's (the solves are deterministic; their times are not).
 
-The resume machinery (shared with :mod:`training.data.replan` and :mod:`training.data.beta`):
+The resume machinery (shared with :mod:`training.data.replan` and :mod:`training.data.beta_db`):
 
 * a build holds an exclusive lock on ``<out>.lock`` (:func:`output_lock`, ``fcntl.flock``)
   from start to end; a second build of the same output is refused at once (ValueError);

@@ -22,9 +22,9 @@ are that policy's), then every request's beta is replaced by a draw uniform in
 :data:`training.seeds.REPLAN_BETA_DB_SEED`; the settle requests, beta 0 in the policy, are
 drawn too). t_max stays the request's own (the deadline, or the settle time): it is a state
 of the episode, already an input of the re-planning network, within
-:data:`hfm_env.spec.TF_RANGE`. Such a database records ``kind`` ``"beta"``
-(:data:`training.data.beta.KIND`), ``beta_range``, ``beta_seed``, ``t_max_range``
-(:data:`hfm_env.spec.TF_RANGE`) and the episodes' beta as ``env_beta``; ``hfm train-regressor``
+:data:`hfm_env.settings.TF_RANGE`. Such a database records ``kind`` ``"beta"``
+(:data:`training.data.beta_db.KIND`), ``beta_range``, ``beta_seed``, ``t_max_range``
+(:data:`hfm_env.settings.TF_RANGE`) and the episodes' beta as ``env_beta``; ``hfm train-regressor``
 then trains a network with the inputs (q0, qd0, qc, t_max, beta): one re-planning network for
 every beta (shipped as ``checkpoints/neural_replan_beta.safetensors``).
 """
@@ -123,7 +123,7 @@ def build(
     """
     from planners.optimal import DEFAULT_STARTS
 
-    from hfm_env.spec import TF_RANGE
+    from hfm_env.settings import TF_RANGE
 
     b_rng = None if beta_range is None else check_beta_range(beta_range)
     cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
@@ -173,7 +173,7 @@ def solve_requests(
     """Solve sampled requests globally (parallel, resumable) and write them as a :class:`ReplanDatabase`.
 
     The machinery shared by every sampler of requests (:func:`build` here, and
-    :func:`training.data.beta.build`): the requests are drawn once by ``sample`` and kept in
+    :func:`training.data.beta_db.build`): the requests are drawn once by ``sample`` and kept in
     ``<out>.parts/requests.npz``; chunks of :data:`CHUNK` requests are solved (in this
     process or in ``workers`` processes) and written atomically to ``<out>.parts/c#####.npz``.
     A re-run with the same ``meta`` skips the finished chunks (the solves are

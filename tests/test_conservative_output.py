@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hfm_env.model import default_params
-from hfm_env.spec import A_S
+from hfm_env.settings import A_S
 from hfm_env.trajectory import QUINTIC, Quintic
 from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
 from planners.optimal import default_planner
@@ -22,7 +22,7 @@ from planners.predictors.neural import (
 )
 from planners.problem import Problem
 from training import seeds
-from training.stretch import calibrate, fit_k
+from training.conservative_output import calibrate, fit_k
 
 N = 40
 Q0 = sample_initial_configurations(N, 31)

@@ -1,7 +1,7 @@
-"""Tests that kill mutants of hfm_env/period.py that the other tests let survive (docs/mutation.md).
+"""Tests that kill mutants of hfm_env/batch_control.py that the other tests let survive (docs/mutation.md).
 
-* A limit is strict: a value exactly on it is allowed (:func:`hfm_env.period.violations`). The
-  torque saturation of :func:`hfm_env.period.results` follows the same rule, checked here on a
+* A limit is strict: a value exactly on it is allowed (:func:`hfm_env.batch_control.violations`). The
+  torque saturation of :func:`hfm_env.batch_control.results` follows the same rule, checked here on a
   commanded torque built to equal tau_max exactly (no rounding: zero gains) and one a step beyond.
 * Each arm's reference is its own: the batch (the vector env's N arms) gives every row what the
   row alone (the single env, N = 1) gives, also for a motion ending exactly at the period's end
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from hfm_env import codegen
-from hfm_env import period as P
+from hfm_env import batch_control as P
 from hfm_env.dynamics import dynamics
 from hfm_env.model import default_params
 

@@ -1,7 +1,7 @@
 """``hfm bench beta``: one neural regressor for every beta, against the global optimum.
 
 The network trained on the database sampled over beta and t_max (``hfm build-beta-db``,
-:mod:`training.data.beta`; shipped as ``checkpoints/neural_beta.safetensors``) is scored on
+:mod:`training.data.beta_db`; shipped as ``checkpoints/neural_beta.safetensors``) is scored on
 fresh seeded rest-to-rest inputs (q0 from SE, seed ``seed``; qc from SC, seed ``seed + 1``;
 t_max uniform in the network's trained range, seed ``seed + 2``; default
 :data:`training.seeds.BETA_TEST_SEED`, disjoint from every seed that built or trained
@@ -275,7 +275,7 @@ def networks(
         (label -> predictor, the first checkpoint's :class:`planners.domain.Domain`, the note on
         the predictions for the header).
     """
-    from training.stretch import describe
+    from training.conservative_output import describe
 
     if output not in OUTPUTS:
         raise ValueError(f"output must be one of {list(OUTPUTS)}; got {output!r}")
@@ -347,7 +347,7 @@ def bench_beta_replan(
         ``rows`` (as :func:`bench_beta`'s), ``counts`` ((set, beta) -> (requests, with Fa))
         and ``table``.
     """
-    from hfm_env.spec import TF_RANGE
+    from hfm_env.settings import TF_RANGE
 
     if episodes < 1:
         raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")

@@ -1,4 +1,4 @@
-"""hfm_env/period.py: the batched period against MuJoCo and plain loops."""
+"""hfm_env/batch_control.py: the batched period against MuJoCo and plain loops."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from hfm_env import codegen
-from hfm_env import period as P
+from hfm_env import batch_control as P
 from hfm_env.hfm_v0 import hand_model
 from hfm_env.model import default_params
 

@@ -159,7 +159,7 @@ def calibrate(
     dict
         The calibration written (``beta``, ``k``, ``a_s``, ``fit``).
     """
-    from hfm_env.spec import TF_RANGE
+    from hfm_env.settings import TF_RANGE
     from planners.optimal import default_planner
     from planners.problem import PlannerConfig
     from training.seeds import BETA_CALIBRATION_SEED, REPLAN_CALIBRATION_SEED
