@@ -130,6 +130,28 @@ def test_a_replayed_file_of_human_reaches_gives_the_human_hands_episodes(reach_f
                 break
 
 
+def test_a_replayed_file_gives_the_human_hands_episodes_in_the_vector_env_too(reach_file):
+    """Two arms seeded SEEDS[0]: each arm's replay hand starts at the file's first reach, the human hand
+    of that seed's; the same actions give the same episodes to interpolation error."""
+    human = HFMVectorEnv(num_envs=2, hand="human")
+    replay = HFMVectorEnv(num_envs=2, hand="replay", reaches=str(reach_file))
+    oh, _ = human.reset(seed=[SEEDS[0]] * 2)
+    orp, _ = replay.reset(seed=[SEEDS[0]] * 2)
+    np.testing.assert_allclose(orp, oh, atol=1e-5)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (2, *human.single_action_space.shape)).astype(np.float32)
+        oh, rh, th, trh, _ = human.step(a)
+        orp, rr, tr_, trr, _ = replay.step(a)
+        np.testing.assert_array_equal(th, tr_)
+        if th.any() or trh.any():
+            break
+        np.testing.assert_allclose(orp[:, 9:12], oh[:, 9:12], atol=1e-5)
+        np.testing.assert_allclose(orp, oh, atol=2e-3)
+        np.testing.assert_allclose(rr, rh, atol=1e-4)
+    assert th.all()
+
+
 @pytest.mark.parametrize("hand", ["min-jerk", "human", "replay"])
 def test_the_vector_env_equals_single_envs_for_every_hand_across_autoresets(hand, reach_file):
     kw = {"difficulty": 2, **_kw(hand, reach_file)}
