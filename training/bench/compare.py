@@ -96,7 +96,7 @@ def global_policy(env: Any) -> Any:
         def _refine(self, pb: Problem, guess: Any) -> Any:
             return self._executable(self.planner.solve(pb))
 
-    return GlobalPolicy(env)
+    return GlobalPolicy.for_env(env)
 
 
 def _env_row(policy: Any, episodes: int, seed: int) -> dict[str, float]:
