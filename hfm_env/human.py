@@ -14,26 +14,45 @@ in human motor performance: ideal control of rapid aimed movements", Psychologic
 with ``u_k = (t - t_k) / T_k`` clipped to [0, 1] and ``I`` the regularized incomplete beta
 function, so that each stroke's speed is a beta-shaped bell ``u^a (1 - u)^b`` (``a = b = 2``
 is exactly the minimum-jerk profile; ``a < b`` peaks before mid-time, as human reaches do).
-Stroke 1 (the primary) covers a random share of the distance with a random aiming error;
-stroke 2 (the correction) starts before the primary ends and carries the hand, slowly, the
-rest of the way to the button, so the reach ends exactly on it. ``w`` (m) is a bulge
+Stroke 1 (the primary) covers a random share of the distance with a random aiming error.
+Stroke 2 (the correction) is the homing phase of the two-component model of aiming (Elliott,
+Helsen and Chua 2001, "A century later: Woodworth's (1899) two-component model of
+goal-directed aiming", Psychological Bulletin 127, 342-357): it starts early in the primary's
+deceleration and brings the hand, slowly, the rest of the way to the button. Its bell is long
+and skewed (``b`` = :attr:`HumanHandParams.correction_b` over a few primary durations), so that
+its speed decays at a nearly constant relative rate, ``(b / (1 - u) - a / u) / T``, like the
+exponential approach of the feedback model of aiming (Crossman and Goodeve 1983, "Feedback
+control of hand-movement and Fitts' law", Quarterly Journal of Experimental Psychology 35A,
+251-278: the distance left shrinks by a constant fraction per unit time): the hand passes
+slowly through 5 % of its peak speed, and its last 10 mm before that end take about the
+recorded 0.12 s, whatever the correction's amplitude. (A short, symmetric-tailed correction
+ends either on the primary's fast decay or on a bell that is still steep at 5 %, and homes in
+too fast.) The finger meets the panel partway through this creep, at the share
+:attr:`HumanHandParams.touch` of the correction's time: the correction aims past the button,
+the panel stops the hand on it, and the reach ends exactly on the button at about the time a
+short correction would end. ``w`` (m) is a bulge
 perpendicular to the movement that grows and vanishes with the primary's progress ``s_1``:
 the curved path. At difficulties 2-3 a target switch adds a third stroke from the first to
 the new target (a superposed movement, as in Flash and Henis 1991).
 
 Timing follows Fitts' law, ``MT = a + b log2(D / W + 1)`` (MacKenzie 1992), with the slope of
 MacKenzie, Sellen and Buxton (1991), ``FITTS_B`` = 0.204 s/bit, W = 0.02 m, and the intercept
-fitted so that reaches over the recorded data set's median distance (0.65 m) last its median
-(0.94 s, 5 %-to-5 % of peak speed): reaches over HFM-v0's shorter distances (0.30-0.65 m) are
-proportionally faster. Each reach's time is the law's times a person-and-trial factor drawn
+fitted so that reaches over the recorded data set's median distance (0.65 m) last about its
+median (0.94 s, 5 %-to-5 % of peak speed; within 10 %, see below): reaches over HFM-v0's
+shorter distances (0.30-0.65 m) are proportionally faster.
+Each reach's time is the law's times a person-and-trial factor drawn
 from a split log-normal (the recorded spread is skewed to slow reaches). The other constants of
 :class:`HumanHandParams` were fitted to the recorded data set's statistics
 (:data:`hfm_env.reach_stats.RECORDED`) on the development reaches
 (:data:`training.seeds.HAND_DEV_REACHES`): a Nelder-Mead search
 (:mod:`training.experiments.hand_calibration`), then by hand where the search stalls on the
-discrete statistics (the share with a second speed peak, the homing time). On those reaches
-every statistic but one lies within 10 % of the recording's; the homing time is 0.099 s against
-0.12 s. ``hfm bench hand`` prints the model's statistics beside the recording's on test reaches.
+discrete statistics (the share with a second speed peak, the homing time); the homing revision
+(issue 22: the long correction, the touch, the visible submovement's part) was tuned by hand
+on development reaches 1200000-1200299 and checked on 1200000-1200999. On those 1,000 reaches
+every statistic lies within 10 % of the recording's: the homing time is 0.112 s against 0.12 s
+(it trades against the duration, 1.006 s against 0.94 s: a slower creep through 5 % of the
+peak speed lengthens both; the intercept ``fitts_a`` is the compromise). ``hfm bench hand``
+prints the model's statistics beside the recording's on test reaches.
 
 Units: m, s.
 """
@@ -59,41 +78,54 @@ class HumanHandParams:
     #: simple reaction times of 0.25-0.45 s are typical)
     reaction_median: float = 0.31
     reaction_log_sd: float = 0.15
-    #: Fitts' law: the slope of MacKenzie et al. (1991); the intercept (s) is fitted so that the
-    #: model's median 5 %-to-5 % duration at 0.65 m is the recorded 0.94 s
+    #: Fitts' law: the slope of MacKenzie et al. (1991); the intercept (s) calibrated on
+    #: development reaches against the recorded median 5 %-to-5 % duration (0.94 s) and the
+    #: homing time together (the model's median duration is 1.006 s there, see above)
     fitts_b: float = FITTS_B
-    fitts_a: float = -0.0924
+    fitts_a: float = -0.11
     width: float = BUTTON_WIDTH
     #: the person-and-trial factor: split log-normal, log-sd below and above the median
-    spread_low: float = 0.1
+    spread_low: float = 0.14
     spread_high: float = 0.16
     #: the primary stroke's duration over the law's 5 %-to-5 % time (a stroke's bell is
     #: longer than its 5 % window), and its beta exponents (peak at a / (a + b) of the stroke)
-    primary_scale: float = 0.88
+    primary_scale: float = 0.85
     primary_a: float = 1.4251
     primary_b: float = 3.1263
     #: the primary's share of the distance (it falls short, Meyer et al. 1988): mean, sd
-    primary_share: float = 0.9
+    primary_share: float = 0.85
     primary_share_sd: float = 0.0315
     #: the aiming error perpendicular to the movement, sd over the distance
     aim_sd: float = 0.012
     #: the bulge w over the distance: |N(mean, sd)|, in a random perpendicular direction
     bulge_mean: float = 0.1459
     bulge_sd: float = 0.0517
-    #: the correction: its start (fraction of the primary), its duration (over the
-    #: primary's), its beta exponents
-    correction_start: tuple[float, float] = (0.35, 0.55)
-    correction_duration: tuple[float, float] = (1.0, 1.5)
+    #: the correction (the homing phase, Elliott et al. 2001): its start (fraction of the
+    #: primary), its duration (over the primary's), its beta exponents; a long, skewed bell whose
+    #: speed decays nearly exponentially (Crossman and Goodeve 1983); start, duration and b
+    #: calibrated on development reaches against the homing time, the duration and the peak
+    #: speed (issue 22); ``a`` from the first calibration (the lower bound of its search)
+    correction_start: tuple[float, float] = (0.2, 0.4)
+    correction_duration: tuple[float, float] = (2.5, 3.5)
     correction_a: float = 1.0
-    correction_b: float = 2.0
+    correction_b: float = 5.5
+    #: the touch: the share of the correction's time at which the finger meets the panel (the
+    #: correction aims past the button, so that the hand is still creeping when it touches it
+    #: and the panel stops it; 1: the stroke runs out on the button); calibrated on development
+    #: reaches against the homing time and the duration (issue 22)
+    touch: float = 0.5
     #: the share of reaches with a visible secondary submovement (Meyer et al. 1988: a primary
     #: that falls clearly short, then a distinct corrective movement), its primary's share of
     #: the distance (mean; sd ``primary_share_sd``), the secondary's start (fraction of the
-    #: primary) and duration (over the primary's); its bell is the minimum-jerk one
-    visible_share: float = 0.1522
-    visible_primary_share: float = 0.8
+    #: primary) and duration (over the primary's), and its part of the primary's shortfall (the
+    #: homing correction brings the rest: it follows a visible submovement too, Elliott et al.
+    #: 2001); its bell is the minimum-jerk one; share, primary share and part calibrated on
+    #: development reaches against the multi-peak share and the homing time (issue 22)
+    visible_share: float = 0.175
+    visible_primary_share: float = 0.72
     visible_start: tuple[float, float] = (0.55, 0.8)
     visible_duration: tuple[float, float] = (0.3, 0.45)
+    visible_part: float = 0.5
 
     def duration(self, distance: float) -> float:
         """The law's 5 %-to-5 % movement time (s) over ``distance`` (m), before the spread."""
@@ -133,7 +165,8 @@ class HumanReach:
     target : numpy.ndarray
         First target (m).
     strokes : tuple of Stroke
-        Primary, correction and, after a target switch, the switch's stroke.
+        Primary, correction, the visible secondary submovement if there is one and, after a
+        target switch, the switch's stroke.
     bulge : numpy.ndarray
         The path's perpendicular bulge at the primary's mid-progress (m).
     onset : float
@@ -142,6 +175,9 @@ class HumanReach:
         The target after a switch (m).
     switch_time : float
         Time of the switch (s), ``inf`` for none.
+    touch_time : float or None
+        When the finger meets the panel, cutting the correction short (s); None: the end of the
+        last stroke.
     """
 
     start: np.ndarray
@@ -151,6 +187,7 @@ class HumanReach:
     onset: float
     new_target: np.ndarray | None = None
     switch_time: float = float("inf")
+    touch_time: float | None = None
 
     @property
     def contact_point(self) -> np.ndarray:
@@ -159,26 +196,27 @@ class HumanReach:
 
     @property
     def contact_time(self) -> float:
-        """When it touches: the end of the last stroke (s since t = 0)."""
-        return max(s.t0 + s.T for s in self.strokes)
+        """When it touches: :attr:`touch_time`, or the end of the last stroke (s since t = 0)."""
+        return max(s.t0 + s.T for s in self.strokes) if self.touch_time is None else self.touch_time
 
     def position(self, t: float | np.ndarray) -> np.ndarray:
-        """Hand position at time(s) t (s), shape t.shape + (3,)."""
+        """Hand position at time(s) t (s), shape t.shape + (3,); from the contact on, the contact point."""
         scalar = np.ndim(t) == 0
-        tt = np.asarray(t, dtype=float)[..., None]
+        tt = np.minimum(np.asarray(t, dtype=float), self.contact_time)[..., None]
         p = self.start + sum(s.d * s.progress(tt) for s in self.strokes)
         s1 = self.strokes[0].progress(tt)
         p = p + self.bulge * 4.0 * s1 * (1.0 - s1)
         return p.reshape(3) if scalar else p
 
     def velocity(self, t: float | np.ndarray) -> np.ndarray:
-        """Hand velocity at time(s) t (m/s)."""
+        """Hand velocity at time(s) t (m/s); zero from the contact on (the panel stops the hand)."""
         scalar = np.ndim(t) == 0
         tt = np.asarray(t, dtype=float)[..., None]
         v = sum(s.d * s.rate(tt) for s in self.strokes)
         first = self.strokes[0]
         s1 = first.progress(tt)
         v = v + self.bulge * 4.0 * (1.0 - 2.0 * s1) * first.rate(tt)
+        v = np.where(tt < self.contact_time, v, 0.0)
         return v.reshape(3) if scalar else v
 
 
@@ -233,24 +271,30 @@ def human_reach(
     aim = _perpendicular(rng, axis) * rng.normal(0.0, hp.aim_sd) * dist
     first_end = start + chord * share + aim
     primary = Stroke(onset, T1, first_end - start, hp.primary_a, hp.primary_b)
+    gap = target - first_end
+    secondary: tuple[Stroke, ...] = ()
     if visible:
-        c0 = onset + float(rng.uniform(*hp.visible_start)) * T1
-        T2 = float(rng.uniform(*hp.visible_duration)) * T1
-        correction = Stroke(c0, T2, target - first_end, 2.0, 2.0)
-    else:
-        c0 = onset + float(rng.uniform(*hp.correction_start)) * T1
-        T2 = float(rng.uniform(*hp.correction_duration)) * T1
-        correction = Stroke(c0, T2, target - first_end, hp.correction_a, hp.correction_b)
+        v0 = onset + float(rng.uniform(*hp.visible_start)) * T1
+        secondary = (Stroke(v0, float(rng.uniform(*hp.visible_duration)) * T1, gap * hp.visible_part, 2.0, 2.0),)
+        gap = gap * (1.0 - hp.visible_part)
+    c0 = onset + float(rng.uniform(*hp.correction_start)) * T1
+    T2 = float(rng.uniform(*hp.correction_duration)) * T1
     bulge = _perpendicular(rng, axis) * abs(float(rng.normal(hp.bulge_mean, hp.bulge_sd))) * dist
-    strokes: tuple[Stroke, ...] = (primary, correction)
-    if switch is None:
-        return HumanReach(start, target, strokes, bulge, onset)
-    fraction, new_target, duration_factor = switch
-    new_target = np.asarray(new_target, dtype=float)
-    ts = onset + float(fraction) * T1
-    end = max(s.t0 + s.T for s in strokes)
-    moved = Stroke(ts, float(duration_factor) * (end - ts), new_target - target, hp.correction_a, hp.correction_b)
-    return HumanReach(start, target, (*strokes, moved), bulge, onset, new_target, ts)
+    end = max(onset + T1, c0 + hp.touch * T2, *(s.t0 + s.T for s in secondary))
+    moved, new, ts = (), None, float("inf")
+    if switch is not None:
+        fraction, new_target, duration_factor = switch
+        new = np.asarray(new_target, dtype=float)
+        ts = onset + float(fraction) * T1
+        moved = (Stroke(ts, float(duration_factor) * (end - ts), new - target, hp.correction_a, hp.correction_b),)
+        end = max(end, moved[0].t0 + moved[0].T)
+    # the correction, cut short by the touch at ``end``, is then exactly on the button: it aims
+    # past it by the share of its displacement left at the touch
+    u_touch = min((end - c0) / T2, 1.0)
+    reached = float(betainc(hp.correction_a + 1.0, hp.correction_b + 1.0, u_touch))
+    correction = Stroke(c0, T2, gap / reached, hp.correction_a, hp.correction_b)
+    touch_time = None if u_touch >= 1.0 else end
+    return HumanReach(start, target, (primary, correction, *secondary, *moved), bulge, onset, new, ts, touch_time)
 
 
 def sample_human_reach(

@@ -125,7 +125,8 @@ def test_a_replayed_file_of_human_reaches_gives_the_human_hands_episodes(reach_f
             np.testing.assert_allclose(orp[9:12], oh[9:12], atol=1e-5)
             np.testing.assert_allclose(orp[12:15], oh[12:15], atol=1e-3)
             np.testing.assert_allclose(orp, oh, atol=2e-3)
-            assert abs(rr - rh) <= 1e-4 and (th, trh) == (tr_, trr)
+            # the reward to 1e-4 plus 5e-6 of its size (the final step's reaches about -30)
+            assert abs(rr - rh) <= 1e-4 + 5e-6 * abs(rh) and (th, trh) == (tr_, trr)
             if th or trh:
                 break
 

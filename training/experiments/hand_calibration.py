@@ -6,7 +6,8 @@ from its current defaults, on the development reaches :data:`training.seeds.HAND
 (common random numbers: the same reaches for every candidate). The objective is the sum of
 squared relative errors of every recorded statistic (:data:`hfm_env.reach_stats.RECORDED`,
 medians and p10 / p90), the R^2 figures weighted by 10 (their relative error is small at any
-fit). It prints the fitted constants, which are then written into ``HumanHandParams`` by
+fit); ``--fit`` searches a subset of :data:`FITTED`. It prints the fitted
+constants, which are then written into ``HumanHandParams`` by
 hand (and adjusted by hand where the search stalls: the multi-peak share and the homing time
 are step functions of the constants); ``hfm bench hand`` checks them on the test reaches.
 
@@ -53,10 +54,12 @@ FITTED = (
     "correction_duration",
     "correction_a",
     "correction_b",
+    "touch",
     "visible_share",
     "visible_primary_share",
     "visible_start",
     "visible_duration",
+    "visible_part",
 )
 
 
@@ -95,17 +98,17 @@ def objective(summary: dict[str, tuple[float, float, float]]) -> float:
     return total
 
 
-def _vector(hp: HumanHandParams) -> np.ndarray:
+def _vector(hp: HumanHandParams, fitted: tuple[str, ...] = FITTED) -> np.ndarray:
     out: list[float] = []
-    for name in FITTED:
+    for name in fitted:
         v = getattr(hp, name)
         out.extend(v if isinstance(v, tuple) else (v,))
     return np.array(out, dtype=float)
 
 
-def _params(x: np.ndarray, base: HumanHandParams) -> HumanHandParams:
+def _params(x: np.ndarray, base: HumanHandParams, fitted: tuple[str, ...] = FITTED) -> HumanHandParams:
     kw, i = {}, 0
-    for name in FITTED:
+    for name in fitted:
         if isinstance(getattr(base, name), tuple):
             lo, hi = sorted((float(x[i]), float(x[i + 1])))
             kw[name], i = (lo, hi), i + 2
@@ -114,8 +117,13 @@ def _params(x: np.ndarray, base: HumanHandParams) -> HumanHandParams:
     return dataclasses.replace(base, **kw)
 
 
-def calibrate(reaches: int = 200, iterations: int = 300, base: HumanHandParams | None = None) -> HumanHandParams:
-    """Nelder-Mead over :data:`FITTED` from ``base`` on the first ``reaches`` development seeds."""
+def calibrate(
+    reaches: int = 200,
+    iterations: int = 300,
+    base: HumanHandParams | None = None,
+    fitted: tuple[str, ...] = FITTED,
+) -> HumanHandParams:
+    """Nelder-Mead over ``fitted`` (of :data:`FITTED`) from ``base`` on the first ``reaches`` development seeds."""
     from scipy.optimize import minimize
 
     base = base or HumanHandParams()
@@ -123,11 +131,12 @@ def calibrate(reaches: int = 200, iterations: int = 300, base: HumanHandParams |
 
     def f(x: np.ndarray) -> float:
         try:
-            hp = _params(x, base)
+            hp = _params(x, base, fitted)
             if min(hp.spread_low, hp.spread_high, hp.primary_share_sd, hp.aim_sd, hp.bulge_sd) < 0:
                 return math.inf
             if (
                 not (0.0 < hp.primary_share <= 1.0)
+                or not (0.0 < hp.touch <= 1.0)
                 or min(hp.primary_a, hp.primary_b, hp.correction_a, hp.correction_b) < 1.0
             ):
                 return math.inf
@@ -135,20 +144,23 @@ def calibrate(reaches: int = 200, iterations: int = 300, base: HumanHandParams |
         except (ValueError, FloatingPointError):
             return math.inf
 
-    res = minimize(f, _vector(base), method="Nelder-Mead", options={"maxfev": iterations, "xatol": 1e-3, "fatol": 1e-4})
-    return _params(res.x, base)
+    res = minimize(
+        f, _vector(base, fitted), method="Nelder-Mead", options={"maxfev": iterations, "xatol": 1e-3, "fatol": 1e-4}
+    )
+    return _params(res.x, base, fitted)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reaches", type=int, default=200)
     ap.add_argument("--iterations", type=int, default=300)
+    ap.add_argument("--fit", nargs="+", choices=FITTED, default=list(FITTED), help="the constants to search")
     args = ap.parse_args(argv)
     base = HumanHandParams()
     print(f"start: objective {objective(summarize(model_stats(base, HAND_DEV_REACHES[: args.reaches]))):.4f}")
-    hp = calibrate(args.reaches, args.iterations, base)
+    hp = calibrate(args.reaches, args.iterations, base, tuple(args.fit))
     print(f"end: objective {objective(summarize(model_stats(hp, HAND_DEV_REACHES[: args.reaches]))):.4f}")
-    for name in FITTED:
+    for name in args.fit:
         v = getattr(hp, name)
         print(f"{name} = {tuple(round(x, 4) for x in v) if isinstance(v, tuple) else round(v, 4)}")
     return 0
