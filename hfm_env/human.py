@@ -47,8 +47,10 @@ from a split log-normal (the recorded spread is skewed to slow reaches). The oth
 (:data:`training.seeds.HAND_DEV_REACHES`): a Nelder-Mead search
 (:mod:`training.experiments.hand_calibration`), then by hand where the search stalls on the
 discrete statistics (the share with a second speed peak, the homing time); the homing revision
-(issue 22: the long correction, the touch, the visible submovement's part) was tuned by hand
-on development reaches 1200000-1200299 and checked on 1200000-1200999. On those 1,000 reaches
+(issue 22: the long correction's start, duration and ``b``, the touch, the visible
+submovement's share, primary share and part, and with them ``fitts_a``, ``primary_scale``,
+``primary_share`` and ``spread_low``) was tuned by hand on development reaches
+1200000-1200299 and checked on 1200000-1200999. On those 1,000 reaches
 every statistic lies within 10 % of the recording's: the homing time is 0.112 s against 0.12 s
 (it trades against the duration, 1.006 s against 0.94 s: a slower creep through 5 % of the
 peak speed lengthens both; the intercept ``fitts_a`` is the compromise). ``hfm bench hand``
