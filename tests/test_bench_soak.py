@@ -9,6 +9,9 @@ import pytest
 
 from hfm_env.kinematics import tip_velocity
 from training.bench import soak as bs
+from training.bench.soak import planner_soak
+from training.bench.soak.history import same_params
+from training.bench.soak.long_run import fresh_indices
 from training.requests import soak_requests
 
 
@@ -50,18 +53,18 @@ def test_requests_follow_the_repro_distribution(requests, params):
 
 
 def test_fresh_indices_spread_over_the_run():
-    assert bs._fresh_indices(10, 1) == [9]
-    assert bs._fresh_indices(10, 2) == [0, 9]
-    assert bs._fresh_indices(10, 3) == [0, 4, 9] or bs._fresh_indices(10, 3) == [0, 5, 9]
-    assert bs._fresh_indices(3, 7) == [0, 1, 2]
-    assert bs._fresh_indices(4, 0) == []
+    assert fresh_indices(10, 1) == [9]
+    assert fresh_indices(10, 2) == [0, 9]
+    assert fresh_indices(10, 3) == [0, 4, 9] or fresh_indices(10, 3) == [0, 5, 9]
+    assert fresh_indices(3, 7) == [0, 1, 2]
+    assert fresh_indices(4, 0) == []
 
 
 def test_same_params():
-    assert bs._same_params(None, None) == (True, 0.0)
-    assert not bs._same_params(None, [1.0])[0]
-    assert bs._same_params([1.0, 2.0], [1.0, 2.0 + 1e-12])[0]
-    assert not bs._same_params([1.0, 2.0], [1.0, 2.0 + 1e-6])[0]
+    assert same_params(None, None) == (True, 0.0)
+    assert not same_params(None, [1.0])[0]
+    assert same_params([1.0, 2.0], [1.0, 2.0 + 1e-12])[0]
+    assert not same_params([1.0, 2.0], [1.0, 2.0 + 1e-6])[0]
 
 
 def test_tiny_soak_is_well_formed_and_history_independent(tmp_path, capsys):
@@ -129,7 +132,7 @@ def test_ctrl_c_stops_between_requests(monkeypatch, capsys):
     import os
     import signal
 
-    timed, calls = bs._timed, []
+    timed, calls = planner_soak.timed, []
 
     def interrupt_on_25th(solve, pb):
         calls.append(1)
@@ -137,7 +140,7 @@ def test_ctrl_c_stops_between_requests(monkeypatch, capsys):
             os.kill(os.getpid(), signal.SIGINT)
         return timed(solve, pb)
 
-    monkeypatch.setattr(bs, "_timed", interrupt_on_25th)
+    monkeypatch.setattr(planner_soak, "timed", interrupt_on_25th)
     before = signal.getsignal(signal.SIGINT)
     res = bs.bench_soak(requests=40, block=20, fresh_blocks=1, progress=False)
     r = res["planner"]

@@ -1,0 +1,124 @@
+"""``hfm bench soak``: does the planner stay correct, fast and lean over a long run?
+
+One process serves many requests in order, as a deployed planner does, and the bench
+watches what changes with the history of that process:
+
+* ``planner``: one :class:`planners.optimal.OptimalPlanner` solves ``n`` requests of
+  :func:`training.requests.soak_requests` (the distribution of the reported qpOASES failure) in order;
+* ``online``: one :class:`planners.online.OnlinePlanner` (CM-k-NN on the shipped
+  100 x 25 database, feasibility refinement, global fallback) plans the same requests;
+* ``policy``: one :class:`planners.reference.ReferencePolicy` drives ``HFM-v0``
+  episodes with consecutive seeds.
+
+Per block it reports the feasible count (success rate), the median and p99 latency and
+the resident memory at the block end. Some blocks spread over the run (first, last and
+evenly between) are then run again in a fresh process (``python -m training.bench.soak SPEC
+RESULT``, a new planner that has seen nothing but that block): a long-run
+feasible count far below the fresh one means the process's history degrades the planner,
+and every request (episode) of those blocks whose long-run result differs from the fresh
+one (status, or the parameters C beyond :data:`~.history.PARAMS_TOL`) is a history-independence
+failure. Latencies are wall-clock times on a shared machine and are not asserted anywhere.
+
+Resident memory (``VmRSS``) is read at each block end; everything the bench itself keeps
+for the whole run is allocated before the first block, so the growth reported (last block
+end minus first block end) is the planner's. Ctrl-C stops at the next request (episode)
+and prints what was finished (see :class:`~.long_run.CtrlC`). Usage::
+
+    hfm bench soak                                     # 100,000 requests, blocks of 1,000
+    hfm bench soak --qpsol qpoases --requests 3000 --block 300   # the old collapse
+    hfm bench soak --target policy --episodes 2000 --out soak_policy.json
+
+Modules: :mod:`.planner_soak` (the planner and online targets), :mod:`.policy_soak` (the policy
+target), :mod:`.long_run` (blocks in order, Ctrl-C, the result), :mod:`.fresh` (the fresh-process
+re-runs; the child is :mod:`.__main__`), :mod:`.history` (what counts as the same result),
+:mod:`.measure` (memory, latency, machine) and :mod:`.report` (the printed tables).
+"""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Any
+
+from hfm_env.strict_json import dumps as strict_dumps
+from planners.problem import PlannerConfig
+from training.bench.soak import report
+from training.bench.soak.planner_soak import soak_planner
+from training.bench.soak.policy_soak import POLICY_SEED_BASE, soak_policy
+from training.seeds import SOAK_SEED
+
+__all__ = ["DEFAULT_BLOCK", "POLICY_SEED_BASE", "TARGETS", "bench_soak", "soak_planner", "soak_policy"]
+
+TARGETS = ("planner", "online", "policy", "all")
+#: default requests per block (planner, online) and episodes per block (policy)
+DEFAULT_BLOCK = {"planner": 1000, "online": 1000, "policy": 100}
+
+
+def bench_soak(
+    requests: int = 100_000,
+    block: int | None = None,
+    seed: int = SOAK_SEED,
+    fresh_blocks: int = 5,
+    qpsol: str | None = None,
+    target: str = "planner",
+    episodes: int = 2000,
+    out: str | pathlib.Path | None = None,
+    progress: bool = True,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """``hfm bench soak``: run the chosen targets, print their tables, optionally write JSON.
+
+    Parameters
+    ----------
+    requests : int
+        Requests of the planner and online targets.
+    block : int, optional
+        Requests per block (default 1000) and, for the policy, episodes per block (default 100).
+    seed : int
+        Seed of the requests; the policy's env seeds start at ``POLICY_SEED_BASE + seed``.
+    fresh_blocks : int
+        Blocks re-run in a fresh process, per target.
+    qpsol : str, optional
+        QP solver of the SQP (default the :class:`PlannerConfig` default).
+    target : {"planner", "online", "policy", "all"}
+        What to soak.
+    episodes : int
+        Episodes of the policy target.
+    out : str or pathlib.Path, optional
+        Write every number as strict JSON (non-finite numbers as null).
+    progress, quiet : bool
+        Progress bars; no printing.
+
+    Returns
+    -------
+    dict
+        Target name -> its result (see :func:`soak_planner`, :func:`soak_policy`), and
+        ``interrupted``.
+    """
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {list(TARGETS)}; got {target!r}")
+    sizes = {"requests": (requests, 1), "episodes": (episodes, 1), "fresh_blocks": (fresh_blocks, 0), "seed": (seed, 0)}
+    for name, (v, lo) in {**sizes, "block": (1 if block is None else block, 1)}.items():
+        if not (isinstance(v, int) and v >= lo):
+            raise ValueError(f"{name} must be an integer in [{lo}, inf); got {v!r}")
+    qpsol = qpsol or PlannerConfig().qpsol
+    todo = ["planner", "online", "policy"] if target == "all" else [target]
+    res: dict[str, Any] = {"qpsol": qpsol, "seed": seed, "interrupted": False}
+    for t in todo:
+        blk = block or DEFAULT_BLOCK[t]
+        if t == "policy":
+            r = soak_policy(episodes, blk, seed, fresh_blocks, qpsol, progress=progress)
+        else:
+            r = soak_planner(t, requests, blk, seed, fresh_blocks, qpsol, progress=progress)
+        if not quiet:
+            (report.print_policy if t == "policy" else report.print_requests)(r)
+        res[t] = r
+        if r["interrupted"]:
+            res["interrupted"] = True
+            break
+    if out is not None:
+        path = pathlib.Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(strict_dumps(res, indent=1) + "\n")
+        if not quiet:
+            print(f"\nwrote {path}")
+    return res
