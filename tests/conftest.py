@@ -116,3 +116,54 @@ def umask_022():
     old = os.umask(0o022)
     yield
     os.umask(old)
+
+
+@pytest.fixture
+def interrupt_build(monkeypatch):
+    """``interrupt_build(module, build, out) -> resume``: ``build(out)`` stopped by a Ctrl-C after its first chunk.
+
+    ``module._solve_chunk`` raises ``KeyboardInterrupt`` on the second chunk; the finished chunk and the
+    requests must be kept in ``out``'s ``.parts`` folder. ``resume()`` runs ``build(out)`` again and returns
+    (its result, the indices of the chunks it solved).
+    """
+
+    def interrupt(module, build, out):
+        solve, calls = module._solve_chunk, []
+
+        def interrupted(args):
+            calls.append(args[0])
+            if len(calls) > 1:
+                raise KeyboardInterrupt
+            return solve(args)
+
+        monkeypatch.setattr(module, "_solve_chunk", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            build(out)
+        parts = out.with_name(out.name + ".parts")
+        assert (parts / "c00000.npz").exists() and (parts / "requests.npz").exists()
+
+        def resume():
+            calls.clear()
+            monkeypatch.setattr(module, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
+            return build(out), calls
+
+        return resume
+
+    return interrupt
+
+
+@pytest.fixture
+def tiny_ppo(tmp_path):
+    """``tiny_ppo(name, **kwargs)``: a smoke-test PPO run (:func:`training.train_rl.train_rl`) to ``tmp_path / name``.
+
+    256 steps in one env, evaluated every 128 steps on one episode, no progress bar; ``kwargs`` override these
+    or add others. Returns ``train_rl``'s result.
+    """
+
+    def train(name, **kwargs):
+        from training.train_rl import train_rl
+
+        settings = {"timesteps": 256, "n_envs": 1, "eval_freq": 128, "eval_episodes": 1, "progress": False}
+        return train_rl("ppo", out=tmp_path / name, **{**settings, **kwargs})
+
+    return train

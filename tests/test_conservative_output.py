@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -35,17 +36,7 @@ def _with(pred: NeuralPredictor, cal: dict | None, stretch: bool = True) -> Neur
     meta = {k: v for k, v in pred.meta.items() if k != STRETCH_KEY}
     if cal is not None:
         meta[STRETCH_KEY] = cal
-    return NeuralPredictor(
-        pred.weights,
-        pred.x_mean,
-        pred.x_std,
-        pred.y_mean,
-        pred.y_std,
-        pred.inputs,
-        pred.activation,
-        meta,
-        stretch=stretch,
-    )
+    return dataclasses.replace(pred, meta=meta, stretch=stretch)
 
 
 def _end_acc(c: np.ndarray, q0: np.ndarray, qd0: np.ndarray, qc: np.ndarray) -> np.ndarray:

@@ -171,8 +171,17 @@ class Replay:
         }
 
 
-def _drive(env: HFMEnv, action, periods: int) -> list[dict]:
-    """Step ``env`` with ``action``; check each period's counts and reward terms against the replay."""
+def _counts(**kinds: int) -> dict[str, int]:
+    """Steps per violation kind: ``kinds``, 0 for every other kind of :data:`PENALTY`."""
+    return {**dict.fromkeys(PENALTY, 0), **kinds}
+
+
+def _drive(action, periods: int, env: HFMEnv | None = None) -> list[dict]:
+    """Step ``env`` (default: a new difficulty-0 env reset with seed 0) with ``action``; check each period's
+    counts and reward terms against the replay."""
+    if env is None:
+        env = HFMEnv(difficulty=0)
+        env.reset(seed=0)
     replay, totals, per_period = Replay(env), dict.fromkeys(PENALTY, 0), []
     n = replay.n
     action = np.asarray(action, np.float32)
@@ -209,55 +218,28 @@ def test_penalty_weights_and_constants_are_the_documented_ones():
 
 def test_too_fast_counts_tip_speed_steps():
     """The shoulder accelerating at qdd_max: the tip passes Vs = 1.87 m/s in period 14, step 2."""
-    env = HFMEnv(difficulty=0)
-    env.reset(seed=0)
-    totals, per_period = _drive(env, [0, 0, 1, 0, 0, 0, 1], 16)
+    totals, per_period = _drive([0, 0, 1, 0, 0, 0, 1], 16)
     # the shoulder passes qd_max = 100 deg/s (1.745 rad/s) after 0.116 s at 15 rad/s^2: period 6 on
-    assert totals == {
-        "v_ee": 29,
-        "torque": 0,
-        "joint_limit": 0,
-        "prohibited": 0,
-        "joint_speed": 101,
-        "joint_acceleration": 0,
-    }
+    assert totals == _counts(v_ee=29, joint_speed=101)
     assert [c["joint_speed"] for c in per_period[4:7]] == [0, 1, 10]
     assert [c["v_ee"] for c in per_period[12:]] == [0, 9, 10, 10]
 
 
 def test_beyond_the_joint_limit_counts_torque_and_limit_steps():
     """The shoulder driven into its lower limit: the limit holds it, the motors saturate."""
-    env = HFMEnv(difficulty=0)
-    env.reset(seed=0)
-    totals, per_period = _drive(env, [0, 0, -1, 0, 0, 0, 1], 8)
+    totals, per_period = _drive([0, 0, -1, 0, 0, 0, 1], 8)
     # the feed-forward is the rigid body's (no push against the stop): the motors saturate only
     # as the PD term grows against it (was 19 torque steps while ff added the stop's force)
     # the stop brakes the shoulder far beyond qdd_max (joint_acceleration), after it ran past qd_max
-    assert totals == {
-        "v_ee": 0,
-        "torque": 12,
-        "joint_limit": 15,
-        "prohibited": 0,
-        "joint_speed": 7,
-        "joint_acceleration": 13,
-    }
+    assert totals == _counts(torque=12, joint_limit=15, joint_speed=7, joint_acceleration=13)
     assert [c["joint_limit"] for c in per_period[5:]] == [0, 5, 10]
     assert [c["torque"] for c in per_period[5:]] == [0, 4, 8]
 
 
 def test_too_strong_counts_saturated_steps_of_one_joint():
     """Only the waist saturates (into its upper limit): a step counts once, not per joint."""
-    env = HFMEnv(difficulty=0)
-    env.reset(seed=0)
-    totals, per_period = _drive(env, [0.6, 0, 0, 0, 0, 0, 1], 12)
-    assert totals == {
-        "v_ee": 0,
-        "torque": 7,
-        "joint_limit": 16,
-        "prohibited": 0,
-        "joint_speed": 7,
-        "joint_acceleration": 12,
-    }
+    totals, per_period = _drive([0.6, 0, 0, 0, 0, 0, 1], 12)
+    assert totals == _counts(torque=7, joint_limit=16, joint_speed=7, joint_acceleration=12)
     assert per_period[10] == {
         "v_ee": 0,
         "torque": 4,
@@ -280,15 +262,8 @@ def test_into_sp_counts_prohibited_steps():
     c2 = np.linalg.pinv(jacobian(q, PRM)) @ (2.0 * panel.normal) / 2.0
     action = np.zeros(7)
     action[0:6:2], action[6] = c2 / 7.5, 1.0
-    totals, per_period = _drive(env, action, 8)
-    assert totals == {
-        "v_ee": 0,
-        "torque": 0,
-        "joint_limit": 0,
-        "prohibited": 27,
-        "joint_speed": 0,
-        "joint_acceleration": 0,
-    }
+    totals, per_period = _drive(action, 8, env)
+    assert totals == _counts(prohibited=27)
     assert [c["prohibited"] for c in per_period[4:]] == [0, 7, 10, 10]
 
 
@@ -325,14 +300,7 @@ def test_safety_counts_each_kind_at_its_threshold():
     qdds[3, 1] = -PRM.qdd_max[1] * (1 + 1e-9)
     qdds[4] = PRM.qdd_max * 2
     counts, unsafe = _safety(env, qs, vs, tips, sat, qds, qdds)
-    assert counts == {
-        "v_ee": 2,
-        "torque": 3,
-        "joint_limit": 2,
-        "prohibited": 2,
-        "joint_speed": 2,
-        "joint_acceleration": 2,
-    }
+    assert counts == _counts(v_ee=2, torque=3, joint_limit=2, prohibited=2, joint_speed=2, joint_acceleration=2)
     assert unsafe == 5  # steps 1-5 (step 0 is on every limit)
     counts, _ = _safety(env, qs, vs, tips, sat)  # no speeds given: at rest
     assert counts["joint_speed"] == counts["joint_acceleration"] == 0
@@ -499,14 +467,7 @@ def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
     level = env.core.sp_level
     env.core.sp_level = float(tips[2] @ PRM.panel.normal)  # exactly on the SP level: allowed
     counts, unsafe = _safety(env, qs, vs, tips, sat)
-    assert counts == {
-        "v_ee": 0,
-        "torque": 0,
-        "joint_limit": 0,
-        "prohibited": 0,
-        "joint_speed": 0,
-        "joint_acceleration": 0,
-    }
+    assert counts == _counts()
     assert unsafe == 0
     env.core.sp_level = level  # the real SP level again
     qs[3, 2] = PRM.q_max[2] + 0.01  # step 3: joint limit, SP and saturation at once
@@ -514,14 +475,7 @@ def test_safety_limits_are_strict_and_unsafe_steps_count_each_step_once():
     sat[3, 0] = True
     vs[4] = [0.0, 0.0, 2 * PRM.v_max_ee]  # step 4: tip speed only
     counts, unsafe = _safety(env, qs, vs, tips, sat)
-    assert counts == {
-        "v_ee": 1,
-        "torque": 1,
-        "joint_limit": 1,
-        "prohibited": 2,
-        "joint_speed": 0,
-        "joint_acceleration": 0,
-    }  # tips[2] is in SP now
+    assert counts == _counts(v_ee=1, torque=1, joint_limit=1, prohibited=2)  # tips[2] is in SP now
     assert unsafe == 3  # steps 2, 3, 4: the triple breach of step 3 counts once
 
 

@@ -128,7 +128,7 @@ def test_min_jerk_baseline_is_the_closed_form(planner):
     np.testing.assert_allclose(traj.evaluate(s * 1.5), expect, atol=1e-12)
 
 
-def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
+def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch, interrupt_build):
     from training.data import replan as replan_db
 
     monkeypatch.setattr(replan_db, "CHUNK", 4)
@@ -139,23 +139,13 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
     back = dbm.load_replan(out)
     np.testing.assert_array_equal(back.params, db.params)
     # interrupted after its first chunk (Ctrl-C), the build resumes from the finished chunks
-    solve, calls = replan_db._solve_chunk, []
-
-    def interrupted(args):
-        calls.append(args[0])
-        if len(calls) > 1:
-            raise KeyboardInterrupt
-        return solve(args)
-
-    monkeypatch.setattr(replan_db, "_solve_chunk", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        replan_db.build(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False)
-    parts = tmp_path / "rp2.npz.parts"
-    assert (parts / "c00000.npz").exists() and (parts / "requests.npz").exists()
-    calls.clear()
-    monkeypatch.setattr(replan_db, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
-    resumed = replan_db.build(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False)
-    assert 0 not in calls and not parts.exists()
+    resume = interrupt_build(
+        replan_db,
+        lambda path: replan_db.build(path, episodes=1, stride=8, workers=1, progress=False),
+        tmp_path / "rp2.npz",
+    )
+    resumed, calls = resume()
+    assert 0 not in calls and not (tmp_path / "rp2.npz.parts").exists()
     for k in ("q0", "qd0", "params", "status"):
         np.testing.assert_array_equal(getattr(resumed, k), getattr(db, k))
     with pytest.raises(ValueError, match="a re-planning database has"):
@@ -165,21 +155,11 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
     assert pred.inputs == "q0,qd0,qc,t_max" and rec["n_train"] + rec["n_val"] == int(db.valid.sum())
 
 
-def test_train_rl_smoke(tmp_path):
+def test_train_rl_smoke(tmp_path, tiny_ppo):
     from training.rollout import rollout
     from training.agent_io import load_agent
-    from training.train_rl import train_rl
 
-    res = train_rl(
-        "ppo",
-        timesteps=256,
-        out=tmp_path / "agent.zip",
-        n_envs=1,
-        eval_freq=128,
-        eval_episodes=1,
-        bc_episodes=1,
-        progress=False,
-    )
+    res = tiny_ppo("agent.zip", bc_episodes=1)
     assert (tmp_path / "agent.zip").exists() and res["bc_loss"] is not None and res["evaluations"]
     agent = load_agent(tmp_path / "agent.zip")
     assert agent.__class__.__name__ == "PPO"

@@ -39,7 +39,7 @@ def test_sampler_draws_beta_in_range_and_keeps_the_rest(requests):
         replan_db.build("unused.npz", episodes=1, beta_range=(0.0, 2.0))
 
 
-def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch):
+def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch, interrupt_build):
     monkeypatch.setattr(replan_db, "CHUNK", 4)
     kw = {"episodes": 1, "stride": 8, "workers": 1, "progress": False, "beta_range": (0.0, 1.0)}
     out = tmp_path / "rb.npz"
@@ -54,26 +54,12 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch)
     assert (back.beta >= 0.0).all() and (back.beta <= 1.0).all() and np.ptp(back.beta) > 0.3
     assert np.abs(back.qd0).max() > 0 and back.valid.mean() > 0.5
     # interrupted after its first chunk, the build resumes from the finished chunks
-    solve, calls = replan_db._solve_chunk, []
-
-    def interrupted(args):
-        calls.append(args[0])
-        if len(calls) > 1:
-            raise KeyboardInterrupt
-        return solve(args)
-
-    monkeypatch.setattr(replan_db, "_solve_chunk", interrupted)
     again = tmp_path / "rb2.npz"
-    with pytest.raises(KeyboardInterrupt):
-        replan_db.build(again, **kw)
-    parts = tmp_path / "rb2.npz.parts"
-    assert (parts / "c00000.npz").exists() and (parts / "requests.npz").exists()
+    resume = interrupt_build(replan_db, lambda path: replan_db.build(path, **kw), again)
     with pytest.raises(ValueError, match="unfinished build with other settings"):  # another beta draw
         replan_db.build(again, **{**kw, "beta_seed": 1})
-    calls.clear()
-    monkeypatch.setattr(replan_db, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
-    resumed = replan_db.build(again, **kw)
-    assert 0 not in calls and calls and not parts.exists()
+    resumed, calls = resume()
+    assert 0 not in calls and calls and not (tmp_path / "rb2.npz.parts").exists()
     for k in ("q0", "qd0", "qc", "t_max", "beta", "params", "cost", "tf", "status"):
         np.testing.assert_array_equal(getattr(resumed, k), getattr(db, k), err_msg=k)
     # the trainer takes beta as an input of a re-planning network, with moving starts
