@@ -396,10 +396,8 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
 
     Parameters
     ----------
-    path : str or pathlib.Path
-        The ``.npz`` file.
-    params : HFMParams, optional
-        The model it must have been built for (default: the shipped one).
+    path, params
+        As in :func:`load`: the ``.npz`` file and the model it must have been built for.
     """
     path = pathlib.Path(path)
     arrays = _read_npz(path, "re-planning database")

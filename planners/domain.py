@@ -132,12 +132,7 @@ class Domain:
         )
 
     def check(self, problem: Problem) -> None:
-        """Raise ``ValueError`` if the request's objective is not the one the predictor was built for.
-
-        Parameters
-        ----------
-        problem : Problem
-            The request.
+        """Raise ``ValueError`` if the objective of the request ``problem`` is not the one the predictor was built for.
 
         Raises
         ------

@@ -339,16 +339,19 @@ class OptimalPlanner:
         variables, with its verification (None for the quintic itself, or when it has none)."""
         if not self.family.contains_quintic:
             return None
-        quintic = self._quintic_planner()
-        res = quintic.solve(problem)
+        return self._from_quintic(problem, self._quintic_planner().solve(problem), "quintic optimum")
+
+    def _from_quintic(self, problem: Problem, res: PlanResult, status: str) -> tuple[RawSolution, Verification] | None:
+        """The quintic planner's result ``res`` represented exactly in this family and verified, as a solution
+        of solver status ``status`` with its verification (None when ``res`` or the verification fails)."""
         if not res.feasible:
             return None
-        z = self.family.from_quintic(quintic.family.from_params(res.params), problem.q0, problem.qd0, problem.qc)
+        quintic = self._quintic_planner().family
+        z = self.family.from_quintic(quintic.from_params(res.params), problem.q0, problem.qd0, problem.qc)
         ver = self.verify(problem, z)
         if not ver.feasible:
             return None
-        raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "quintic optimum", 0, 0.0)
-        return raw, ver
+        return RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, status, 0, 0.0), ver
 
     def _quintic_planner(self) -> OptimalPlanner:
         """The quintic planner of the same model and settings (built once)."""
@@ -494,13 +497,10 @@ class OptimalPlanner:
         if not (np.all(np.isfinite(shadow)) and shadow[-1] > 0):
             return failed
         rq = quintic.refine(problem, shadow, mode=mode)
-        if not rq.feasible:
+        solution = self._from_quintic(problem, rq, "quintic refinement")
+        if solution is None:
             return failed
-        z = self.family.from_quintic(quintic.family.from_params(rq.params), problem.q0, problem.qd0, problem.qc)
-        ver = self.verify(problem, z)
-        if not ver.feasible:
-            return failed
-        raw = RawSolution(z, float("nan"), np.zeros(0), np.zeros(0), True, "quintic refinement", 0, 0.0)
+        raw, ver = solution
         timing = {"total": 1e3 * (time.perf_counter() - t0), **{k: v for k, v in rq.timing_ms.items() if k != "total"}}
         return self.make_result(
             problem,

@@ -52,16 +52,8 @@ def keep(kept: dict[str, np.ndarray], j: int, rec: dict[str, Any]) -> None:
 def compare_requests(
     kept: dict[str, np.ndarray], recs: list[dict[str, Any]], first: int
 ) -> tuple[list[dict[str, Any]], list[float], dict[str, Any]]:
-    """History failures of one re-run block of requests (long-run ``kept`` against fresh ``recs``).
-
-    Returns
-    -------
-    failures : list of dict
-    latencies : list of float
-        The fresh latencies (ms).
-    extra : dict
-        ``max_param_diff``: the largest C difference, for the fresh table.
-    """
+    """One re-run block of requests from ``first``, long-run ``kept`` against fresh ``recs``: (the history failures,
+    the fresh latencies (ms), ``{"max_param_diff": the largest C difference}`` for the fresh table)."""
     failures = []
     max_diff = 0.0
     for j, fr in enumerate(recs):
@@ -95,7 +87,7 @@ def same_episode(a: dict[str, Any], b: dict[str, Any]) -> bool:
 def compare_episodes(
     kept: list[dict[str, Any]], recs: list[dict[str, Any]], first: int
 ) -> tuple[list[dict[str, Any]], np.ndarray, dict[str, Any]]:
-    """History failures of one re-run block of episodes; as :func:`compare_requests` (no extra entries)."""
+    """One re-run block of episodes; as :func:`compare_requests` (no entries for the fresh table)."""
     failures = [
         {
             "seed": lr["seed"],
