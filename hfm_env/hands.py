@@ -4,7 +4,7 @@
 
 ==============  =============================================================================
 ``"min-jerk"``  the default: minimum-jerk reaches (:func:`hfm_env.reach.sample_reach`), the
-                env's difficulties 0-3 as they always were (bit for bit)
+                env's difficulties 0-3 as they always were (the same episodes)
 ``"human"``     the human-like model (:mod:`hfm_env.human`): a reaction time, a curved path,
                 an asymmetric speed profile, a homing phase, sometimes a second speed peak
 ``"replay"``    recorded reaches from a file (:mod:`hfm_env.replay`), ``reaches="FILE"``,
