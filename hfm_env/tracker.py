@@ -45,6 +45,11 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.matmul(b[None], a[:, :, None])[:, :, 0] if b.ndim == 2 else (a * b).sum(axis=-1)
 
 
+#: the two-movement fit's 2 x 2 least squares is taken as singular (the two shapes coincide) when its
+#: determinant is below this share of the product of its diagonal
+DEGENERATE = 1e-9
+
+
 class TrackerBatch:
     """Least-squares minimum-jerk fits of N observed reaches, vectorised over N: predicts (pc, tc).
 
@@ -427,6 +432,9 @@ class TrackerBatch:
         d1 = (c[:, None] * y1 - b[:, None] * y2) / det[:, None]
         d2 = (a * y2 - b[:, None] * y1) / det[:, None]
         resid = -(d1 @ y1 + (d2 * y2).sum(axis=1))  # residual minus the common sum |yc|^2
+        # a second movement of the first's shape (onset 0, dur2 = t1) is no second movement: its 2 x 2
+        # least squares is singular and its "residual" rounding noise, so it is never chosen
+        resid[~(det > DEGENERATE * a * c)] = np.inf
         # prior: the correction takes about the time the first movement had left
         resid += self._prior_weight * (dur2 - np.maximum(t1 - onset, self._min_dur2)) ** 2
         k = int(np.argmin(resid))
@@ -446,6 +454,8 @@ class TrackerBatch:
         """
         t, yc, z = data[0], data[1], data[2]
         cost, fit, parts = self._evaluate(data, theta)
+        if not math.isfinite(cost):  # a degenerate start (see _evaluate): nothing to refine
+            return theta, cost, fit
         w = math.sqrt(self._prior_weight)
         lam = 1e-3
         for _ in range(iterations):
@@ -508,6 +518,8 @@ class TrackerBatch:
         c1, c2 = s1 - m1, s2 - m2
         a, b, c = float(c1 @ c1), float(c1 @ c2), float(c2 @ c2)
         det = max(a * c - b * b, 1e-15)
+        if not det > DEGENERATE * a * c:  # the two movements' shapes coincide: no two-movement fit (see _grid)
+            return math.inf, (np.zeros(2), np.zeros(2), 0.0, 0.0, 0.0), (None,) * 9
         y1, y2 = c1 @ yc, c2 @ yc
         d1, d2 = (c * y1 - b * y2) / det, (a * y2 - b * y1) / det
         q = s1 - 1.0

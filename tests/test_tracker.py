@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hfm_env.model import default_params
 from hfm_env.reach import ReachBatch, min_jerk, sample_reach
 from hfm_env.tracker import Tracker, TrackerBatch, tracker_time_scale
 from hfm_env.workspace import Region, classify
@@ -268,3 +269,18 @@ def test_a_resting_hand_is_not_a_movement(params):
     assert np.isnan(tr.batch.onset_at[0]) and tc == pytest.approx(2.98 + tr.batch.prior_duration)
     with pytest.raises(ValueError, match="onset must be one of"):
         Tracker(params.panel, onset="guess")
+
+
+def test_a_second_movement_of_the_firsts_shape_is_never_a_two_movement_fit():
+    """onset 0 and dur2 = t1 make the 2 x 2 least squares singular: rounding noise, not a fit. The grid never
+    picks it and its cost is infinite, so two observations 1e-7 m apart cannot give predictions 0.3 m apart
+    (found replaying a human reach: tests/test_hands.py)."""
+    params = default_params()
+    batch = TrackerBatch(params.panel, 1)
+    t = np.arange(1, 61) * 0.02
+    yc = np.outer(min_jerk(t / 1.2) - min_jerk(t / 1.2).mean(), [0.3, -0.1])
+    data = (t, yc, np.zeros_like(t), float(np.vdot(yc, yc)), 0.0)
+    assert batch._evaluate(data, np.array([1.2, 0.0, 1.2]))[0] == np.inf
+    theta = batch._grid(t, yc, 1.2, 0.7)
+    assert not (theta[1] == 0.0 and theta[2] == 1.2)
+    assert np.isfinite(batch._evaluate(data, theta)[0])
