@@ -286,12 +286,12 @@ def test_non_finite_weights_are_refused(tmp_path, path):
 def test_a_fresh_agent_is_written_atomically_and_loads_safely(tmp_path, algo):
     from stable_baselines3 import PPO, SAC
 
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     out = tmp_path / "agent"  # no .zip: the name as given
-    res = train_rl(
+    res = train_rl(TrainRLConfig(
         algo, timesteps=0, out=out, n_envs=1, eval_episodes=1, progress=False, net_arch=(16, 8), seed=1
-    )  # fmt: skip
+    ))  # fmt: skip
     assert res["out"] == str(out) and out.is_file() and sorted(p.name for p in tmp_path.iterdir()) == ["agent"]
     safe = load_agent(out)
     plain = (PPO if algo == "ppo" else SAC).load(out, device="cpu")
@@ -305,7 +305,7 @@ def test_a_fresh_agent_is_written_atomically_and_loads_safely(tmp_path, algo):
 def test_a_failed_save_leaves_the_previous_agent(tmp_path, monkeypatch):
     from stable_baselines3 import PPO
 
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     out = tmp_path / "agent.zip"
     out.write_bytes(PPO_ZIP.read_bytes())
@@ -316,7 +316,7 @@ def test_a_failed_save_leaves_the_previous_agent(tmp_path, monkeypatch):
 
     monkeypatch.setattr(PPO, "save", broken_save)
     with pytest.raises(OSError, match="disk full"):
-        train_rl("ppo", timesteps=0, out=out, n_envs=1, eval_episodes=1, progress=False)
+        train_rl(TrainRLConfig("ppo", timesteps=0, out=out, n_envs=1, eval_episodes=1, progress=False))
     assert out.read_bytes() == PPO_ZIP.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["agent.zip"]  # no temporary file left
 

@@ -8,7 +8,7 @@ its headers how many requests the peers ran on and where the full comparison is.
 from __future__ import annotations
 
 import argparse
-import inspect
+import dataclasses
 import os
 
 import numpy as np
@@ -17,9 +17,10 @@ import pytest
 from training import cli
 from training.bench import compare, peer_rows
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT, QUICK, quick_flags
-from training.cli.bench import COMPARE_OPTIONS, compare_kwargs
+from training.cli.bench import compare_config
 
-SIGNATURE = inspect.signature(compare.bench_compare).parameters
+#: the config's fields that are options, and their defaults (the full comparison)
+FULL = {f.name: f.default for f in dataclasses.fields(compare.CompareConfig) if "help" in f.metadata}
 
 
 def _compare_parser() -> argparse.ArgumentParser:
@@ -34,26 +35,30 @@ def _parse(*argv: str) -> argparse.Namespace:
     return cli.build_parser().parse_args(["bench", "compare", *argv])
 
 
-def test_every_option_defaults_to_the_functions_default():
+def _options(*argv: str) -> dict:
+    config = compare_config(_parse(*argv))
+    return {name: getattr(config, name) for name in FULL}
+
+
+def test_every_option_defaults_to_the_configs_default():
     parser = _compare_parser()
+    parser.add_config_options()  # else added when the sub-command is first parsed
     actions = {a.dest: a for a in parser._actions}
-    assert set(COMPARE_OPTIONS) <= set(SIGNATURE) and set(COMPARE_OPTIONS) <= set(actions)
-    assert set(QUICK) <= set(COMPARE_OPTIONS)
+    assert set(FULL) <= set(actions) and set(QUICK) <= set(FULL)
     help_text = " ".join(parser.format_help().split())
-    for name in COMPARE_OPTIONS:
-        assert actions[name].default == SIGNATURE[name].default, name
+    for name, default in FULL.items():
+        assert actions[name].default == default, name
         if "%(default)s" in actions[name].help:  # what --help says is the default it uses
-            assert f"(default {SIGNATURE[name].default}" in help_text, name
-    assert compare_kwargs(_parse()) == {name: SIGNATURE[name].default for name in COMPARE_OPTIONS}
+            assert f"(default {default}" in help_text, name
+    assert compare_config(_parse()) == compare.CompareConfig()
 
 
 def test_quick_fills_in_the_preset_where_no_option_is_given():
-    full = {name: SIGNATURE[name].default for name in COMPARE_OPTIONS}
-    assert compare_kwargs(_parse("--quick")) == {**full, **QUICK}
+    assert _options("--quick") == {**FULL, **QUICK}
     # an option given beside --quick wins, even one given at its default value
-    got = compare_kwargs(_parse("--quick", "--episodes", "7", "--inputs", str(full["inputs"]), "--out", "x"))
-    assert got == {**full, **QUICK, "episodes": 7, "inputs": full["inputs"], "out": "x"}
-    assert compare_kwargs(_parse("--no-spline-compile"))["compile_spline"] is False
+    got = _options("--quick", "--episodes", "7", "--inputs", str(FULL["inputs"]), "--out", "x")
+    assert got == {**FULL, **QUICK, "episodes": 7, "inputs": FULL["inputs"], "out": "x"}
+    assert _options("--no-spline-compile")["compile_spline"] is False
     # the help names the preset's options, and each of them is an option of the command
     assert quick_flags() in " ".join(_compare_parser().format_help().replace("-\n", "-").split()).replace("- ", "-")
     for flag in quick_flags().split():
@@ -110,17 +115,18 @@ def test_no_new_compile_loads_a_cached_library_and_compiles_none(tmp_path, monke
 
 def test_the_run_note_marks_every_run_but_the_full_one():
     sizes = ("inputs", "episodes", "replan_episodes", "toppra_inputs", "peer_inputs", "seed", "env_seed", "replan_seed")
-    full = {k: SIGNATURE[k].default for k in sizes}
-    assert compare._run_note(full) == ""
+    full = compare.CompareConfig()
+    assert compare._run_note(full) == "" == compare._run_note(dataclasses.replace(full, out="x", compile_spline=False))
     for k in sizes:
-        note = compare._run_note({**full, k: 3})
+        note = compare._run_note(dataclasses.replace(full, **{k: 3}))
         assert FULL_COMMAND in note and FULL_REPORT in note
 
 
 def test_a_small_run_shows_every_method_and_states_its_sample(tmp_path, capsys):
-    res = compare.bench_compare(
+    config = compare.CompareConfig(
         inputs=4, episodes=1, replan_episodes=1, peer_inputs=2, toppra_inputs=1, compile_spline=False, out=tmp_path
     )
+    res = compare.bench_compare(config)
     text = (tmp_path / "compare.md").read_text()
     printed = capsys.readouterr().out.strip().splitlines()
     assert FULL_COMMAND in printed[-1] and FULL_REPORT in printed[-1]  # it ends saying where the full one is

@@ -13,7 +13,7 @@ from planners.database import load
 from planners.online import DEFAULT_DB
 from planners.predictors.regression import CMkNN
 from training import seeds
-from training.bench.paper import EF, bench_paper, database_domain
+from training.bench.paper import EF, PaperConfig, bench_paper, database_domain
 
 
 def test_ef_statistics_by_hand():
@@ -58,7 +58,7 @@ def test_databases_must_share_their_settings():
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bp")
-    res = bench_paper(inputs=5, val_inputs=4, k_max=3, lambdas=(0.1, 0.5), out=out)
+    res = bench_paper(PaperConfig(inputs=5, val_inputs=4, k_max=3, lambdas=(0.1, 0.5), out=out))
     return res, (out / "tables.md").read_text(), out
 
 
@@ -111,15 +111,15 @@ def test_bench_paper_neural_row_and_timings_cover_every_input(paper_run):
 
 def test_bench_paper_refuses_tuning_on_the_test_draw(tmp_path):
     with pytest.raises(ValueError, match="val_seed must differ from seed"):
-        bench_paper(inputs=2, val_inputs=2, seed=5, val_seed=5, out=tmp_path)
+        PaperConfig(inputs=2, val_inputs=2, seed=5, val_seed=5, out=tmp_path)
 
 
 def test_bench_compare_keeps_every_request(tmp_path, planner):
-    from training.bench.compare import bench_compare
+    from training.bench.compare import CompareConfig, bench_compare
     from training.requests import SETTLE_SET
     from training.requests import replanning_requests
 
-    res = bench_compare(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc", toppra_inputs=1)
+    res = bench_compare(CompareConfig(inputs=3, episodes=1, replan_episodes=1, out=tmp_path / "bc", toppra_inputs=1))
     text = (tmp_path / "bc" / "compare.md").read_text()
     # the peers' rows, on both approach sets (Ruckig and both families everywhere, TOPP-RA at rest only)
     peer = {(r["set"], r["method"]) for r in res["peers"]}

@@ -16,7 +16,7 @@ from training import requests
 from training.data import beta_db
 from training.data import beta_ranges
 from training.data import replan as replan_db
-from training.train_regressor import dataset, train
+from training.train_regressor import RegressorConfig, dataset, train
 
 Q0, QC = np.array([-0.3, -0.2, -1.7]), np.array([0.3, 0.2, -1.0])
 
@@ -105,7 +105,7 @@ def test_dataset_picks_the_beta_features(tiny, tmp_path):
     # the other databases keep their feature sets (the re-planning one holds beta 0.5 and 0)
     assert dataset(dbm.load_replan(DEFAULT_MODEL.parent / "db_replan.npz"))[2] == "q0,qd0,qc,t_max"
     assert dataset(dbm.load(DEFAULT_MODEL.parent / "db_20x5.npz"))[2] == "q0,qc"
-    pred, _ = train(out, epochs=20, hidden=(8,), patience=20, batch=4, progress=False)
+    pred, _ = train(RegressorConfig(out, epochs=20, hidden=(8,), patience=20, batch=4, progress=False))
     assert pred.inputs == "q0,qd0,qc,t_max,beta" and pred.uses_beta
     assert "beta" not in pred.meta and pred.meta["beta_range"] == [0.0, 1.0] and pred.meta["moving"] is False
     assert pred.outputs == "time-scaled"  # the default for a database over beta

@@ -108,6 +108,8 @@ def test_each_bench_is_a_subcommand_with_its_own_options(capsys):
     bench = sub.choices["bench"]
     benches = next(a for a in bench._actions if isinstance(a, argparse._SubParsersAction)).choices
     assert set(benches) == {"nlp", "paper", "compare", "time", "reach", "hand", "env", "soak", "beta"}
+    for p in benches.values():
+        p.add_config_options()  # added when the sub-command is parsed (the bench's module imported then)
     options = {name: {o for a in p._actions for o in a.option_strings} for name, p in benches.items()}
     assert "--inputs" in options["paper"] and "--inputs" not in options["nlp"]
     assert "--requests" in options["soak"] and not any("--requests" in options[b] for b in ("nlp", "paper", "env"))

@@ -22,7 +22,7 @@ from planners.predictors.neural import (
 )
 from planners.problem import Problem
 from training import seeds
-from training.conservative_output import calibrate, fit_k
+from training.conservative_output import CalibrateConfig, calibrate, fit_k
 
 N = 40
 Q0 = sample_initial_configurations(N, 31)
@@ -205,7 +205,7 @@ def test_fit_k_reaches_the_level():
 
 def test_calibrate_writes_the_fit_and_keeps_the_weights(tmp_path):
     out = tmp_path / "cal.safetensors"
-    cal = calibrate(BETA_MODEL, out, n=6, seed=seeds.BETA_CALIBRATION_SEED, grid=(0.0, 1.0))
+    cal = calibrate(CalibrateConfig(BETA_MODEL, out, n=6, seed=seeds.BETA_CALIBRATION_SEED, grid=(0.0, 1.0)))
     back = NeuralPredictor.load(out)
     assert back.calibration == json.loads(json.dumps(cal))
     assert (
@@ -217,7 +217,7 @@ def test_calibrate_writes_the_fit_and_keeps_the_weights(tmp_path):
         np.testing.assert_array_equal(w, w0)
         np.testing.assert_array_equal(b, b0)
     with pytest.raises(ValueError, match="level"):
-        calibrate(BETA_MODEL, out, n=2, level=0.0)
+        calibrate(CalibrateConfig(BETA_MODEL, out, n=2, level=0.0))
 
 
 def test_settle_rows_and_their_loss_weight():

@@ -171,11 +171,13 @@ def test_neural_outputs_follow_the_family(spline_db, spline_planner, planner):
 
 
 def test_train_regressor_on_a_spline_database(tmp_path, spline_planner):
-    from training.train_regressor import train
+    from training.train_regressor import RegressorConfig, train
 
     path = tmp_path / "s.npz"
     grid.build(path, 4, 3, seed=5, workers=1, progress=False, family="spline")
-    nn, _ = train(path, tmp_path / "s.safetensors", epochs=20, hidden=(8,), patience=20, batch=4, progress=False)
+    nn, _ = train(
+        RegressorConfig(path, tmp_path / "s.safetensors", epochs=20, hidden=(8,), patience=20, batch=4, progress=False)
+    )
     back = NeuralPredictor.load(tmp_path / "s.safetensors")
     assert nn.meta["family"] == back.family == "spline" and back.weights[-1][0].shape == (8, 16)
     np.testing.assert_array_equal(back.predict(Q0, QC), nn.predict(Q0, QC))

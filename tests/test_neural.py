@@ -14,7 +14,7 @@ from planners.predictors.neural import DEFAULT_MODEL, REPLAN_MODEL, NeuralPredic
 from planners.online import OnlinePlanner
 from planners.problem import Problem
 from training.requests import random_problems
-from training.train_regressor import train
+from training.train_regressor import RegressorConfig, train
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def tiny_db(tmp_path_factory):
 
 
 def _train(path, seed=0, epochs=80):
-    return train(path, epochs=epochs, seed=seed, hidden=(16,), patience=80, batch=16, progress=False)
+    return train(RegressorConfig(path, epochs=epochs, seed=seed, hidden=(16,), patience=80, batch=16, progress=False))
 
 
 def test_training_reduces_validation_loss_and_is_deterministic(tiny_db):
@@ -161,24 +161,26 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="a re-planning database has"):
         dbm.load_replan(DEFAULT_MODEL.parent / "db_20x5.npz")
     # a network trained on it takes qd0 and t_max
-    pred, rec = train(out, epochs=30, hidden=(8,), patience=30, batch=8, progress=False)
+    pred, rec = train(RegressorConfig(out, epochs=30, hidden=(8,), patience=30, batch=8, progress=False))
     assert pred.inputs == "q0,qd0,qc,t_max" and rec["n_train"] + rec["n_val"] == int(db.valid.sum())
 
 
 def test_train_rl_smoke(tmp_path):
     from training.rollout import rollout
     from training.agent_io import load_agent
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     res = train_rl(
-        "ppo",
-        timesteps=256,
-        out=tmp_path / "agent.zip",
-        n_envs=1,
-        eval_freq=128,
-        eval_episodes=1,
-        bc_episodes=1,
-        progress=False,
+        TrainRLConfig(
+            "ppo",
+            timesteps=256,
+            out=tmp_path / "agent.zip",
+            n_envs=1,
+            eval_freq=128,
+            eval_episodes=1,
+            bc_episodes=1,
+            progress=False,
+        )
     )
     assert (tmp_path / "agent.zip").exists() and res["bc_loss"] is not None and res["evaluations"]
     agent = load_agent(tmp_path / "agent.zip")

@@ -182,9 +182,9 @@ def test_bench_compare_peer_rows(planner):
 
 def test_bench_reach_bounds_are_ordered(capsys):
     """Nothing beats the bang-bang bound, and the spline (which contains the quintic) fits at least as often."""
-    from training.bench.reach import bench_reach
+    from training.bench.reach import ReachConfig, bench_reach
 
-    out = bench_reach(episodes=3, seed=600000, difficulties=(3,))
+    out = bench_reach(ReachConfig(episodes=3, seed=600000, difficulties=(3,)))
     text = capsys.readouterr().out
     assert "| bang-bang time" in text and "| spline, verified time-optimal" in text
     bb, q, s = (out[(3, r)] for r in ("bang-bang", "quintic", "spline"))

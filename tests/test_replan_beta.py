@@ -10,7 +10,7 @@ from planners.domain import domain_of
 from planners.predictors.neural import REPLAN_BETA_MODEL, NeuralPredictor
 from training.data import replan as replan_db
 from training.requests import replan_request_arrays
-from training.train_regressor import dataset, train
+from training.train_regressor import RegressorConfig, dataset, train
 
 Q0, QC, QD0 = np.array([0.2, 0.1, -1.5]), np.array([0.1, 0.3, -1.3]), np.array([0.8, -0.5, 0.4])
 
@@ -80,7 +80,7 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch)
     x, _, inputs = dataset(back)
     assert inputs == "q0,qd0,qc,t_max,beta" and x.shape == (int(back.valid.sum()), 11)
     np.testing.assert_array_equal(x[:, 10], back.beta[back.valid])
-    pred, _ = train(out, epochs=5, hidden=(8,), patience=5, batch=4, progress=False)
+    pred, _ = train(RegressorConfig(out, epochs=5, hidden=(8,), patience=5, batch=4, progress=False))
     dom = domain_of(pred)
     assert dom.beta is None and dom.moving and dom.t_max_range == (0.1, 3.0) and dom.betas == (0.0, 1.0)
 

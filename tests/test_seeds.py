@@ -147,29 +147,27 @@ def test_functions_default_to_the_seeds_constants():
 
     s = seeds
     expected = [
-        (paper.bench_paper, "seed", s.TEST_SEED),
-        (paper.bench_paper, "val_seed", s.VALIDATION_SEED),
-        (compare.bench_compare, "seed", s.TEST_SEED),
-        (compare.bench_compare, "env_seed", s.ENV_TEST_SEED),
-        (compare.bench_compare, "replan_seed", s.REPLAN_TEST_SEED),
+        (paper.PaperConfig, "seed", s.TEST_SEED),
+        (paper.PaperConfig, "val_seed", s.VALIDATION_SEED),
+        (compare.CompareConfig, "seed", s.TEST_SEED),
+        (compare.CompareConfig, "env_seed", s.ENV_TEST_SEED),
+        (compare.CompareConfig, "replan_seed", s.REPLAN_TEST_SEED),
         (requests.replanning_requests, "seed", s.REPLAN_TEST_SEED),
         (requests.random_problems, "seed", s.NLP_SEED),
         (requests.soak_requests, "seed", s.SOAK_SEED),
-        (beta.bench_beta, "seed", s.BETA_TEST_SEED),
-        (beta.bench_beta_replan, "seed", s.REPLAN_TEST_SEED),
-        (time.bench_time, "seed", s.TIME_SEED),
-        (reach.bench_reach, "seed", s.REACH_TEST_SEED),
-        (hand.bench_hand, "seed", s.HAND_TEST_REACHES.start),
-        (nlp.bench_nlp, "seed", s.NLP_SEED),
-        (env.bench_env, "seed", s.BENCH_ENV_SEED),
+        (time.TimeConfig, "seed", s.TIME_SEED),
+        (reach.ReachConfig, "seed", s.REACH_TEST_SEED),
+        (hand.HandConfig, "seed", s.HAND_TEST_REACHES.start),
+        (nlp.NLPConfig, "seed", s.NLP_SEED),
+        (env.EnvConfig, "seed", s.BENCH_ENV_SEED),
         (soak.soak_planner, "seed", s.SOAK_SEED),
         (soak.soak_policy, "seed", s.SOAK_SEED),
         (soak.bench_soak, "seed", s.SOAK_SEED),
         (rollout.rollout, "seed", s.ENV_DEV_SEED),
-        (train_rl.train_rl, "seed", s.SB3_SEED),
+        (train_rl.TrainRLConfig, "seed", s.SB3_SEED),
         (train_rl.dagger, "seed", s.SB3_SEED),
         (train_rl.behaviour_clone, "seed", s.SB3_SEED),
-        (train_regressor.train, "seed", s.REGRESSOR_SEED),
+        (train_regressor.RegressorConfig, "seed", s.REGRESSOR_SEED),
         (grid.build, "seed", s.GRID_DB_SEED),
         (beta_db.build, "seed", s.BETA_DB_SEED),
         (requests.beta_requests, "seed", s.BETA_DB_SEED),
@@ -182,6 +180,11 @@ def test_functions_default_to_the_seeds_constants():
     ]
     wrong = [(f"{fn.__module__}.{fn.__qualname__}", name, _default(fn, name), want) for fn, name, want in expected]
     assert [w for w in wrong if w[2] != w[3]] == []
+    # bench beta's seed depends on its mode: the inputs' seed, or the first episode's with --replan
+    assert (beta.BetaConfig().draw_seed, beta.BetaConfig(replan=True).draw_seed) == (
+        s.BETA_TEST_SEED,
+        s.REPLAN_TEST_SEED,
+    )
     assert soak.POLICY_SEED_BASE == s.SOAK_POLICY_SEED_BASE
 
 
@@ -218,7 +221,7 @@ def test_command_line_seeds_resolved_later_default_to_the_constants():
 
     parser = build_parser()
     assert parser.parse_args(["build-replan-db", "--out", "x.npz"]).seed == seeds.REPLAN_DB_EPISODES.start
-    # None: the command picks the constant of its mode (training.cli.bench._cmd_beta, training.conservative_output)
+    # None: the command picks the constant of its mode (BetaConfig.draw_seed, training.conservative_output)
     assert parser.parse_args(["bench", "beta"]).seed is None
     assert parser.parse_args(["calibrate-stretch", "--model", "x.safetensors"]).seed is None
 
@@ -251,7 +254,9 @@ def test_train_rl_seeds_its_evaluation_and_cloning_from_the_constants(monkeypatc
     monkeypatch.setattr(train_rl, "algo_class", lambda algo: lambda *a, **k: types.SimpleNamespace(gamma=0.99))
     monkeypatch.setattr(train_rl, "cached_demonstrations", fake_demonstrations)
     with pytest.raises(_Stop):
-        train_rl.train_rl("sac", timesteps=0, out=tmp_path / "a.zip", seed=3, bc_episodes=5, progress=False)
+        train_rl.train_rl(
+            train_rl.TrainRLConfig("sac", timesteps=0, out=tmp_path / "a.zip", seed=3, bc_episodes=5, progress=False)
+        )
     assert made == [3, seeds.SB3_EVAL_SEED + 3] and cloned == [seeds.SB3_BC_SEED + 3]
     assert made[1] in seeds.ENV_VALIDATION_EPISODES and made[1] in seeds.SB3_EVAL_EPISODES
 

@@ -100,17 +100,19 @@ def test_rollout_through_the_shield_reports_its_interventions(capsys):
 
 def test_sb3_trains_through_the_shield(tmp_path):
     from training.agent_io import load_agent
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     res = train_rl(
-        "ppo",
-        timesteps=256,
-        out=tmp_path / "a.zip",
-        n_envs=2,
-        eval_freq=128,
-        eval_episodes=1,
-        progress=False,
-        shield=True,
+        TrainRLConfig(
+            "ppo",
+            timesteps=256,
+            out=tmp_path / "a.zip",
+            n_envs=2,
+            eval_freq=128,
+            eval_episodes=1,
+            progress=False,
+            shield=True,
+        )
     )
     agent = load_agent(res["out"])
     env = SafetyShield(gym.make("hfm_env/HFM-v0"))
@@ -123,7 +125,7 @@ def test_sb3_trains_through_the_shield(tmp_path):
 
 def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
     from training.shield import InterventionPenalty
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     env = InterventionPenalty(SafetyShield(gym.make("hfm_env/HFM-v0")), 0.25)
     bare = SafetyShield(gym.make("hfm_env/HFM-v0"))
@@ -144,19 +146,21 @@ def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
         unshielded.reset(seed=0)
         unshielded.step(np.zeros(7, np.float32))
     with pytest.raises(ValueError, match="needs shield"):
-        train_rl("ppo", timesteps=8, out=tmp_path / "a.zip", intervention_penalty=1.0, progress=False)
+        train_rl(TrainRLConfig("ppo", timesteps=8, out=tmp_path / "a.zip", intervention_penalty=1.0, progress=False))
     res = train_rl(
-        "ppo",
-        timesteps=128,
-        out=tmp_path / "p.zip",
-        n_envs=1,
-        eval_freq=128,
-        eval_episodes=1,
-        bc_episodes=1,
-        demos=tmp_path / "demos.npz",
-        shield=True,
-        intervention_penalty=0.1,
-        progress=False,
+        TrainRLConfig(
+            "ppo",
+            timesteps=128,
+            out=tmp_path / "p.zip",
+            n_envs=1,
+            eval_freq=128,
+            eval_episodes=1,
+            bc_episodes=1,
+            demos=tmp_path / "demos.npz",
+            shield=True,
+            intervention_penalty=0.1,
+            progress=False,
+        )
     )
     # after behaviour cloning the cloned policy is evaluated at 0 steps; the demonstrations are cached
     assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()
@@ -305,7 +309,7 @@ def test_dagger_iteration_through_the_cli(tmp_path, capsys):
     one agent episode through the shield labelled by the reference policy, aggregated and re-cloned."""
     from training.cli import main
     from training.agent_io import load_agent
-    from training.train_rl import train_rl
+    from training.train_rl import TrainRLConfig, train_rl
 
     out = tmp_path / "d.zip"
     args = ["train-rl", "--algo", "sac", "--shield", "--n-envs", "1", "--bc-episodes", "1", "--bc-epochs", "1"]
@@ -320,8 +324,14 @@ def test_dagger_iteration_through_the_cli(tmp_path, capsys):
     obs, _ = env.reset(seed=0)
     assert env.action_space.contains(agent.predict(obs, deterministic=True)[0])
     with pytest.raises(ValueError, match="needs bc_episodes"):
-        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, shield=True, progress=False)
+        train_rl(
+            TrainRLConfig("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, shield=True, progress=False)
+        )
     with pytest.raises(ValueError, match="needs bc_episodes"):
-        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, bc_episodes=1, progress=False)
+        train_rl(
+            TrainRLConfig(
+                "sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=1, bc_episodes=1, progress=False
+            )
+        )
     with pytest.raises(ValueError, match="dagger_iterations must be"):
-        train_rl("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=-1, progress=False)
+        train_rl(TrainRLConfig("sac", timesteps=0, out=tmp_path / "e.zip", dagger_iterations=-1, progress=False))

@@ -25,14 +25,16 @@ from __future__ import annotations
 import math
 import pathlib
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from hfm_env.trajectory import QUINTIC
 from planners.optimal import OptimalPlanner
-from planners.predictors.neural import END_DIRECTION, STRETCH_KEY, NeuralPredictor
+from planners.predictors.neural import END_DIRECTION, END_GUARDS, STRETCH_KEY, NeuralPredictor
 from planners.problem import Problem
+from training.config import check_range, option
 from training.requests import validation_requests
 
 #: the betas at which k is fitted (-)
@@ -113,26 +115,16 @@ def fit_k(ks: np.ndarray, level: float) -> float:
     return float(max(1.0, pool[i]))
 
 
-def calibrate(
-    model: str | pathlib.Path,
-    out: str | pathlib.Path | None = None,
-    replan: bool = False,
-    n: int | None = None,
-    seed: int | None = None,
-    level: float = LEVEL,
-    end: str | None = "project",
-    direction: Any = END_DIRECTION,
-    kinematic: bool = True,
-    grid: tuple[float, ...] = BETA_GRID,
-) -> dict[str, Any]:
-    """Fit ``meta["stretch"]`` of the checkpoint ``model`` and write it to ``out`` (default: ``model`` itself).
+@dataclass(frozen=True)
+class CalibrateConfig:
+    """``hfm calibrate-stretch``'s settings.
 
-    Parameters
+    Attributes
     ----------
     model : str or pathlib.Path
         A time-scaled quintic network with beta among its inputs.
     out : str or pathlib.Path, optional
-        The checkpoint to write (the same weights, the calibration in its metadata).
+        The checkpoint to write (the same weights, the calibration in its metadata; default: ``model``).
     replan : bool
         Fit on re-planning requests (the reference policy's, in HFM-v0 episodes; the planner of the
         re-planning databases, tf >= 0.1 s) instead of rest-to-rest draws.
@@ -143,91 +135,143 @@ def calibrate(
         (default :data:`training.seeds.REPLAN_CALIBRATION_SEED`).
     level : float
         The share of the validation requests at each grid beta whose prediction must pass (in (0, 1]).
-    end : {"project", "stretch", None}
+    end : {"project", "stretch", "none"}
         How each prediction's end acceleration is brought within a_s (closed form): its shape
-        projected onto the bound (default), the prediction stretched until it is, or not at all.
-    direction : (float, float)
-        The direction (u2, u3) of the projection (6 u2 + 2 u3 = 1).
+        projected onto the bound (default), the prediction stretched until it is, or not at all
+        (``"none"`` or None).
     kinematic : bool
         Also stretch each prediction until its sampled joint speed and acceleration peaks are
         within the model's limits (the kinematic guard).
+    direction : (float, float)
+        The direction (u2, u3) of the projection (6 u2 + 2 u3 = 1).
     grid : tuple of float
         The betas of the fit (from 0 to 1, increasing).
+    """
+
+    model: str | pathlib.Path = option(
+        help="checkpoint of a time-scaled network with beta among its inputs", required=True
+    )
+    out: str | pathlib.Path | None = option(None, "checkpoint to write (default: --model itself)")
+    replan: bool = option(False, "fit on the reference policy's re-planning requests (HFM-v0 episodes)")
+    n: int | None = option(None, "rest-to-rest inputs (default 200) or --replan episodes (20)")
+    seed: int | None = option(
+        None,
+        "sampler seed or first episode (default: training.seeds.BETA_CALIBRATION_SEED / REPLAN_CALIBRATION_SEED)",
+    )
+    level: float = option(LEVEL, "feasible share to reach at each beta (default %(default)s)")
+    end: str | None = option(
+        "project", "the end-acceleration guard (default %(default)s)", choices=[g or "none" for g in END_GUARDS]
+    )
+    kinematic: bool = option(True, "leave out the joint speed/acceleration guard")
+    direction: Any = END_DIRECTION
+    grid: tuple[float, ...] = BETA_GRID
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.level <= 1.0:
+            raise ValueError(f"--level must be in (0, 1]; got {self.level!r}")
+        check_range(self, "n")
+
+
+def _setup(config: CalibrateConfig) -> dict[str, Any]:
+    """Set-up: the planner, the network (its conservative output off), the guards and the validation requests."""
+    from hfm_env.settings import TF_RANGE
+    from planners.optimal import default_planner
+    from planners.problem import PlannerConfig
+    from training.seeds import BETA_CALIBRATION_SEED, REPLAN_CALIBRATION_SEED
+
+    c = config
+    planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0])) if c.replan else default_planner()
+    base = NeuralPredictor.load(pathlib.Path(c.model), planner.params, stretch=False)
+    n = (20 if c.replan else 200) if c.n is None else int(c.n)
+    seed = (REPLAN_CALIBRATION_SEED if c.replan else BETA_CALIBRATION_SEED) if c.seed is None else int(c.seed)
+    end = None if c.end == "none" else c.end
+    a_s = float(planner.config.a_s) if end is not None else None
+    kin = None
+    if c.kinematic:
+        kin = {"qd_max": planner.params.qd_max.tolist(), "qdd_max": planner.params.qdd_max.tolist()}
+    return {
+        "planner": planner,
+        "base": base,
+        "n": n,
+        "seed": seed,
+        "end": end,
+        "a_s": a_s,
+        "kin": kin,
+        "guarded": _guarded(base, a_s, end, c.direction, kin),
+        "requests": validation_requests(base, n, seed, c.replan),
+    }
+
+
+def _least_stretches(config: CalibrateConfig, s: dict[str, Any]) -> dict[str, Any]:
+    """Run: at each grid beta, each request's least stretch with the end guard alone and with the kinematic guard
+    too, and the share feasible as predicted; where the kinematic guard starts (``s["kin"]``, None: nowhere)."""
+    planner, base, kin = s["planner"], s["base"], s["kin"]
+    plain = _guarded(base, s["a_s"], s["end"], config.direction, None)
+    least_end, least_kin, raw_ok = [], [], []
+    for b in config.grid:
+        problems = [pb.replace(beta=float(b)) for pb in s["requests"]]
+        least_end.append(np.array([least_stretch(planner, plain, pb) for pb in problems]))
+        least_kin.append(
+            np.array([least_stretch(planner, s["guarded"], pb) for pb in problems]) if kin else least_end[-1]
+        )
+        raw_ok.append(round(100.0 * _share_raw(planner, base, problems), 1))
+    # the kinematic guard from the grid beta below the first one where it makes more requests feasible at k = 1
+    # (it costs time; where the limits it guards are far, it does nothing)
+    gains = [np.mean(least_kin[i] == 1.0) - np.mean(least_end[i] == 1.0) for i in range(len(config.grid))]
+    first = next((i for i, g in enumerate(gains) if g > KIN_GAIN), None)
+    if kin is not None:
+        if first is None:  # it helps nowhere: left out
+            s["kin"] = None
+        else:
+            kin["from_beta"] = float(config.grid[max(first - 1, 0)])
+    return {"end": least_end, "kin": least_kin, "raw_ok": raw_ok}
+
+
+def calibrate(config: CalibrateConfig) -> dict[str, Any]:
+    """Fit ``meta["stretch"]`` of the checkpoint ``config.model``; write it to ``config.out`` (default: the model).
 
     Returns
     -------
     dict
         The calibration written (``beta``, ``k``, ``a_s``, ``fit``).
     """
-    from hfm_env.settings import TF_RANGE
-    from planners.optimal import default_planner
-    from planners.problem import PlannerConfig
-    from training.seeds import BETA_CALIBRATION_SEED, REPLAN_CALIBRATION_SEED
-
-    if not 0.0 < level <= 1.0:
-        raise ValueError(f"level must be in (0, 1]; got {level!r}")
-    model = pathlib.Path(model)
-    out = model if out is None else pathlib.Path(out)
-    planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0])) if replan else default_planner()
-    base = NeuralPredictor.load(model, planner.params, stretch=False)
-    n = (20 if replan else 200) if n is None else int(n)
-    seed = (REPLAN_CALIBRATION_SEED if replan else BETA_CALIBRATION_SEED) if seed is None else int(seed)
-    a_s = float(planner.config.a_s) if end is not None else None
-    kin = None
-    if kinematic:
-        kin = {"qd_max": planner.params.qd_max.tolist(), "qdd_max": planner.params.qdd_max.tolist()}
-    guarded = _guarded(base, a_s, end, direction, kin)
-    requests = validation_requests(base, n, seed, replan)
-    t0 = time.perf_counter()
-    # the least stretches with the end guard alone, and with the kinematic guard too
-    plain = _guarded(base, a_s, end, direction, None)
-    least_end, least_kin, raw_ok = [], [], []
-    for b in grid:
-        problems = [pb.replace(beta=float(b)) for pb in requests]
-        least_end.append(np.array([least_stretch(planner, plain, pb) for pb in problems]))
-        least_kin.append(np.array([least_stretch(planner, guarded, pb) for pb in problems]) if kin else least_end[-1])
-        raw_ok.append(round(100.0 * _share_raw(planner, base, problems), 1))
-    # the kinematic guard from the grid beta below the first one where it makes more requests feasible at k = 1
-    # (it costs time; where the limits it guards are far, it does nothing)
-    gains = [np.mean(least_kin[i] == 1.0) - np.mean(least_end[i] == 1.0) for i in range(len(grid))]
-    first = next((i for i, g in enumerate(gains) if g > KIN_GAIN), None)
-    if kin is not None:
-        if first is None:  # it helps nowhere: left out
-            kin = None
-        else:
-            kin["from_beta"] = float(grid[max(first - 1, 0)])
     from training.train_regressor import SETTLE_DQ, SETTLE_T_MAX, settle_rows
 
-    x = np.array([guarded._one_features(pb.q0, pb.qc, pb.qd0, pb.t_max, 0.0) for pb in requests])
+    s = _setup(config)
+    requests, base, grid, level = s["requests"], s["base"], config.grid, config.level
+    t0 = time.perf_counter()
+    least = _least_stretches(config, s)
+    kin = s["kin"]
+    x = np.array([s["guarded"]._one_features(pb.q0, pb.qc, pb.qd0, pb.t_max, 0.0) for pb in requests])
     settle = settle_rows(x, base.inputs)
     groups = {"other": ~settle, "settle": settle} if 10 <= settle.sum() < len(settle) else {"other": settle | ~settle}
     ks: dict[str, list[float]] = {g: [] for g in groups}
     guard_ok, fit_ok = [], []
     for i, b in enumerate(grid):
-        least = least_kin[i] if kin is not None and b >= kin["from_beta"] else least_end[i]
-        reach = np.zeros(len(least), dtype=bool)
+        chosen = least["kin"][i] if kin is not None and b >= kin["from_beta"] else least["end"][i]
+        reach = np.zeros(len(chosen), dtype=bool)
         for g, rows in groups.items():
-            ks[g].append(fit_k(least[rows], level))
-            reach[rows] = least[rows] <= ks[g][-1]
-        guard_ok.append(round(100.0 * float(np.mean(least == 1.0)), 1))
+            ks[g].append(fit_k(chosen[rows], level))
+            reach[rows] = chosen[rows] <= ks[g][-1]
+        guard_ok.append(round(100.0 * float(np.mean(chosen == 1.0)), 1))
         fit_ok.append(round(100.0 * float(np.mean(reach)), 1))
         kk = ", ".join(f"{g} {v[-1]:.4f}" for g, v in ks.items())
         print(
-            f"beta {b:g}: k {kk}; feasible raw {raw_ok[i]:.1f} %, guarded {guard_ok[-1]:.1f} % "
-            f"(end guard alone {100.0 * np.mean(least_end[i] == 1.0):.1f} %), calibrated {fit_ok[-1]:.1f} % "
-            f"({len(least)} requests, {int(settle.sum())} settle; {np.isinf(least).sum()} beyond k {K_MAX:g})",
+            f"beta {b:g}: k {kk}; feasible raw {least['raw_ok'][i]:.1f} %, guarded {guard_ok[-1]:.1f} % "
+            f"(end guard alone {100.0 * np.mean(least['end'][i] == 1.0):.1f} %), calibrated {fit_ok[-1]:.1f} % "
+            f"({len(chosen)} requests, {int(settle.sum())} settle; {np.isinf(chosen).sum()} beyond k {K_MAX:g})",
             flush=True,
         )
     if kin is not None:
         print(f"kinematic guard from beta {kin['from_beta']:g}")
     fit = {
-        "requests": "replanning episodes" if replan else "rest-to-rest draw",
+        "requests": "replanning episodes" if config.replan else "rest-to-rest draw",
         "n": len(requests),
-        "seed": seed,
-        "episodes" if replan else "inputs": n,
+        "seed": s["seed"],
+        "episodes" if config.replan else "inputs": s["n"],
         "level": level,
         "k_max": K_MAX,
-        "feasible_raw": raw_ok,
+        "feasible_raw": least["raw_ok"],
         "feasible_guarded": guard_ok,
         "feasible_calibrated": fit_ok,
         "settle_requests": int(settle.sum()),
@@ -236,24 +280,19 @@ def calibrate(
     cal = {
         "beta": [float(b) for b in grid],
         "k": [round(k, 6) for k in ks["other"]],
-        "a_s": a_s,
-        "end": end,
-        "direction": [float(u) for u in direction],
+        "a_s": s["a_s"],
+        "end": s["end"],
+        "direction": [float(u) for u in config.direction],
         "kinematic": kin,
         "settle": None
         if "settle" not in ks
         else {"t_max": SETTLE_T_MAX, "dq": SETTLE_DQ, "k": [round(k, 6) for k in ks["settle"]]},
         "fit": fit,
     }
+    out = pathlib.Path(config.model if config.out is None else config.out)
+    b = base
     NeuralPredictor(
-        base.weights,
-        base.x_mean,
-        base.x_std,
-        base.y_mean,
-        base.y_std,
-        base.inputs,
-        base.activation,
-        {**base.meta, STRETCH_KEY: cal},
+        b.weights, b.x_mean, b.x_std, b.y_mean, b.y_std, b.inputs, b.activation, {**b.meta, STRETCH_KEY: cal}
     ).save(out)
     print(f"wrote {out} (meta['{STRETCH_KEY}'])")
     return cal

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import pathlib
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,8 @@ from hfm_env.model import limits_hash
 from hfm_env.trajectory import QUINTIC, make_family
 from planners.database import Database, ReplanDatabase, load_any
 from planners.predictors.neural import OUTPUTS, NeuralPredictor
+from training.config import option, widths
+from training.seeds import REGRESSOR_SEED
 
 
 def samples_beta(db: Database | ReplanDatabase) -> bool:
@@ -129,27 +132,13 @@ def file_hash(path: str | pathlib.Path) -> str:
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()[:20]
 
 
-def train(
-    db_path: str | pathlib.Path,
-    out: str | pathlib.Path | None = None,
-    epochs: int = 3000,
-    seed: int = 0,
-    hidden: tuple[int, ...] = (128, 128),
-    activation: str = "tanh",
-    lr: float = 3e-3,
-    batch: int = 256,
-    patience: int = 200,
-    val_frac: float = 0.1,
-    weight_decay: float = 0.0,
-    progress: bool = True,
-    outputs: str | None = None,
-    settle_weight: float = 1.0,
-) -> tuple[NeuralPredictor, dict[str, Any]]:
-    """Train the regressor; write ``out`` if given.
+@dataclass(frozen=True)
+class RegressorConfig:
+    """``hfm train-regressor``'s settings.
 
-    Parameters
+    Attributes
     ----------
-    db_path : str or pathlib.Path
+    db : str or pathlib.Path
         Database file (paper or re-planning).
     out : str or pathlib.Path, optional
         Checkpoint to write (``.safetensors``).
@@ -185,69 +174,102 @@ def train(
         :data:`SETTLE_DQ` of its goal), the others 1 (default 1: the plain mean squared error).
         Their motions are a hundred times smaller than the approaches', so an error the loss
         hardly sees is large for them.
-
-    Returns
-    -------
-    (NeuralPredictor, dict)
-        The network (as saved: float32 weights) and the training record (losses per
-        epoch, best epoch, sizes, time).
     """
+
+    db: str | pathlib.Path = option(
+        help="database (.npz from hfm build-db, build-replan-db or build-beta-db)", required=True
+    )
+    out: str | pathlib.Path | None = option(None, "checkpoint to write (.safetensors)", required=True)
+    epochs: int = option(3000, "largest number of epochs (default %(default)s)")
+    seed: int = option(REGRESSOR_SEED, "seed of the split, initialisation and batches (default %(default)s)")
+    hidden: tuple[int, ...] = option((128, 128), "hidden widths (default 128,128)", type=widths, nargs=None)
+    patience: int = option(200, "early-stopping patience in epochs (default %(default)s)")
+    lr: float = option(3e-3, "Adam learning rate (default 3e-3)")
+    settle_weight: float = option(
+        1.0, "loss weight of a re-planning database's settle requests (t_max 0.3 s, at the goal; default 1)"
+    )
+    activation: str = "tanh"
+    batch: int = 256
+    val_frac: float = 0.1
+    weight_decay: float = 0.0
+    progress: bool = True
+    outputs: str | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.val_frac <= 0.5:
+            raise ValueError(f"val_frac must be in (0, 0.5]; got {self.val_frac!r}")
+        if self.epochs < 1 or self.batch < 1 or self.patience < 1:
+            raise ValueError(
+                "epochs, batch and patience must be integers in [1, inf); "
+                f"got {self.epochs}, {self.batch}, {self.patience}"
+            )
+        if self.activation not in ("tanh", "silu"):
+            raise ValueError(f"activation must be one of ['tanh', 'silu']; got {self.activation!r}")
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"--hidden must be comma-separated widths >= 1; got {self.hidden!r}")
+
+
+def _data(config: RegressorConfig) -> dict[str, Any]:
+    """Set-up: the database's features and outputs, the seeded split and the standardisation."""
+    db = load_any(config.db)
+    x, y, inputs = dataset(db)
+    outputs, y = _outputs(db, config.outputs, y)
+    n = len(x)
+    if n < 10:
+        raise ValueError(f"database {str(config.db)!r} has {n} verified entries; training needs at least 10")
+    perm = np.random.default_rng(config.seed).permutation(n)
+    n_val = max(1, round(config.val_frac * n))
+    val, tr = perm[:n_val], perm[n_val:]
+    x_sd = x[tr].std(axis=0)
+    # a constant feature (qd0 of a database of rest starts) is centred, not scaled: its weights stay finite
+    norm = {
+        "x_mean": x[tr].mean(axis=0),
+        "x_std": np.where(x_sd > 0.0, x_sd + 1e-8, 1.0),
+        "y_mean": y[tr].mean(axis=0),
+        "y_std": y[tr].std(axis=0) + 1e-8,
+    }
+    return {"db": db, "x": x, "y": y, "inputs": inputs, "outputs": outputs, "tr": tr, "val": val, "norm": norm}
+
+
+def _fit(config: RegressorConfig, data: dict[str, Any]) -> dict[str, Any]:
+    """Run: Adam on the standardised data, one thread, deterministic; the best epoch's float32 weights."""
     import torch
     from tqdm import tqdm
 
-    if not 0.0 < val_frac <= 0.5:
-        raise ValueError(f"val_frac must be in (0, 0.5]; got {val_frac!r}")
-    if epochs < 1 or batch < 1 or patience < 1:
-        raise ValueError(f"epochs, batch and patience must be integers in [1, inf); got {epochs}, {batch}, {patience}")
-    if activation not in ("tanh", "silu"):
-        raise ValueError(f"activation must be one of ['tanh', 'silu']; got {activation!r}")
-    db = load_any(db_path)
-    x, y, inputs = dataset(db)
-    outputs, y = _outputs(db, outputs, y)
-    n = len(x)
-    if n < 10:
-        raise ValueError(f"database {str(db_path)!r} has {n} verified entries; training needs at least 10")
-    rng = np.random.default_rng(seed)
-    perm = rng.permutation(n)
-    n_val = max(1, round(val_frac * n))
-    val, tr = perm[:n_val], perm[n_val:]
-    x_mean, x_sd = x[tr].mean(axis=0), x[tr].std(axis=0)
-    # a constant feature (qd0 of a database of rest starts) is centred, not scaled: its weights stay finite
-    x_std = np.where(x_sd > 0.0, x_sd + 1e-8, 1.0)
-    y_mean, y_std = y[tr].mean(axis=0), y[tr].std(axis=0) + 1e-8
-
+    x, y, tr, val, norm = data["x"], data["y"], data["tr"], data["val"], data["norm"]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     deterministic = torch.are_deterministic_algorithms_enabled()
     torch.use_deterministic_algorithms(True)
     try:
-        torch.manual_seed(seed)
-        act = torch.nn.Tanh if activation == "tanh" else torch.nn.SiLU
-        widths = [x.shape[1], *hidden, y.shape[1]]
+        torch.manual_seed(config.seed)
+        act = torch.nn.Tanh if config.activation == "tanh" else torch.nn.SiLU
+        widths = [x.shape[1], *config.hidden, y.shape[1]]
         layers: list[Any] = []
         for k in range(len(widths) - 1):
             layers.append(torch.nn.Linear(widths[k], widths[k + 1]))
             if k < len(widths) - 2:
                 layers.append(act())
         net = torch.nn.Sequential(*layers)
-        xs = torch.tensor((x - x_mean) / x_std, dtype=torch.float32)
-        ys = torch.tensor((y - y_mean) / y_std, dtype=torch.float32)
+        xs = torch.tensor((x - norm["x_mean"]) / norm["x_std"], dtype=torch.float32)
+        ys = torch.tensor((y - norm["y_mean"]) / norm["y_std"], dtype=torch.float32)
         xt, yt, xv, yv = xs[tr], ys[tr], xs[val], ys[val]
-        w_all = torch.tensor(_loss_weights(x, inputs, tr, settle_weight), dtype=torch.float32)[:, None]
+        w_all = torch.tensor(_loss_weights(x, data["inputs"], tr, config.settle_weight), dtype=torch.float32)[:, None]
         wt, wv = w_all[tr], w_all[val]
-        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=patience // 4)
-        gen = torch.Generator().manual_seed(seed)
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=config.patience // 4)
+        gen = torch.Generator().manual_seed(config.seed)
         best, best_epoch, best_state = float("inf"), -1, None
         history: list[tuple[float, float]] = []
         t0 = time.perf_counter()
-        bar = tqdm(range(epochs), desc=f"train regressor ({len(tr)} / {n_val})", disable=not progress, leave=False)
+        desc = f"train regressor ({len(tr)} / {len(val)})"
+        bar = tqdm(range(config.epochs), desc=desc, disable=not config.progress, leave=False)
         for epoch in bar:
             net.train()
             order = torch.randperm(len(tr), generator=gen)
             total = 0.0
-            for k in range(0, len(tr), batch):
-                idx = order[k : k + batch]
+            for k in range(0, len(tr), config.batch):
+                idx = order[k : k + config.batch]
                 opt.zero_grad()
                 loss = torch.mean(wt[idx] * (net(xt[idx]) - yt[idx]) ** 2)
                 loss.backward()
@@ -262,70 +284,96 @@ def train(
                 best, best_epoch = v, epoch
                 best_state = {k: t.detach().clone() for k, t in net.state_dict().items()}
             bar.set_postfix(train=f"{total / len(tr):.4f}", val=f"{v:.4f}", best=f"{best:.4f}")
-            if epoch - best_epoch >= patience:
+            if epoch - best_epoch >= config.patience:
                 break
         bar.close()
         if best_state is None:
-            raise ValueError(f"training diverged (validation loss {history[-1][1]!r}); lower lr = {lr!r}")
+            raise ValueError(f"training diverged (validation loss {history[-1][1]!r}); lower lr = {config.lr!r}")
         net.load_state_dict(best_state)
-        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
         weights = [
             (
                 m.weight.detach().numpy().T.astype(np.float32).astype(float),
                 m.bias.detach().numpy().astype(np.float32).astype(float),
             )
-            for m in linears
+            for m in net
+            if isinstance(m, torch.nn.Linear)
         ]
     finally:
         torch.use_deterministic_algorithms(deterministic)
         torch.set_num_threads(threads)
-    record = {
+    return {
+        "weights": weights,
         "train_loss": [h[0] for h in history],
         "val_loss": [h[1] for h in history],
         "best_epoch": best_epoch,
         "best_val_loss": best,
         "epochs_run": len(history),
         "n_train": len(tr),
-        "n_val": int(n_val),
+        "n_val": len(val),
         "seconds": time.perf_counter() - t0,
     }
+
+
+def _predictor(config: RegressorConfig, data: dict[str, Any], rec: dict[str, Any]) -> NeuralPredictor:
+    """The network of a fit, with its metadata (what it was trained on and how)."""
+    db, inputs = data["db"], data["inputs"]
     meta = {
         "model": limits_hash(_params()),
-        "database": str(pathlib.Path(db_path).name),
-        "database_sha256": file_hash(db_path),
-        "hidden": list(hidden),
-        "seed": int(seed),
-        "epochs_run": len(history),
-        "best_epoch": int(best_epoch),
-        "best_val_loss": float(best),
-        "n_train": len(tr),
-        "n_val": int(n_val),
-        "lr": float(lr),
-        "batch": int(batch),
-        "patience": int(patience),
+        "database": str(pathlib.Path(config.db).name),
+        "database_sha256": file_hash(config.db),
+        "hidden": list(config.hidden),
+        "seed": int(config.seed),
+        **{k: rec[k] for k in ("epochs_run", "best_epoch", "best_val_loss", "n_train", "n_val")},
+        "lr": float(config.lr),
+        "batch": int(config.batch),
+        "patience": int(config.patience),
         "alpha": float(db.meta["alpha"]),
         # the trajectory family of the outputs
         "family": db.family,
     }
-    if outputs != "params":
-        meta["outputs"] = outputs
-    if settle_weight != 1.0:
-        meta["settle_weight"] = float(settle_weight)
-        meta["n_settle"] = int(settle_rows(x, inputs).sum())
+    if data["outputs"] != "params":
+        meta["outputs"] = data["outputs"]
+    if config.settle_weight != 1.0:
+        meta["settle_weight"] = float(config.settle_weight)
+        meta["n_settle"] = int(settle_rows(data["x"], inputs).sum())
     meta.update(_objective_meta(db, inputs))
-    predictor = NeuralPredictor(
-        weights=weights,
-        x_mean=x_mean,
-        x_std=x_std,
-        y_mean=y_mean,
-        y_std=y_std,
-        inputs=inputs,
-        activation=activation,
-        meta=meta,
+    return NeuralPredictor(
+        weights=rec["weights"], **data["norm"], inputs=inputs, activation=config.activation, meta=meta
     )
-    if out is not None:
-        predictor.save(out)
+
+
+def train(config: RegressorConfig) -> tuple[NeuralPredictor, dict[str, Any]]:
+    """Train the regressor of ``config``; write ``config.out`` if given.
+
+    Returns
+    -------
+    (NeuralPredictor, dict)
+        The network (as saved: float32 weights) and the training record (losses per
+        epoch, best epoch, sizes, time).
+    """
+    data = _data(config)
+    record = _fit(config, data)
+    predictor = _predictor(config, data, record)
+    if config.out is not None:
+        predictor.save(config.out)
+    del record["weights"]
     return predictor, record
+
+
+def report(config: RegressorConfig, predictor: NeuralPredictor, record: dict[str, Any]) -> None:
+    """Print what :func:`train` wrote (``hfm train-regressor``'s line)."""
+    size = pathlib.Path(config.out).stat().st_size
+    print(
+        f"wrote {config.out} ({size / 1024:.0f} KiB): inputs {predictor.inputs}, hidden {list(config.hidden)}, "
+        f"{record['n_train']} train / {record['n_val']} validation entries, best validation loss "
+        f"{record['best_val_loss']:.5f} at epoch {record['best_epoch'] + 1} of {record['epochs_run']}, "
+        f"{record['seconds']:.1f} s"
+    )
+
+
+def run(config: RegressorConfig) -> None:
+    """``hfm train-regressor``: :func:`train`, then :func:`report`."""
+    report(config, *train(config))
 
 
 def _params() -> Any:

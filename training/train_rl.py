@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import pathlib
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
+from training.agent_io import ALGOS
+from training.config import option, widths
 from training.episode import run_episode
 from training.seeds import SB3_BC_SEED, SB3_EVAL_SEED, SB3_SEED
 
-ALGOS = ("ppo", "sac")
 ENV_ID = "hfm_env/HFM-v0"
 #: how the training envs are vectorised: SB3's ``make_vec_env`` over single envs, or the native
 #: vector env (:mod:`hfm_env.vector`, all sub-envs' physics in one batched call) through
@@ -332,77 +334,14 @@ def _train_envs(n_envs: int, seed: int, difficulty: int, shield: bool, penalty: 
     return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrapper)
 
 
-def _check(
-    timesteps: int,
-    n_envs: int,
-    eval_freq: int,
-    eval_episodes: int,
-    bc_episodes: int,
-    bc_epochs: int,
-    vec: str,
-    shield: bool,
-    intervention_penalty: float,
-    learning_rate: float | None,
-    net_arch: tuple[int, ...] | None,
-    dagger_iterations: int = 0,
-    dagger_episodes: int = 1,
-) -> None:
-    """Refuse (ValueError) the arguments of :func:`train_rl` out of their range."""
-    if dagger_iterations < 0 or dagger_episodes < 1:
-        raise ValueError(
-            "dagger_iterations must be an integer in [0, inf) and dagger_episodes in [1, inf); "
-            f"got {dagger_iterations}, {dagger_episodes}"
-        )
-    if dagger_iterations and not (bc_episodes and shield):
-        raise ValueError("dagger_iterations needs bc_episodes >= 1 (it starts from the clone) and shield")
-    if timesteps < 0 or n_envs < 1 or eval_episodes < 1 or eval_freq < 1 or bc_episodes < 0 or bc_epochs < 1:
-        raise ValueError(
-            "n_envs, eval_freq, eval_episodes and bc_epochs must be integers in [1, inf) and timesteps and "
-            f"bc_episodes in [0, inf); got {timesteps}, {n_envs}, {eval_freq}, {eval_episodes}, {bc_epochs}, "
-            f"{bc_episodes}"
-        )
-    if vec not in VEC_MODES:
-        raise ValueError(f"vec must be one of {list(VEC_MODES)}; got {vec!r}")
-    if vec == "native" and shield:
-        raise ValueError("vec 'native' trains without the shield (it wraps single envs): use vec 'sb3' with shield")
-    if not (intervention_penalty >= 0.0 and np.isfinite(intervention_penalty)):
-        raise ValueError(f"intervention_penalty must be a finite number >= 0; got {intervention_penalty!r}")
-    if intervention_penalty and not shield:
-        raise ValueError("intervention_penalty needs shield (it penalises the shield's interventions)")
-    if learning_rate is not None and not (0.0 < learning_rate < np.inf):
-        raise ValueError(f"learning_rate must be a number in (0, inf); got {learning_rate!r}")
-    if net_arch is not None and (not net_arch or min(net_arch) < 1):
-        raise ValueError(f"net_arch must be hidden widths >= 1; got {net_arch!r}")
+@dataclass(frozen=True)
+class TrainRLConfig:
+    """``hfm train-rl``'s settings.
 
-
-def train_rl(
-    algo: str = "ppo",
-    timesteps: int = 100_000,
-    out: str | pathlib.Path = "checkpoints/ppo_hfm.zip",
-    seed: int = SB3_SEED,
-    n_envs: int = 4,
-    eval_freq: int = 10_000,
-    eval_episodes: int = 10,
-    tensorboard: str | None = None,
-    bc_episodes: int = 0,
-    difficulty: int = 1,
-    progress: bool = True,
-    shield: bool = False,
-    vec: str = "sb3",
-    intervention_penalty: float = 0.0,
-    learning_rate: float | None = None,
-    net_arch: tuple[int, ...] | None = None,
-    bc_epochs: int = 50,
-    demos: str | pathlib.Path | None = None,
-    dagger_iterations: int = 0,
-    dagger_episodes: int = 50,
-) -> dict[str, Any]:
-    """Train an agent and save it to ``out`` (a stable-baselines3 ``.zip``).
-
-    Parameters
+    Attributes
     ----------
     algo : {"ppo", "sac"}
-        Algorithm.
+        Algorithm (:data:`ALGOS`).
     timesteps : int
         Environment steps of RL training (periods of 20 ms, summed over the envs); 0: none (the
         saved agent is the clone, or DAgger's best iteration).
@@ -421,34 +360,143 @@ def train_rl(
         TensorBoard log folder.
     bc_episodes : int
         Reference-policy episodes to behaviour-clone before RL (0: none).
-    difficulty : int
-        Env difficulty.
-    progress : bool
-        tqdm progress bar.
-    shield : bool
-        Train and evaluate through :class:`training.shield.SafetyShield`: every action the agent
-        takes is verified, and an unsafe one replaced by a verified motion before the env runs it
-        (the agent learns from the rewards of what was executed).
-    vec : {"sb3", "native"}
-        How the training envs are vectorised (:data:`VEC_MODES`); ``"native"`` needs ``shield=False``.
-        The evaluation env is a single env either way.
-    intervention_penalty : float
-        With ``shield``: subtracted from the training reward of every step whose action the shield
-        replaced (:class:`training.shield.InterventionPenalty`), so that the agent learns that its
-        action was not safe; the evaluations' rewards are the env's own.
-    learning_rate : float, optional
-        The algorithm's learning rate; default PPO 3e-4 (1e-4 after behaviour cloning), SAC 3e-4.
-    net_arch : tuple of int, optional
-        Hidden widths of the policy's (and critic's) MLP; default SB3's (PPO 64, 64; SAC 256, 256).
     bc_epochs : int
         Epochs of behaviour cloning.
     demos : str or pathlib.Path, optional
         A ``.npz`` cache of the behaviour-cloning demonstrations (:func:`cached_demonstrations`).
+    shield : bool
+        Train and evaluate through :class:`training.shield.SafetyShield`: every action the agent
+        takes is verified, and an unsafe one replaced by a verified motion before the env runs it
+        (the agent learns from the rewards of what was executed).
     dagger_iterations : int
         With ``bc_episodes`` and ``shield``: DAgger iterations after the cloning (:func:`dagger`; 0:
         none); RL then starts from the best iteration, evaluated on ``eval_episodes`` episodes.
     dagger_episodes : int
         Agent episodes (through the shield) labelled by the reference policy per DAgger iteration.
+    intervention_penalty : float
+        With ``shield``: subtracted from the training reward of every step whose action the shield
+        replaced (:class:`training.shield.InterventionPenalty`), so that the agent learns that its
+        action was not safe; the evaluations' rewards are the env's own.
+    vec : {"sb3", "native"}
+        How the training envs are vectorised (:data:`VEC_MODES`); ``"native"`` needs ``shield=False``.
+        The evaluation env is a single env either way.
+    learning_rate : float, optional
+        The algorithm's learning rate; default PPO 3e-4 (1e-4 after behaviour cloning), SAC 3e-4.
+    net_arch : tuple of int, optional
+        Hidden widths of the policy's (and critic's) MLP; default SB3's (PPO 64, 64; SAC 256, 256).
+    difficulty : int
+        Env difficulty.
+    progress : bool
+        tqdm progress bar.
+    """
+
+    algo: str = option("ppo", choices=ALGOS)
+    timesteps: int = option(100_000, "RL environment steps (default 100000; 0: none)")
+    out: str | pathlib.Path = option("checkpoints/ppo_hfm.zip", "agent file to write (.zip)", required=True)
+    seed: int = option(SB3_SEED, "seed (default %(default)s)")
+    n_envs: int = option(4, "vectorised envs (default %(default)s)")
+    eval_freq: int = option(10_000, "steps between evaluations")
+    eval_episodes: int = option(10, "episodes per evaluation")
+    tensorboard: str | None = option(None, "TensorBoard log folder (optional)")
+    bc_episodes: int = option(0, "behaviour-clone the reference policy first")
+    bc_epochs: int = option(50, "behaviour-cloning epochs (default %(default)s)")
+    demos: str | pathlib.Path | None = option(
+        None, "behaviour-cloning demonstrations cache (.npz; read when it matches, else written)"
+    )
+    shield: bool = option(False, "train and evaluate through the safety shield")
+    dagger_iterations: int = option(
+        0, "with --bc-episodes and --shield: DAgger iterations after the cloning (default %(default)s)"
+    )
+    dagger_episodes: int = option(
+        50, "agent episodes through the shield labelled by the reference policy per DAgger iteration (default 50)"
+    )
+    intervention_penalty: float = option(
+        0.0, "with --shield: reward penalty per shield intervention in training (default 0)"
+    )
+    vec: str = option(
+        "sb3",
+        "training envs: SB3's make_vec_env (default) or the native vector env (hfm_env/vector.py; no --shield)",
+        choices=VEC_MODES,
+    )
+    learning_rate: float | None = option(None, "learning rate (default: the algorithm's)")
+    net_arch: tuple[int, ...] | None = option(
+        None, "hidden widths of the MLPs, e.g. 256,256 (default SB3's)", type=widths, nargs=None
+    )
+    difficulty: int = 1
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.dagger_iterations < 0 or self.dagger_episodes < 1:
+            raise ValueError(
+                "dagger_iterations must be an integer in [0, inf) and dagger_episodes in [1, inf); "
+                f"got {self.dagger_iterations}, {self.dagger_episodes}"
+            )
+        if self.dagger_iterations and not (self.bc_episodes and self.shield):
+            raise ValueError("dagger_iterations needs bc_episodes >= 1 (it starts from the clone) and shield")
+        counts = (self.timesteps, self.n_envs, self.eval_freq, self.eval_episodes, self.bc_epochs, self.bc_episodes)
+        if min(counts[1:5]) < 1 or min(counts[0], counts[5]) < 0:
+            raise ValueError(
+                "n_envs, eval_freq, eval_episodes and bc_epochs must be integers in [1, inf) and timesteps and "
+                f"bc_episodes in [0, inf); got {', '.join(map(str, counts))}"
+            )
+        if self.vec not in VEC_MODES:
+            raise ValueError(f"vec must be one of {list(VEC_MODES)}; got {self.vec!r}")
+        if self.vec == "native" and self.shield:
+            raise ValueError("vec 'native' trains without the shield (it wraps single envs): use vec 'sb3' with shield")
+        penalty = self.intervention_penalty
+        if not (penalty >= 0.0 and np.isfinite(penalty)):
+            raise ValueError(f"intervention_penalty must be a finite number >= 0; got {penalty!r}")
+        if penalty and not self.shield:
+            raise ValueError("intervention_penalty needs shield (it penalises the shield's interventions)")
+        if self.learning_rate is not None and not (0.0 < self.learning_rate < np.inf):
+            raise ValueError(f"learning_rate must be a number in (0, inf); got {self.learning_rate!r}")
+        if self.net_arch is not None and (not self.net_arch or min(self.net_arch) < 1):
+            raise ValueError(f"net_arch must be hidden widths >= 1; got {self.net_arch!r}")
+        algo_class(self.algo)  # a ValueError for an unknown algorithm
+
+
+def _model(config: TrainRLConfig, env: Any) -> Any:
+    """Set-up: the agent of ``config`` on the training envs ``env``, with its hyper-parameters."""
+    c = config
+    hyper: dict[str, Any] = (
+        {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if c.bc_episodes else 3e-4, "ent_coef": 0.0}
+        if c.algo == "ppo"
+        else {"buffer_size": 200_000, "learning_starts": 1000, "batch_size": 256}
+    )
+    if c.learning_rate is not None:
+        hyper["learning_rate"] = c.learning_rate
+    policy_kwargs: dict[str, Any] = {}
+    if c.algo == "ppo" and c.bc_episodes:
+        # after cloning, explore around the cloned mean (the default std of 1 on [-1, 1] actions
+        # would bury it in noise) and fine-tune slowly (learning rate 1e-4 instead of 3e-4)
+        policy_kwargs["log_std_init"] = -2.0
+    if c.net_arch is not None:
+        policy_kwargs["net_arch"] = list(c.net_arch)
+    if policy_kwargs:
+        hyper["policy_kwargs"] = policy_kwargs
+    return algo_class(c.algo)(
+        "MlpPolicy", env, seed=c.seed, verbose=0, tensorboard_log=c.tensorboard, device="cpu", **hyper
+    )
+
+
+def _evaluations(log: pathlib.Path) -> list[dict[str, Any]]:
+    """The evaluation callback's log: per evaluation the timesteps, the mean reward and the success rate."""
+    if not log.exists():
+        return []
+    with np.load(log) as f:
+        succ = f["successes"].mean(axis=1) if "successes" in f.files and f["successes"].size else None
+        return [
+            {
+                "timesteps": int(t),
+                "mean_reward": float(f["results"][k].mean()),
+                "success": None if succ is None else float(succ[k]),
+            }
+            for k, t in enumerate(f["timesteps"])
+        ]
+
+
+def train_rl(config: TrainRLConfig) -> dict[str, Any]:
+    """Train the agent of ``config`` and save it to ``config.out`` (a stable-baselines3 ``.zip``).
 
     Returns
     -------
@@ -462,51 +510,35 @@ def train_rl(
 
     from planners.database import atomic_write
 
-    _check(
-        timesteps, n_envs, eval_freq, eval_episodes, bc_episodes, bc_epochs, vec, shield, intervention_penalty,
-        learning_rate, net_arch, dagger_iterations, dagger_episodes,
-    )  # fmt: skip
-    cls = algo_class(algo)
-    out = pathlib.Path(out)
+    c = config
+    out = pathlib.Path(c.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     wrapper: Any = None
-    eval_kwargs: dict[str, Any] = {"difficulty": difficulty}
-    if shield:
+    eval_kwargs: dict[str, Any] = {"difficulty": c.difficulty}
+    if c.shield:
         from training.shield import SafetyShield
 
         def wrapper(env: Any) -> Any:
             return SafetyShield(env, agent_end="target")
 
         eval_kwargs["end"] = "action"
-    env = _train_envs(n_envs, seed, difficulty, shield, intervention_penalty, vec)
-    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=SB3_EVAL_SEED + seed, env_kwargs=eval_kwargs, wrapper_class=wrapper)
-    hyper: dict[str, Any] = (
-        {"n_steps": 512, "batch_size": 256, "learning_rate": 1e-4 if bc_episodes else 3e-4, "ent_coef": 0.0}
-        if algo == "ppo"
-        else {"buffer_size": 200_000, "learning_starts": 1000, "batch_size": 256}
+    env = _train_envs(c.n_envs, c.seed, c.difficulty, c.shield, c.intervention_penalty, c.vec)
+    eval_env = make_vec_env(
+        ENV_ID, n_envs=1, seed=SB3_EVAL_SEED + c.seed, env_kwargs=eval_kwargs, wrapper_class=wrapper
     )
-    if learning_rate is not None:
-        hyper["learning_rate"] = learning_rate
-    policy_kwargs: dict[str, Any] = {}
-    if algo == "ppo" and bc_episodes:
-        # after cloning, explore around the cloned mean (the default std of 1 on [-1, 1] actions
-        # would bury it in noise) and fine-tune slowly (learning rate 1e-4 instead of 3e-4)
-        policy_kwargs["log_std_init"] = -2.0
-    if net_arch is not None:
-        policy_kwargs["net_arch"] = list(net_arch)
-    if policy_kwargs:
-        hyper["policy_kwargs"] = policy_kwargs
-    model = cls("MlpPolicy", env, seed=seed, verbose=0, tensorboard_log=tensorboard, device="cpu", **hyper)
+    model = _model(c, env)
     t0 = time.perf_counter()
     bc_loss = None
-    if bc_episodes:
-        obs, actions, returns = cached_demonstrations(demos, bc_episodes, SB3_BC_SEED + seed, difficulty, model.gamma)
-        bc_loss = behaviour_clone(model, obs, actions, returns if algo == "ppo" else None, epochs=bc_epochs, seed=seed)
+    if c.bc_episodes:
+        first = SB3_BC_SEED + c.seed
+        obs, actions, returns = cached_demonstrations(c.demos, c.bc_episodes, first, c.difficulty, model.gamma)
+        returns = returns if c.algo == "ppo" else None
+        bc_loss = behaviour_clone(model, obs, actions, returns, epochs=c.bc_epochs, seed=c.seed)
     dagger_rows: list[dict[str, Any]] = []
-    if dagger_iterations:
+    if c.dagger_iterations:
         dagger_rows = dagger(
-            model, obs, actions, dagger_iterations, dagger_episodes, difficulty, bc_epochs, eval_episodes, seed,
-            progress,
+            model, obs, actions, c.dagger_iterations, c.dagger_episodes, c.difficulty, c.bc_epochs, c.eval_episodes,
+            c.seed, c.progress,
         )  # fmt: skip
     best_dir = out.parent / f".{out.stem}_eval"
     best = out.with_name(f"{out.stem}_best.zip")
@@ -514,34 +546,22 @@ def train_rl(
     shutil.rmtree(best_dir, ignore_errors=True)
     callback = _eval_callback(
         eval_env,
-        at_start=bool(bc_episodes),
-        n_eval_episodes=eval_episodes,
-        eval_freq=max(1, eval_freq // n_envs),
+        at_start=bool(c.bc_episodes),
+        n_eval_episodes=c.eval_episodes,
+        eval_freq=max(1, c.eval_freq // c.n_envs),
         best_model_save_path=str(best_dir),
         log_path=str(best_dir),
         deterministic=True,
         verbose=0,
     )
-    callbacks: list[Any] = [callback] + ([_progress_callback(timesteps)] if progress else [])
-    if timesteps:
-        model.learn(total_timesteps=timesteps, callback=callbacks)
+    callbacks: list[Any] = [callback] + ([_progress_callback(c.timesteps)] if c.progress else [])
+    if c.timesteps:
+        model.learn(total_timesteps=c.timesteps, callback=callbacks)
     atomic_write(out, model.save)  # the name as given (SB3 would append .zip to a name without it)
     if (best_dir / "best_model.zip").exists():
         with open(best_dir / "best_model.zip", "rb") as src:
             atomic_write(best, lambda fh: shutil.copyfileobj(src, fh))
-    evaluations = []
-    log = best_dir / "evaluations.npz"
-    if log.exists():
-        with np.load(log) as f:
-            succ = f["successes"].mean(axis=1) if "successes" in f.files and f["successes"].size else None
-            for k, t in enumerate(f["timesteps"]):
-                evaluations.append(
-                    {
-                        "timesteps": int(t),
-                        "mean_reward": float(f["results"][k].mean()),
-                        "success": None if succ is None else float(succ[k]),
-                    }
-                )
+    evaluations = _evaluations(best_dir / "evaluations.npz")
     shutil.rmtree(best_dir, ignore_errors=True)
     env.close()
     eval_env.close()
@@ -553,3 +573,29 @@ def train_rl(
         "evaluations": evaluations,
         "dagger": dagger_rows,
     }
+
+
+def report(res: dict[str, Any]) -> None:
+    """Print :func:`train_rl`'s results: what it wrote, the cloning loss, DAgger's and the evaluations' tables."""
+    print(f"wrote {res['out']} (best evaluated: {res['best']}), {res['seconds']:.0f} s")
+    if res["bc_loss"] is not None:
+        print(f"behaviour cloning loss (MSE of actions in [-1, 1]): {res['bc_loss']:.4f}")
+    if res["dagger"]:
+        print("| DAgger iteration | samples | BC loss | eval success | episodes with a violation | mean cost |")
+        print("|---|---|---|---|---|---|")
+        for r in res["dagger"]:
+            loss = "-" if r["bc_loss"] is None else f"{r['bc_loss']:.4f}"
+            mark = " (kept)" if r["best"] else ""
+            print(
+                f"| {r['iteration']}{mark} | {r['samples']} | {loss} | {100 * r['success']:.1f} % | "
+                f"{r['episodes_with_violations']} | {r['cost']:.3f} |"
+            )
+    print("| timesteps | mean eval reward | eval success |\n|---|---|---|")
+    for e in res["evaluations"]:
+        succ = "-" if e["success"] is None else f"{100 * e['success']:.0f} %"
+        print(f"| {e['timesteps']} | {e['mean_reward']:.2f} | {succ} |")
+
+
+def run(config: TrainRLConfig) -> None:
+    """``hfm train-rl``: :func:`train_rl`, then :func:`report`."""
+    report(train_rl(config))

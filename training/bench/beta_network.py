@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import pathlib
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -65,6 +66,7 @@ from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MO
 from planners.predictors.regression import CMkNN
 from planners.problem import PlannerConfig, Problem
 from training.bench.paper import EF
+from training.config import check_range, option
 from training.requests import SETTLE_SET, draw_rest_to_rest, replanning_requests
 from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
 
@@ -151,26 +153,25 @@ def _inside(pred: Any, problems: list[Problem], name: str) -> Domain:
     return dom
 
 
-def bench_beta(
-    inputs: int = 200,
-    seed: int = BETA_TEST_SEED,
-    model: str | pathlib.Path | None = None,
-    betas: tuple[float, ...] = BETAS,
-    compare: bool = True,
-    output: str = "conservative",
-    peers: tuple[str | pathlib.Path, ...] = (),
-) -> dict[str, Any]:
-    """Score the beta network at each beta (and the comparison at beta 0.5); print the markdown table.
+@dataclass(frozen=True)
+class BetaConfig:
+    """``hfm bench beta``'s settings: :func:`bench_beta`, or with ``replan`` :func:`bench_beta_replan`.
 
-    Parameters
+    Attributes
     ----------
     inputs : int
         Fresh inputs (q0, qc, t_max), the same at every beta.
-    seed : int
-        Seed of the draw (default :data:`training.seeds.BETA_TEST_SEED`).
+    seed : int, optional
+        Seed of the draw (default :data:`training.seeds.BETA_TEST_SEED`); with ``replan`` the
+        first episode seed (default :data:`training.seeds.REPLAN_TEST_SEED`).
     model : str or pathlib.Path, optional
         Checkpoint of a network with beta among its inputs (default
-        ``checkpoints/neural_beta.safetensors``).
+        ``checkpoints/neural_beta.safetensors``; with ``replan`` ``neural_replan_beta.safetensors``).
+    replan : bool
+        Score the re-planning network (:func:`bench_beta_replan`) instead.
+    episodes : int
+        With ``replan``: held-out HFM-v0 episodes (seeds ``seed ..``) whose reference-policy
+        requests (every 4th period) are scored, each at every beta.
     betas : tuple of float
         The betas of the table (-), each in [0, 1].
     compare : bool
@@ -181,6 +182,59 @@ def bench_beta(
     peers : tuple of str or pathlib.Path
         More checkpoints with beta among their inputs, scored (as ``output`` says) on the same
         requests, one row per beta each.
+    """
+
+    inputs: int = option(200, "fresh inputs, the same at every beta (default %(default)s)")
+    seed: int | None = option(
+        None,
+        f"seed of the inputs (default {BETA_TEST_SEED}: held out); --replan: first episode seed "
+        f"(default {REPLAN_TEST_SEED}: held out)",
+    )
+    model: str | pathlib.Path | None = option(
+        None, "checkpoint (default: checkpoints/neural_beta.safetensors; --replan: neural_replan_beta.safetensors)"
+    )
+    replan: bool = option(
+        False,
+        "the re-planning network for every beta on the reference policy's requests in held-out HFM-v0 "
+        "episodes, compared with neural_replan.safetensors at beta 0.5",
+    )
+    episodes: int = option(20, "--replan: held-out episodes whose requests are scored (default %(default)s)")
+    compare: bool = option(
+        True, "leave out the rows at beta 0.5, t_max 2 s with neural_100x25 and CM-k-NN (--replan: with neural_replan)"
+    )
+    output: str = option(
+        "conservative",
+        "the predictions scored: the checkpoint's conservative output (default), the network's plain "
+        "predictions (conservative output off), or both on the same requests",
+        choices=OUTPUTS,
+    )
+    peers: tuple[str | pathlib.Path, ...] = option(
+        (),
+        "another checkpoint of the same kind, scored on the same requests (repeatable)",
+        flag="--peer",
+        action="append",
+        metavar="FILE",
+    )
+    betas: tuple[float, ...] = BETAS
+
+    def __post_init__(self) -> None:
+        check_range(self, "episodes" if self.replan else "inputs")
+
+    @property
+    def draw_seed(self) -> int:
+        """``seed``, else the held-out default of the mode: BETA_TEST_SEED, with ``replan`` REPLAN_TEST_SEED."""
+        if self.seed is not None:
+            return self.seed
+        return REPLAN_TEST_SEED if self.replan else BETA_TEST_SEED
+
+
+def run(config: BetaConfig) -> dict[str, Any]:
+    """:func:`bench_beta_replan` with ``config.replan``, else :func:`bench_beta`."""
+    return (bench_beta_replan if config.replan else bench_beta)(config)
+
+
+def bench_beta(config: BetaConfig) -> dict[str, Any]:
+    """Score the beta network at each beta (and the comparison at beta 0.5); print the markdown table.
 
     Returns
     -------
@@ -190,8 +244,8 @@ def bench_beta(
     """
     from training.bench.compare import KNN_K
 
-    if inputs < 1:
-        raise ValueError(f"inputs must be an integer in [1, inf); got {inputs}")
+    inputs, seed = config.inputs, config.draw_seed
+    model, betas, compare, output, peers = config.model, config.betas, config.compare, config.output, config.peers
     planner = default_planner()
     path = pathlib.Path(model) if model is not None else BETA_MODEL
     nets, dom, note = networks((path, *peers), planner, betas, output)
@@ -309,37 +363,11 @@ def networks(
     return nets, first, "".join(notes)
 
 
-def bench_beta_replan(
-    episodes: int = 20,
-    seed: int = REPLAN_TEST_SEED,
-    model: str | pathlib.Path | None = None,
-    betas: tuple[float, ...] = BETAS,
-    compare: bool = True,
-    output: str = "conservative",
-    peers: tuple[str | pathlib.Path, ...] = (),
-) -> dict[str, Any]:
+def bench_beta_replan(config: BetaConfig) -> dict[str, Any]:
     """Score the re-planning network for every beta at each beta on re-planning requests; print the table.
 
-    Parameters
-    ----------
-    episodes : int
-        Held-out HFM-v0 episodes (seeds ``seed ..``) whose reference-policy requests (every
-        4th period) are scored, each at every beta.
-    seed : int
-        First episode seed (default :data:`training.seeds.REPLAN_TEST_SEED`).
-    model : str or pathlib.Path, optional
-        Checkpoint of a re-planning network with beta among its inputs (default
-        ``checkpoints/neural_replan_beta.safetensors``).
-    betas : tuple of float
-        The betas of the table (-), each in [0, 1].
-    compare : bool
-        Add the comparison rows at the per-beta network's beta (``neural_replan.safetensors``,
-        0.5): both networks on the same requests.
-    output : {"conservative", "plain", "both"}
-        As :func:`bench_beta`'s.
-    peers : tuple of str or pathlib.Path
-        More re-planning checkpoints with beta among their inputs, scored (as ``output`` says) on
-        the same requests, one row per set and beta each.
+    ``config.compare`` adds the rows at the per-beta network's beta (``neural_replan.safetensors``,
+    0.5): both networks on the same requests; ``config.peers`` are more re-planning checkpoints.
 
     Returns
     -------
@@ -349,8 +377,8 @@ def bench_beta_replan(
     """
     from hfm_env.settings import TF_RANGE
 
-    if episodes < 1:
-        raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
+    episodes, seed = config.episodes, config.draw_seed
+    model, betas, compare, output, peers = config.model, config.betas, config.compare, config.output, config.peers
     # re-planning requests are answered in the env's action space (tf >= 0.1 s), as the databases' optima
     planner = OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0]))
     path = pathlib.Path(model) if model is not None else REPLAN_BETA_MODEL

@@ -35,12 +35,12 @@ are the full comparison, :data:`~training.bench.compare_presets.FULL_COMMAND`, c
 from __future__ import annotations
 
 import contextlib
-import inspect
 import os
 import pathlib
 import time
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -58,6 +58,7 @@ from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
+from training.config import check_range, option
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
 from training.bench.paper import EF, database_domain
 from training.requests import SETTLE_SET, random_problems, replanning_requests
@@ -201,22 +202,11 @@ def spline_planner(quintic: OptimalPlanner, compile_spline: bool = True) -> Opti
         return OptimalPlanner(quintic.params, config)
 
 
-def bench_compare(
-    inputs: int = 500,
-    episodes: int = 20,
-    out: str | pathlib.Path = "bench_compare",
-    seed: int = TEST_SEED,
-    replan_episodes: int = 20,
-    sb3_model: str | pathlib.Path | None = None,
-    env_seed: int = ENV_TEST_SEED,
-    replan_seed: int = REPLAN_TEST_SEED,
-    toppra_inputs: int = 100,
-    peer_inputs: int | None = None,
-    compile_spline: bool = True,
-) -> dict[str, Any]:
-    """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
+@dataclass(frozen=True)
+class CompareConfig:
+    """``hfm bench compare``'s settings; every default is the full comparison's.
 
-    Parameters
+    Attributes
     ----------
     inputs : int
         Paper-set requests (drawn with ``seed`` at the database's beta, alpha, t_max).
@@ -243,6 +233,42 @@ def bench_compare(
     compile_spline : bool
         False: the spline family (peers' table) runs in casadi's VM unless its C library is
         already cached (:func:`spline_planner`); the table marks its planning times.
+    """
+
+    inputs: int = option(500, "requests of the paper set (default %(default)s)")
+    seed: int = option(TEST_SEED, "seed of the paper set (default %(default)s)")
+    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)")
+    replan_episodes: int = option(
+        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)"
+    )
+    out: str | pathlib.Path = option("bench_compare", "output folder (default %(default)s)")
+    toppra_inputs: int = option(
+        100,
+        "peers' table: TOPP-RA on the first N rest-to-rest requests of each set's peer requests; -1 drops the "
+        "table (default %(default)s)",
+    )
+    peer_inputs: int | None = option(
+        None,
+        "peers' table on N requests of each set, evenly spaced, the first included (default %(default)s: every "
+        "request)",
+        metavar="N",
+    )
+    compile_spline: bool = option(
+        True,
+        "peers' table: run the spline family in casadi's VM unless its C library is already cached, instead of "
+        "compiling it (about 2 min of one core, once per machine; default: compile)",
+        flag="--no-spline-compile",
+    )
+    sb3_model: str | pathlib.Path | None = None
+    env_seed: int = ENV_TEST_SEED
+    replan_seed: int = REPLAN_TEST_SEED
+
+    def __post_init__(self) -> None:
+        check_range(self, "inputs", "episodes", "replan_episodes", "peer_inputs")
+
+
+def bench_compare(config: CompareConfig) -> dict[str, Any]:
+    """Run the comparison of ``config``; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
 
     Returns
     -------
@@ -256,15 +282,23 @@ def bench_compare(
     from planners.reference import ReferencePolicy
     from training.policies import MinJerkPolicy, SB3Policy
 
-    if peer_inputs is not None and peer_inputs < 1:
-        raise ValueError(f"peer_inputs must be None or an integer in [1, inf); got {peer_inputs}")
+    c = config
+    inputs, episodes, seed, replan_episodes, env_seed, replan_seed = (
+        c.inputs, c.episodes, c.seed, c.replan_episodes, c.env_seed, c.replan_seed
+    )  # fmt: skip
+    toppra_inputs, peer_inputs, compile_spline, sb3_model = (
+        c.toppra_inputs,
+        c.peer_inputs,
+        c.compile_spline,
+        c.sb3_model,
+    )
     t_start = time.perf_counter()
     seconds: dict[str, float] = {}
 
     def lap(stage: str) -> None:
         seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
 
-    out = pathlib.Path(out)
+    out = pathlib.Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     from hfm_env.settings import TF_RANGE
     from planners.problem import PlannerConfig
@@ -365,9 +399,7 @@ def bench_compare(
     env.close()
     lap("env rollouts")
     head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
-    settings = {"inputs": inputs, "episodes": episodes, "replan_episodes": replan_episodes, "seed": seed}
-    settings.update(env_seed=env_seed, replan_seed=replan_seed, toppra_inputs=toppra_inputs, peer_inputs=peer_inputs)
-    head = _run_note(settings) + head
+    head = _run_note(config) + head
     table = _markdown(rows, env_rows, head)
     if peer_table:
         table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs, peer_counts)
@@ -413,10 +445,10 @@ def _peers(
     return table, counts
 
 
-def _run_note(settings: dict[str, Any]) -> str:
-    """The first line of a run other than the full comparison (``settings``: its sizes, seeds); '' for the full one."""
-    defaults = inspect.signature(bench_compare).parameters
-    if all(v == defaults[k].default for k, v in settings.items()):
+def _run_note(config: CompareConfig) -> str:
+    """The first line of a run other than the full comparison (its sizes, seeds); '' for the full one."""
+    sizes = ("inputs", "episodes", "replan_episodes", "seed", "env_seed", "replan_seed", "toppra_inputs", "peer_inputs")
+    if all(getattr(config, k) == getattr(CompareConfig(), k) for k in sizes):
         return ""
     return (
         f"Not the full comparison (that is `{FULL_COMMAND}`, every option at its default, results in "

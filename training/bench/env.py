@@ -10,6 +10,7 @@ states, controls and models prepared beforehand, in the same run.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import gymnasium as gym
 import mujoco
@@ -17,6 +18,7 @@ import mujoco.rollout
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
+from training.config import check_range, option
 from training.policies import make_policy
 from training.seeds import BENCH_ENV_SEED
 
@@ -122,22 +124,36 @@ def _one_at_a_time(num_envs: int, periods: int, seed: int) -> float:
     return num_envs * periods / elapsed
 
 
-def bench_env(
-    steps: int = 3000,
-    seed: int = BENCH_ENV_SEED,
-    num_envs: int = 64,
-    nthread: int = 0,
-    blocks: int = 5,
-    policy_sizes: tuple[int, ...] = (8, 64),
-    policy_workers: tuple[int, ...] = (0, 2),
-    policy_periods: int = 20,
-) -> dict[str, float]:
-    """Env steps per second: single (random, reference), vector env and bare physics at ``num_envs``.
+@dataclass(frozen=True)
+class EnvConfig:
+    """``hfm bench env``'s settings."""
+
+    steps: int = option(3000, "steps with random actions (reference: a fifth)")
+    seed: int = option(BENCH_ENV_SEED, "env seed (default %(default)s)")
+    num_envs: int = option(64, "arms of the vector env (default %(default)s)")
+    nthread: int = option(0, "threads of the batched rollout (default %(default)s: the caller's)")
+    blocks: int = option(5, "alternating blocks of vector env and bare physics (%(default)s)")
+    policy_sizes: tuple[int, ...] = option(
+        (8, 64), "arms of the batched reference policy rows (8 64; none: no rows)", nargs="*"
+    )
+    policy_workers: tuple[int, ...] = option((0, 2), "worker processes of those rows (0 2)")
+    policy_periods: int = option(20, "periods of those rows (%(default)s)")
+
+    def __post_init__(self) -> None:
+        check_range(self, "steps", "num_envs", "blocks")
+        check_range(self, "nthread", lo=0)
+        check_range(self, "policy_periods")
+
+
+def bench_env(config: EnvConfig) -> dict[str, float]:
+    """Env steps per second of ``config``: single (random, reference), vector env and bare physics at ``num_envs``.
 
     Returns the single env's rates (``random``, ``reference``) and the medians over the blocks
     of the vector env's (``vector``), the bare physics' (``physics``) and their per-block ratio
     (``ratio``).
     """
+    steps, seed, num_envs, nthread, blocks = config.steps, config.seed, config.num_envs, config.nthread, config.blocks
+    policy_sizes, policy_workers, policy_periods = config.policy_sizes, config.policy_workers, config.policy_periods
     out = {name: _single(name, n, seed) for name, n in (("random", steps), ("reference", max(steps // 5, 1)))}
     periods = max(steps // num_envs, 10) * blocks
     env_rates, physics_rates = _vector(num_envs, periods, seed, nthread, blocks)

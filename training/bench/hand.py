@@ -21,6 +21,7 @@ Units: s, m, m/s.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,7 @@ from tqdm import tqdm
 from hfm_env.human import HumanHandParams, sample_human_reach
 from hfm_env.reach import sample_reach
 from hfm_env.reach_stats import RECORDED, reach_stats, summarize
+from training.config import check_range, option
 from training.experiments.hand_calibration import DISTANCE, RATE, model_stats
 from training.seeds import HAND_TEST_REACHES
 
@@ -79,11 +81,21 @@ def _sampled_stats(reaches: list[Any]) -> list:
     return out
 
 
-def bench_hand(reaches: int = 1000, seed: int = HAND_TEST_REACHES.start) -> dict[str, Any]:
-    """Print the table; return the three columns' summaries and the per-statistic verdicts."""
-    if not 1 <= reaches <= len(HAND_TEST_REACHES):
-        raise ValueError(f"reaches must be in [1, {len(HAND_TEST_REACHES)}]; got {reaches}")
-    seeds = range(seed, seed + reaches)
+@dataclass(frozen=True)
+class HandConfig:
+    """``hfm bench hand``'s settings: ``reaches`` per column, seeds ``seed ..``."""
+
+    reaches: int = option(1000, "reaches per column (default %(default)s)")
+    seed: int = option(HAND_TEST_REACHES.start, "first seed (default %(default)s: test reaches)")
+
+    def __post_init__(self) -> None:
+        check_range(self, "reaches", hi=len(HAND_TEST_REACHES))
+
+
+def bench_hand(config: HandConfig) -> dict[str, Any]:
+    """Print the table of ``config``; return the three columns' summaries and the per-statistic verdicts."""
+    reaches = config.reaches
+    seeds = range(config.seed, config.seed + reaches)
     hp = HumanHandParams()
     model = summarize(model_stats(hp, tqdm(seeds, desc="human, recorded geometry", leave=False)))
     panel = summarize(_sampled_stats([sample_human_reach(np.random.default_rng(s), 1, None, hp) for s in seeds]))

@@ -32,6 +32,7 @@ from planners.nlp import TrajectoryNLP
 from planners.optimal import DEFAULT_STARTS, OptimalPlanner, PlanResult
 from planners.problem import PlannerConfig, Problem
 from planners.verify import Verifier
+from training.config import check_range, option
 from training.requests import random_problems
 from training.seeds import NLP_SEED
 
@@ -237,12 +238,11 @@ def _slsqp_section(planner: OptimalPlanner, problems: list[Problem], single: lis
     return {"median_ms": s_sl.median, "ratio": s_sl.median / s_us.median}
 
 
-def bench_nlp(
-    n: int = 200, seed: int = NLP_SEED, slsqp: bool = True, max_starts: int = 14, qpsol: str = "daqp"
-) -> dict[str, Any]:
-    """Run the benchmark and print its tables; returns the figures.
+@dataclass(frozen=True)
+class NLPConfig:
+    """``hfm bench nlp``'s settings.
 
-    Parameters
+    Attributes
     ----------
     n : int
         Number of problems drawn; every one is kept (the failures count, with their times).
@@ -255,12 +255,27 @@ def bench_nlp(
         its reference "best of all").
     qpsol : str
         QP solver of the SQP.
+    """
+
+    n: int = option(200, "problems drawn, every one kept (default %(default)s)")
+    seed: int = option(NLP_SEED, "seed of the problems (default %(default)s)")
+    slsqp: bool = option(True, "skip the SLSQP baseline")
+    max_starts: int = 14
+    qpsol: str = option(PlannerConfig().qpsol, "QP solver inside the SQP (default %(default)s; e.g. qpoases)")
+
+    def __post_init__(self) -> None:
+        check_range(self, "n")
+
+
+def bench_nlp(config: NLPConfig) -> dict[str, Any]:
+    """Run the benchmark of ``config`` and print its tables; returns the figures.
 
     Returns
     -------
     dict
         The results behind the tables.
     """
+    n, seed, max_starts, qpsol = config.n, config.seed, config.max_starts, config.qpsol
     t0 = time.perf_counter()
     planner = OptimalPlanner(config=PlannerConfig(qpsol=qpsol))
     build_s = time.perf_counter() - t0
@@ -321,7 +336,7 @@ def bench_nlp(
         miss_rates[k] = float(np.mean(~(best_k <= ref_solved * (1 + GAP_TOL))) * 100)
         print(f"{k:8d} | {miss_rates[k]:6.1f} %")
     out: dict[str, Any] = {"single": single, "global": glob, "warm": warm, "feas": feas, "miss": miss_rates}
-    if slsqp:
+    if config.slsqp:
         out["slsqp"] = _slsqp_section(planner, problems, single)
     print(f"\nbenchmark wall time {time.perf_counter() - t0:.1f} s")
     return out

@@ -28,6 +28,7 @@ from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 from planners.predictors.regression import CMLWR, CMkNN
+from training.config import check_range, option
 from training.requests import random_problems
 from training.seeds import TEST_SEED, VALIDATION_SEED
 
@@ -117,19 +118,11 @@ def _timings(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
     return {"TR": s.predict_ms, "TO": s.refine_ms, "TT": s.total_ms}
 
 
-def bench_paper(
-    inputs: int = 500,
-    out: str | pathlib.Path = "bench_paper",
-    seed: int = TEST_SEED,
-    k_max: int = 25,
-    lambdas: tuple[float, ...] = LAMBDAS,
-    neural: str | pathlib.Path | None = None,
-    val_inputs: int = 200,
-    val_seed: int = VALIDATION_SEED,
-) -> dict[str, Any]:
-    """Run the evaluation; write ``out``/tables.md and figures; print the tables.
+@dataclass(frozen=True)
+class PaperConfig:
+    """``hfm bench paper``'s settings.
 
-    Parameters
+    Attributes
     ----------
     inputs : int
         Test inputs (drawn with ``seed``), at the databases' own beta, alpha and t_max.
@@ -152,9 +145,26 @@ def bench_paper(
         Seed of the tuning draw (default :data:`training.seeds.VALIDATION_SEED`);
         must differ from ``seed``.
     """
-    if val_seed == seed:
-        raise ValueError(f"val_seed must differ from seed (tuning on the test draw); got {val_seed!r} for both")
-    out = pathlib.Path(out)
+
+    inputs: int = option(500, "fresh test inputs (default %(default)s)")
+    seed: int = option(TEST_SEED, "seed of the test draw (default %(default)s)")
+    k_max: int = option(25, "largest k (default %(default)s)")
+    val_inputs: int = option(200, f"inputs of the tuning draw, seed {VALIDATION_SEED} (default %(default)s)")
+    out: str | pathlib.Path = option("bench_paper", "output folder (default %(default)s)")
+    lambdas: tuple[float, ...] = LAMBDAS
+    neural: str | pathlib.Path | None = None
+    val_seed: int = VALIDATION_SEED
+
+    def __post_init__(self) -> None:
+        check_range(self, "inputs")
+        if self.val_seed == self.seed:
+            raise ValueError(f"val_seed must differ from seed (tuning on the test draw); got {self.seed!r} for both")
+
+
+def bench_paper(config: PaperConfig) -> dict[str, Any]:
+    """Run the evaluation of ``config``; write ``out``/tables.md and figures; print the tables."""
+    inputs, seed, k_max, lambdas, neural = config.inputs, config.seed, config.k_max, config.lambdas, config.neural
+    val_inputs, val_seed, out = config.val_inputs, config.val_seed, pathlib.Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     planner = default_planner()
     dbs: dict[str, Database] = {s: load(DEFAULT_DB.with_name(f"db_{s}.npz"), params=planner.params) for s in SIZES}

@@ -44,6 +44,7 @@ row's time, s; negative: late).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
 
@@ -54,10 +55,12 @@ from tqdm import tqdm
 import hfm_env  # noqa: F401  (registers the env)
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics
 from hfm_env.model import HFMParams
+from hfm_env.reach import DIFFICULTIES
 from hfm_env.settings import REST_SPEED, TF_RANGE
 from hfm_env.trajectory import FAMILIES
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
+from training.config import check_range, option
 from training.seeds import REACH_TEST_SEED
 
 #: the time bound of the oracle's requests (s): longer than any motion of the arm
@@ -227,12 +230,11 @@ def episode_bound(env: Any, limit_scale: float = LIMIT_SCALE) -> tuple[float, fl
     return bound, deadline
 
 
-def bench_reach(
-    episodes: int = 200, seed: int = REACH_TEST_SEED, difficulties: tuple[int, ...] = (2, 3)
-) -> dict[str, Any]:
-    """Measure and print the table (see the module docstring).
+@dataclass(frozen=True)
+class ReachConfig:
+    """``hfm bench reach``'s settings.
 
-    Parameters
+    Attributes
     ----------
     episodes : int
         Episodes per difficulty (seeds ``seed .. seed + episodes - 1``).
@@ -240,12 +242,25 @@ def bench_reach(
         First seed.
     difficulties : tuple of int
         HFM-v0 difficulties.
+    """
+
+    episodes: int = option(200, "episodes per difficulty (default %(default)s)")
+    seed: int = option(REACH_TEST_SEED, "first seed (default %(default)s: test episodes)")
+    difficulties: tuple[int, ...] = option((2, 3), "difficulties (default 2 3)", choices=list(DIFFICULTIES))
+
+    def __post_init__(self) -> None:
+        check_range(self, "episodes")
+
+
+def bench_reach(config: ReachConfig) -> dict[str, Any]:
+    """Measure and print the table of ``config`` (see the module docstring).
 
     Returns
     -------
     dict
         ``(difficulty, row)`` -> ``{"ok": share in [0, 1], "slack": median slack (s)}``.
     """
+    episodes, seed, difficulties = config.episodes, config.seed, config.difficulties
     planners = {fam: OptimalPlanner(config=PlannerConfig(tf_min=TF_RANGE[0], family=fam)) for fam in FAMILIES}
     out: dict[Any, dict[str, float]] = {}
     for difficulty in difficulties:

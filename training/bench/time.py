@@ -23,6 +23,7 @@ included) and the verified share.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,7 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import PlannerConfig, Problem
 from training.bench import peers
+from training.config import check_range, option
 from training.seeds import TIME_SEED
 
 #: the motion-time bound of the requests (s): long enough for every time-optimal motion
@@ -43,10 +45,11 @@ def _row(name: str) -> dict[str, Any]:
     return {"name": name, "ratio": [], "ms": [], "verified": [], "F": []}
 
 
-def bench_time(inputs: int = 500, seed: int = TIME_SEED, toppra_inputs: int = 100) -> dict[str, Any]:
-    """Measure and print the table (see the module docstring).
+@dataclass(frozen=True)
+class TimeConfig:
+    """``hfm bench time``'s settings.
 
-    Parameters
+    Attributes
     ----------
     inputs : int
         Requests (rest to rest, SE -> SC).
@@ -54,12 +57,25 @@ def bench_time(inputs: int = 500, seed: int = TIME_SEED, toppra_inputs: int = 10
         Seed of q0 (``seed``) and qc (``seed + 1``).
     toppra_inputs : int
         The TOPP-RA rows run on the first this many requests.
+    """
+
+    inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)")
+    seed: int = option(TIME_SEED, "seed of the requests (default %(default)s)")
+    toppra_inputs: int = option(100, "TOPP-RA on the first N (default %(default)s)")
+
+    def __post_init__(self) -> None:
+        check_range(self, "inputs")
+
+
+def bench_time(config: TimeConfig) -> dict[str, Any]:
+    """Measure and print the table of ``config`` (see the module docstring).
 
     Returns
     -------
     dict
         Row name -> lists ``ratio``, ``ms``, ``verified``, ``F`` per request; plus ``"spline_vs_quintic_F"``.
     """
+    inputs, seed, toppra_inputs = config.inputs, config.seed, config.toppra_inputs
     quintic = default_planner()
     spline = OptimalPlanner(config=PlannerConfig(family="spline"))
     verifier = quintic.verifier

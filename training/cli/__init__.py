@@ -24,6 +24,7 @@ import sys
 
 from hfm_env import __version__
 from training.cli import bench, learning, planning, robot
+from training.config import ConfigParser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Real-time optimal trajectory generation for the haptic feedback manipulator (HFM).",
     )
     parser.add_argument("--version", action="version", version=f"hfm {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=ConfigParser)
     robot.register(sub)
     planning.register(sub)
     bench.register(sub)
