@@ -138,9 +138,9 @@ class _Scripted:
 
 
 def test_rollout_counts_joint_speed_and_acceleration():
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
-    out = rollout(_Scripted(FAST), episodes=1, seed=779_004, difficulty=0, quiet=True)
+    out = rollout(RolloutConfig(_Scripted(FAST), episodes=1, seed=779_004, difficulty=0, quiet=True))
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
     env.reset(seed=779_004)
     want, done = dict.fromkeys(KINDS, 0), False
@@ -156,11 +156,11 @@ def test_rollout_counts_joint_speed_and_acceleration():
 
 def test_rollout_json_has_the_joint_speed_and_acceleration_fields(capsys):
     from training.cli import main
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
     assert main(["rollout", "--policy", "random", "--episodes", "1", "--seed", "781000", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    ref = rollout("random", episodes=1, seed=781_000, quiet=True)
+    ref = rollout(RolloutConfig("random", episodes=1, seed=781_000, quiet=True))
     assert {"joint_speed", "joint_acceleration"} <= set(doc["violations"])
     assert doc["violations"] == ref["violations"]
     assert doc["violations"]["joint_speed"] > 0  # random actions overrun the joints' speeds

@@ -166,7 +166,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
 
 
 def test_train_rl_smoke(tmp_path):
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
     from training.agent_io import load_agent
     from training.train_rl import TrainRLConfig, train_rl
 
@@ -185,10 +185,10 @@ def test_train_rl_smoke(tmp_path):
     assert (tmp_path / "agent.zip").exists() and res["bc_loss"] is not None and res["evaluations"]
     agent = load_agent(tmp_path / "agent.zip")
     assert agent.__class__.__name__ == "PPO"
-    out = rollout("sb3", episodes=1, model=tmp_path / "agent.zip", quiet=True)
+    out = rollout(RolloutConfig("sb3", episodes=1, model=tmp_path / "agent.zip", quiet=True))
     assert 0.0 <= out["success"] <= 1.0 and {"v_ee", "torque", "joint_limit", "prohibited"} <= set(out["violations"])
     with pytest.raises(ValueError, match="needs --model"):
-        rollout("sb3", episodes=1, quiet=True)
+        rollout(RolloutConfig("sb3", episodes=1, quiet=True))
 
 
 # ---------------------------------------------------------------------------------------------

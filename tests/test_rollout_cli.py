@@ -14,11 +14,11 @@ def _table(out: str) -> dict[str, str]:
 
 
 def test_rollout_reference_and_random(capsys):
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
     assert main(["rollout", "--policy", "reference", "--episodes", "1", "--seed", "1", "--difficulty", "0"]) == 0
     t = _table(capsys.readouterr().out)
-    ref = rollout("reference", episodes=1, seed=1, difficulty=0, quiet=True)  # the same episode again
+    ref = rollout(RolloutConfig("reference", episodes=1, seed=1, difficulty=0, quiet=True))  # the same episode again
     assert t["success rate"] == f"{100 * ref['success']:.1f} %" == "100.0 %"
     assert t["steps in violation of any kind per episode (each step once)"] == "0.00"
     assert t["v_ee violations per episode (simulation steps)"] == "0.00"
@@ -26,7 +26,7 @@ def test_rollout_reference_and_random(capsys):
     assert float(t["env steps per second (env.step only)"]) > 0
     assert main(["rollout", "--policy", "random", "--episodes", "1"]) == 0
     t = _table(capsys.readouterr().out)
-    rnd = rollout("random", episodes=1, quiet=True)  # the CLI's default seed is the function's
+    rnd = rollout(RolloutConfig("random", episodes=1, quiet=True))  # the CLI's default seed is the function's
     assert t["success rate"] == f"{100 * rnd['success']:.1f} %"
     assert t["steps in violation of any kind per episode (each step once)"] == f"{rnd['unsafe_steps']:.2f}"
     # a step that breaks two limits counts once: the union is at most the per-kind sum, at least its max
@@ -78,7 +78,7 @@ def test_learned_baseline_commands(tmp_path, capsys):
 def test_rollout_json_is_strict_json(capsys):
     import json
 
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
     def refuse(token):
         raise ValueError(f"not strict JSON: {token}")
@@ -86,7 +86,7 @@ def test_rollout_json_is_strict_json(capsys):
     assert main(["rollout", "--policy", "random", "--episodes", "2", "--seed", "5", "--json"]) == 0
     out = capsys.readouterr().out
     doc = json.loads(out, parse_constant=refuse)  # NaN / Infinity are refused
-    ref = rollout("random", episodes=2, seed=5, quiet=True)  # the same episodes again
+    ref = rollout(RolloutConfig("random", episodes=2, seed=5, quiet=True))  # the same episodes again
     assert doc["success_rate"] == ref["success"] and 0.0 <= doc["success_rate"] <= 1.0
     kinds = {"v_ee", "torque", "joint_limit", "prohibited", "joint_speed", "joint_acceleration"}
     assert set(doc["violations"]) == kinds

@@ -163,7 +163,7 @@ def test_functions_default_to_the_seeds_constants():
         (soak.soak_planner, "seed", s.SOAK_SEED),
         (soak.soak_policy, "seed", s.SOAK_SEED),
         (soak.bench_soak, "seed", s.SOAK_SEED),
-        (rollout.rollout, "seed", s.ENV_DEV_SEED),
+        (rollout.RolloutConfig, "seed", s.ENV_DEV_SEED),
         (train_rl.TrainRLConfig, "seed", s.SB3_SEED),
         (train_rl.dagger, "seed", s.SB3_SEED),
         (train_rl.behaviour_clone, "seed", s.SB3_SEED),

@@ -41,16 +41,10 @@ def option(default: Any = dataclasses.MISSING, help: str = "", **argparse_kwargs
     return dataclasses.field(default=default, metadata={"help": help, **argparse_kwargs})
 
 
-def _unwrap(hint: Any) -> Any:
-    """``X | None`` -> X (the first of a union that is not None)."""
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        return next(a for a in typing.get_args(hint) if a is not type(None))
-    return hint
-
-
 def _base(hint: Any) -> tuple[Any, bool]:
-    """The element type of a hint and whether it is a sequence: ``tuple[int, ...]`` -> (int, True)."""
-    hint = _unwrap(hint)
+    """The element type of a hint and whether it is a sequence: ``tuple[int, ...] | None`` -> (int, True)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        hint = next(a for a in typing.get_args(hint) if a is not type(None))
     if typing.get_origin(hint) in (tuple, list):
         return typing.get_args(hint)[0], True
     return hint, False
@@ -84,16 +78,9 @@ def add_options(parser: argparse.ArgumentParser, config: type, track_given: bool
 
 
 def from_args(config: type, args: argparse.Namespace, **overrides: Any) -> Any:
-    """The ``config`` of a parsed command line (lists as tuples where the field is a tuple)."""
-    hints = typing.get_type_hints(config)
-    values = {}
-    for f in dataclasses.fields(config):
-        if hasattr(args, f.name):
-            v = getattr(args, f.name)
-            values[f.name] = (
-                tuple(v) if isinstance(v, list) and typing.get_origin(_unwrap(hints[f.name])) is tuple else v
-            )
-    return config(**{**values, **overrides})
+    """The ``config`` of a parsed command line (its lists as tuples), with ``overrides``."""
+    values = {f.name: getattr(args, f.name) for f in dataclasses.fields(config) if hasattr(args, f.name)}
+    return config(**{**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}, **overrides})
 
 
 def check_range(config: Any, *names: str, lo: int = 1, hi: float = math.inf) -> None:
@@ -116,13 +103,7 @@ def check_range(config: Any, *names: str, lo: int = 1, hi: float = math.inf) -> 
 class _Given(argparse.Action):
     """Store an option's value and note that it was given."""
 
-    def __call__(
-        self,
-        parser: argparse.ArgumentParser,
-        namespace: argparse.Namespace,
-        values: object,
-        option_string: object = None,
-    ) -> None:
+    def __call__(self, parser: Any, namespace: Any, values: Any, option_string: Any = None) -> None:
         setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
         namespace.given = {*getattr(namespace, "given", ()), self.dest}
 

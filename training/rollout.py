@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 import sys
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -11,10 +12,14 @@ import numpy as np
 from tqdm import tqdm
 
 import hfm_env  # noqa: F401  (registers the env)
+from hfm_env.action_map import END_MODES
+from hfm_env.hands import FRAMES, HANDS
 from hfm_env.hfm_v0 import PENALTY
-from hfm_env.trajectory import PAPER_FAMILY
+from hfm_env.reach import DIFFICULTIES
+from hfm_env.trajectory import FAMILIES, PAPER_FAMILY
+from training.config import check_range, option
 from training.episode import run_episode
-from training.policies import make_policy
+from training.policies import POLICIES, make_policy
 from training.seeds import ENV_DEV_SEED
 
 
@@ -34,27 +39,18 @@ def _make_env(
     return SafetyShield.make(**kwargs)
 
 
-def rollout(
-    policy: str = "reference",
-    episodes: int = 20,
-    seed: int = ENV_DEV_SEED,
-    difficulty: int = 1,
-    video: str | pathlib.Path | None = None,
-    model: str | pathlib.Path | None = None,
-    quiet: bool = False,
-    trajectory: str = "quintic",
-    end: str = "target",
-    shield: bool = False,
-    hand: str = "min-jerk",
-    reaches: str | pathlib.Path | None = None,
-    frame: str = "world",
-) -> dict[str, Any]:
-    """Run episodes and print the table; return the figures.
+@dataclass(frozen=True)
+class RolloutConfig:
+    """``hfm rollout``'s settings.
 
-    Parameters
+    Attributes
     ----------
     policy : {"reference", "random", "min-jerk", "sb3"} or object
-        Which policy, or a policy object (``predict``, ``reset``, ``latencies``).
+        Which policy (:data:`training.policies.POLICIES`), or a policy object (``predict``, ``reset``, ``latencies``).
+    model : str or pathlib.Path or object, optional
+        The agent file (or agent) of policy ``"sb3"``.
+    trust_model : bool
+        Load ``model`` with stable-baselines3's plain load (it unpickles the file, so runs any code in it).
     episodes : int
         Number of episodes (seeds ``seed .. seed + episodes - 1``).
     seed : int
@@ -63,40 +59,97 @@ def rollout(
         Env difficulty (0-3, ``hfm_env.reach.DIFFICULTIES``).
     video : str or pathlib.Path, optional
         Write the first episode as an animated GIF (needs ``MUJOCO_GL=egl`` headless).
-    model : str or pathlib.Path, optional
-        The agent file of policy ``"sb3"``.
-    quiet : bool
-        Do not print the table.
     trajectory : {"quintic", "spline"}
         The env's trajectory family (the reference policy follows it; the other policies are quintic-only).
     end : {"target", "action"}
         Where the env's motions end (``HFMEnv(end=...)``): IK(pc), or an end the action carries
         (the reference policy only).
-    shield : bool
-        Run the policy through :class:`training.shield.SafetyShield`: every action verified, an
-        unsafe one replaced; the figures add the interventions per episode.
     hand : {"min-jerk", "human", "replay"}
         The env's hand (``hfm_env.hands``); ``reaches`` (a reach file) and ``frame`` are the replay
         hand's. A replayed file runs its reaches in order, one per episode (the seeds still seed the
         arm's start and the noise).
+    shield : bool
+        Run the policy through :class:`training.shield.SafetyShield`: every action verified, an
+        unsafe one replaced; the figures add the interventions per episode.
+    json : bool
+        :func:`report` prints one strict JSON object (:func:`summary_json`) instead of the table.
+    quiet : bool
+        Do not print the table.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be an integer in [1, inf); got {episodes}")
-    if (trajectory != PAPER_FAMILY or end != "target") and policy != "reference":
-        raise ValueError(
-            f"policy {policy!r} acts with the quintic to IK(pc); with trajectory {trajectory!r} and end {end!r} "
-            "use 'reference'"
-        )
-    mode = "rgb_array" if video else None
-    hand_kw: dict[str, Any] = {"hand": hand}
-    if reaches is not None or hand == "replay":
-        hand_kw.update(reaches=None if reaches is None else str(reaches), frame=frame)
-    env = _make_env(difficulty, mode, trajectory, end, shield, hand_kw)
+
+    policy: Any = option("reference", choices=POLICIES)
+    model: Any = option(
+        None,
+        "--policy sb3: agent file from hfm train-rl (e.g. checkpoints/ppo_hfm.zip), loaded without running "
+        "code from it (a PPO or SAC agent rebuilt from its plain fields and weights)",
+    )
+    trust_model: bool = option(
+        False,
+        "load --model with stable-baselines3's plain load, which unpickles the file and so RUNS ANY CODE IN IT: "
+        "only for a file from a source you trust that the safe loader refuses",
+    )
+    episodes: int = option(20, "number of episodes (default %(default)s)")
+    seed: int = option(
+        ENV_DEV_SEED,
+        "first seed (default %(default)s: development episodes; the published figures use "
+        "training.seeds.ROLLOUT_TEST_SEED)",
+    )
+    difficulty: int = option(1, "env difficulty (default 1; 3: human-speed reaches)", choices=list(DIFFICULTIES))
+    video: str | pathlib.Path | None = option(
+        None, "write the first episode as an animated GIF (headless: MUJOCO_GL=egl)"
+    )
+    trajectory: str = option("quintic", "the env's trajectory family", choices=list(FAMILIES))
+    end: str = option(
+        "target",
+        "where the env's motions end: IK(pc) (default) or an end the action carries (reference policy)",
+        choices=END_MODES,
+    )
+    hand: str = option(
+        "min-jerk",
+        "the env's hand (hfm_env.hands): min-jerk reaches (default), the human-like model, or a replayed file",
+        choices=list(HANDS),
+    )
+    reaches: str | pathlib.Path | None = option(
+        None, "--hand replay: the reach file (CSV reach,t,x,y,z[,button]; docs/env.md)"
+    )
+    frame: str = option(
+        "world",
+        "--hand replay: positions in the env's world frame (default) or each reach fitted onto HFM-v0's geometry",
+        choices=list(FRAMES),
+    )
+    shield: bool = option(False, "run the policy through the safety shield (training/shield.py)")
+    json: bool = option(False, "print one strict JSON object instead of the table")
+    quiet: bool = False
+
+    def __post_init__(self) -> None:
+        check_range(self, "episodes")
+        if self.trust_model and not (self.policy == "sb3" and self.model):
+            raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
+        if (self.trajectory != PAPER_FAMILY or self.end != "target") and self.policy != "reference":
+            raise ValueError(
+                f"policy {self.policy!r} acts with the quintic to IK(pc); with trajectory {self.trajectory!r} and "
+                f"end {self.end!r} use 'reference'"
+            )
+
+
+def rollout(config: RolloutConfig) -> dict[str, Any]:
+    """Run the episodes of ``config`` and print the table (unless ``quiet`` or ``json``); return the figures."""
+    from training.agent_io import load_agent
+
+    c, quiet = config, config.quiet or config.json
+    policy, episodes, seed = c.policy, c.episodes, c.seed
+    mode = "rgb_array" if c.video else None
+    hand_kw: dict[str, Any] = {"hand": c.hand}
+    if c.reaches is not None or c.hand == "replay":
+        hand_kw.update(reaches=None if c.reaches is None else str(c.reaches), frame=c.frame)
+    env = _make_env(c.difficulty, mode, c.trajectory, c.end, c.shield, hand_kw)
+    # safe unless trust_model: the agent is rebuilt without unpickling anything from the file
+    model = load_agent(c.model, trust_model=True) if c.trust_model else c.model
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     frames: list[np.ndarray] = []
     eps = [
-        run_episode(env, pol, seed + i, (lambda *_: frames.append(env.render())) if video and i == 0 else None)
+        run_episode(env, pol, seed + i, (lambda *_: frames.append(env.render())) if c.video and i == 0 else None)
         for i in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet)
     ]
     env.close()
@@ -119,22 +172,22 @@ def rollout(
     }
     if hasattr(pol, "paths"):
         out["paths"] = dict(sorted(pol.paths.items()))
-    if shield:
+    if c.shield:
         kinds = [k for k in eps[0].info["shield"] if k != "intervention"]
         out["interventions"] = {k: float(np.mean([e.info["shield"][k] for e in eps])) for k in kinds}
     if not quiet:
         _print_table(
             out,
             f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
-            f"difficulty {difficulty}, trajectory {trajectory}, end {end}, hand {hand}"
-            + (f" ({reaches}, frame {frame})" if hand == "replay" else "")
-            + (", through the safety shield" if shield else ""),
+            f"difficulty {c.difficulty}, trajectory {c.trajectory}, end {c.end}, hand {c.hand}"
+            + (f" ({c.reaches}, frame {c.frame})" if c.hand == "replay" else "")
+            + (", through the safety shield" if c.shield else ""),
         )
-    if video and frames:
+    if c.video and frames:
         from PIL import Image
 
         images = [Image.fromarray(f) for f in frames[::2]]
-        path = pathlib.Path(video)
+        path = pathlib.Path(c.video)
         path.parent.mkdir(parents=True, exist_ok=True)
         images[0].save(path, save_all=True, append_images=images[1:], duration=40, loop=0)
         print(f"wrote {path} ({len(images)} frames)", file=sys.stderr if quiet else sys.stdout)
@@ -160,3 +213,46 @@ def _print_table(out: dict[str, Any], title: str) -> None:
     if "paths" in out:
         print(f"| planning paths (periods) | {', '.join(f'{k} {v}' for k, v in out['paths'].items())} |")
     print(f"failed seeds: {out['failed_seeds']}")
+
+
+def summary_json(out: dict[str, Any], config: RolloutConfig) -> dict[str, Any]:
+    """The JSON object of ``hfm rollout --json`` from :func:`rollout`'s figures.
+
+    Keys: ``success_rate`` (0-1), ``violations`` (mean simulation steps per episode in violation
+    of ``v_ee``, ``torque``, ``joint_limit``, ``prohibited``), ``unsafe_steps`` (of any kind, each
+    step once), ``episodes_with_violations``, ``mean_cost``, ``arrival_margin_s`` (median over
+    arrivals, null when none), ``latency_ms`` {``median``, ``p99``}, ``steps_per_s`` (env.step
+    only), ``episodes``, ``seeds`` (the list), ``failed_seeds``, ``paths`` (the reference
+    policy's periods by planning path, else null), ``interventions`` (with ``shield``: the
+    shield's interventions per episode by kind, else null) and the settings (``policy``, ``difficulty``,
+    ``trajectory``, ``end``, ``model``, ``shield``, ``hand``; ``reaches`` and ``frame`` for a replayed file).
+    """
+    c = config
+    names = ("difficulty", "model", "trajectory", "end", "shield", "hand")
+    names += ("reaches", "frame") if c.hand == "replay" or c.reaches is not None else ()
+    return {
+        "success_rate": out["success"],
+        "violations": out["violations"],
+        "unsafe_steps": out["unsafe_steps"],
+        "episodes_with_violations": out["episodes_with_violations"],
+        "mean_cost": out["cost"],
+        "arrival_margin_s": out["arrival_margin"],
+        "latency_ms": {"median": out["latency_ms"][0], "p99": out["latency_ms"][1]},
+        "steps_per_s": out["env_steps_per_s"],
+        "episodes": c.episodes,
+        "seeds": list(range(c.seed, c.seed + c.episodes)),
+        "failed_seeds": out["failed_seeds"],
+        "paths": out.get("paths"),
+        "interventions": out.get("interventions"),
+        "policy": c.policy,
+        **{k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in ((k, getattr(c, k)) for k in names)},
+    }
+
+
+def run(config: RolloutConfig) -> None:
+    """``hfm rollout``: :func:`rollout`, its table printed, or with ``json`` one strict JSON object."""
+    out = rollout(config)
+    if config.json:
+        from hfm_env.strict_json import dumps
+
+        print(dumps(summary_json(out, config)))

@@ -229,7 +229,7 @@ def dagger(
 
     from planners.reference import ReferencePolicy
     from training.policies import SB3Policy
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
     from training.seeds import SB3_DAGGER_EPISODES
     from training.shield import SafetyShield
 
@@ -252,7 +252,11 @@ def dagger(
             new_obs, new_actions = _dagger_collect(model, env, labeller, range(first, first + episodes))
             obs, actions = np.concatenate([obs, new_obs]), np.concatenate([actions, new_actions])
             loss = behaviour_clone(model, obs, actions, epochs=epochs, seed=seed + it)
-        ev = rollout(agent, eval_episodes, eval_seeds.start, difficulty, quiet=True, shield=True)
+        ev = rollout(
+            RolloutConfig(
+                agent, episodes=eval_episodes, seed=eval_seeds.start, difficulty=difficulty, quiet=True, shield=True
+            )
+        )
         row = {
             "iteration": it,
             "samples": len(obs),

@@ -101,9 +101,9 @@ def global_policy(env: Any) -> Any:
 
 
 def _env_row(policy: Any, episodes: int, seed: int) -> dict[str, float]:
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
-    r = rollout(policy, episodes=episodes, seed=seed, quiet=True)
+    r = rollout(RolloutConfig(policy, episodes=episodes, seed=seed, quiet=True))
     return {"success": 100.0 * r["success"], "unsafe_steps": r["unsafe_steps"], "cost": r["cost"]}
 
 
