@@ -28,7 +28,7 @@ def tiny(tmp_path_factory):
     mp.setattr(replan_db, "CHUNK", 2)
     out = tmp_path_factory.mktemp("beta") / "b.npz"
     try:
-        db = beta_db.build(out, 12, seed=77, workers=1, progress=False)
+        db = beta_db.build(beta_db.BetaDBConfig(12, out, seed=77, workers=1, progress=False))
     finally:
         mp.undo()
     return out, db
@@ -50,7 +50,7 @@ def test_sampler_is_seeded_at_rest_and_in_its_ranges():
     with pytest.raises(ValueError, match="t_max_range"):
         requests.beta_requests(4, t_max_range=(0.0, 2.0))
     with pytest.raises(ValueError, match=r"n must be an integer in \[1, inf\); got 0"):
-        beta_db.build("unused.npz", 0)
+        beta_db.build(beta_db.BetaDBConfig(0, "unused.npz"))
 
 
 def test_build_records_the_sampling_and_every_optimum_verifies(tiny, planner):
@@ -81,19 +81,19 @@ def test_resume_solves_only_the_missing_chunk(tiny, tmp_path, monkeypatch):
     out = tmp_path / "b.npz"
     solve, calls = replan_db._solve_chunk, []
     monkeypatch.setattr(replan_db, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
-    beta_db.build(out, 12, seed=77, workers=1, progress=False)
+    beta_db.build(beta_db.BetaDBConfig(12, out, seed=77, workers=1, progress=False))
     assert calls == [0, 1, 2, 3, 4, 5]
     parts = tmp_path / "b.npz.parts"
     (parts / "c00003.npz").unlink()
     out.unlink()
     calls.clear()
-    again = beta_db.build(out, 12, seed=77, workers=1, progress=False)
+    again = beta_db.build(beta_db.BetaDBConfig(12, out, seed=77, workers=1, progress=False))
     assert calls == [3]  # only the deleted chunk is solved again
     for k in ("q0", "qd0", "qc", "t_max", "beta", "params", "cost", "tf", "status"):
         np.testing.assert_array_equal(getattr(again, k), getattr(full, k), err_msg=k)
     # other settings refuse to resume these parts
     with pytest.raises(ValueError, match="unfinished build with other settings"):
-        beta_db.build(out, 12, seed=78, workers=1, progress=False)
+        beta_db.build(beta_db.BetaDBConfig(12, out, seed=78, workers=1, progress=False))
 
 
 def test_dataset_picks_the_beta_features(tiny, tmp_path):

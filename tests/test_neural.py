@@ -133,7 +133,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
 
     monkeypatch.setattr(replan_db, "CHUNK", 4)
     out = tmp_path / "rp.npz"
-    db = replan_db.build(out, episodes=1, stride=8, workers=1, progress=False)
+    db = replan_db.build(replan_db.ReplanDBConfig(out, episodes=1, stride=8, workers=1, progress=False))
     assert len(db) >= 10 and np.abs(db.qd0).max() > 0 and (db.t_max < 2.1).all()
     assert db.valid.mean() > 0.5
     back = dbm.load_replan(out)
@@ -149,12 +149,14 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch):
 
     monkeypatch.setattr(replan_db, "_solve_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        replan_db.build(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False)
+        replan_db.build(replan_db.ReplanDBConfig(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False))
     parts = tmp_path / "rp2.npz.parts"
     assert (parts / "c00000.npz").exists() and (parts / "requests.npz").exists()
     calls.clear()
     monkeypatch.setattr(replan_db, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
-    resumed = replan_db.build(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False)
+    resumed = replan_db.build(
+        replan_db.ReplanDBConfig(tmp_path / "rp2.npz", episodes=1, stride=8, workers=1, progress=False)
+    )
     assert 0 not in calls and not parts.exists()
     for k in ("q0", "qd0", "params", "status"):
         np.testing.assert_array_equal(getattr(resumed, k), getattr(db, k))

@@ -36,14 +36,14 @@ def test_sampler_draws_beta_in_range_and_keeps_the_rest(requests):
     with pytest.raises(ValueError, match=r"beta_range must be an interval .* within \[0, 1\]; got \(0\.5, 0\.2\)"):
         replan_request_arrays(1, stride=8, beta_range=(0.5, 0.2))
     with pytest.raises(ValueError, match="beta_range must be an interval"):
-        replan_db.build("unused.npz", episodes=1, beta_range=(0.0, 2.0))
+        replan_db.build(replan_db.ReplanDBConfig("unused.npz", episodes=1, beta_range=(0.0, 2.0)))
 
 
 def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch):
     monkeypatch.setattr(replan_db, "CHUNK", 4)
     kw = {"episodes": 1, "stride": 8, "workers": 1, "progress": False, "beta_range": (0.0, 1.0)}
     out = tmp_path / "rb.npz"
-    db = replan_db.build(out, **kw)
+    db = replan_db.build(replan_db.ReplanDBConfig(out, **kw))
     back = dbm.load_replan(out)
     meta = back.meta
     assert meta["kind"] == "beta" and meta["beta_range"] == [0.0, 1.0] and meta["t_max_range"] == [0.1, 3.0]
@@ -65,14 +65,14 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch)
     monkeypatch.setattr(replan_db, "_solve_chunk", interrupted)
     again = tmp_path / "rb2.npz"
     with pytest.raises(KeyboardInterrupt):
-        replan_db.build(again, **kw)
+        replan_db.build(replan_db.ReplanDBConfig(again, **kw))
     parts = tmp_path / "rb2.npz.parts"
     assert (parts / "c00000.npz").exists() and (parts / "requests.npz").exists()
     with pytest.raises(ValueError, match="unfinished build with other settings"):  # another beta draw
-        replan_db.build(again, **{**kw, "beta_seed": 1})
+        replan_db.build(replan_db.ReplanDBConfig(again, **{**kw, "beta_seed": 1}))
     calls.clear()
     monkeypatch.setattr(replan_db, "_solve_chunk", lambda args: (calls.append(args[0]), solve(args))[1])
-    resumed = replan_db.build(again, **kw)
+    resumed = replan_db.build(replan_db.ReplanDBConfig(again, **kw))
     assert 0 not in calls and calls and not parts.exists()
     for k in ("q0", "qd0", "qc", "t_max", "beta", "params", "cost", "tf", "status"):
         np.testing.assert_array_equal(getattr(resumed, k), getattr(db, k), err_msg=k)

@@ -7,6 +7,8 @@ A bool that defaults to False is ``--x`` (store_true), one that defaults to True
 (store_false). Every other key of ``metadata`` (``choices``, ``metavar``, ``nargs``, ``action``)
 goes to :meth:`argparse.ArgumentParser.add_argument` as it is. Values are checked in the
 config's ``__post_init__`` (a :class:`ValueError` naming the option; the CLI exits with 2).
+An option's ``help`` documents its field: a config's Attributes section holds the other fields
+and what a help leaves out.
 
 :func:`command` adds a sub-command whose config is imported only when that sub-command is
 parsed (``hfm --help`` and the other commands do not import torch or casadi for it).

@@ -128,8 +128,6 @@ class CalibrateConfig:
     replan : bool
         Fit on re-planning requests (the reference policy's, in HFM-v0 episodes; the planner of the
         re-planning databases, tf >= 0.1 s) instead of rest-to-rest draws.
-    n : int, optional
-        Rest-to-rest inputs (default 200) or episodes (``replan``; default 20).
     seed : int, optional
         Sampler seed (default :data:`training.seeds.BETA_CALIBRATION_SEED`) or first episode
         (default :data:`training.seeds.REPLAN_CALIBRATION_SEED`).

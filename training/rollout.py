@@ -49,16 +49,10 @@ class RolloutConfig:
         Which policy (:data:`training.policies.POLICIES`), or a policy object (``predict``, ``reset``, ``latencies``).
     model : str or pathlib.Path or object, optional
         The agent file (or agent) of policy ``"sb3"``.
-    trust_model : bool
-        Load ``model`` with stable-baselines3's plain load (it unpickles the file, so runs any code in it).
     episodes : int
         Number of episodes (seeds ``seed .. seed + episodes - 1``).
-    seed : int
-        First seed.
     difficulty : int
         Env difficulty (0-3, ``hfm_env.reach.DIFFICULTIES``).
-    video : str or pathlib.Path, optional
-        Write the first episode as an animated GIF (needs ``MUJOCO_GL=egl`` headless).
     trajectory : {"quintic", "spline"}
         The env's trajectory family (the reference policy follows it; the other policies are quintic-only).
     end : {"target", "action"}

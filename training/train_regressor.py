@@ -140,22 +140,14 @@ class RegressorConfig:
     ----------
     db : str or pathlib.Path
         Database file (paper or re-planning).
-    out : str or pathlib.Path, optional
-        Checkpoint to write (``.safetensors``).
-    epochs : int
-        Largest number of epochs.
     seed : int
         Seed of the split, the initialisation and the batches.
-    hidden : tuple of int
-        Hidden-layer widths.
     activation : {"tanh", "silu"}
         Hidden activation.
     lr : float
         Adam learning rate (halved on validation plateaus).
     batch : int
         Mini-batch size.
-    patience : int
-        Epochs without a better validation loss before stopping.
     val_frac : float
         Share of the entries held out for validation, in (0, 0.5].
     weight_decay : float

@@ -354,18 +354,8 @@ class TrainRLConfig:
         ``os.replace``); the best evaluated one goes to ``<out stem>_best.zip`` (likewise).
     seed : int
         Seed of the agent, the envs and the demonstrations.
-    n_envs : int
-        Vectorised training envs.
     eval_freq : int
         Evaluate every this many steps (summed over envs).
-    eval_episodes : int
-        Episodes per evaluation.
-    tensorboard : str, optional
-        TensorBoard log folder.
-    bc_episodes : int
-        Reference-policy episodes to behaviour-clone before RL (0: none).
-    bc_epochs : int
-        Epochs of behaviour cloning.
     demos : str or pathlib.Path, optional
         A ``.npz`` cache of the behaviour-cloning demonstrations (:func:`cached_demonstrations`).
     shield : bool

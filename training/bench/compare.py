@@ -212,10 +212,6 @@ class CompareConfig:
         Paper-set requests (drawn with ``seed`` at the database's beta, alpha, t_max).
     episodes : int
         HFM-v0 episodes per policy (seeds ``env_seed ..``).
-    out : str or pathlib.Path
-        Output folder.
-    seed : int
-        Seed of the paper set (default :data:`training.seeds.TEST_SEED`).
     replan_episodes : int
         Held-out episodes (seeds ``replan_seed ..``) whose reference-policy requests form
         the re-planning set.

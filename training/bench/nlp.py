@@ -244,17 +244,9 @@ class NLPConfig:
 
     Attributes
     ----------
-    n : int
-        Number of problems drawn; every one is kept (the failures count, with their times).
-    seed : int
-        Seed of the problems.
-    slsqp : bool
-        Also run the SLSQP baseline.
     max_starts : int
         Deterministic starts in the miss-rate study (16 random starts are added to
         its reference "best of all").
-    qpsol : str
-        QP solver of the SQP.
     """
 
     n: int = option(200, "problems drawn, every one kept (default %(default)s)")

@@ -126,12 +126,8 @@ class PaperConfig:
     ----------
     inputs : int
         Test inputs (drawn with ``seed``), at the databases' own beta, alpha and t_max.
-    out : str or pathlib.Path
-        Output folder.
     seed : int
         Seed of the test draw (default :data:`training.seeds.TEST_SEED`).
-    k_max : int
-        Largest k of the CM-k-NN sweep.
     lambdas : tuple of float
         The CM-LWR sweep.
     neural : str or pathlib.Path, optional

@@ -238,10 +238,6 @@ class ReachConfig:
     ----------
     episodes : int
         Episodes per difficulty (seeds ``seed .. seed + episodes - 1``).
-    seed : int
-        First seed.
-    difficulties : tuple of int
-        HFM-v0 difficulties.
     """
 
     episodes: int = option(200, "episodes per difficulty (default %(default)s)")

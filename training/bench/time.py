@@ -51,12 +51,8 @@ class TimeConfig:
 
     Attributes
     ----------
-    inputs : int
-        Requests (rest to rest, SE -> SC).
     seed : int
         Seed of q0 (``seed``) and qc (``seed + 1``).
-    toppra_inputs : int
-        The TOPP-RA rows run on the first this many requests.
     """
 
     inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)")

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from hfm_env import strict_json
-from hfm_env.reach import DIFFICULTIES
 from hfm_env.trajectory import FAMILIES, PAPER_FAMILY
 from planners import problem as pdefs
 from training.cli.options import add_report, pick
+from training.config import command
 
 
 def planner_info() -> dict[str, Any]:
@@ -243,42 +243,6 @@ def _batch(source: str, run: Any) -> int:
     return 0
 
 
-def _cmd_build_replan_db(args: argparse.Namespace) -> int:
-    from training.data import replan
-
-    beta_range = None
-    if args.beta_range is not None:
-        try:
-            beta_range = tuple(float(v) for v in args.beta_range.split(","))
-        except ValueError:
-            beta_range = None
-        if beta_range is None or len(beta_range) != 2:
-            raise ValueError(f"--beta-range must be two numbers LOW,HIGH within [0, 1]; got {args.beta_range!r}")
-    opts = pick(args, "episodes", "seed", "stride", "difficulty", "workers", "beta", "beta_seed")
-    rdb = replan.build(args.out, beta_range=beta_range, **opts)
-    over = "" if beta_range is None else f" (beta uniform in [{beta_range[0]:g}, {beta_range[1]:g}])"
-    print(
-        f"wrote {args.out}: {len(rdb)} re-planning requests{over} from {args.episodes} HFM-v0 episodes, "
-        f"{int(rdb.valid.sum())} verified optima, median solve {np.median(rdb.solve_ms):.2f} ms"
-    )
-    return 0
-
-
-def _cmd_build_beta_db(args: argparse.Namespace) -> int:
-    from training.data import beta_db as beta
-
-    if args.n < 1:
-        raise ValueError(f"--n must be an integer in [1, inf); got {args.n}")
-    bdb = beta.build(args.out, args.n, **pick(args, "seed", "workers"))
-    lo, hi = bdb.meta["t_max_range"]
-    print(
-        f"wrote {args.out}: {len(bdb)} rest-to-rest requests (beta in [0, 1], t_max in [{lo:g}, {hi:g}] s, "
-        f"seed {bdb.meta['seed']}), {int(bdb.valid.sum())} verified optima, median solve "
-        f"{np.median(bdb.solve_ms):.2f} ms"
-    )
-    return 0
-
-
 def _cmd_build_db(args: argparse.Namespace) -> int:
     from training.data.grid import build
 
@@ -405,57 +369,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     _family_option(p)
     p.set_defaults(func=_cmd_build_db)
 
-    from training.seeds import REPLAN_BETA_DB_SEED
-
-    p = sub.add_parser(
+    command(
+        sub,
         "build-replan-db",
-        help="database of the re-planning requests HFM-v0's reference policy makes (qd0 != 0, shrinking t_max)",
+        "database of the re-planning requests HFM-v0's reference policy makes (qd0 != 0, shrinking t_max)",
+        "training.data.replan:ReplanDBConfig",
+        "training.data.replan:run",
     )
-    p.add_argument("--out", required=True, help="output .npz")
-    p.add_argument("--episodes", type=int, default=300, help="HFM-v0 episodes sampled (default 300)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
-    p.add_argument("--stride", type=int, default=4, help="record every stride-th period (default 4)")
-    p.add_argument("--difficulty", type=int, default=1, choices=list(DIFFICULTIES), help="env difficulty (default 1)")
-    p.add_argument("--beta", type=float, default=pdefs.BETA, help=f"the env's beta (default {pdefs.BETA})")
-    p.add_argument(
-        "--beta-range",
-        dest="beta_range",
-        metavar="LOW,HIGH",
-        help="sample every request's beta uniformly in [LOW, HIGH] (e.g. 0,1: a database over beta for one "
-        "re-planning network for every beta; the episodes run at --beta); default: the policy's beta",
-    )
-    p.add_argument(
-        "--beta-seed",
-        dest="beta_seed",
-        type=int,
-        default=REPLAN_BETA_DB_SEED,
-        help=f"with --beta-range: seed of the sampled betas (default {REPLAN_BETA_DB_SEED})",
-    )
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    p.set_defaults(func=_cmd_build_replan_db)
 
     from training.data.beta_ranges import BETA_RANGE, T_MAX_RANGE
-    from training.seeds import BETA_DB_SEED
 
-    p = sub.add_parser(
+    command(
+        sub,
         "build-beta-db",
-        help="database of optima over beta and t_max: one neural regressor for every beta (parallel, resumable)",
+        "database of optima over beta and t_max: one neural regressor for every beta (parallel, resumable)",
+        "training.data.beta_db:BetaDBConfig",
+        "training.data.beta_db:run",
         description=(
             f"N rest-to-rest requests, q0 from SE, qc from SC, beta uniform in [{BETA_RANGE[0]:g}, "
             f"{BETA_RANGE[1]:g}], t_max uniform in [{T_MAX_RANGE[0]:g}, {T_MAX_RANGE[1]:g}] s, each solved "
             "globally; train the network on it with hfm train-regressor"
         ),
     )
-    p.add_argument("--n", type=int, required=True, help="number of requests")
-    p.add_argument("--out", required=True, help="output .npz")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=BETA_DB_SEED,
-        help=f"sampler seed: q0 from S, qc from S + 1, beta and t_max from S + 2 (default {BETA_DB_SEED})",
-    )
-    p.set_defaults(func=_cmd_build_beta_db)
 
     p = sub.add_parser("plan", help="the online planner: predict from the database, refine, verify")
     p.add_argument("--method", choices=["knn", "k0kc", "lwr", "neural", "nlp"], default="knn")

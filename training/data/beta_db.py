@@ -33,10 +33,13 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
+import numpy as np
+
 from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
+from training.config import check_range, option
 from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_count, check_ranges
 from training.data.replan import solve_requests
 from training.requests import beta_requests
@@ -77,25 +80,14 @@ def is_beta_database(db: object) -> bool:
     return isinstance(meta, dict) and meta.get("kind") == KIND
 
 
-def build(
-    out: str | pathlib.Path,
-    n: int,
-    seed: int = BETA_DB_SEED,
-    workers: int | None = None,
-    alpha: float = ALPHA,
-    beta_range: tuple[float, float] = BETA_RANGE,
-    t_max_range: tuple[float, float] = T_MAX_RANGE,
-    progress: bool = True,
-    config: PlannerConfig | None = None,
-) -> ReplanDatabase:
-    """Sample ``n`` requests over beta and t_max, solve them globally (parallel, resumable), write ``out``.
+@dataclasses.dataclass(frozen=True)
+class BetaDBConfig:
+    """``hfm build-beta-db``'s settings.
 
-    Parameters
+    Attributes
     ----------
     out : str or pathlib.Path
         Output ``.npz``; finished chunks live in ``<out>.parts/`` until the end.
-    n : int
-        Number of requests.
     seed : int
         Sampler seed (default :data:`training.seeds.BETA_DB_SEED`), see :func:`training.requests.beta_requests`.
     workers : int, optional
@@ -106,25 +98,58 @@ def build(
         Sampling intervals of beta (-) and t_max (s).
     progress : bool
         Show a tqdm progress bar.
-    config : PlannerConfig, optional
+    planner : PlannerConfig, optional
         Planner settings of the global solves (default: the paper's, as the grid databases).
+    """
+
+    n: int = option(help="number of requests", required=True)
+    out: str | pathlib.Path = option(help="output .npz", required=True)
+    workers: int | None = option(None, "worker processes (default: all cores)")
+    seed: int = option(
+        BETA_DB_SEED, "sampler seed: q0 from S, qc from S + 1, beta and t_max from S + 2 (default %(default)s)"
+    )
+    alpha: float = ALPHA
+    beta_range: tuple[float, float] = BETA_RANGE
+    t_max_range: tuple[float, float] = T_MAX_RANGE
+    progress: bool = True
+    planner: PlannerConfig | None = None
+
+    def __post_init__(self) -> None:
+        check_range(self, "n")
+        check_count(self.n)
+        check_ranges(self.beta_range, self.t_max_range)
+
+
+def build(config: BetaDBConfig) -> ReplanDatabase:
+    """Sample ``config.n`` requests over beta and t_max, solve them globally (parallel, resumable), write ``out``.
 
     Returns
     -------
     ReplanDatabase
         With ``meta["kind"] == "beta"``.
     """
-    n = check_count(n)
-    b_rng, t_rng = check_ranges(beta_range, t_max_range)
-    cfg = config or PlannerConfig()
+    n, seed, alpha = check_count(config.n), config.seed, config.alpha
+    b_rng, t_rng = check_ranges(config.beta_range, config.t_max_range)
+    cfg = config.planner or PlannerConfig()
     meta = make_meta(n, seed, alpha, b_rng, t_rng, cfg)
     return solve_requests(
-        out,
+        config.out,
         meta,
         lambda: beta_requests(n, seed, b_rng, t_rng),
         alpha=float(alpha),
         config=cfg,
-        workers=workers,
-        progress=progress,
+        workers=config.workers,
+        progress=config.progress,
         desc="beta optima",
+    )
+
+
+def run(config: BetaDBConfig) -> None:
+    """``hfm build-beta-db``: :func:`build`, then a line saying what it wrote."""
+    bdb = build(config)
+    lo, hi = bdb.meta["t_max_range"]
+    print(
+        f"wrote {config.out}: {len(bdb)} rest-to-rest requests (beta in [0, 1], t_max in [{lo:g}, {hi:g}] s, "
+        f"seed {bdb.meta['seed']}), {int(bdb.valid.sum())} verified optima, median solve "
+        f"{np.median(bdb.solve_ms):.2f} ms"
     )

@@ -44,7 +44,9 @@ import numpy as np
 from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
+from hfm_env.reach import DIFFICULTIES
 from planners.problem import ALPHA, BETA, PlannerConfig
+from training.config import option
 from training.data.beta_ranges import KIND, check_beta_range
 from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
 from training.requests import problems_of, replan_request_arrays
@@ -76,23 +78,11 @@ def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, d
     return k, out
 
 
-def build(
-    out: str | pathlib.Path,
-    episodes: int = 300,
-    seed: int = REPLAN_DB_EPISODES.start,
-    stride: int = 4,
-    difficulty: int = 1,
-    workers: int | None = None,
-    beta: float = BETA,
-    alpha: float = ALPHA,
-    progress: bool = True,
-    config: PlannerConfig | None = None,
-    beta_range: tuple[float, float] | None = None,
-    beta_seed: int = REPLAN_BETA_DB_SEED,
-) -> ReplanDatabase:
-    """Sample requests, solve them globally (parallel, resumable) and write ``out``.
+@dataclasses.dataclass(frozen=True)
+class ReplanDBConfig:
+    """``hfm build-replan-db``'s settings.
 
-    Parameters
+    Attributes
     ----------
     out : str or pathlib.Path
         Output ``.npz``; finished chunks live in ``<out>.parts/`` until the end.
@@ -105,28 +95,64 @@ def build(
         ``beta_range`` samples it).
     progress : bool
         Show tqdm progress bars.
-    config : PlannerConfig, optional
+    planner : PlannerConfig, optional
         Planner settings of the global solves; default: tf >= the action's shortest
         duration (0.1 s), as the reference policy plans, so that every optimum can be
         executed by the env's action.
-    beta_range : (float, float), optional
-        Sample every request's beta uniformly in this interval (within [0, 1]; see the module
-        docstring): a database over beta (``meta["kind"] == "beta"``). ``None`` (default):
-        the policy's beta.
+    beta_range : (float, float) or str, optional
+        Sample every request's beta uniformly in this interval (within [0, 1]; ``"LOW,HIGH"`` as
+        on the command line; see the module docstring): a database over beta
+        (``meta["kind"] == "beta"``). ``None`` (default): the policy's beta.
     beta_seed : int
         Seed of the sampled betas (default :data:`training.seeds.REPLAN_BETA_DB_SEED`); used
         with ``beta_range`` only.
-
-    Returns
-    -------
-    ReplanDatabase
     """
+
+    out: str | pathlib.Path = option(help="output .npz", required=True)
+    episodes: int = option(300, "HFM-v0 episodes sampled (default %(default)s)")
+    seed: int = option(REPLAN_DB_EPISODES.start, "first episode seed (default %(default)s)")
+    stride: int = option(4, "record every stride-th period (default %(default)s)")
+    difficulty: int = option(1, "env difficulty (default %(default)s)", choices=list(DIFFICULTIES))
+    beta: float = option(BETA, "the env's beta (default %(default)s)")
+    beta_range: tuple[float, float] | str | None = option(
+        None,
+        "sample every request's beta uniformly in [LOW, HIGH] (e.g. 0,1: a database over beta for one "
+        "re-planning network for every beta; the episodes run at --beta); default: the policy's beta",
+        type=str,
+        nargs=None,
+        metavar="LOW,HIGH",
+    )
+    beta_seed: int = option(REPLAN_BETA_DB_SEED, "with --beta-range: seed of the sampled betas (default %(default)s)")
+    workers: int | None = option(None, "worker processes (default: all cores)")
+    alpha: float = ALPHA
+    progress: bool = True
+    planner: PlannerConfig | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.beta_range, str):
+            try:
+                pair = tuple(float(v) for v in self.beta_range.split(","))
+            except ValueError:
+                pair = ()
+            if len(pair) != 2:
+                raise ValueError(f"--beta-range must be two numbers LOW,HIGH within [0, 1]; got {self.beta_range!r}")
+            object.__setattr__(self, "beta_range", pair)
+        if self.beta_range is not None:
+            check_beta_range(self.beta_range)
+
+
+def build(config: ReplanDBConfig) -> ReplanDatabase:
+    """Sample the requests of ``config``, solve them globally (parallel, resumable) and write ``out``."""
     from planners.optimal import DEFAULT_STARTS
 
     from hfm_env.settings import TF_RANGE
 
-    b_rng = None if beta_range is None else check_beta_range(beta_range)
-    cfg = config or PlannerConfig(tf_min=TF_RANGE[0])
+    c = config
+    episodes, seed, stride, difficulty, beta, alpha, beta_seed = (
+        c.episodes, c.seed, c.stride, c.difficulty, c.beta, c.alpha, c.beta_seed
+    )  # fmt: skip
+    b_rng = None if c.beta_range is None else check_beta_range(c.beta_range)
+    cfg = c.planner or PlannerConfig(tf_min=TF_RANGE[0])
     meta: dict[str, Any] = {
         "format": REPLAN_FORMAT,
         "code": codegen.CODE_VERSION,
@@ -149,14 +175,25 @@ def build(
             t_max_range=[float(v) for v in TF_RANGE],
         )
     return solve_requests(
-        out,
+        c.out,
         meta,
         lambda: replan_request_arrays(episodes, seed, stride, difficulty, beta, b_rng, beta_seed),
         alpha=alpha,
         config=cfg,
-        workers=workers,
-        progress=progress,
+        workers=c.workers,
+        progress=c.progress,
         desc="re-planning optima" if b_rng is None else "re-planning optima over beta",
+    )
+
+
+def run(config: ReplanDBConfig) -> None:
+    """``hfm build-replan-db``: :func:`build`, then a line saying what it wrote."""
+    rdb = build(config)
+    b_rng = config.beta_range
+    over = "" if b_rng is None else f" (beta uniform in [{b_rng[0]:g}, {b_rng[1]:g}])"
+    print(
+        f"wrote {config.out}: {len(rdb)} re-planning requests{over} from {config.episodes} HFM-v0 episodes, "
+        f"{int(rdb.valid.sum())} verified optima, median solve {np.median(rdb.solve_ms):.2f} ms"
     )
 
 
