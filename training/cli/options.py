@@ -30,14 +30,6 @@ def pick(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     return {name: getattr(args, name) for name in names}
 
 
-def positive(args: argparse.Namespace, *names: str) -> None:
-    """Refuse (ValueError naming the option) a count option below 1."""
-    for name in names:
-        value = getattr(args, name)
-        if value < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be an integer in [1, inf); got {value}")
-
-
 class _Tee(io.TextIOBase):
     """A text stream writing to several streams."""
 
