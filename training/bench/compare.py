@@ -97,7 +97,7 @@ def global_policy(env: Any) -> Any:
         def _refine(self, pb: Problem, guess: Any) -> Any:
             return self._executable(self.planner.solve(pb))
 
-    return GlobalPolicy(env)
+    return GlobalPolicy.for_env(env)
 
 
 def _env_row(policy: Any, episodes: int, seed: int) -> dict[str, float]:
@@ -263,39 +263,8 @@ class CompareConfig:
         check_range(self, "inputs", "episodes", "replan_episodes", "peer_inputs")
 
 
-def bench_compare(config: CompareConfig) -> dict[str, Any]:
-    """Run the comparison of ``config``; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
-
-    Returns
-    -------
-    dict
-        ``rows``, ``env``, ``counts``, ``skipped``, ``peers`` (the tables' contents) and
-        ``seconds`` (wall time of each stage).
-    """
-    import gymnasium as gym
-
-    import hfm_env  # noqa: F401  (registers the env)
-    from planners.reference import ReferencePolicy
-    from training.policies import MinJerkPolicy, SB3Policy
-
-    c = config
-    inputs, episodes, seed, replan_episodes, env_seed, replan_seed = (
-        c.inputs, c.episodes, c.seed, c.replan_episodes, c.env_seed, c.replan_seed
-    )  # fmt: skip
-    toppra_inputs, peer_inputs, compile_spline, sb3_model = (
-        c.toppra_inputs,
-        c.peer_inputs,
-        c.compile_spline,
-        c.sb3_model,
-    )
-    t_start = time.perf_counter()
-    seconds: dict[str, float] = {}
-
-    def lap(stage: str) -> None:
-        seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
-
-    out = pathlib.Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+def _setup(config: CompareConfig) -> dict[str, Any]:
+    """Set-up: the planners, the database's domain, the predictors and the three request sets."""
     from hfm_env.settings import TF_RANGE
     from planners.problem import PlannerConfig
 
@@ -312,24 +281,31 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
         "min-jerk (fixed time)": MinJerkPredictor(),
     }
     assert dom.t_max is not None
-    replan = replanning_requests(replan_episodes, seed=replan_seed)
+    replan = replanning_requests(config.replan_episodes, seed=config.replan_seed)
     # the policy asks at the env's beta while it approaches, and at beta 0 (least power) once
     # it has arrived and settles: two objectives, two sets
     sets = {
-        "paper": random_problems(inputs, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha),
+        "paper": random_problems(
+            config.inputs, config.seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha
+        ),
         "re-planning": [pb for pb in replan if pb.beta == dom.beta],
         SETTLE_SET: [pb for pb in replan if pb.beta == 0.0],
     }
     if sum(len(v) for k, v in sets.items() if k != "paper") != len(replan):
         raise ValueError(f"re-planning requests of a beta other than {dom.beta} or 0: the sets would drop some")
-    lap("set-up and re-planning requests")
+    planners = {"paper": planner, "re-planning": replan_planner, SETTLE_SET: replan_planner}
+    return {"planners": planners, "dom": dom, "predictors": predictors, "sets": sets}
+
+
+def _score(s: dict[str, Any]) -> dict[str, Any]:
+    """Run: every set's global optimum (Fa, the reference of eF) and every predictor on it, in each mode."""
     skipped: list[str] = []
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
     counts: dict[str, tuple[int, int]] = {}
     fas: dict[str, np.ndarray] = {}
-    for set_name, problems in sets.items():
-        pl = planner if set_name == "paper" else replan_planner
+    for set_name, problems in s["sets"].items():
+        pl = s["planners"][set_name]
         fa, t_glob = _global(pl, problems)
         fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
@@ -347,7 +323,7 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
                 "TT": t_glob,
             }
         )
-        for name, pred in predictors.items():
+        for name, pred in s["predictors"].items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
             kinds = _outside(pred, problems)
@@ -374,34 +350,78 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
                 )
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
-    lap("global solve and predictors")
-    # the peers (time-optimal: the approach sets only, not the least-power settle set)
-    peer_table: list[dict[str, Any]] = []
-    peer_counts: dict[str, tuple[int, int]] = {}
-    if toppra_inputs >= 0:
-        planners = {"paper": planner, "re-planning": replan_planner}
-        peer_table, peer_counts = _peers(sets, fas, planners, toppra_inputs, peer_inputs, compile_spline)
-    lap("peers")
-    # the env
+    return {"rows": rows, "points": points, "counts": counts, "fas": fas, "skipped": skipped}
+
+
+def _env_rows(config: CompareConfig, predictors: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Run: each policy's HFM-v0 episodes (seeds ``env_seed ..``), the predictors through the reference policy."""
+    import gymnasium as gym
+
+    import hfm_env  # noqa: F401  (registers the env)
+    from planners.reference import ReferencePolicy
+    from training.policies import MinJerkPolicy, SB3Policy
+
+    episodes, seed = config.episodes, config.env_seed
     env = gym.make("hfm_env/HFM-v0")
-    env_rows: dict[str, dict[str, float]] = {}
+    rows: dict[str, dict[str, float]] = {}
     for name, pred in tqdm(predictors.items(), desc="env rollouts", leave=False):
-        env_rows[f"{name}|full"] = _env_row(ReferencePolicy.for_env(env, predictor=pred), episodes, env_seed)
-    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, env_seed)  # the online settings
-    env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, env_seed)
-    agent = pathlib.Path(sb3_model) if sb3_model else SB3_MODEL
+        rows[f"{name}|full"] = _env_row(ReferencePolicy.for_env(env, predictor=pred), episodes, seed)
+    rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, seed)  # the online settings
+    rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, seed)
+    agent = pathlib.Path(config.sb3_model) if config.sb3_model else SB3_MODEL
     if agent.exists():
-        env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, env_seed)
+        rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, seed)
     env.close()
-    lap("env rollouts")
-    head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
-    head = _run_note(config) + head
-    table = _markdown(rows, env_rows, head)
-    if peer_table:
-        table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs, peer_counts)
+    return rows
+
+
+def report(config: CompareConfig, res: dict[str, Any], domain: str) -> None:
+    """Write ``out``/compare.md (the tables, printed too) and ``out``/ef_vs_tt.png."""
+    c = config
+    head = _header(
+        res["counts"], c.seed, c.replan_seed, c.replan_episodes, c.env_seed, c.episodes, domain, res["skipped"]
+    )
+    table = _markdown(res["rows"], res["env"], _run_note(config) + head)
+    if res["peers"]:
+        table += "\n\n" + peer_rows.markdown(res["peers"], c.toppra_inputs, res["peer_counts"])
+    out = pathlib.Path(c.out)
     atomic_write_text(out / "compare.md", table + "\n")
     print(table)
-    _plot(points, out / "ef_vs_tt.png")
+    _plot(res["points"], out / "ef_vs_tt.png")
+
+
+def bench_compare(config: CompareConfig) -> dict[str, Any]:
+    """Run the comparison of ``config``; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
+
+    Returns
+    -------
+    dict
+        ``rows``, ``env``, ``counts``, ``skipped``, ``peers`` (the tables' contents) and
+        ``seconds`` (wall time of each stage).
+    """
+    t_start = time.perf_counter()
+    seconds: dict[str, float] = {}
+
+    def lap(stage: str) -> None:
+        seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
+
+    out = pathlib.Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    s = _setup(config)
+    lap("set-up and re-planning requests")
+    res = _score(s)
+    lap("global solve and predictors")
+    # the peers (time-optimal: the approach sets only, not the least-power settle set)
+    res["peers"], res["peer_counts"] = [], {}
+    if config.toppra_inputs >= 0:
+        approach = {k: s["planners"][k] for k in ("paper", "re-planning")}
+        res["peers"], res["peer_counts"] = _peers(
+            s["sets"], res["fas"], approach, config.toppra_inputs, config.peer_inputs, config.compile_spline
+        )
+    lap("peers")
+    res["env"] = _env_rows(config, s["predictors"])
+    lap("env rollouts")
+    report(config, res, s["dom"].describe())
     lap("tables and figure")
     total = sum(seconds.values())
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
@@ -410,15 +430,8 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
         f"The full comparison (every option at its default: the peers on every request): `{FULL_COMMAND}`; "
         f"its committed results: {FULL_REPORT}"
     )
-    return {
-        "rows": rows,
-        "env": env_rows,
-        "counts": counts,
-        "skipped": skipped,
-        "peers": peer_table,
-        "peer_counts": peer_counts,
-        "seconds": seconds,
-    }
+    res["seconds"] = seconds
+    return {k: res[k] for k in ("rows", "env", "counts", "skipped", "peers", "peer_counts", "seconds")}
 
 
 def _peers(
