@@ -331,15 +331,26 @@ def _family_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``solve``, ``plan``, ``build-db``, ``build-replan-db``, ``build-beta-db``, ``table5``, ``calibrate``,
-    ``curves``."""
-    p = sub.add_parser("solve", help="optimal verified trajectory for one request (or a batch file)")
+def _request_options(p: argparse.ArgumentParser) -> None:
+    """``solve``'s and ``plan``'s options of a request (or a batch file), and ``--json``."""
     p.add_argument("--q0", type=_vec, help="initial joint angles a,b,c (rad)")
     p.add_argument("--qc", type=_vec, help="objective joint angles a,b,c (rad)")
     p.add_argument("--qd0", type=_vec, help="initial joint speeds a,b,c (rad/s, default 0)")
     p.add_argument("--beta", type=float, help=f"time/power weight in [0, 1] (default {pdefs.BETA})")
     p.add_argument("--t-max", dest="t_max", type=float, help=f"bound on tf = tc - Ts (s, default {pdefs.T_MAX})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--batch",
+        metavar="FILE",
+        help="one JSON request per line (FILE, or - for standard input); exactly one JSON answer per line",
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``solve``, ``plan``, ``build-db``, ``build-replan-db``, ``build-beta-db``, ``table5``, ``calibrate``,
+    ``curves``."""
+    p = sub.add_parser("solve", help="optimal verified trajectory for one request (or a batch file)")
+    _request_options(p)
     p.add_argument(
         "--starts",
         type=int,
@@ -348,12 +359,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "setting; 1: single)",
     )
     _family_option(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument(
-        "--batch",
-        metavar="FILE",
-        help="one JSON request per line (FILE, or - for standard input); exactly one JSON answer per line",
-    )
     p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("build-db", help="database of optima: Np0 (SE) x Npc (SC) global solves, parallel, resumable")
@@ -406,17 +411,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--db", help="database file (default: checkpoints/db_100x25.npz)")
     p.add_argument("--refine", choices=["none", "feasibility", "full"], default="feasibility")
     _family_option(p)
-    p.add_argument("--q0", type=_vec, help="initial joint angles a,b,c (rad)")
-    p.add_argument("--qc", type=_vec, help="objective joint angles a,b,c (rad)")
-    p.add_argument("--qd0", type=_vec, help="initial joint speeds a,b,c (rad/s)")
-    p.add_argument("--beta", type=float, help="time/power weight")
-    p.add_argument("--t-max", dest="t_max", type=float, help="bound on tf (s)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument(
-        "--batch",
-        metavar="FILE",
-        help="one JSON request per line (FILE, or - for standard input); exactly one JSON answer per line",
-    )
+    _request_options(p)
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("table5", help="reproduce the paper's Table 5 (tf and P against beta)")
