@@ -172,18 +172,8 @@ def test_train_rl_smoke(tmp_path):
     from training.agent_io import load_agent
     from training.train_rl import TrainRLConfig, train_rl
 
-    res = train_rl(
-        TrainRLConfig(
-            "ppo",
-            timesteps=256,
-            out=tmp_path / "agent.zip",
-            n_envs=1,
-            eval_freq=128,
-            eval_episodes=1,
-            bc_episodes=1,
-            progress=False,
-        )
-    )
+    quick = {"eval_freq": 128, "eval_episodes": 1, "progress": False}
+    res = train_rl(TrainRLConfig("ppo", timesteps=256, out=tmp_path / "agent.zip", n_envs=1, bc_episodes=1, **quick))
     assert (tmp_path / "agent.zip").exists() and res["bc_loss"] is not None and res["evaluations"]
     agent = load_agent(tmp_path / "agent.zip")
     assert agent.__class__.__name__ == "PPO"

@@ -102,18 +102,8 @@ def test_sb3_trains_through_the_shield(tmp_path):
     from training.agent_io import load_agent
     from training.train_rl import TrainRLConfig, train_rl
 
-    res = train_rl(
-        TrainRLConfig(
-            "ppo",
-            timesteps=256,
-            out=tmp_path / "a.zip",
-            n_envs=2,
-            eval_freq=128,
-            eval_episodes=1,
-            progress=False,
-            shield=True,
-        )
-    )
+    quick = {"eval_freq": 128, "eval_episodes": 1, "progress": False}
+    res = train_rl(TrainRLConfig("ppo", timesteps=256, out=tmp_path / "a.zip", n_envs=2, shield=True, **quick))
     agent = load_agent(res["out"])
     env = SafetyShield(gym.make("hfm_env/HFM-v0"))
     obs, _ = env.reset(seed=0)
@@ -147,21 +137,9 @@ def test_the_intervention_penalty_costs_each_replaced_action(tmp_path):
         unshielded.step(np.zeros(7, np.float32))
     with pytest.raises(ValueError, match="needs shield"):
         train_rl(TrainRLConfig("ppo", timesteps=8, out=tmp_path / "a.zip", intervention_penalty=1.0, progress=False))
-    res = train_rl(
-        TrainRLConfig(
-            "ppo",
-            timesteps=128,
-            out=tmp_path / "p.zip",
-            n_envs=1,
-            eval_freq=128,
-            eval_episodes=1,
-            bc_episodes=1,
-            demos=tmp_path / "demos.npz",
-            shield=True,
-            intervention_penalty=0.1,
-            progress=False,
-        )
-    )
+    shielded = {"shield": True, "intervention_penalty": 0.1, "progress": False}
+    cloned = {"bc_episodes": 1, "demos": tmp_path / "demos.npz", "eval_freq": 128, "eval_episodes": 1}
+    res = train_rl(TrainRLConfig("ppo", timesteps=128, out=tmp_path / "p.zip", n_envs=1, **cloned, **shielded))
     # after behaviour cloning the cloned policy is evaluated at 0 steps; the demonstrations are cached
     assert res["evaluations"][0]["timesteps"] == 0 and (tmp_path / "demos.npz").is_file()
 

@@ -85,7 +85,7 @@ class RolloutConfig:
     episodes: int = option(20, "number of episodes (default %(default)s)")
     seed: int = option(
         ENV_DEV_SEED,
-        "first seed (default %(default)s: development episodes; the published figures use "
+        help="first seed (default %(default)s: development episodes; the published figures use "
         "training.seeds.ROLLOUT_TEST_SEED)",
     )
     difficulty: int = option(1, "env difficulty (default 1; 3: human-speed reaches)", choices=list(DIFFICULTIES))

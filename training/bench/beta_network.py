@@ -195,7 +195,7 @@ class BetaConfig:
     )
     replan: bool = option(
         False,
-        "the re-planning network for every beta on the reference policy's requests in held-out HFM-v0 "
+        help="the re-planning network for every beta on the reference policy's requests in held-out HFM-v0 "
         "episodes, compared with neural_replan.safetensors at beta 0.5",
     )
     episodes: int = option(20, "--replan: held-out episodes whose requests are scored (default %(default)s)")
