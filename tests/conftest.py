@@ -161,9 +161,9 @@ def tiny_ppo(tmp_path):
     """
 
     def train(name, **kwargs):
-        from training.train_rl import train_rl
+        from training.train_rl import TrainRLConfig, train_rl
 
         settings = {"timesteps": 256, "n_envs": 1, "eval_freq": 128, "eval_episodes": 1, "progress": False}
-        return train_rl("ppo", out=tmp_path / name, **{**settings, **kwargs})
+        return train_rl(TrainRLConfig("ppo", out=tmp_path / name, **{**settings, **kwargs}))
 
     return train

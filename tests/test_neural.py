@@ -14,7 +14,7 @@ from planners.predictors.neural import DEFAULT_MODEL, REPLAN_MODEL, NeuralPredic
 from planners.online import OnlinePlanner
 from planners.problem import Problem
 from training.requests import random_problems
-from training.train_regressor import train
+from training.train_regressor import RegressorConfig, train
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def tiny_db(tmp_path_factory):
 
 
 def _train(path, seed=0, epochs=80):
-    return train(path, epochs=epochs, seed=seed, hidden=(16,), patience=80, batch=16, progress=False)
+    return train(RegressorConfig(path, epochs=epochs, seed=seed, hidden=(16,), patience=80, batch=16, progress=False))
 
 
 def test_training_reduces_validation_loss_and_is_deterministic(tiny_db):
@@ -133,7 +133,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch, interr
 
     monkeypatch.setattr(replan_db, "CHUNK", 4)
     out = tmp_path / "rp.npz"
-    db = replan_db.build(out, episodes=1, stride=8, workers=1, progress=False)
+    db = replan_db.build(replan_db.ReplanDBConfig(out, episodes=1, stride=8, workers=1, progress=False))
     assert len(db) >= 10 and np.abs(db.qd0).max() > 0 and (db.t_max < 2.1).all()
     assert db.valid.mean() > 0.5
     back = dbm.load_replan(out)
@@ -141,7 +141,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch, interr
     # interrupted after its first chunk (Ctrl-C), the build resumes from the finished chunks
     resume = interrupt_build(
         replan_db,
-        lambda path: replan_db.build(path, episodes=1, stride=8, workers=1, progress=False),
+        lambda path: replan_db.build(replan_db.ReplanDBConfig(path, episodes=1, stride=8, workers=1, progress=False)),
         tmp_path / "rp2.npz",
     )
     resumed, calls = resume()
@@ -151,7 +151,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch, interr
     with pytest.raises(ValueError, match="a re-planning database has"):
         dbm.load_replan(DEFAULT_MODEL.parent / "db_20x5.npz")
     # a network trained on it takes qd0 and t_max
-    pred, rec = train(out, epochs=30, hidden=(8,), patience=30, batch=8, progress=False)
+    pred, rec = train(RegressorConfig(out, epochs=30, hidden=(8,), patience=30, batch=8, progress=False))
     assert pred.inputs == "q0,qd0,qc,t_max" and rec["n_train"] + rec["n_val"] == int(db.valid.sum())
 
 
@@ -163,10 +163,10 @@ def test_train_rl_smoke(tmp_path, tiny_ppo):
     assert (tmp_path / "agent.zip").exists() and res["bc_loss"] is not None and res["evaluations"]
     agent = load_agent(tmp_path / "agent.zip")
     assert agent.__class__.__name__ == "PPO"
-    out = rollout("sb3", episodes=1, model=tmp_path / "agent.zip", quiet=True)
+    out = rollout(RolloutConfig("sb3", episodes=1, model=tmp_path / "agent.zip", quiet=True))
     assert 0.0 <= out["success"] <= 1.0 and {"v_ee", "torque", "joint_limit", "prohibited"} <= set(out["violations"])
     with pytest.raises(ValueError, match="needs --model"):
-        rollout("sb3", episodes=1, quiet=True)
+        rollout(RolloutConfig("sb3", episodes=1, quiet=True))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from planners.domain import domain_of
 from planners.predictors.neural import REPLAN_BETA_MODEL, NeuralPredictor
 from training.data import replan as replan_db
 from training.requests import replan_request_arrays
-from training.train_regressor import dataset, train
+from training.train_regressor import RegressorConfig, dataset, train
 
 Q0, QC, QD0 = np.array([0.2, 0.1, -1.5]), np.array([0.1, 0.3, -1.3]), np.array([0.8, -0.5, 0.4])
 
@@ -36,14 +36,14 @@ def test_sampler_draws_beta_in_range_and_keeps_the_rest(requests):
     with pytest.raises(ValueError, match=r"beta_range must be an interval .* within \[0, 1\]; got \(0\.5, 0\.2\)"):
         replan_request_arrays(1, stride=8, beta_range=(0.5, 0.2))
     with pytest.raises(ValueError, match="beta_range must be an interval"):
-        replan_db.build("unused.npz", episodes=1, beta_range=(0.0, 2.0))
+        replan_db.build(replan_db.ReplanDBConfig("unused.npz", episodes=1, beta_range=(0.0, 2.0)))
 
 
 def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch, interrupt_build):
     monkeypatch.setattr(replan_db, "CHUNK", 4)
     kw = {"episodes": 1, "stride": 8, "workers": 1, "progress": False, "beta_range": (0.0, 1.0)}
     out = tmp_path / "rb.npz"
-    db = replan_db.build(out, **kw)
+    db = replan_db.build(replan_db.ReplanDBConfig(out, **kw))
     back = dbm.load_replan(out)
     meta = back.meta
     assert meta["kind"] == "beta" and meta["beta_range"] == [0.0, 1.0] and meta["t_max_range"] == [0.1, 3.0]
@@ -55,9 +55,9 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch,
     assert np.abs(back.qd0).max() > 0 and back.valid.mean() > 0.5
     # interrupted after its first chunk, the build resumes from the finished chunks
     again = tmp_path / "rb2.npz"
-    resume = interrupt_build(replan_db, lambda path: replan_db.build(path, **kw), again)
+    resume = interrupt_build(replan_db, lambda path: replan_db.build(replan_db.ReplanDBConfig(path, **kw)), again)
     with pytest.raises(ValueError, match="unfinished build with other settings"):  # another beta draw
-        replan_db.build(again, **{**kw, "beta_seed": 1})
+        replan_db.build(replan_db.ReplanDBConfig(again, **{**kw, "beta_seed": 1}))
     resumed, calls = resume()
     assert 0 not in calls and calls and not (tmp_path / "rb2.npz.parts").exists()
     for k in ("q0", "qd0", "qc", "t_max", "beta", "params", "cost", "tf", "status"):
@@ -66,7 +66,7 @@ def test_build_over_beta_records_the_sampling_and_resumes(tmp_path, monkeypatch,
     x, _, inputs = dataset(back)
     assert inputs == "q0,qd0,qc,t_max,beta" and x.shape == (int(back.valid.sum()), 11)
     np.testing.assert_array_equal(x[:, 10], back.beta[back.valid])
-    pred, _ = train(out, epochs=5, hidden=(8,), patience=5, batch=4, progress=False)
+    pred, _ = train(RegressorConfig(out, epochs=5, hidden=(8,), patience=5, batch=4, progress=False))
     dom = domain_of(pred)
     assert dom.beta is None and dom.moving and dom.t_max_range == (0.1, 3.0) and dom.betas == (0.0, 1.0)
 

@@ -35,12 +35,12 @@ are the full comparison, :data:`~training.bench.compare_presets.FULL_COMMAND`, c
 from __future__ import annotations
 
 import contextlib
-import inspect
 import os
 import pathlib
 import time
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -58,6 +58,7 @@ from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
+from training.config import check_range, option
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
 from training.bench.paper import EF, database_domain
 from training.requests import SETTLE_SET, random_problems, replanning_requests
@@ -100,9 +101,9 @@ def global_policy(env: Any) -> Any:
 
 
 def _env_row(policy: Any, episodes: int, seed: int) -> dict[str, float]:
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
 
-    r = rollout(policy, episodes=episodes, seed=seed, quiet=True)
+    r = rollout(RolloutConfig(policy, episodes=episodes, seed=seed, quiet=True))
     return {"success": 100.0 * r["success"], "unsafe_steps": r["unsafe_steps"], "cost": r["cost"]}
 
 
@@ -201,31 +202,16 @@ def spline_planner(quintic: OptimalPlanner, compile_spline: bool = True) -> Opti
         return OptimalPlanner(quintic.params, config)
 
 
-def bench_compare(
-    inputs: int = 500,
-    episodes: int = 20,
-    out: str | pathlib.Path = "bench_compare",
-    seed: int = TEST_SEED,
-    replan_episodes: int = 20,
-    sb3_model: str | pathlib.Path | None = None,
-    env_seed: int = ENV_TEST_SEED,
-    replan_seed: int = REPLAN_TEST_SEED,
-    toppra_inputs: int = 100,
-    peer_inputs: int | None = None,
-    compile_spline: bool = True,
-) -> dict[str, Any]:
-    """Run the comparison; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
+@dataclass(frozen=True)
+class CompareConfig:
+    """``hfm bench compare``'s settings; every default is the full comparison's.
 
-    Parameters
+    Attributes
     ----------
     inputs : int
         Paper-set requests (drawn with ``seed`` at the database's beta, alpha, t_max).
     episodes : int
         HFM-v0 episodes per policy (seeds ``env_seed ..``).
-    out : str or pathlib.Path
-        Output folder.
-    seed : int
-        Seed of the paper set (default :data:`training.seeds.TEST_SEED`).
     replan_episodes : int
         Held-out episodes (seeds ``replan_seed ..``) whose reference-policy requests form
         the re-planning set.
@@ -243,29 +229,42 @@ def bench_compare(
     compile_spline : bool
         False: the spline family (peers' table) runs in casadi's VM unless its C library is
         already cached (:func:`spline_planner`); the table marks its planning times.
-
-    Returns
-    -------
-    dict
-        ``rows``, ``env``, ``counts``, ``skipped``, ``peers`` (the tables' contents) and
-        ``seconds`` (wall time of each stage).
     """
-    import gymnasium as gym
 
-    import hfm_env  # noqa: F401  (registers the env)
-    from planners.reference import ReferencePolicy
-    from training.policies import MinJerkPolicy, SB3Policy
+    inputs: int = option(500, "requests of the paper set (default %(default)s)")
+    seed: int = option(TEST_SEED, "seed of the paper set (default %(default)s)")
+    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)")
+    replan_episodes: int = option(
+        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)"
+    )
+    out: str | pathlib.Path = option("bench_compare", "output folder (default %(default)s)")
+    toppra_inputs: int = option(
+        100,
+        "peers' table: TOPP-RA on the first N rest-to-rest requests of each set's peer requests; -1 drops the "
+        "table (default %(default)s)",
+    )
+    peer_inputs: int | None = option(
+        None,
+        "peers' table on N requests of each set, evenly spaced, the first included (default %(default)s: every "
+        "request)",
+        metavar="N",
+    )
+    compile_spline: bool = option(
+        True,
+        "peers' table: run the spline family in casadi's VM unless its C library is already cached, instead of "
+        "compiling it (about 2 min of one core, once per machine; default: compile)",
+        flag="--no-spline-compile",
+    )
+    sb3_model: str | pathlib.Path | None = None
+    env_seed: int = ENV_TEST_SEED
+    replan_seed: int = REPLAN_TEST_SEED
 
-    if peer_inputs is not None and peer_inputs < 1:
-        raise ValueError(f"peer_inputs must be None or an integer in [1, inf); got {peer_inputs}")
-    t_start = time.perf_counter()
-    seconds: dict[str, float] = {}
+    def __post_init__(self) -> None:
+        check_range(self, "inputs", "episodes", "replan_episodes", "peer_inputs")
 
-    def lap(stage: str) -> None:
-        seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
 
-    out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+def _setup(config: CompareConfig) -> dict[str, Any]:
+    """Set-up: the planners, the database's domain, the predictors and the three request sets."""
     from hfm_env.settings import TF_RANGE
     from planners.problem import PlannerConfig
 
@@ -282,24 +281,31 @@ def bench_compare(
         "min-jerk (fixed time)": MinJerkPredictor(),
     }
     assert dom.t_max is not None
-    replan = replanning_requests(replan_episodes, seed=replan_seed)
+    replan = replanning_requests(config.replan_episodes, seed=config.replan_seed)
     # the policy asks at the env's beta while it approaches, and at beta 0 (least power) once
     # it has arrived and settles: two objectives, two sets
     sets = {
-        "paper": random_problems(inputs, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha),
+        "paper": random_problems(
+            config.inputs, config.seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha
+        ),
         "re-planning": [pb for pb in replan if pb.beta == dom.beta],
         SETTLE_SET: [pb for pb in replan if pb.beta == 0.0],
     }
     if sum(len(v) for k, v in sets.items() if k != "paper") != len(replan):
         raise ValueError(f"re-planning requests of a beta other than {dom.beta} or 0: the sets would drop some")
-    lap("set-up and re-planning requests")
+    planners = {"paper": planner, "re-planning": replan_planner, SETTLE_SET: replan_planner}
+    return {"planners": planners, "dom": dom, "predictors": predictors, "sets": sets}
+
+
+def _score(s: dict[str, Any]) -> dict[str, Any]:
+    """Run: every set's global optimum (Fa, the reference of eF) and every predictor on it, in each mode."""
     skipped: list[str] = []
     rows: list[dict[str, Any]] = []
     points: dict[str, list[tuple[float, float, str]]] = {}
     counts: dict[str, tuple[int, int]] = {}
     fas: dict[str, np.ndarray] = {}
-    for set_name, problems in sets.items():
-        pl = planner if set_name == "paper" else replan_planner
+    for set_name, problems in s["sets"].items():
+        pl = s["planners"][set_name]
         fa, t_glob = _global(pl, problems)
         fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
@@ -317,7 +323,7 @@ def bench_compare(
                 "TT": t_glob,
             }
         )
-        for name, pred in predictors.items():
+        for name, pred in s["predictors"].items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
             kinds = _outside(pred, problems)
@@ -344,36 +350,78 @@ def bench_compare(
                 )
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
-    lap("global solve and predictors")
-    # the peers (time-optimal: the approach sets only, not the least-power settle set)
-    peer_table: list[dict[str, Any]] = []
-    peer_counts: dict[str, tuple[int, int]] = {}
-    if toppra_inputs >= 0:
-        planners = {"paper": planner, "re-planning": replan_planner}
-        peer_table, peer_counts = _peers(sets, fas, planners, toppra_inputs, peer_inputs, compile_spline)
-    lap("peers")
-    # the env
+    return {"rows": rows, "points": points, "counts": counts, "fas": fas, "skipped": skipped}
+
+
+def _env_rows(config: CompareConfig, predictors: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Run: each policy's HFM-v0 episodes (seeds ``env_seed ..``), the predictors through the reference policy."""
+    import gymnasium as gym
+
+    import hfm_env  # noqa: F401  (registers the env)
+    from planners.reference import ReferencePolicy
+    from training.policies import MinJerkPolicy, SB3Policy
+
+    episodes, seed = config.episodes, config.env_seed
     env = gym.make("hfm_env/HFM-v0")
-    env_rows: dict[str, dict[str, float]] = {}
+    rows: dict[str, dict[str, float]] = {}
     for name, pred in tqdm(predictors.items(), desc="env rollouts", leave=False):
-        env_rows[f"{name}|full"] = _env_row(ReferencePolicy.for_env(env, predictor=pred), episodes, env_seed)
-    env_rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, env_seed)  # the online settings
-    env_rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, env_seed)
-    agent = pathlib.Path(sb3_model) if sb3_model else SB3_MODEL
+        rows[f"{name}|full"] = _env_row(ReferencePolicy.for_env(env, predictor=pred), episodes, seed)
+    rows["global NLP (cold, 4 starts)|-"] = _env_row(global_policy(env), episodes, seed)  # the online settings
+    rows["min-jerk (fixed time), unverified|-"] = _env_row(MinJerkPolicy(env), episodes, seed)
+    agent = pathlib.Path(config.sb3_model) if config.sb3_model else SB3_MODEL
     if agent.exists():
-        env_rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, env_seed)
+        rows[f"SB3 agent ({agent.name})|-"] = _env_row(SB3Policy(agent), episodes, seed)
     env.close()
-    lap("env rollouts")
-    head = _header(counts, seed, replan_seed, replan_episodes, env_seed, episodes, dom.describe(), skipped)
-    settings = {"inputs": inputs, "episodes": episodes, "replan_episodes": replan_episodes, "seed": seed}
-    settings.update(env_seed=env_seed, replan_seed=replan_seed, toppra_inputs=toppra_inputs, peer_inputs=peer_inputs)
-    head = _run_note(settings) + head
-    table = _markdown(rows, env_rows, head)
-    if peer_table:
-        table += "\n\n" + peer_rows.markdown(peer_table, toppra_inputs, peer_counts)
+    return rows
+
+
+def report(config: CompareConfig, res: dict[str, Any], domain: str) -> None:
+    """Write ``out``/compare.md (the tables, printed too) and ``out``/ef_vs_tt.png."""
+    c = config
+    head = _header(
+        res["counts"], c.seed, c.replan_seed, c.replan_episodes, c.env_seed, c.episodes, domain, res["skipped"]
+    )
+    table = _markdown(res["rows"], res["env"], _run_note(config) + head)
+    if res["peers"]:
+        table += "\n\n" + peer_rows.markdown(res["peers"], c.toppra_inputs, res["peer_counts"])
+    out = pathlib.Path(c.out)
     atomic_write_text(out / "compare.md", table + "\n")
     print(table)
-    _plot(points, out / "ef_vs_tt.png")
+    _plot(res["points"], out / "ef_vs_tt.png")
+
+
+def bench_compare(config: CompareConfig) -> dict[str, Any]:
+    """Run the comparison of ``config``; write ``out``/compare.md and ``out``/ef_vs_tt.png; print the table.
+
+    Returns
+    -------
+    dict
+        ``rows``, ``env``, ``counts``, ``skipped``, ``peers`` (the tables' contents) and
+        ``seconds`` (wall time of each stage).
+    """
+    t_start = time.perf_counter()
+    seconds: dict[str, float] = {}
+
+    def lap(stage: str) -> None:
+        seconds[stage] = time.perf_counter() - t_start - sum(seconds.values())
+
+    out = pathlib.Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    s = _setup(config)
+    lap("set-up and re-planning requests")
+    res = _score(s)
+    lap("global solve and predictors")
+    # the peers (time-optimal: the approach sets only, not the least-power settle set)
+    res["peers"], res["peer_counts"] = [], {}
+    if config.toppra_inputs >= 0:
+        approach = {k: s["planners"][k] for k in ("paper", "re-planning")}
+        res["peers"], res["peer_counts"] = _peers(
+            s["sets"], res["fas"], approach, config.toppra_inputs, config.peer_inputs, config.compile_spline
+        )
+    lap("peers")
+    res["env"] = _env_rows(config, s["predictors"])
+    lap("env rollouts")
+    report(config, res, s["dom"].describe())
     lap("tables and figure")
     total = sum(seconds.values())
     print(f"\nwrote {out / 'compare.md'} and {out / 'ef_vs_tt.png'}")
@@ -382,15 +430,8 @@ def bench_compare(
         f"The full comparison (every option at its default: the peers on every request): `{FULL_COMMAND}`; "
         f"its committed results: {FULL_REPORT}"
     )
-    return {
-        "rows": rows,
-        "env": env_rows,
-        "counts": counts,
-        "skipped": skipped,
-        "peers": peer_table,
-        "peer_counts": peer_counts,
-        "seconds": seconds,
-    }
+    res["seconds"] = seconds
+    return {k: res[k] for k in ("rows", "env", "counts", "skipped", "peers", "peer_counts", "seconds")}
 
 
 def _peers(
@@ -413,10 +454,10 @@ def _peers(
     return table, counts
 
 
-def _run_note(settings: dict[str, Any]) -> str:
-    """The first line of a run other than the full comparison (``settings``: its sizes, seeds); '' for the full one."""
-    defaults = inspect.signature(bench_compare).parameters
-    if all(v == defaults[k].default for k, v in settings.items()):
+def _run_note(config: CompareConfig) -> str:
+    """The first line of a run other than the full comparison (its sizes, seeds); '' for the full one."""
+    sizes = ("inputs", "episodes", "replan_episodes", "seed", "env_seed", "replan_seed", "toppra_inputs", "peer_inputs")
+    if all(getattr(config, k) == getattr(CompareConfig(), k) for k in sizes):
         return ""
     return (
         f"Not the full comparison (that is `{FULL_COMMAND}`, every option at its default, results in "
