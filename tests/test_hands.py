@@ -145,6 +145,7 @@ def test_a_replayed_file_gives_the_human_hands_episodes_in_the_vector_env_too(re
         oh, rh, th, trh, _ = human.step(a)
         orp, rr, tr_, trr, _ = replay.step(a)
         np.testing.assert_array_equal(th, tr_)
+        np.testing.assert_array_equal(trh, trr)
         if th.any() or trh.any():
             break
         np.testing.assert_allclose(orp[:, 9:12], oh[:, 9:12], atol=1e-5)

@@ -156,7 +156,7 @@ def test_replanning_database_build_resume_and_load(tmp_path, monkeypatch, interr
 
 
 def test_train_rl_smoke(tmp_path, tiny_ppo):
-    from training.rollout import rollout
+    from training.rollout import RolloutConfig, rollout
     from training.agent_io import load_agent
 
     res = tiny_ppo("agent.zip", bc_episodes=1)
