@@ -149,9 +149,7 @@ def positive_array(x: Any, name: str, unit: str) -> np.ndarray:
 
 def count(n: Any, name: str = "n") -> int:
     """Return ``n`` as a positive int, raising :class:`ValueError` otherwise."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"{name} must be an integer in [1, inf); got {n!r}")
-    return int(n)
+    return integer_in(n, name, 1)
 
 
 def integer_in(n: Any, name: str, lo: int, hi: int | None = None) -> int:

@@ -261,10 +261,7 @@ class TrajectoryNLP:
             "offset": float(prm.panel.normal @ prm.panel.center),
             "keep_out": 1.0 if problem.keep_out else 0.0,
         }
-        p = np.empty(N_PARAM)
-        for name, where in PARAM_LAYOUT.items():
-            p[where] = values[name]
-        return p
+        return np.hstack([values[name] for name in PARAM_LAYOUT])
 
     def bounds(self, problem: Problem, margin: float | None = None) -> dict[str, np.ndarray]:
         """Variable and constraint bounds (tightened by ``margin``, default the config's)."""

@@ -257,6 +257,11 @@ class OptimalPlanner:
         """Continuous-time verification of a scaled decision vector."""
         return self.verifier.check(self.family.trajectory(z, problem.q0, problem.qd0, problem.qc), problem)
 
+    def _timed_verify(self, problem: Problem, z: np.ndarray) -> tuple[Verification, float]:
+        """:meth:`verify` and the time it took (ms)."""
+        tv = time.perf_counter()
+        return self.verify(problem, z), 1e3 * (time.perf_counter() - tv)
+
     # -------------------------------------------------------------- solve ---
     def solve(self, problem: Problem, starts: int | None = None) -> PlanResult:
         """Global optimum by deterministic multi-start, verified.
@@ -289,9 +294,8 @@ class OptimalPlanner:
             t_nlp += sum(r.t_ms for r in runs)
             iters += sum(r.iterations for r in runs)
             for raw in sorted((r for r in runs if r.success), key=lambda r: r.f):
-                tv = time.perf_counter()
-                ver = self.verify(problem, raw.z)
-                t_ver += 1e3 * (time.perf_counter() - tv)
+                ver, dt = self._timed_verify(problem, raw.z)
+                t_ver += dt
                 if ver.feasible:
                     best = (raw, ver)
                     break
@@ -372,9 +376,7 @@ class OptimalPlanner:
         raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + TIE_BREAK_TOL)))
         if not raw2.success:
             return None, None, 0.0
-        tv = time.perf_counter()
-        ver2 = self.verify(problem, raw2.z)
-        dt = 1e3 * (time.perf_counter() - tv)
+        ver2, dt = self._timed_verify(problem, raw2.z)
         if not ver2.feasible or raw2.z[-1] > tf_star * (1 + TIE_BREAK_TOL):
             return None, None, dt
         return raw2, ver2, dt
@@ -430,9 +432,8 @@ class OptimalPlanner:
             raw = self.nlp.solve(problem, z0, objective=objective, lam_g0=lam_g, lam_x0=lam_x, margin=margin)
             t_nlp += raw.t_ms
             iters += raw.iterations
-            tv = time.perf_counter()
-            ver = self.verify(problem, raw.z)
-            t_ver += 1e3 * (time.perf_counter() - tv)
+            ver, dt = self._timed_verify(problem, raw.z)
+            t_ver += dt
             last = (raw, ver)
             if ver.feasible or not raw.success:
                 break

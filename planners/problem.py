@@ -286,11 +286,7 @@ class Problem:
 
     def replace(self, **changes: Any) -> Problem:
         """A validated copy with some fields changed (same keywords as :meth:`make`)."""
-        fields = {"q0": self.q0, "qc": self.qc, "qd0": self.qd0, "beta": self.beta}
-        fields.update(alpha=self.alpha, t_max=self.t_max, params=self.params, keep_out=self.keep_out)
-        fields.update(overrun=self.overrun)
-        fields.update(changes)
-        return Problem.make(**fields)
+        return Problem.make(**{**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, **changes})
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready request fields."""

@@ -465,17 +465,13 @@ class ReferencePolicy:
         is at rest at contact.
         """
         t_max, beta = (SETTLE_TIME, 0.0) if phase is Phase.SETTLED else (inp.t_max, self.task.beta)
+        return self._problem(inp, inp.qc, beta, t_max)
+
+    def _problem(self, inp: PeriodInput, qc: np.ndarray, beta: float, t_max: float) -> Problem | None:
+        """The request from the measured state to ``qc`` (speeds above their limits accepted), None when invalid."""
         try:
             return Problem.make(
-                inp.q,
-                inp.qc,
-                qd0=inp.qd,
-                beta=beta,
-                alpha=self.task.alpha,
-                t_max=t_max,
-                params=self.planner.params,
-                keep_out=inp.keep_out,
-                overrun=True,
+                inp.q, qc, inp.qd, beta, self.task.alpha, t_max, self.planner.params, inp.keep_out, overrun=True
             )
         except ValueError:
             return None
@@ -578,19 +574,8 @@ class ReferencePolicy:
         if not self._free_end or plan is None:
             return None, "continue"
         end = plan[3]
-        try:
-            pb = Problem.make(
-                inp.q,
-                end,
-                qd0=inp.qd,
-                beta=0.0,
-                alpha=self.task.alpha,
-                t_max=TF_RANGE[1],
-                params=self.planner.params,
-                keep_out=inp.keep_out,
-                overrun=True,
-            )
-        except ValueError:
+        pb = self._problem(inp, end, 0.0, TF_RANGE[1])
+        if pb is None:
             return None, "continue"
         fam, shifted = self.planner.family, inp.shifted
         if (

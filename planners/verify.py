@@ -84,17 +84,10 @@ def _derivative_maps(k: int) -> tuple[np.ndarray, np.ndarray]:
     * ``D[o]`` (k x k-1): the coefficients of the (o+1)-th derivative times t^o,
       so that the three root problems share the degree k - 2.
     """
-    deriv = np.zeros((k, k))  # c -> c' (padded)
-    for i in range(1, k):
-        deriv[i, i - 1] = i
+    deriv = np.diag(np.arange(1.0, k), -1)  # c -> c' (padded)
     e = [np.eye(k), deriv, deriv @ deriv]
-    d = []
-    for o in range(3):
-        shift = np.zeros((k, k - 1))  # multiply by t^o: index i -> i + o, keep k - 1 coefficients
-        for i in range(k - 1 - o):
-            shift[i, i + o] = 1.0
-        d.append(e[o] @ deriv @ shift)
-    return np.stack(e), np.stack(d)
+    # times t^o: index i -> i + o, keep k - 1 coefficients
+    return np.stack(e), np.stack([e[o] @ deriv @ np.eye(k, k - 1, o) for o in range(3)])
 
 
 def limit_scales(params: HFMParams, t_max: float, a_s: float, q_scale: float = 1.0) -> dict[str, float]:
