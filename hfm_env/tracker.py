@@ -306,13 +306,8 @@ class TrackerBatch:
         has = self._has_first[ix]
         ref = (self._first_dur[ix], self._first_onset[ix], self._first_start[ix], self._first_d[ix])
         if not has.all():  # a row's first fit is its own reference
-            h, h3 = has, has[:, None]
-            ref = (
-                np.where(h, ref[0], dur),
-                np.where(h, ref[1], onset),
-                np.where(h3, ref[2], start),
-                np.where(h3, ref[3], disp),
-            )
+            own = (dur, onset, start, disp)
+            ref = tuple(np.where(has.reshape(-1, *[1] * (r.ndim - 1)), r, o) for r, o in zip(ref, own, strict=True))
         ref_dur, ref_onset, ref_start, ref_d = ref
         t_last, y_last = self._t_last[ix], self._y_last[ix]
         # does the newest observation still follow the last consistent fit (an innovation test:

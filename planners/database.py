@@ -340,12 +340,10 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
             )
     n0, nc = data["q0"].shape[0], data["qc"].shape[0]
     n = n_params(meta, f"database file {str(path)!r}")
-    shapes = {"params": (n0, nc, n), "cost": (n0, nc), "tf": (n0, nc), "power": (n0, nc), "status": (n0, nc)}
+    shapes = {"params": (n0, nc, n), **dict.fromkeys(("cost", "tf", "power", "status", "solve_ms"), (n0, nc))}
     for key, shape in shapes.items():
         if data[key].shape != shape:
             raise ValueError(f"{where}: {key} has shape {data[key].shape}, expected {shape}")
-    if data["solve_ms"].shape != (n0, nc):
-        raise ValueError(f"{where}: solve_ms has shape {data['solve_ms'].shape}, expected {(n0, nc)}")
     _optima_finite(data["status"], {k: data[k] for k in ("params", "cost", "tf", "power")}, where)
     if not (data["status"] == STATUS_OPTIMAL).any():
         raise ValueError(f"{where} holds no verified optimum (every status is infeasible): rebuild it")

@@ -677,20 +677,16 @@ class NeuralPredictor:
         norms = {}
         for key in ("x_mean", "x_std", "y_mean", "y_std"):
             try:
-                norms[key] = np.asarray(meta[key], dtype=float)
+                norms[key] = np.asarray(meta.pop(key), dtype=float)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{where}: its metadata's {key} must be a list of numbers ({exc})") from None
-        extra_meta = {k: v for k, v in meta.items() if k not in ("x_mean", "x_std", "y_mean", "y_std")}
         try:
             return cls(
                 weights=weights,
-                x_mean=norms["x_mean"],
-                x_std=norms["x_std"],
-                y_mean=norms["y_mean"],
-                y_std=norms["y_std"],
+                **norms,
                 inputs=meta["inputs"],
                 activation=meta["activation"],
-                meta=extra_meta,
+                meta=meta,
                 stretch=stretch,
             )
         except (ValueError, TypeError, KeyError, IndexError, AttributeError) as exc:
