@@ -12,8 +12,7 @@ from gymnasium import spaces, utils
 from hfm_env.action_map import ACTION_SCALE, END_MODES, action_from_params, params_from_action, representable
 from hfm_env.core import OBS_DIM, OBS_LAYOUT, PENALTY, SUCCESS_REWARD, HFMCore, TaskView, row_info
 from hfm_env.hands import ReachLike
-from hfm_env.model import SCENE_XML, TIP_SITE
-from hfm_env.model import hand_model as model_hand_model
+from hfm_env.model import TIP_SITE, hand_model  # hand_model: the scene with the user's hand (visual only)
 
 __all__ = [
     "ACTION_SCALE",
@@ -27,12 +26,6 @@ __all__ = [
 ]
 #: the one arm of the single env's core
 _ROW = np.array([0])
-
-
-def hand_model(scene: str = str(SCENE_XML)) -> mujoco.MjModel:
-    """The scene with the user's hand added as a mocap sphere (visual only): a fresh copy of a compile
-    cached per process (:func:`hfm_env.model.hand_model`)."""
-    return model_hand_model(scene)
 
 
 class HFMEnv(gym.Env, utils.EzPickle):

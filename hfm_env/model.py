@@ -73,11 +73,6 @@ def hand_spec(scene: str | pathlib.Path = SCENE_XML) -> mujoco.MjSpec:
     return spec
 
 
-def _motor_limits(spec: mujoco.MjSpec) -> list[float]:
-    """Each motor's torque limit (Nm): ``min |ctrlrange| * |gear|``, as :meth:`HFMParams.from_model` reads it."""
-    return [float(np.min(np.abs(a.ctrlrange)) * abs(a.gear[0])) for a in spec.actuators]
-
-
 def _split_gains(spec: mujoco.MjSpec) -> None:
     """Turn each joint motor into three actuators whose controls carry -Kp, -Kd and the force ``ctrl``.
 
@@ -88,7 +83,8 @@ def _split_gains(spec: mujoco.MjSpec) -> None:
     order, ``(-Kp q + -Kd qd) + ctrl``, the sum the single env's affine motor clamps.
     """
     motors = list(spec.actuators)
-    limits = _motor_limits(spec)
+    # each motor's torque limit (Nm): min |ctrlrange| * |gear|, as HFMParams.from_model reads it
+    limits = [float(np.min(np.abs(a.ctrlrange)) * abs(a.gear[0])) for a in motors]
     for a in motors:
         if a.trntype != mujoco.mjtTrn.mjTRN_JOINT:
             raise ValueError(f"actuator {a.name!r} must drive a joint to split its gains")
@@ -461,9 +457,7 @@ class HFMParams:
             acts = [a for a in range(model.nu) if model.actuator_trnid[a, 0] == jid]
             if len(acts) != 1:
                 raise ValueError(f"joint {joint_names[i]!r} needs exactly one motor; found {len(acts)}")
-            a = acts[0]
-            ctrl = np.abs(model.actuator_ctrlrange[a]) * abs(model.actuator_gear[a, 0])
-            tau_max[i] = min(ctrl)
+            tau_max[i] = min(np.abs(model.actuator_ctrlrange[acts[0]]) * abs(model.actuator_gear[acts[0], 0]))
         region = safety.HAND
         m_r = float(_numeric(model, "hfm/robot_effective_mass", 1)[0])
         area = float(_numeric(model, "hfm/contact_area", 1)[0])

@@ -145,14 +145,12 @@ class OnlinePlanner:
         t_ref = time.perf_counter()
         path = "predict" if self.refine_mode == "none" else "refine"
         if res is None or not res.feasible:
+            path = "none"
             if self.fallback:
                 res = pl.solve(problem)
                 path = "fallback" if res.feasible else "none"
             elif res is None:
                 res = PlanResult(Status.INFEASIBLE, False, problem, reason="the prediction is not a valid trajectory")
-                path = "none"
-            else:
-                path = "none"
         t1 = time.perf_counter()
         res.timing_ms = {
             "predict": 1e3 * (t_pred - t0),
