@@ -17,6 +17,7 @@ The model is one for all arms and never written to: each arm's PD gains are cont
 from __future__ import annotations
 
 import copy
+import reprlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -121,6 +122,21 @@ def observation_bounds(params: HFMParams) -> tuple[np.ndarray, np.ndarray]:
         sl = OBS_LAYOUT[name][0]
         low[sl], high[sl] = lo, hi
     return low.astype(np.float32).astype(float), high.astype(np.float32).astype(float)
+
+
+#: the keys ``reset(options=...)`` accepts (none so far)
+RESET_OPTIONS: tuple[str, ...] = ()
+
+
+def check_options(options: Any) -> None:
+    """``reset``'s ``options``: None or a dict of ``RESET_OPTIONS`` keys (ValueError naming the others)."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None; got {reprlib.repr(options)}")
+    unknown = sorted(map(repr, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(f"options has unknown keys {', '.join(unknown)}; accepted: {list(RESET_OPTIONS) or 'none'}")
 
 
 def row_info(values: dict[str, Any], k: int) -> dict[str, Any]:
@@ -426,6 +442,12 @@ class HFMCore:
     def hand_position(self, i: int) -> np.ndarray:
         """Arm ``i``'s true hand position (m) now."""
         return self._batch.position(self.t[i : i + 1], np.array([i]))[0]
+
+    def sync(self, i: int, data: mujoco.MjData) -> None:
+        """MuJoCo's ``data`` at arm ``i``'s state, the hand at its true position (derived quantities updated)."""
+        mujoco.mj_setState(self.model, data, self.state[i], self.state_spec)
+        data.mocap_pos[self.mocap] = self.hand_position(i)
+        mujoco.mj_forward(self.model, data)
 
     def _get_obs(self, rows: Any) -> np.ndarray:
         """The observations of ``rows`` (``OBS_LAYOUT``), clipped into the observation space, float32."""

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces, utils
 
 from hfm_env.action_map import ACTION_SCALE, END_MODES, action_from_params, params_from_action, representable
-from hfm_env.core import OBS_DIM, OBS_LAYOUT, PENALTY, SUCCESS_REWARD, HFMCore, TaskView, row_info
+from hfm_env.core import OBS_DIM, OBS_LAYOUT, PENALTY, SUCCESS_REWARD, HFMCore, TaskView, check_options, row_info
 from hfm_env.hands import ReachLike
 from hfm_env.model import TIP_SITE, hand_model  # hand_model: the scene with the user's hand (visual only)
 
@@ -238,22 +238,18 @@ class HFMEnv(gym.Env, utils.EzPickle):
         return self.action_map.carries(params)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None; got {options!r}")
-        if options:
-            unknown = ", ".join(sorted(map(repr, options)))
-            raise ValueError(f"options has unknown keys {unknown}; accepted: none")
+        check_options(options)
         super().reset(seed=seed)
         obs, values = self.core.reset(0, self.np_random)
         self._ready = True
-        self._sync()
+        self.core.sync(0, self.data)
         return obs, row_info(values, 0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, values = self.core.step(_ROW, self._check_action(action))
-        self._sync()
+        self.core.sync(0, self.data)
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), False, row_info(values, 0)
@@ -295,9 +291,3 @@ class HFMEnv(gym.Env, utils.EzPickle):
         if a.shape != (n,) or not np.isfinite(a).all():
             raise ValueError(f"action must be {n} finite numbers in [-1, 1]; got {action!r}")
         return a[None]
-
-    def _sync(self) -> None:
-        """MuJoCo's ``data`` at the core's state, the hand at its true position (derived quantities updated)."""
-        mujoco.mj_setState(self.model, self.data, self.core.state[0], self.core.state_spec)
-        self.data.mocap_pos[self.core.mocap] = self.core.hand_position(0)
-        mujoco.mj_forward(self.model, self.data)

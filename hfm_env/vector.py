@@ -38,14 +38,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hfm_env.core import MAX_NTHREAD, STEP_INFO, HFMCore, row_info
+from hfm_env.core import MAX_NTHREAD, STEP_INFO, HFMCore, check_options, row_info
 from hfm_env.hfm_v0 import HFMEnv
 from hfm_env.validate import count, integer_in
 
 #: the registration's episode length (periods)
 MAX_EPISODE_STEPS = 300
 #: the ``options`` keys a reset reads: ``HFMEnv.reset``'s (none so far); any other is refused before a reset
-RESET_OPTIONS: tuple[str, ...] = ()
 
 
 class HFMVectorEnv(VectorEnv):
@@ -121,7 +120,7 @@ class HFMVectorEnv(VectorEnv):
             A seed or option out of range, named with its value; then no sub-env was reset.
         """
         seeds = self._seeds(seed)
-        self._check_options(options)
+        check_options(options)
         obs, infos = [], {}
         self._reset_infos = {}
         for i, s in enumerate(seeds):
@@ -196,9 +195,7 @@ class HFMVectorEnv(VectorEnv):
         if self._renderer is None:
             self._renderer = mujoco.Renderer(core.model, *self._size)
             self._data = mujoco.MjData(core.model)
-        mujoco.mj_setState(core.model, self._data, core.state[0], core.state_spec)
-        self._data.mocap_pos[core.mocap] = core.hand_position(0)
-        mujoco.mj_forward(core.model, self._data)
+        core.sync(0, self._data)
         self._renderer.update_scene(self._data)
         return self._renderer.render()
 
@@ -238,19 +235,6 @@ class HFMVectorEnv(VectorEnv):
         if len(seed) != n:
             raise ValueError(f"seed must hold one seed per sub-env, {n}; got {len(seed)}: {reprlib.repr(seed)}")
         return [self._seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
-
-    @staticmethod
-    def _check_options(options: Any) -> None:
-        """``reset``'s ``options``: None or a dict of ``RESET_OPTIONS`` keys (as ``HFMEnv.reset`` checks them)."""
-        if options is None:
-            return
-        if not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None; got {reprlib.repr(options)}")
-        unknown = sorted(map(repr, set(options) - set(RESET_OPTIONS)))
-        if unknown:
-            raise ValueError(
-                f"options has unknown keys {', '.join(unknown)}; accepted: {list(RESET_OPTIONS) or 'none'}"
-            )
 
     def _unready(self) -> str:
         """The sub-envs not reset yet, for a message (the first few)."""
