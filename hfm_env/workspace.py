@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hfm_env.validate import as_vectors, count, positive_scalar
+from hfm_env.validate import as_vectors, count, integer_in, positive_scalar
 from hfm_env.kinematics import forward_kinematics, inverse_kinematics
 from hfm_env.model import HFMParams, default_params
 
@@ -54,9 +54,7 @@ class ReachableSet:
 
 
 def _rng(seed: Any) -> np.random.Generator:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer in [0, inf); got {seed!r}")
-    return np.random.default_rng(int(seed))
+    return np.random.default_rng(integer_in(seed, "seed", 0))
 
 
 def uniform_configurations(n: int, seed: int = 0, params: HFMParams | None = None) -> np.ndarray:
@@ -254,8 +252,7 @@ def panel_ik_margin(params: HFMParams | None = None, grid: int = 61) -> float:
         Margin (rad); positive when every lattice point is inside the limits.
     """
     prm = params or default_params()
-    if count(grid, "grid") < 2:
-        raise ValueError(f"grid must be an integer in [2, inf); got {grid!r}")
+    integer_in(grid, "grid", 2)
     u, v = np.meshgrid(
         np.linspace(-prm.panel.half_width, prm.panel.half_width, grid),
         np.linspace(-prm.panel.half_height, prm.panel.half_height, grid),
