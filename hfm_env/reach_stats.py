@@ -73,7 +73,8 @@ def _grid_fit(t: np.ndarray, y: np.ndarray, basis, t_lo: float, t_hi: float) -> 
     best = (-np.inf, t_lo, span)
     t0s = np.linspace(t_lo - 0.4 * span, t_lo + 0.2 * span, 25)
     durations = np.linspace(0.6 * span, 1.8 * span, 25)
-    ss_tot = float(((y - y.mean(axis=0)) ** 2).sum())
+    yc = y - y.mean(axis=0)
+    ss_tot = float((yc**2).sum())
     for _ in range(3):
         t0g, dg = np.meshgrid(t0s, durations, indexing="ij")
         u = (t[None, None, :] - t0g[..., None]) / dg[..., None]  # (g0, g1, n)
@@ -81,8 +82,6 @@ def _grid_fit(t: np.ndarray, y: np.ndarray, basis, t_lo: float, t_hi: float) -> 
         # least squares of y on [1, s] per grid point, closed form
         sm = s.mean(axis=-1)
         sc = s - sm[..., None]
-        ym = y.mean(axis=0)
-        yc = y - ym
         var = (sc * sc).sum(axis=-1)
         cov = np.einsum("abn,nk->abk", sc, yc)
         gain = np.where(var[..., None] > 0, cov / np.maximum(var[..., None], 1e-300), 0.0)
