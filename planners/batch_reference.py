@@ -15,6 +15,7 @@ A sub-env's actions are exactly those its own ReferencePolicy gives, step by ste
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from collections.abc import Callable
 from typing import Any
@@ -138,10 +139,8 @@ class BatchReferencePolicy:
     def close(self) -> None:
         """Stop the worker processes."""
         for pipe in self._pipes:
-            try:
+            with contextlib.suppress(OSError):  # a worker that is gone already (BrokenPipeError)
                 pipe.send(None)
-            except (BrokenPipeError, OSError):
-                pass
         for proc in self._procs:
             proc.join(timeout=5)
             if proc.is_alive():

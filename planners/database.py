@@ -414,15 +414,11 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
     for key in ("q0", "qd0", "qc"):
         _configurations(arrays[key], key, where)
     n = arrays["q0"].shape[0]
-    shape = (n, n_params(meta, where))
-    if arrays["params"].shape != shape:
-        raise ValueError(f"{where}: params has shape {arrays['params'].shape}, expected {shape}")
-    for key in ("qd0", "qc"):
-        if arrays[key].shape != (n, 3):
-            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n, 3)}")
-    for key in ("t_max", "beta", "keep_out", "cost", "tf", "status", "solve_ms"):
-        if arrays[key].shape != (n,):
-            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n,)}")
+    shapes = {"params": (n, n_params(meta, where)), "qd0": (n, 3), "qc": (n, 3)}
+    shapes.update(dict.fromkeys(("t_max", "beta", "keep_out", "cost", "tf", "status", "solve_ms"), (n,)))
+    for key, shape in shapes.items():
+        if arrays[key].shape != shape:
+            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {shape}")
     for key in ("t_max", "beta"):
         if arrays[key].dtype.kind not in "iuf" or not np.isfinite(arrays[key]).all():
             raise ValueError(f"{where}: {key} holds non-finite or non-numeric values")
