@@ -46,7 +46,6 @@ from __future__ import annotations
 import bisect
 import json
 import math
-import os
 import pathlib
 from dataclasses import dataclass, field
 from typing import Any
@@ -59,6 +58,7 @@ from hfm_env.settings import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
 from hfm_env.trajectory import PAPER_FAMILY, QUINTIC, make_family
+from planners.database import atomic_write
 
 #: feature sets and their sizes
 INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10, "q0,qd0,qc,t_max,beta": 11}
@@ -577,7 +577,7 @@ class NeuralPredictor:
     # ------------------------------------------------------------------ files
     def save(self, path: str | pathlib.Path) -> pathlib.Path:
         """Write the checkpoint (``.safetensors``, metadata in its header)."""
-        from safetensors.numpy import save_file
+        from safetensors.numpy import save
 
         path = pathlib.Path(path)
         tensors = {}
@@ -595,13 +595,8 @@ class NeuralPredictor:
             "y_mean": self.y_mean.tolist(),
             "y_std": self.y_std.tolist(),
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        save_file(tensors, str(tmp), metadata={"hfm": strict_json.dumps(header, sort_keys=True)})
-        mask = os.umask(0)  # safetensors writes 0600; give the file the usual permissions
-        os.umask(mask)
-        tmp.chmod(0o666 & ~mask)
-        tmp.replace(path)
+        blob = save(tensors, metadata={"hfm": strict_json.dumps(header, sort_keys=True)})
+        atomic_write(path, lambda fh: fh.write(blob))  # with the usual permissions
         return path
 
     @classmethod
