@@ -177,9 +177,9 @@ class TrajectoryNLP:
         self.s_grid = np.linspace(0.0, 1.0, cfg.n_grid)
         x, w = np.polynomial.legendre.leggauss(cfg.n_quad)
         self.s_quad, self.w_quad = 0.5 * (x + 1.0), 0.5 * w
+        self._nodes = np.concatenate([self.s_grid, self.s_quad])  # the grid's, then the quadrature's
         self.point_fn = self._point_function()
         self._gbounds: dict[tuple[float, bool], tuple[np.ndarray, np.ndarray]] = {}
-        self.compiled = False
         self.solver = self._make_solver(compile)
         self._bind_buffers()
 
@@ -205,8 +205,7 @@ class TrajectoryNLP:
         """The NLP dict over the flat SX graph (the point function inlined at every node)."""
         nv, ng = self.family.n_vars, self.config.n_grid
         z, p = ca.SX.sym("z", nv), ca.SX.sym("p", N_PARAM)
-        nodes = np.concatenate([self.s_grid, self.s_quad])
-        rows = ca.horzcat(*[self.point_fn(z, p, float(s)) for s in nodes])
+        rows = ca.horzcat(*[self.point_fn(z, p, float(s)) for s in self._nodes])
         g = ca.vec(rows[:N_CON_ROWS, :ng])
         tf = z[nv - 1]
         power = ca.sqrt(tf * ca.mtimes(rows[ROWS["pow"], ng:], ca.DM(self.w_quad)) + 1e-12)
@@ -223,6 +222,7 @@ class TrajectoryNLP:
             "qpsol_options": _QP_OPTIONS.get(qp, {"error_on_fail": False}),
             "max_iter": self.config.max_iter,
         }
+        lib = None
         if compile is not False:
             key = codegen.cache_key(
                 model=self.params.digest,
@@ -235,12 +235,9 @@ class TrajectoryNLP:
             # The flat SX form gives the fastest code (exact Hessian 3x faster than the mapped
             # MX form) at the price of a ~25 s compile, paid once per machine.
             lib = codegen.compile_cached("hfm_nlp", key, lambda path: _generate(self._nlp(), path), flags="-O1")
-            if lib is not None:
-                self.compiled = True
-                with codegen.quiet_stdout():
-                    return ca.nlpsol("hfm_nlp", "sqpmethod", str(lib), opts)
+        self.compiled = lib is not None
         with codegen.quiet_stdout():
-            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp(), opts)
+            return ca.nlpsol("hfm_nlp", "sqpmethod", self._nlp() if lib is None else str(lib), opts)
 
     # -------------------------------------------------------------- numbers ---
     def param_vector(self, problem: Problem, objective: bool = True) -> np.ndarray:
@@ -392,8 +389,7 @@ class TrajectoryNLP:
 
     def grid_values(self, problem: Problem, z: np.ndarray) -> np.ndarray:
         """The 15 per-point rows at the grid and quadrature nodes, shape (15, n_grid + n_quad)."""
-        nodes = np.concatenate([self.s_grid, self.s_quad])
-        return np.asarray(self.point_fn(z, self.param_vector(problem), nodes[None, :]))
+        return np.asarray(self.point_fn(z, self.param_vector(problem), self._nodes[None, :]))
 
     def objective(self, problem: Problem, z: np.ndarray) -> tuple[float, float]:
         """(F, P) at ``z`` with the NLP's own quadrature."""
