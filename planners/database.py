@@ -340,12 +340,10 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
             )
     n0, nc = data["q0"].shape[0], data["qc"].shape[0]
     n = n_params(meta, f"database file {str(path)!r}")
-    shapes = {"params": (n0, nc, n), "cost": (n0, nc), "tf": (n0, nc), "power": (n0, nc), "status": (n0, nc)}
+    shapes = {"params": (n0, nc, n), **dict.fromkeys(("cost", "tf", "power", "status", "solve_ms"), (n0, nc))}
     for key, shape in shapes.items():
         if data[key].shape != shape:
             raise ValueError(f"{where}: {key} has shape {data[key].shape}, expected {shape}")
-    if data["solve_ms"].shape != (n0, nc):
-        raise ValueError(f"{where}: solve_ms has shape {data['solve_ms'].shape}, expected {(n0, nc)}")
     _optima_finite(data["status"], {k: data[k] for k in ("params", "cost", "tf", "power")}, where)
     if not (data["status"] == STATUS_OPTIMAL).any():
         raise ValueError(f"{where} holds no verified optimum (every status is infeasible): rebuild it")
@@ -416,15 +414,11 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
     for key in ("q0", "qd0", "qc"):
         _configurations(arrays[key], key, where)
     n = arrays["q0"].shape[0]
-    shape = (n, n_params(meta, where))
-    if arrays["params"].shape != shape:
-        raise ValueError(f"{where}: params has shape {arrays['params'].shape}, expected {shape}")
-    for key in ("qd0", "qc"):
-        if arrays[key].shape != (n, 3):
-            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n, 3)}")
-    for key in ("t_max", "beta", "keep_out", "cost", "tf", "status", "solve_ms"):
-        if arrays[key].shape != (n,):
-            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {(n,)}")
+    shapes = {"params": (n, n_params(meta, where)), "qd0": (n, 3), "qc": (n, 3)}
+    shapes.update(dict.fromkeys(("t_max", "beta", "keep_out", "cost", "tf", "status", "solve_ms"), (n,)))
+    for key, shape in shapes.items():
+        if arrays[key].shape != shape:
+            raise ValueError(f"{where}: {key} has shape {arrays[key].shape}, expected {shape}")
     for key in ("t_max", "beta"):
         if arrays[key].dtype.kind not in "iuf" or not np.isfinite(arrays[key]).all():
             raise ValueError(f"{where}: {key} holds non-finite or non-numeric values")
