@@ -669,7 +669,7 @@ class NeuralPredictor:
         weights = [
             (tensors[f"layer{k}.weight"].astype(float), tensors[f"layer{k}.bias"].astype(float)) for k in range(n)
         ]
-        norms = {}
+        norms: dict[str, Any] = {}
         for key in ("x_mean", "x_std", "y_mean", "y_std"):
             try:
                 norms[key] = np.asarray(meta.pop(key), dtype=float)
