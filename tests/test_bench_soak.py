@@ -69,7 +69,7 @@ def test_same_params():
 
 def test_tiny_soak_is_well_formed_and_history_independent(tmp_path, capsys):
     out = tmp_path / "soak.json"
-    res = bs.bench_soak(requests=40, block=20, seed=1, fresh_blocks=1, out=out, progress=False)
+    res = bs.bench_soak(bs.SoakConfig(requests=40, block=20, seed=1, fresh_blocks=1, out=out, progress=False))
     r = res["planner"]
     assert r["qpsol"] == "daqp" and r["requests_done"] == 40 and not res["interrupted"]
     assert [b["requests"] for b in r["blocks"]] == [20, 20]
@@ -104,24 +104,21 @@ def test_cli_parses_and_dispatches(monkeypatch):
     assert (args.target, args.qpsol, args.out) == ("planner", "daqp", None)
     seen = {}
 
-    def fake(**kwargs):
-        seen.update(kwargs)
-        return {"interrupted": False}
+    def fake(config):
+        seen["config"] = config
+        return {"interrupted": seen.get("interrupt", False)}
 
     monkeypatch.setattr(bs, "bench_soak", fake)
     assert cli.main(["bench", "soak", "--requests", "20", "--block", "10", "--fresh-blocks", "1"]) == 0
-    assert seen == {
-        "requests": 20,
-        "block": 10,
-        "seed": 0,
-        "fresh_blocks": 1,
-        "qpsol": "daqp",
-        "target": "planner",
-        "episodes": 2000,
-        "out": None,
-    }
-    cli.main(["bench", "soak", "--target", "policy", "--episodes", "7", "--qpsol", "qpoases"])
-    assert (seen["target"], seen["episodes"], seen["qpsol"], seen["block"]) == ("policy", 7, "qpoases", None)
+    assert seen["config"] == bs.SoakConfig(requests=20, block=10, seed=0, fresh_blocks=1, qpsol="daqp", episodes=2000)
+    seen["interrupt"] = True  # Ctrl-C: exit status 130
+    assert cli.main(["bench", "soak", "--target", "policy", "--episodes", "7", "--qpsol", "qpoases"]) == 130
+    c = seen["config"]
+    assert (c.target, c.episodes, c.qpsol, c.block) == ("policy", 7, "qpoases", None)
+    with pytest.raises(ValueError, match="--fresh-blocks must be an integer in \\[0, inf\\); got -1"):
+        bs.SoakConfig(fresh_blocks=-1)
+    with pytest.raises(ValueError, match="--target must be one of"):
+        bs.SoakConfig(target="nope")
     compare = cli.build_parser().parse_args(["bench", "compare"])
     assert compare.episodes == 20  # each bench has its own options and defaults
     with pytest.raises(SystemExit):  # a soak option is not an option of compare
@@ -142,7 +139,7 @@ def test_ctrl_c_stops_between_requests(monkeypatch, capsys):
 
     monkeypatch.setattr(planner_soak, "timed", interrupt_on_25th)
     before = signal.getsignal(signal.SIGINT)
-    res = bs.bench_soak(requests=40, block=20, fresh_blocks=1, progress=False)
+    res = bs.bench_soak(bs.SoakConfig(requests=40, block=20, fresh_blocks=1, progress=False))
     r = res["planner"]
     assert res["interrupted"] and r["interrupted"] and r["requests_done"] == 25
     assert [b["requests"] for b in r["blocks"]] == [20, 5] and r["fresh"] == []

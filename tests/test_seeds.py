@@ -162,7 +162,7 @@ def test_functions_default_to_the_seeds_constants():
         (env.EnvConfig, "seed", s.BENCH_ENV_SEED),
         (soak.soak_planner, "seed", s.SOAK_SEED),
         (soak.soak_policy, "seed", s.SOAK_SEED),
-        (soak.bench_soak, "seed", s.SOAK_SEED),
+        (soak.SoakConfig, "seed", s.SOAK_SEED),
         (rollout.RolloutConfig, "seed", s.ENV_DEV_SEED),
         (train_rl.TrainRLConfig, "seed", s.SB3_SEED),
         (train_rl.dagger, "seed", s.SB3_SEED),

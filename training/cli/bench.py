@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from planners.problem import PlannerConfig
-from training.cli.options import add_report, pick
+from training.cli.options import add_report
 from training.config import ConfigParser, command, from_args, load
-from training.seeds import SOAK_POLICY_SEED_BASE, SOAK_SEED
 
 #: ``hfm bench NAME``: its one-line help, its config (``module:Class``) and the function run on it
 BENCHES = {
@@ -57,6 +55,11 @@ BENCHES = {
         "training.bench.beta_network:BetaConfig",
         "training.bench.beta_network:run",
     ),
+    "soak": (
+        "long runs in one process: feasibility, latency, memory, history independence",
+        "training.bench.soak:SoakConfig",
+        None,
+    ),
 }
 
 
@@ -75,10 +78,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_soak(args: argparse.Namespace) -> int:
-    from training.bench.soak import bench_soak
-
-    res = bench_soak(**pick(args, "requests", "block", "seed", "fresh_blocks", "qpsol", "target", "episodes", "out"))
-    return 130 if res["interrupted"] else 0
+    res = load("training.bench.soak:bench_soak")(from_args(load(BENCHES["soak"][1]), args))
+    return 130 if res["interrupted"] else 0  # Ctrl-C
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -91,39 +92,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     benches = bench.add_subparsers(dest="what", metavar="BENCH", required=True, parser_class=ConfigParser)
     for name, (help, config, run) in BENCHES.items():
         p = command(benches, name, help, config, run, track_given=name == "compare", description=help)
-        add_report(p, p.get_default("func") or _cmd_compare)
+        add_report(p, p.get_default("func") or {"compare": _cmd_compare, "soak": _cmd_soak}[name])
     benches.choices["compare"].add_argument(
         "--quick",
         action="store_true",
         help=f"the README's main job: every method and table on a small sample, {quick_flags()} (an option given "
         f"beside it wins); the defaults are the full comparison, `{FULL_COMMAND}` ({FULL_REPORT})",
-    )
-
-    p = benches.add_parser(
-        "soak",
-        help="long runs in one process: feasibility, latency, memory, history independence",
-        description="long runs in one process: feasibility, latency, memory, history independence",
-    )
-    add_report(p, _cmd_soak)
-    p.add_argument("--requests", type=int, default=100_000, help="requests, in order (default 100000)")
-    p.add_argument("--block", type=int, default=None, help="requests per block (default 1000; policy: episodes, 100)")
-    p.add_argument(
-        "--fresh-blocks",
-        dest="fresh_blocks",
-        type=int,
-        default=5,
-        help="blocks re-run in a fresh process (first, last, evenly between; default 5)",
-    )
-    p.add_argument(
-        "--target",
-        choices=["planner", "online", "policy", "all"],
-        default="planner",
-        help=f"OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds {SOAK_POLICY_SEED_BASE} + --seed "
-        "on), or all",
-    )
-    p.add_argument("--episodes", type=int, default=2000, help="--target policy: episodes (default 2000)")
-    p.add_argument("--seed", type=int, default=SOAK_SEED, help=f"seed of the request stream (default {SOAK_SEED})")
-    p.add_argument("--out", default=None, help="JSON file of the results (optional)")
-    p.add_argument(
-        "--qpsol", default=PlannerConfig().qpsol, help="QP solver inside the SQP (default %(default)s; e.g. qpoases)"
     )

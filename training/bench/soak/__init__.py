@@ -37,6 +37,7 @@ re-runs; the child is :mod:`.__main__`), :mod:`.history` (what counts as the sam
 from __future__ import annotations
 
 import pathlib
+from dataclasses import dataclass
 from typing import Any
 
 from hfm_env.strict_json import dumps as strict_dumps
@@ -44,49 +45,58 @@ from planners.problem import PlannerConfig
 from training.bench.soak import report
 from training.bench.soak.planner_soak import soak_planner
 from training.bench.soak.policy_soak import POLICY_SEED_BASE, soak_policy
+from training.config import check_range, option
 from training.seeds import SOAK_SEED
 
-__all__ = ["DEFAULT_BLOCK", "POLICY_SEED_BASE", "TARGETS", "bench_soak", "soak_planner", "soak_policy"]
+__all__ = ["DEFAULT_BLOCK", "POLICY_SEED_BASE", "TARGETS", "SoakConfig", "bench_soak", "soak_planner", "soak_policy"]
 
 TARGETS = ("planner", "online", "policy", "all")
 #: default requests per block (planner, online) and episodes per block (policy)
 DEFAULT_BLOCK = {"planner": 1000, "online": 1000, "policy": 100}
 
 
-def bench_soak(
-    requests: int = 100_000,
-    block: int | None = None,
-    seed: int = SOAK_SEED,
-    fresh_blocks: int = 5,
-    qpsol: str | None = None,
-    target: str = "planner",
-    episodes: int = 2000,
-    out: str | pathlib.Path | None = None,
-    progress: bool = True,
-    quiet: bool = False,
-) -> dict[str, Any]:
-    """``hfm bench soak``: run the chosen targets, print their tables, optionally write JSON.
+@dataclass
+class SoakConfig:
+    """``hfm bench soak``'s settings.
 
-    Parameters
+    Attributes
     ----------
-    requests : int
-        Requests of the planner and online targets.
     block : int, optional
-        Requests per block (default 1000) and, for the policy, episodes per block (default 100).
+        None: :data:`DEFAULT_BLOCK` of each target.
     seed : int
-        Seed of the requests; the policy's env seeds start at ``POLICY_SEED_BASE + seed``.
-    fresh_blocks : int
-        Blocks re-run in a fresh process, per target.
-    qpsol : str, optional
-        QP solver of the SQP (default the :class:`PlannerConfig` default).
-    target : {"planner", "online", "policy", "all"}
-        What to soak.
-    episodes : int
-        Episodes of the policy target.
+        The policy's env seeds start at ``POLICY_SEED_BASE + seed``.
     out : str or pathlib.Path, optional
-        Write every number as strict JSON (non-finite numbers as null).
+        Every number as strict JSON (non-finite numbers as null).
     progress, quiet : bool
         Progress bars; no printing.
+    """
+
+    requests: int = option(100_000, "requests, in order (default %(default)s)")
+    block: int | None = option(
+        None, f"requests per block (default {DEFAULT_BLOCK['planner']}; policy: episodes, {DEFAULT_BLOCK['policy']})"
+    )
+    fresh_blocks: int = option(5, "blocks re-run in a fresh process (first, last, evenly between; default %(default)s)")
+    target: str = option(
+        "planner",
+        f"OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds {POLICY_SEED_BASE} + --seed on), or all",
+        choices=TARGETS,
+    )
+    episodes: int = option(2000, "--target policy: episodes (default %(default)s)")
+    seed: int = option(SOAK_SEED, "seed of the request stream (default %(default)s)")
+    out: str | pathlib.Path | None = option(None, "JSON file of the results (optional)")
+    qpsol: str = option(PlannerConfig().qpsol, "QP solver inside the SQP (default %(default)s; e.g. qpoases)")
+    progress: bool = True
+    quiet: bool = False
+
+    def __post_init__(self) -> None:
+        if self.target not in TARGETS:
+            raise ValueError(f"--target must be one of {list(TARGETS)}; got {self.target!r}")
+        check_range(self, "requests", "episodes", "block")
+        check_range(self, "fresh_blocks", "seed", lo=0)
+
+
+def bench_soak(config: SoakConfig) -> dict[str, Any]:
+    """``hfm bench soak``: run the chosen targets of ``config``, print their tables, optionally write JSON.
 
     Returns
     -------
@@ -94,31 +104,25 @@ def bench_soak(
         Target name -> its result (see :func:`soak_planner`, :func:`soak_policy`), and
         ``interrupted``.
     """
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {list(TARGETS)}; got {target!r}")
-    sizes = {"requests": (requests, 1), "episodes": (episodes, 1), "fresh_blocks": (fresh_blocks, 0), "seed": (seed, 0)}
-    for name, (v, lo) in {**sizes, "block": (1 if block is None else block, 1)}.items():
-        if not (isinstance(v, int) and v >= lo):
-            raise ValueError(f"{name} must be an integer in [{lo}, inf); got {v!r}")
-    qpsol = qpsol or PlannerConfig().qpsol
-    todo = ["planner", "online", "policy"] if target == "all" else [target]
-    res: dict[str, Any] = {"qpsol": qpsol, "seed": seed, "interrupted": False}
+    c = config
+    todo = ["planner", "online", "policy"] if c.target == "all" else [c.target]
+    res: dict[str, Any] = {"qpsol": c.qpsol, "seed": c.seed, "interrupted": False}
     for t in todo:
-        blk = block or DEFAULT_BLOCK[t]
+        blk = c.block or DEFAULT_BLOCK[t]
         if t == "policy":
-            r = soak_policy(episodes, blk, seed, fresh_blocks, qpsol, progress=progress)
+            r = soak_policy(c.episodes, blk, c.seed, c.fresh_blocks, c.qpsol, progress=c.progress)
         else:
-            r = soak_planner(t, requests, blk, seed, fresh_blocks, qpsol, progress=progress)
-        if not quiet:
+            r = soak_planner(t, c.requests, blk, c.seed, c.fresh_blocks, c.qpsol, progress=c.progress)
+        if not c.quiet:
             (report.print_policy if t == "policy" else report.print_requests)(r)
         res[t] = r
         if r["interrupted"]:
             res["interrupted"] = True
             break
-    if out is not None:
-        path = pathlib.Path(out)
+    if c.out is not None:
+        path = pathlib.Path(c.out)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(strict_dumps(res, indent=1) + "\n")
-        if not quiet:
+        if not c.quiet:
             print(f"\nwrote {path}")
     return res
