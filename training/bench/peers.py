@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -56,14 +57,9 @@ def _ruckig_segments(profile: Any) -> list[tuple[float, float, float, float, flo
 
     The optional brake pre-profile (two phases), then the seven phases of the main profile.
     """
-    segs = []
-    brake = profile.brake
-    if brake.duration > 0:
-        for k in range(2):
-            segs.append((brake.t[k], brake.p[k], brake.v[k], brake.a[k], brake.j[k]))
-    for k in range(7):
-        segs.append((profile.t[k], profile.p[k], profile.v[k], profile.a[k], profile.j[k]))
-    return [s for s in segs if s[0] > 0]
+    brake = [(profile.brake, k) for k in range(2)] if profile.brake.duration > 0 else []
+    phases = [*brake, *((profile, k) for k in range(7))]
+    return [(ph.t[k], ph.p[k], ph.v[k], ph.a[k], ph.j[k]) for ph, k in phases if ph.t[k] > 0]
 
 
 def ruckig_trajectory(problem: Problem, jerk_max: Any, scale: float = 1.0) -> PolynomialTrajectory | None:
@@ -527,19 +523,17 @@ def run_peers(
     then, with ``toppra``, TOPP-RA along the straight path and, when ``optimum`` is given, along
     its path (the conversion timed in, not the verification). The caller verifies each motion.
     """
-    out = []
-    t0 = time.perf_counter()
-    traj = ruckig_trajectory(problem, JERK_MAX)
-    out.append((RUCKIG, traj, 1e3 * (time.perf_counter() - t0)))
-    t0 = time.perf_counter()
-    traj, _, _ = ruckig_scaled(problem, planner, JERK_MAX)
-    out.append((RUCKIG_SCALED, traj, 1e3 * (time.perf_counter() - t0)))
+    jobs: list[tuple[str, Callable[[], PolynomialTrajectory | None]]] = [
+        (RUCKIG, lambda: ruckig_trajectory(problem, JERK_MAX)),
+        (RUCKIG_SCALED, lambda: ruckig_scaled(problem, planner, JERK_MAX)[0]),
+    ]
     if toppra:
-        t0 = time.perf_counter()
-        traj = toppra_trajectory(problem, straight_path(problem.q0, problem.qc))
-        out.append((TOPPRA_STRAIGHT, traj, 1e3 * (time.perf_counter() - t0)))
+        jobs.append((TOPPRA_STRAIGHT, lambda: toppra_trajectory(problem, straight_path(problem.q0, problem.qc))))
         if optimum is not None:
-            t0 = time.perf_counter()
-            traj = toppra_trajectory(problem, trajectory_path(optimum))
-            out.append((TOPPRA_OPTIMUM, traj, 1e3 * (time.perf_counter() - t0)))
+            jobs.append((TOPPRA_OPTIMUM, lambda: toppra_trajectory(problem, trajectory_path(optimum))))
+    out = []
+    for name, job in jobs:
+        t0 = time.perf_counter()
+        traj = job()
+        out.append((name, traj, 1e3 * (time.perf_counter() - t0)))
     return out
