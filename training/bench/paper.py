@@ -183,14 +183,11 @@ def bench_paper(config: PaperConfig) -> dict[str, Any]:
         db = dbs[size]
         ks = list(range(1, min(k_max, min(db.shape)) + 1))
         for mode in MODES:
-            for k in tqdm(ks, desc=f"{size} k-NN {mode}", leave=False):
-                pred = CMkNN(k).fit(db)
-                results["knn"][size, mode, k] = _ef(planner, pred, problems, mode, fa_arr)
-                results["knn_val"][size, mode, k] = _ef(planner, pred, val_pb, mode, fa_val)
-            for lam in tqdm(lambdas, desc=f"{size} LWR {mode}", leave=False):
-                pred = CMLWR(lam).fit(db)
-                results["lwr"][size, mode, lam] = _ef(planner, pred, problems, mode, fa_arr)
-                results["lwr_val"][size, mode, lam] = _ef(planner, pred, val_pb, mode, fa_val)
+            for key, label, cls, xs in (("knn", "k-NN", CMkNN, ks), ("lwr", "LWR", CMLWR, lambdas)):
+                for x in tqdm(xs, desc=f"{size} {label} {mode}", leave=False):
+                    pred = cls(x).fit(db)
+                    results[key][size, mode, x] = _ef(planner, pred, problems, mode, fa_arr)
+                    results[f"{key}_val"][size, mode, x] = _ef(planner, pred, val_pb, mode, fa_val)
     # stage times on 100 x 25 (Table 6) and TR by size (Table 8)
     timing: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     db100 = dbs["100x25"]
