@@ -37,7 +37,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -212,14 +212,16 @@ def _batch_task(config: PlannerConfig, starts: int, batch: list[Any]) -> list[tu
     return [_task(t) for t in batch]
 
 
-def _local_map(tasks: list[Any], config: PlannerConfig, starts: int, workers: int) -> Iterator[Any]:
-    """Rows in this process (workers = 1) or in a local process pool."""
+def _local_map(
+    tasks: list[Any], config: PlannerConfig, starts: int, workers: int, fn: Callable[[Any], Any] = _task
+) -> Iterator[Any]:
+    """``fn`` (default: a row) of each task in this process (workers = 1) or in a local process pool."""
     if workers == 1:
         init_worker(config, starts)
-        yield from map(_task, tasks)
+        yield from map(fn, tasks)
         return
     with worker_pool(workers, config, starts) as pool:
-        yield from pool.map(_task, tasks)
+        yield from pool.map(fn, tasks)
 
 
 def _ray_map(tasks: list[Any], config: PlannerConfig, starts: int, address: str | None, batch: int) -> Iterator[Any]:

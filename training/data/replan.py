@@ -48,7 +48,7 @@ from hfm_env.reach import DIFFICULTIES
 from planners.problem import ALPHA, BETA, PlannerConfig
 from training.config import option
 from training.data.beta_ranges import KIND, check_beta_range
-from training.data.grid import WORKER, init_worker, open_parts, output_lock, worker_pool
+from training.data.grid import WORKER, _local_map, open_parts, output_lock
 from training.requests import problems_of, replan_request_arrays
 from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
@@ -275,17 +275,9 @@ def solve_requests(
         done = n - sum(len(t[1]["t_max"]) for t in todo)
         bar = tqdm(total=n, initial=done, desc=f"{desc} ({n} requests)", unit="pb", disable=not progress)
         try:
-            if workers == 1:
-                init_worker(config, DEFAULT_STARTS)
-                results: Any = map(_solve_chunk, todo)
-                for k, part in results:
-                    atomic_savez(parts / f"c{k:05d}.npz", **part)
-                    bar.update(len(part["tf"]))
-            else:
-                with worker_pool(workers, config, DEFAULT_STARTS) as pool:
-                    for k, part in pool.map(_solve_chunk, todo):
-                        atomic_savez(parts / f"c{k:05d}.npz", **part)
-                        bar.update(len(part["tf"]))
+            for k, part in _local_map(todo, config, DEFAULT_STARTS, workers, _solve_chunk):
+                atomic_savez(parts / f"c{k:05d}.npz", **part)
+                bar.update(len(part["tf"]))
         finally:
             bar.close()
         pieces = []
