@@ -37,7 +37,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -174,32 +174,39 @@ def output_lock(out: str | pathlib.Path) -> Iterator[pathlib.Path]:
         os.close(fd)
 
 
-def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
-    """Global solves of one initial configuration against every objective configuration."""
-    planner = WORKER.get("planner")
-    if planner is None:
-        init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
-        planner = WORKER["planner"]
-    planner.reset()  # bit-identical rows whatever ran before in this process
-    nc = len(qc)
+def solve_problems(problems: Iterable[Problem], n: int, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Global solves of ``n`` requests with this process's planner (:func:`init_worker`).
+
+    Returns ``params`` (n, n_vars), the result's ``fields`` (n,; e.g. ``cost``, ``tf`` s,
+    ``power``), ``status`` and ``solve_ms`` (ms); NaN and :data:`STATUS_INFEASIBLE` where
+    no verified optimum is found.
+    """
+    planner = WORKER["planner"]
+    planner.reset()  # bit-identical results whatever ran before in this process
     out = {
-        "params": np.full((nc, planner.family.n_vars), np.nan),
-        "cost": np.full(nc, np.nan),
-        "tf": np.full(nc, np.nan),
-        "power": np.full(nc, np.nan),
-        "status": np.full(nc, STATUS_INFEASIBLE, dtype=np.int8),
-        "solve_ms": np.zeros(nc, dtype=np.float32),
+        "params": np.full((n, planner.family.n_vars), np.nan),
+        **{f: np.full(n, np.nan) for f in fields},
+        "status": np.full(n, STATUS_INFEASIBLE, dtype=np.int8),
+        "solve_ms": np.zeros(n, dtype=np.float32),
     }
-    for j in range(nc):
-        pb = Problem.make(q0, qc[j], beta=beta, alpha=alpha, t_max=t_max)
+    for i, pb in enumerate(problems):
         t0 = time.perf_counter()
         res = planner.solve(pb, starts=WORKER["starts"])
-        out["solve_ms"][j] = 1e3 * (time.perf_counter() - t0)
+        out["solve_ms"][i] = 1e3 * (time.perf_counter() - t0)
         if res.feasible:
-            out["params"][j] = res.params
-            out["cost"][j], out["tf"][j], out["power"][j] = res.cost, res.tf, res.power
-            out["status"][j] = STATUS_OPTIMAL
+            out["params"][i] = res.params
+            for f in fields:
+                out[f][i] = getattr(res, f)
+            out["status"][i] = STATUS_OPTIMAL
     return out
+
+
+def solve_row(q0: np.ndarray, qc: np.ndarray, beta: float, alpha: float, t_max: float) -> dict[str, np.ndarray]:
+    """Global solves of one initial configuration against every objective configuration."""
+    if WORKER.get("planner") is None:
+        init_worker(PlannerConfig(), make_meta(1, 1, 0)["starts"])
+    problems = (Problem.make(q0, c, beta=beta, alpha=alpha, t_max=t_max) for c in qc)
+    return solve_problems(problems, len(qc), ("cost", "tf", "power"))
 
 
 def _task(args: tuple[int, np.ndarray, np.ndarray, float, float, float]) -> tuple[int, dict[str, np.ndarray]]:

@@ -35,7 +35,6 @@ import dataclasses
 import os
 import pathlib
 import shutil
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -43,12 +42,12 @@ import numpy as np
 
 from hfm_env.model import default_params, limits_hash
 from planners import codegen
-from planners.database import REPLAN_FORMAT, STATUS_INFEASIBLE, STATUS_OPTIMAL, ReplanDatabase, atomic_savez
+from planners.database import REPLAN_FORMAT, ReplanDatabase, atomic_savez
 from hfm_env.reach import DIFFICULTIES
 from planners.problem import ALPHA, BETA, PlannerConfig
 from training.config import option
 from training.data.beta_ranges import KIND, check_beta_range
-from training.data.grid import WORKER, _local_map, open_parts, output_lock
+from training.data.grid import _local_map, open_parts, output_lock, solve_problems
 from training.requests import problems_of, replan_request_arrays
 from training.seeds import REPLAN_BETA_DB_SEED, REPLAN_DB_EPISODES
 
@@ -58,24 +57,7 @@ CHUNK = 64
 
 def _solve_chunk(args: tuple[int, dict[str, np.ndarray], float]) -> tuple[int, dict[str, np.ndarray]]:
     k, req, alpha = args
-    planner = WORKER["planner"]
-    planner.reset()  # bit-identical chunks whatever ran before in this process
-    n = len(req["t_max"])
-    out = {
-        "params": np.full((n, planner.family.n_vars), np.nan),
-        "cost": np.full(n, np.nan),
-        "tf": np.full(n, np.nan),
-        "status": np.full(n, STATUS_INFEASIBLE, dtype=np.int8),
-        "solve_ms": np.zeros(n, dtype=np.float32),
-    }
-    for i, pb in enumerate(problems_of(req, alpha)):
-        t0 = time.perf_counter()
-        res = planner.solve(pb, starts=WORKER["starts"])
-        out["solve_ms"][i] = 1e3 * (time.perf_counter() - t0)
-        if res.feasible:
-            out["params"][i], out["cost"][i], out["tf"][i] = res.params, res.cost, res.tf
-            out["status"][i] = STATUS_OPTIMAL
-    return k, out
+    return k, solve_problems(problems_of(req, alpha), len(req["t_max"]), ("cost", "tf"))
 
 
 @dataclasses.dataclass(frozen=True)
