@@ -52,7 +52,7 @@ def _scan(planner: Any, base: list[Problem]) -> list[dict[str, float]]:
         ref = None
         for alpha in sorted(ALPHAS, key=lambda a: a != ALPHA):  # alpha = 10 first: the reference tf
             t0 = time.perf_counter()
-            res = [planner.solve(_with(pb, beta, alpha)) for pb in base]
+            res = [planner.solve(pb.replace(beta=float(beta), alpha=float(alpha))) for pb in base]
             ms = 1e3 * (time.perf_counter() - t0) / len(base)
             tf = np.array([r.tf if r.feasible else np.nan for r in res])
             ref = tf if ref is None else ref
@@ -69,11 +69,6 @@ def _scan(planner: Any, base: list[Problem]) -> list[dict[str, float]]:
                 }
             )
     return sorted(rows, key=lambda r: (r["beta"], r["alpha"]))
-
-
-def _with(pb: Problem, beta: float, alpha: float) -> Problem:
-    """``pb`` at another beta and alpha."""
-    return pb.replace(beta=float(beta), alpha=float(alpha))
 
 
 def report(rows: list[dict[str, float]]) -> str:
