@@ -82,11 +82,10 @@ def table5(planner: OptimalPlanner | None = None, starts: int | None = None) -> 
     list of Row
     """
     pl = planner or default_planner()
-    rows = []
-    for beta, (tf_p, p_p) in PAPER.items():
-        res = pl.solve(Problem.make(Q0, QC, beta=beta, params=pl.params), starts=starts)
-        rows.append(Row(beta, tf_p, p_p, res))
-    return rows
+    return [
+        Row(beta, tf_p, p_p, pl.solve(Problem.make(Q0, QC, beta=beta, params=pl.params), starts=starts))
+        for beta, (tf_p, p_p) in PAPER.items()
+    ]
 
 
 def min_time(planner: OptimalPlanner, t_max: float = 2.0) -> PlanResult:
