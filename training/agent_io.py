@@ -460,9 +460,8 @@ def safe_load(path: str | pathlib.Path, env: Any = None) -> Any:
 
         import hfm_env  # noqa: F401  (registers the env)
 
-        env = gym.make("hfm_env/HFM-v0")
-        spaces = (env.observation_space, env.action_space)
-        env.close()
+        with gym.make("hfm_env/HFM-v0") as made:
+            spaces = (made.observation_space, made.action_space)
     else:
         spaces = (env.observation_space, env.action_space)
     for key, space in zip(("observation_space", "action_space"), spaces, strict=True):
