@@ -480,9 +480,7 @@ def _aligned_samples(path: AbstractGeometricPath, ss: np.ndarray, sd: np.ndarray
     qa, qda, qdda = state(tau0)
     qb, qdb, qddb = state(tau1)
     ts = np.concatenate([t0[idx] + tau0, [t0[-1]]])
-    q = np.vstack([qa, qb[-1:]])
-    qd = np.vstack([qda, qdb[-1:]])
-    return ts, q, qd, qdda, qddb
+    return ts, np.vstack([qa, qb[-1:]]), np.vstack([qda, qdb[-1:]]), qdda, qddb
 
 
 # ----------------------------------------------------------------- bounds ---
