@@ -90,7 +90,7 @@ def main() -> int:
 
     # the reference policy on an easy seed: its actions over the episode and its stage counts
     env = gym.make("hfm_env/HFM-v0", difficulty=0)
-    policy = ReferencePolicy(env, planner=OptimalPlanner())
+    policy = ReferencePolicy.for_env(env, planner=OptimalPlanner())
     obs, _ = env.reset(seed=1)
     actions, done = [], False
     while not done:
