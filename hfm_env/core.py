@@ -254,7 +254,7 @@ class HFMCore:
         self.t, self.p2 = np.zeros(num), np.zeros(num)  # s; running integral of sum (qd tau)^2
         self.arrived_at = np.full(num, np.nan)  # nan: not arrived
         self.clipped = np.zeros(num, dtype=int)
-        self.hand_obs, self.hand_prev, self.hand_vel = (np.zeros((num, 3)) for _ in range(3))
+        self.hand_obs, self.hand_prev, self.hand_vel, self.hand_true = (np.zeros((num, 3)) for _ in range(4))
         self.q_target, self.tip, self.tip_v = (np.zeros((num, 3)) for _ in range(3))
         self.reaches: list[ReachLike | None] = [None] * num
         self.contact_point, self.contact_time = np.zeros((num, 3)), np.zeros(num)
@@ -428,7 +428,7 @@ class HFMCore:
 
         ``sel`` indexes the arrays' rows ``rows`` (a slice when they are all the arms).
         """
-        true = self._batch.position(t, rows)
+        true = self.hand_true[sel] = self._batch.position(t, rows)
         noise = self._noise[: len(rows)]
         for k, i in enumerate(rows):
             # standard_normal times sigma is bitwise numpy's normal(0, sigma, 3) (it draws loc + scale z)
@@ -440,8 +440,8 @@ class HFMCore:
         self.q_target[sel] = inverse_kinematics(self.trackers.pc[sel], self.params)
 
     def hand_position(self, i: int) -> np.ndarray:
-        """Arm ``i``'s true hand position (m) now."""
-        return self._batch.position(self.t[i : i + 1], np.array([i]))[0]
+        """Arm ``i``'s true hand position (m) at its last observation (now, after a reset or a step)."""
+        return self.hand_true[i].copy()
 
     def sync(self, i: int, data: mujoco.MjData) -> None:
         """MuJoCo's ``data`` at arm ``i``'s state, the hand at its true position (derived quantities updated)."""

@@ -1,4 +1,7 @@
-"""The one env core (``hfm_env.core.HFMCore``): N arms are N one-arm cores, bit for bit."""
+"""The one env core (``hfm_env.core.HFMCore``): N arms are N one-arm cores.
+
+On this CPU they agree bit for bit; the tolerances (1e-12 in float64, one float32 rounding in the
+observation) leave room for a BLAS that rounds a batch of N and one of 1 differently."""
 
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ def _run(core: HFMCore, arms: list[int], rows_of: list[np.ndarray], actions: np.
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"difficulty": 2, "trajectory": "spline"}, {"hand": "human"}])
-def test_an_n_arm_core_is_n_one_arm_cores_bit_for_bit(kwargs):
+def test_an_n_arm_core_is_n_one_arm_cores(kwargs):
     """Every arm stepped each period, or only some (a subset, as after an episode's end): each arm's
     observations, rewards, ends and info equal those of a lone one-arm core with its stream and actions."""
     rng = np.random.default_rng(5)
@@ -41,8 +44,9 @@ def test_an_n_arm_core_is_n_one_arm_cores_bit_for_bit(kwargs):
             alone.append((obs[0], reward[0], terminated[0], values["prediction_error"][0]))
         assert len(alone) == len(together[i])
         for a, b in zip(alone, together[i], strict=True):
-            np.testing.assert_array_equal(a[0], b[0])
-            assert a[1:] == b[1:]
+            np.testing.assert_allclose(a[0], b[0], rtol=1e-6, atol=1e-6)  # float32
+            assert abs(a[1] - b[1]) <= 1e-12 * max(1.0, abs(a[1])) and a[2] == b[2]
+            assert abs(a[3] - b[3]) <= 1e-12
 
 
 def test_rows_must_be_increasing_arm_indices():

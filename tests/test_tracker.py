@@ -192,7 +192,8 @@ class _Idle:
 
 @pytest.mark.parametrize(("difficulty", "onset"), [(1, "zero"), (2, "zero"), (3, "zero"), (1, "detect"), (2, "detect")])
 def test_tracker_batch_rows_are_trackers(params, difficulty, onset):
-    """N reaches in one TrackerBatch (fed in two groups of rows) predict exactly as N Trackers (bit for bit),
+    """N reaches in one TrackerBatch (fed in two groups of rows) predict as N Trackers (to 1e-12: on this CPU
+    bit for bit, but another BLAS may round a batch of N and one of 1 differently),
     before and after their target switches, with the onset known or detected (then each reach rests
     first for its own time); ReachBatch positions equal Reach.position."""
     k, n = tracker_time_scale(difficulty), 6
@@ -216,8 +217,8 @@ def test_tracker_batch_rows_are_trackers(params, difficulty, onset):
         for i, tr in enumerate(singles):
             tr.observe(float(t[i]), p[i])
             pc, tc = tr.predict()
-            np.testing.assert_array_equal(batch.pc[i], pc)
-            assert batch.tc[i] == tc
+            np.testing.assert_allclose(batch.pc[i], pc, rtol=0, atol=1e-12)
+            assert abs(batch.tc[i] - tc) <= 1e-12
     switched = [tr.switched_at is not None for tr in singles]
     assert switched == (~np.isnan(batch.switched_at)).tolist()
     assert any(switched) == (difficulty >= 2)
