@@ -146,39 +146,33 @@ def test_functions_default_to_the_seeds_constants():
     from training.figures.workspace import plot_workspace
 
     s = seeds
+    # each seed constant, the parameter that takes it, and the functions and configs that default to it
     expected = [
-        (paper.PaperConfig, "seed", s.TEST_SEED),
-        (paper.PaperConfig, "val_seed", s.VALIDATION_SEED),
-        (compare.CompareConfig, "seed", s.TEST_SEED),
-        (compare.CompareConfig, "env_seed", s.ENV_TEST_SEED),
-        (compare.CompareConfig, "replan_seed", s.REPLAN_TEST_SEED),
-        (requests.replanning_requests, "seed", s.REPLAN_TEST_SEED),
-        (requests.random_problems, "seed", s.NLP_SEED),
-        (requests.soak_requests, "seed", s.SOAK_SEED),
-        (time.TimeConfig, "seed", s.TIME_SEED),
-        (reach.ReachConfig, "seed", s.REACH_TEST_SEED),
-        (hand.HandConfig, "seed", s.HAND_TEST_REACHES.start),
-        (nlp.NLPConfig, "seed", s.NLP_SEED),
-        (env.EnvConfig, "seed", s.BENCH_ENV_SEED),
-        (soak.soak_planner, "seed", s.SOAK_SEED),
-        (soak.soak_policy, "seed", s.SOAK_SEED),
-        (soak.SoakConfig, "seed", s.SOAK_SEED),
-        (rollout.RolloutConfig, "seed", s.ENV_DEV_SEED),
-        (train_rl.TrainRLConfig, "seed", s.SB3_SEED),
-        (train_rl.dagger, "seed", s.SB3_SEED),
-        (train_rl.behaviour_clone, "seed", s.SB3_SEED),
-        (train_regressor.RegressorConfig, "seed", s.REGRESSOR_SEED),
-        (grid.build, "seed", s.GRID_DB_SEED),
-        (beta_db.BetaDBConfig, "seed", s.BETA_DB_SEED),
-        (requests.beta_requests, "seed", s.BETA_DB_SEED),
-        (replan.ReplanDBConfig, "seed", s.REPLAN_DB_EPISODES.start),
-        (requests.replan_request_arrays, "seed", s.REPLAN_DB_EPISODES.start),
-        (replan.ReplanDBConfig, "beta_seed", s.REPLAN_BETA_DB_SEED),
-        (requests.replan_request_arrays, "beta_seed", s.REPLAN_BETA_DB_SEED),
-        (reachable_set, "seed", s.ILLUSTRATION_SEED),
-        (plot_workspace, "seed", s.ILLUSTRATION_SEED),
+        (s.TEST_SEED, "seed", [paper.PaperConfig, compare.CompareConfig]),
+        (s.VALIDATION_SEED, "val_seed", [paper.PaperConfig]),
+        (s.ENV_TEST_SEED, "env_seed", [compare.CompareConfig]),
+        (s.REPLAN_TEST_SEED, "replan_seed", [compare.CompareConfig]),
+        (s.REPLAN_TEST_SEED, "seed", [requests.replanning_requests]),
+        (s.NLP_SEED, "seed", [requests.random_problems, nlp.NLPConfig]),
+        (s.SOAK_SEED, "seed", [requests.soak_requests, soak.soak_planner, soak.soak_policy, soak.SoakConfig]),
+        (s.TIME_SEED, "seed", [time.TimeConfig]),
+        (s.REACH_TEST_SEED, "seed", [reach.ReachConfig]),
+        (s.HAND_TEST_REACHES.start, "seed", [hand.HandConfig]),
+        (s.BENCH_ENV_SEED, "seed", [env.EnvConfig]),
+        (s.ENV_DEV_SEED, "seed", [rollout.RolloutConfig]),
+        (s.SB3_SEED, "seed", [train_rl.TrainRLConfig, train_rl.dagger, train_rl.behaviour_clone]),
+        (s.REGRESSOR_SEED, "seed", [train_regressor.RegressorConfig]),
+        (s.GRID_DB_SEED, "seed", [grid.build]),
+        (s.BETA_DB_SEED, "seed", [beta_db.BetaDBConfig, requests.beta_requests]),
+        (s.REPLAN_DB_EPISODES.start, "seed", [replan.ReplanDBConfig, requests.replan_request_arrays]),
+        (s.REPLAN_BETA_DB_SEED, "beta_seed", [replan.ReplanDBConfig, requests.replan_request_arrays]),
+        (s.ILLUSTRATION_SEED, "seed", [reachable_set, plot_workspace]),
     ]
-    wrong = [(f"{fn.__module__}.{fn.__qualname__}", name, _default(fn, name), want) for fn, name, want in expected]
+    wrong = [
+        (f"{fn.__module__}.{fn.__qualname__}", name, _default(fn, name), want)
+        for want, name, fns in expected
+        for fn in fns
+    ]
     assert [w for w in wrong if w[2] != w[3]] == []
     # bench beta's seed depends on its mode: the inputs' seed, or the first episode's with --replan
     assert (beta.BetaConfig().draw_seed, beta.BetaConfig(replan=True).draw_seed) == (
