@@ -55,6 +55,9 @@ def _env_uses() -> dict[str, tuple[str, set[int]]]:
         "hand model calibration": ("development", set(s.HAND_DEV_REACHES)),
         "bench hand": ("test", set(s.HAND_TEST_REACHES)),
         "example reach file": ("build", set(s.HAND_EXAMPLE_REACHES)),
+        "goal inference tuning": ("development", set(s.GOAL_DEV_REACHES)),
+        "goal inference calibration": ("validation", set(s.GOAL_VALIDATION_REACHES)),
+        "bench goal": ("test", set(s.GOAL_TEST_REACHES)),
     }
 
 

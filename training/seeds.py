@@ -239,3 +239,15 @@ HAND_TEST_REACHES = range(1_300_000, 1_310_000)
 #: build: the shipped example reach file ``hfm_env/assets/human_reaches.csv``
 #: (``python -m training.data.reach_files``)
 HAND_EXAMPLE_REACHES = range(1_400_000, 1_400_100)
+
+# ----------------------------------------------------------------------------------------------
+# Goal inference over a button layout (``hfm_env.goal``): one reach per seed (a human-like reach
+# from an HFM-v0 rest point to a random button of the default layout, ``training.bench.goal``)
+# ----------------------------------------------------------------------------------------------
+
+#: development: the inference's path model, its temperature and commitment rule
+GOAL_DEV_REACHES = range(1_500_000, 1_510_000)
+#: validation: the calibration check (the probabilities' reliability)
+GOAL_VALIDATION_REACHES = range(1_510_000, 1_520_000)
+#: test: ``hfm bench goal``'s published figures only
+GOAL_TEST_REACHES = range(1_600_000, 1_610_000)

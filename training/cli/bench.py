@@ -45,6 +45,11 @@ BENCHES = {
         "training.bench.hand:HandConfig",
         "training.bench.hand:bench_hand",
     ),
+    "goal": (
+        "goal inference over the button layout beside today's tracker: right button, contact point and time errors",
+        "training.bench.goal:GoalConfig",
+        "training.bench.goal:bench_goal",
+    ),
     "env": (
         "HFM-v0 steps per second, random actions and the reference policy",
         "training.bench.env:EnvConfig",
