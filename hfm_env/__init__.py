@@ -15,12 +15,18 @@ import gymnasium
 from hfm_env.model import ROBOT_XML, SCENE_XML, HFMParams, default_params, load_model
 
 #: registered environment ids (``gymnasium.make`` works after ``import hfm_env``)
-ENV_IDS = ("hfm_env/HFM-v0",)
+ENV_IDS = ("hfm_env/HFM-v0", "hfm_env/HFMCockpit-v0")
 gymnasium.register(
     id="hfm_env/HFM-v0",
     entry_point="hfm_env.hfm_v0:HFMEnv",
     vector_entry_point="hfm_env.vector:HFMVectorEnv",
     max_episode_steps=300,
+)
+gymnasium.register(
+    id="hfm_env/HFMCockpit-v0",
+    entry_point="hfm_env.cockpit:HFMCockpitEnv",
+    vector_entry_point="hfm_env.cockpit:HFMCockpitVectorEnv",
+    max_episode_steps=3000,
 )
 
 __all__ = ["ENV_IDS", "ROBOT_XML", "SCENE_XML", "HFMParams", "default_params", "load_model"]

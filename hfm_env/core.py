@@ -139,10 +139,10 @@ def check_options(options: Any) -> None:
         raise ValueError(f"options has unknown keys {', '.join(unknown)}; accepted: {list(RESET_OPTIONS) or 'none'}")
 
 
-def row_info(values: dict[str, Any], k: int) -> dict[str, Any]:
+def row_info(values: dict[str, Any], k: int, keys: tuple[str, ...] = STEP_INFO) -> dict[str, Any]:
     """Row ``k``'s info dict (Python scalars, arrays copied) of :meth:`HFMCore.step`'s or ``reset``'s values."""
     out: dict[str, Any] = {}
-    for key in STEP_INFO:
+    for key in keys:
         if key not in values:
             continue
         v = values[key]
@@ -183,6 +183,9 @@ class HFMCore:
     ValueError
         An argument out of its range, named with its value and the range.
     """
+
+    #: the info keys of a step (a task's core adds its own)
+    info_keys: tuple[str, ...] = STEP_INFO
 
     def __init__(
         self,
@@ -272,7 +275,7 @@ class HFMCore:
         """
         prm, d = self.params, self._scratch[0]
         self.rngs[i] = rng
-        reach = self.hands[i].draw(rng, self.difficulty, prm)
+        reach = self._draw(i, rng)
         q0 = sample_initial_configurations(1, int(rng.integers(2**31)), prm)[0]
         mujoco.mj_resetData(self.model, d)
         d.qpos[:] = q0
@@ -286,6 +289,10 @@ class HFMCore:
         self._observe_hands(rows, rows, self.t[rows], first=True)
         values = self._values(rows, np.zeros((1, len(KINDS)), dtype=int), np.zeros(1, dtype=int), np.zeros(1, bool))
         return self._get_obs(rows)[0], values
+
+    def _draw(self, i: int, rng: np.random.Generator) -> ReachLike:
+        """Arm ``i``'s episode's reach, from its stream ``rng`` (the hand part's; a task draws its own)."""
+        return self.hands[i].draw(rng, self.difficulty, self.params)
 
     def set_reach(self, i: int, reach: ReachLike) -> None:
         """Arm ``i``'s hand follows ``reach`` from now on (``reset`` draws one; a scripted scenario sets its own)."""
@@ -436,8 +443,16 @@ class HFMCore:
         obs = true + noise * self.hand_noise
         self.hand_vel[sel] = 0.0 if first else (obs - self.hand_prev[sel]) / self.period
         self.hand_prev[sel] = self.hand_obs[sel] = obs
+        self._predict(rows, sel, t, obs)
+
+    def _predict(self, rows: np.ndarray, sel: Any, t: np.ndarray, obs: np.ndarray) -> None:
+        """The predictions from the observed hands ``obs`` (R, 3) at ``t``: the trackers and IK(pc)."""
         self.trackers.observe(t, obs, rows)
-        self.q_target[sel] = inverse_kinematics(self.trackers.pc[sel], self.params)
+        self.q_target[sel] = inverse_kinematics(self.prediction(sel)[0], self.params)
+
+    def prediction(self, rows: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted contact points (m), (R, 3), and times (s), (R,), of ``rows``: the trackers'."""
+        return self.trackers.pc[rows], self.trackers.tc[rows]
 
     def hand_position(self, i: int) -> np.ndarray:
         """Arm ``i``'s true hand position (m) at its last observation (now, after a reset or a step)."""
@@ -451,25 +466,28 @@ class HFMCore:
 
     def _get_obs(self, rows: Any) -> np.ndarray:
         """The observations of ``rows`` (``OBS_LAYOUT``), clipped into the observation space, float32."""
-        tr, t = self.trackers, self.t[rows]
-        obs = np.concatenate(
+        return np.minimum(np.maximum(self._observation(rows), self.obs_low), self.obs_high).astype(np.float32)
+
+    def _observation(self, rows: Any) -> np.ndarray:
+        """The observations of ``rows`` (``OBS_LAYOUT``; a task's core appends its own), float64, unclipped."""
+        (pc, tc), t = self.prediction(rows), self.t[rows]
+        return np.concatenate(
             [
                 self.state[rows, 1:7],
                 self.tip[rows],
                 self.hand_obs[rows],
                 self.hand_vel[rows],
-                tr.pc[rows],
-                (tr.tc[rows] - t)[:, None],
+                pc,
+                (tc - t)[:, None],
                 self.q_target[rows],
                 t[:, None],
             ],
             axis=1,
         )
-        return np.minimum(np.maximum(obs, self.obs_low), self.obs_high).astype(np.float32)
 
     def _values(self, rows: Any, counts: np.ndarray, unsafe: np.ndarray, success: np.ndarray) -> dict[str, Any]:
         """The info values of ``rows`` but the rewards (``STEP_INFO``)."""
-        contact, pc = self.contact_point[rows], self.trackers.pc[rows]
+        contact, (pc, tc) = self.contact_point[rows], self.prediction(rows)
         arrived = ~np.isnan(self.arrived_at[rows])
         return {
             "violations": {k: counts[:, j] for j, k in enumerate(KINDS)},
@@ -479,7 +497,7 @@ class HFMCore:
             "prediction_error": np.linalg.norm(pc - contact, axis=1),
             "contact_error": np.linalg.norm(self.tip[rows] - contact, axis=1),
             "predicted_contact_point": pc.copy(),
-            "predicted_contact_time": self.trackers.tc[rows].copy(),
+            "predicted_contact_time": tc.copy(),
             "actions_clipped": self.clipped[rows].copy(),
             "is_success": success,
         }

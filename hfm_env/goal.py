@@ -23,8 +23,8 @@ button along the chord is penalised as a residual. The log likelihoods are scale
 the log prior (uniform, or an application's cue). While no observation has left the mean
 of those before it by ``rest`` the posterior is the prior.
 
-The predicted contact point is the most probable button; the contact time follows from the
-progress towards it through a template of a reach's progress over its normalised time (the
+The predicted contact point is the posterior's mean button position (the button once the
+posterior is sure); the contact time follows from the progress towards the most probable button through a template of a reach's progress over its normalised time (the
 human-like model's mean reach, :func:`progress_template`), fitted for the reach's duration
 under a Fitts-law prior.
 
@@ -99,8 +99,10 @@ class GoalInference:
     posterior : numpy.ndarray
         (N, B) probabilities of each button.
     pc, tc : numpy.ndarray
-        (N, 3) predicted contact points (m: the most probable button) and (N,) times (s, the
-        observations' clock; nan before the hand has started).
+        (N, 3) predicted contact points (m: the posterior's mean button position, on the panel; the
+        button itself once the posterior is sure) and (N,) times (s, the observations' clock: from
+        the progress towards the most probable button; at rest, now plus a reaction time and the
+        law's expected duration; nan before the first observation).
     moving_since : numpy.ndarray
         (N,) time (s) at which each hand left its first position (nan before).
     committed : numpy.ndarray
@@ -151,6 +153,7 @@ class GoalInference:
         self._u, self._s, scale = progress_template(hp)
         self._law = lambda dist: scale * (hp.fitts_a + hp.fitts_b * np.log2(dist / hp.width + 1.0))
         self.duration_log_sd = float(duration_log_sd)
+        self._reaction = hp.reaction_median
         self._log_prior = np.full((self.size, len(b)), -math.log(len(b)))
         self._t, self._y = np.zeros((self.size, 0)), np.zeros((self.size, 0, 3))
         self._n = np.zeros(self.size, dtype=int)
@@ -167,19 +170,34 @@ class GoalInference:
     def reset(self, rows: np.ndarray | None = None, prior: np.ndarray | None = None) -> None:
         """Start ``rows`` (default: all) afresh, with ``prior`` (R, B) or (B,) (default uniform)."""
         rows = np.arange(self.size) if rows is None else np.asarray(rows)
-        if prior is None:
-            self._log_prior[rows] = -math.log(len(self.buttons))
-        else:
-            p = np.broadcast_to(np.asarray(prior, dtype=float), (len(rows), len(self.buttons)))
-            if not (np.all(p >= 0.0) and np.all(p.sum(axis=1) > 0.0)):
-                raise ValueError("prior must be >= 0 with a positive sum per row")
-            with np.errstate(divide="ignore"):
-                self._log_prior[rows] = np.log(p / p.sum(axis=1, keepdims=True))
+        self._set_log_prior(rows, prior)
         self._n[rows], self._rest_n[rows], self._pending[rows] = 0, 0, False
         self.posterior[rows] = np.exp(self._log_prior[rows])
-        self.pc[rows] = self.buttons[np.argmax(self._log_prior[rows], axis=1)]
+        self.pc[rows] = self.posterior[rows] @ self.buttons
         self.tc[rows], self.moving_since[rows] = np.nan, np.nan
         self.committed[rows], self._streak[rows], self._leader[rows], self.switched_at[rows] = -1, 0, -1, np.nan
+
+    def _set_log_prior(self, rows: np.ndarray, prior: np.ndarray | None) -> None:
+        if prior is None:
+            self._log_prior[rows] = -math.log(len(self.buttons))
+            return
+        p = np.broadcast_to(np.asarray(prior, dtype=float), (len(rows), len(self.buttons)))
+        if not (np.all(np.isfinite(p)) and np.all(p >= 0.0) and np.all(p.sum(axis=1) > 0.0)):
+            raise ValueError("prior must be finite and >= 0 with a positive sum per row")
+        with np.errstate(divide="ignore"):
+            self._log_prior[rows] = np.log(p / p.sum(axis=1, keepdims=True))
+
+    def set_prior(self, rows: np.ndarray, prior: np.ndarray | None) -> None:
+        """Replace the prior of ``rows`` (R, B) or (B,) (None: uniform), keeping their observations
+        (an application's cue that comes during a reach); the posteriors follow at once."""
+        rows = np.asarray(rows)
+        self._set_log_prior(rows, prior)
+        live = ~np.isnan(self.moving_since[rows])
+        if live.any():
+            self._update(rows[live])
+        still = rows[~live]
+        self.posterior[still] = np.exp(self._log_prior[still])
+        self.pc[still] = self.posterior[still] @ self.buttons
 
     def observe(self, t: np.ndarray, p: np.ndarray, rows: np.ndarray | None = None) -> None:
         """Add one observed position p (m), (R, 3), per row at times t (s), (R,); update the posteriors."""
@@ -207,6 +225,10 @@ class GoalInference:
         live = ~np.isnan(self.moving_since[rows])
         if live.any():
             self._update(rows[live])
+        if not live.all():  # at rest: the reach is expected after a reaction time, of the law's duration
+            still = rows[~live]
+            dist = np.linalg.norm(self.buttons[None] - self._start[still, None], axis=-1)
+            self.tc[still] = t[~live] + self._reaction + (self.posterior[still] * self._law(dist)).sum(axis=1)
         self._commit(rows, t)
 
     def _commit(self, rows: np.ndarray, t: np.ndarray) -> None:
@@ -250,7 +272,7 @@ class GoalInference:
         post = np.exp(log_post)
         self.posterior[rows] = post = post / post.sum(axis=1, keepdims=True)
         best = np.argmax(post, axis=1)
-        self.pc[rows] = self.buttons[best]
+        self.pc[rows] = post @ self.buttons  # the expected contact point: the button once it is sure
         r = np.arange(len(rows))
         self.tc[rows] = self._contact_time(rows, s[r, :, best], valid, dist[r, best])
 

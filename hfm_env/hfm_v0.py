@@ -159,6 +159,8 @@ class HFMEnv(gym.Env, utils.EzPickle):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
+    #: the env core's class (a task's env sets its own)
+    core_class: type[HFMCore] = HFMCore
 
     def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480, **settings: Any) -> None:
         """``settings``: the Arguments table's others (``HFMCore``'s keywords), checked by the core."""
@@ -166,7 +168,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None; got {render_mode!r}")
         #: the one-arm core (:class:`hfm_env.core.HFMCore`): the state and the step
-        self.core = core = HFMCore(1, **settings)
+        self.core = core = self.core_class(1, **settings)
         self.params, self.family, self.action_map = core.params, core.family, core.action_map
         self.end, self.trajectory = core.action_map.end, core.trajectory
         self.hand, self.difficulty = core.hands[0], core.difficulty
@@ -217,8 +219,9 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     @property
     def predicted_contact(self) -> tuple[np.ndarray, float]:
-        """The tracker's predicted contact point pc (m) and time tc (s)."""
-        return self.core.trackers.pc[0].copy(), float(self.core.trackers.tc[0])
+        """The predicted contact point pc (m) and time tc (s) (HFM-v0: the tracker's)."""
+        pc, tc = self.core.prediction(_ROW)
+        return pc[0].copy(), float(tc[0])
 
     def to_params(self, action: np.ndarray) -> np.ndarray:
         """The family's parameter vector (SI) of an action in [-1, 1]^n (:class:`hfm_env.action_map.ActionMap`)."""
@@ -243,7 +246,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         obs, values = self.core.reset(0, self.np_random)
         self._ready = True
         self.core.sync(0, self.data)
-        return obs, row_info(values, 0)
+        return obs, row_info(values, 0, self.core.info_keys)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if not self._ready:
@@ -252,7 +255,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.core.sync(0, self.data)
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), bool(terminated[0]), False, row_info(values, 0)
+        return obs[0], float(reward[0]), bool(terminated[0]), False, row_info(values, 0, self.core.info_keys)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode == "rgb_array":

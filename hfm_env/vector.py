@@ -38,7 +38,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hfm_env.core import MAX_NTHREAD, STEP_INFO, HFMCore, check_options, row_info
+from hfm_env.core import MAX_NTHREAD, HFMCore, check_options, row_info
 from hfm_env.hfm_v0 import HFMEnv
 from hfm_env.validate import count, integer_in
 
@@ -69,6 +69,9 @@ class HFMVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
+    #: the env core's and the single env's classes (a task's vector env sets its own)
+    core_class: type[HFMCore] = HFMCore
+    env_class: type[HFMEnv] = HFMEnv
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS, nthread: int = 0, **kwargs: Any):
         num_envs = count(num_envs, "num_envs")
@@ -82,9 +85,9 @@ class HFMVectorEnv(VectorEnv):
         self._init_kwargs = {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "nthread": nthread}
         self._init_kwargs.update(kwargs, render_mode=render_mode, width=width, height=height)
         #: the env core with one arm per sub-env (:class:`hfm_env.core.HFMCore`)
-        self.core = HFMCore(num_envs, nthread, **kwargs)
+        self.core = self.core_class(num_envs, nthread, **kwargs)
         #: one sub-env's settings: its spaces, action map and metadata (it never steps)
-        self.single_env = HFMEnv(**kwargs)
+        self.single_env = self.env_class(**kwargs)
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
         self.render_mode, self._size = render_mode, (height, width)
@@ -247,7 +250,7 @@ class HFMVectorEnv(VectorEnv):
             self._rngs[i] = seeding.np_random(seed)[0]
         obs, values = self.core.reset(i, self._rngs[i])
         self._ready[i], self._steps[i] = True, 0
-        info = self._reset_infos[i] = row_info(values, 0)
+        info = self._reset_infos[i] = row_info(values, 0, self.core.info_keys)
         return obs, info
 
     def _step_rows(self, rows: np.ndarray, actions: np.ndarray) -> tuple:
@@ -269,7 +272,7 @@ class HFMVectorEnv(VectorEnv):
             arr[rows] = value
             return arr
 
-        for key in STEP_INFO:
+        for key in self.core.info_keys:
             value = values[key]
             if isinstance(value, dict):
                 sub = {}

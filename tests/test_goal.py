@@ -43,7 +43,10 @@ def test_the_posterior_is_the_prior_until_the_hand_moves():
     for k in range(20):
         goal.observe(np.array([k * PERIOD]), (rest + rng.normal(0.0, NOISE, 3))[None])
     np.testing.assert_allclose(goal.posterior[0], prior / 4.0, atol=1e-15)
-    assert np.isnan(goal.moving_since[0]) and np.isnan(goal.tc[0]) and (goal.pc[0] == LAYOUT.positions[7]).all()
+    assert np.isnan(goal.moving_since[0])
+    np.testing.assert_allclose(goal.pc[0], 0.25 * LAYOUT.positions[3] + 0.75 * LAYOUT.positions[7], atol=1e-15)
+    # at rest the contact is expected a reaction time and a reach's duration from now
+    assert 19 * PERIOD + 0.5 < goal.tc[0] < 19 * PERIOD + 2.5
 
 
 def test_a_straight_reach_is_inferred_before_it_ends():

@@ -58,6 +58,9 @@ def _env_uses() -> dict[str, tuple[str, set[int]]]:
         "goal inference tuning": ("development", set(s.GOAL_DEV_REACHES)),
         "goal inference calibration": ("validation", set(s.GOAL_VALIDATION_REACHES)),
         "bench goal": ("test", set(s.GOAL_TEST_REACHES)),
+        "cockpit tuning": ("development", set(s.COCKPIT_DEV_SESSIONS)),
+        "cockpit selection": ("validation", set(s.COCKPIT_VALIDATION_SESSIONS)),
+        "bench cockpit": ("test", set(s.COCKPIT_TEST_SESSIONS)),
     }
 
 

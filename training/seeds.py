@@ -251,3 +251,14 @@ GOAL_DEV_REACHES = range(1_500_000, 1_510_000)
 GOAL_VALIDATION_REACHES = range(1_510_000, 1_520_000)
 #: test: ``hfm bench goal``'s published figures only
 GOAL_TEST_REACHES = range(1_600_000, 1_610_000)
+
+# ----------------------------------------------------------------------------------------------
+# HFMCockpit-v0 sessions (reset seeds; each session's reaches come from one draw of the seed's stream)
+# ----------------------------------------------------------------------------------------------
+
+#: development: diagnosis and tuning of the cockpit policies
+COCKPIT_DEV_SESSIONS = range(1_700_000, 1_710_000)
+#: validation: the choice among cockpit settings
+COCKPIT_VALIDATION_SESSIONS = range(1_710_000, 1_720_000)
+#: test: ``hfm bench cockpit``'s published figures only
+COCKPIT_TEST_SESSIONS = range(1_800_000, 1_810_000)

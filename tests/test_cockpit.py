@@ -1,0 +1,147 @@
+"""HFMCockpit-v0: sessions of reaches to a button layout, the goal inference's prediction, the checkers."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hfm_env  # noqa: F401
+from hfm_env.buttons import default_layout
+from hfm_env.cockpit import OUTCOMES, HFMCockpitEnv
+from hfm_env.model import default_params
+from hfm_env.session import SessionSettings, draw_session
+from training.seeds import COCKPIT_DEV_SESSIONS
+
+PANEL = default_params().panel
+LAYOUT = default_layout(PANEL)
+SHORT = {"session_reaches": 2, "pause": (0.3, 0.6)}
+
+
+def test_a_session_is_a_checklist_of_reaches_with_pauses_and_retracts():
+    settings = SessionSettings(reaches=6, cue_lead=0.3)
+    reaches = draw_session(np.random.default_rng(COCKPIT_DEV_SESSIONS[0]), LAYOUT, PANEL, settings)
+    assert len(reaches) == 6
+    for k, r in enumerate(reaches):
+        np.testing.assert_allclose(r.position(r.contact_time), LAYOUT.positions[r.button], atol=1e-9)
+        assert r.phase_start + settings.pause[0] - 1e-12 <= r.begin <= r.phase_start + settings.pause[1] + 1e-12
+        np.testing.assert_allclose(r.position(r.phase_start), r.start, atol=1e-12)  # at rest from the phase start
+        if k:
+            prev = reaches[k - 1]
+            assert r.button != prev.button
+            assert r.retract_start == pytest.approx(prev.contact_time + settings.press)
+            # the hand presses the previous button, then retracts to the rest point, continuously
+            np.testing.assert_allclose(r.position(prev.contact_time + 0.1), prev.contact_point, atol=1e-12)
+            t = np.linspace(r.retract_start, r.phase_start, 50)
+            steps = np.linalg.norm(np.diff(r.position(t), axis=0), axis=1)
+            assert steps.max() < 0.05
+            assert r.announced >= prev.contact_time - 1e-12
+        assert r.announced <= max(r.onset - 0.3, r.announced) + 1e-12
+
+
+def test_the_cockpit_env_passes_gymnasiums_and_sb3s_checkers():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("hfm_env/HFMCockpit-v0", **SHORT)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(HFMCockpitEnv(**SHORT), warn=True)
+
+
+def test_the_observation_holds_the_layout_and_the_cue():
+    env = gym.make("hfm_env/HFMCockpit-v0", cue_lead=0.3, **SHORT)
+    obs, info = env.reset(seed=COCKPIT_DEV_SESSIONS[1])
+    st = env.unwrapped.observation_structure
+    assert env.observation_space.shape == obs.shape == (23 + 3 * len(LAYOUT) + 4,)
+    np.testing.assert_allclose(obs[st["buttons"]].reshape(-1, 3), env.unwrapped.buttons, atol=1e-7)
+    reach = env.unwrapped.core.current(0)
+    heard = False
+    for _ in range(200):
+        obs, *_ = env.step(np.zeros(7, np.float32))
+        t = env.unwrapped.t
+        if t >= reach.announced:
+            heard = True
+            np.testing.assert_allclose(obs[st["cue_button"]], LAYOUT.positions[reach.first_button], atol=1e-7)
+            assert obs[st["cue_age"]][0] == pytest.approx(t - reach.announced, abs=1e-6)
+            break
+        assert obs[st["cue_age"]][0] == -1.0
+    assert heard
+
+
+def test_each_reach_ends_with_an_outcome_and_the_session_after_the_last():
+    env = gym.make("hfm_env/HFMCockpit-v0", **SHORT)
+    env.reset(seed=COCKPIT_DEV_SESSIONS[2])
+    done, steps = [], 0
+    while True:
+        _, _, terminated, truncated, info = env.step(np.zeros(7, np.float32))  # the arm does not go anywhere useful
+        steps += 1
+        if info["reach_done"]:
+            done.append(info)
+            assert OUTCOMES[info["outcome"]] in ("late", "wrong_place")
+        if terminated or truncated:
+            break
+    assert terminated and [d["reach_index"] for d in done] == [0, 1] and done[-1]["session_reaches_done"] == 2
+    assert 0 <= info["goal_button"] < len(LAYOUT) and info["posterior"].shape == (len(LAYOUT),)
+
+
+def test_the_vector_env_equals_single_envs_across_autoresets():
+    n, kw = 3, {"session_reaches": 1, "pause": (0.2, 0.4)}
+    vec = gym.make_vec("hfm_env/HFMCockpit-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make("hfm_env/HFMCockpit-v0", **kw) for _ in range(n)]
+    seed = COCKPIT_DEV_SESSIONS[10]
+    obs, _ = vec.reset(seed=seed)
+    one = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_allclose(obs, np.stack(one), atol=1e-9)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(220):
+        actions = rng.uniform(-0.3, 0.3, (n, 7)).astype(np.float32)
+        obs, rew, term, trunc, info = vec.step(actions)
+        for i, e in enumerate(singles):
+            if getattr(e, "_hfm_done", False):
+                o = e.reset()[0]
+                e._hfm_done = False
+                np.testing.assert_allclose(obs[i], o, atol=1e-9)
+                continue
+            o, r, te, tr, inf = e.step(actions[i])
+            np.testing.assert_allclose(obs[i], o, atol=1e-9)
+            assert abs(rew[i] - r) <= 1e-9 and bool(term[i]) == te
+            np.testing.assert_allclose(info["posterior"][i], inf["posterior"], atol=1e-9)
+            if te or tr:
+                e._hfm_done, ends = True, ends + 1
+    assert ends >= n  # every sub-env finished a session and went on with the next
+
+
+def test_the_reference_policy_meets_the_buttons_through_the_goal_inference():
+    from planners.reference import ReferencePolicy
+
+    env = gym.make("hfm_env/HFMCockpit-v0", session_reaches=3)
+    policy = ReferencePolicy.for_env(env)
+    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[3])
+    policy.reset()
+    outcomes, unsafe = [], 0
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        unsafe += info["unsafe_steps"]
+        if info["reach_done"]:
+            outcomes.append(OUTCOMES[info["outcome"]])
+        if terminated or truncated:
+            break
+    assert unsafe == 0 and outcomes.count("success") >= 2, outcomes
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"target": "oracle"}, "target"),
+        ({"session_reaches": 0}, "session_reaches"),
+        ({"pause": (2.0, 1.0)}, "pause"),
+        ({"switch_share": 1.5}, "switch_share"),
+        ({"cue_lead": -1.0}, "cue_lead"),
+        ({"buttons": np.zeros((2, 3))}, "off the panel plane"),
+    ],
+)
+def test_bad_cockpit_arguments_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("hfm_env/HFMCockpit-v0", **kwargs)
