@@ -48,7 +48,6 @@ from hfm_env.trajectory import TrajectoryFamily, cost, make_family
 #: rows of the per-point function ("sp": the button's signed distance to the panel plane
 #: (m), times the request's keep-out flag)
 ROWS = {"q": slice(0, 3), "qd": slice(3, 6), "qdd": slice(6, 9), "tau": slice(9, 12), "v2": 12, "sp": 13, "pow": 14}
-N_ROWS = 15
 N_CON_ROWS = 14  # rows that are constrained (all but the power)
 #: the NLP's parameter vector p, entry by entry (name -> size), in order: the request
 #: (rad, rad/s), the objective's alpha, beta and weight w (0: feasibility only), the limits
@@ -152,10 +151,8 @@ class TrajectoryNLP:
 
     Parameters
     ----------
-    params : HFMParams, optional
-        Robot model; default the shipped one.
-    config : PlannerConfig, optional
-        NLP settings.
+    params, config : HFMParams, PlannerConfig, optional
+        Robot model and NLP settings; default the shipped model and ``PlannerConfig()``.
     family : TrajectoryFamily, optional
         Trajectory parameterization; default: ``config.family`` (:func:`hfm_env.trajectory.make_family`).
     compile : bool, optional
@@ -189,16 +186,12 @@ class TrajectoryNLP:
         nv = self.family.n_vars
         z, p, s = ca.SX.sym("z", nv), ca.SX.sym("p", N_PARAM), ca.SX.sym("s")
         par = unpack_params(p)
-        q0, qd0, qc = par["q0"], par["qd0"], par["qc"]
-        qd_max, qdd_max, tau_max, v_max = par["qd_max"], par["qdd_max"], par["tau_max"], par["v_max"]
-        normal, offset, keep_out = par["normal"], par["offset"], par["keep_out"]
-        q, qd, qdd = self.family.symbolic(z, q0, qd0, qc, s)
+        q, qd, qdd = self.family.symbolic(z, par["q0"], par["qd0"], par["qc"], s)
         tau = rnea(q, qd, qdd, self.params)
         v = jacobian_casadi(q, self.params) @ qd
-        sp = keep_out * (ca.dot(normal, forward_kinematics_casadi(q, self.params)) - offset)
-        rows = ca.vertcat(
-            q, qd / qd_max, qdd / qdd_max, tau / tau_max, ca.sumsqr(v) / v_max**2, sp, ca.sumsqr(qd * tau)
-        )
+        sp = par["keep_out"] * (ca.dot(par["normal"], forward_kinematics_casadi(q, self.params)) - par["offset"])
+        limited = (qd / par["qd_max"], qdd / par["qdd_max"], tau / par["tau_max"], ca.sumsqr(v) / par["v_max"] ** 2)
+        rows = ca.vertcat(q, *limited, sp, ca.sumsqr(qd * tau))
         return ca.Function("hfm_point", [z, p, s], [rows], ["z", "p", "s"], ["rows"])
 
     def _nlp(self) -> dict[str, Any]:
@@ -210,8 +203,7 @@ class TrajectoryNLP:
         tf = z[nv - 1]
         power = ca.sqrt(tf * ca.mtimes(rows[ROWS["pow"], ng:], ca.DM(self.w_quad)) + 1e-12)
         par = unpack_params(p)
-        alpha, beta, w = par["alpha"], par["beta"], par["w"]
-        f = w * cost(beta, alpha, tf, power)
+        f = par["w"] * cost(par["beta"], par["alpha"], tf, power)
         return {"x": z, "p": p, "f": f, "g": g}
 
     def _make_solver(self, compile: bool | None) -> ca.Function:

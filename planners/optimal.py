@@ -225,23 +225,20 @@ class OptimalPlanner:
     ) -> PlanResult:
         """Verified :class:`PlanResult` of a scaled solution (INFEASIBLE with a reason if ``ver`` failed)."""
         traj = self.family.trajectory(raw.z, problem.q0, problem.qd0, problem.qc)
-        tf = traj.tf
-        cost = trajectory_cost(problem.beta, problem.alpha, tf, ver.power)
-        feasible = ver.feasible
         reason = ""
-        if not feasible:
+        if not ver.feasible:
             status = Status.INFEASIBLE
             broken = ver.failed() or ["boundary conditions"]
             reason = f"no verified trajectory (best candidate violates {', '.join(broken)})"
         return PlanResult(
             status=status,
-            feasible=feasible,
+            feasible=ver.feasible,
             problem=problem,
             trajectory=traj,
             params=self.family.to_params(raw.z),
-            tf=tf,
+            tf=traj.tf,
             power=ver.power,
-            cost=cost,
+            cost=trajectory_cost(problem.beta, problem.alpha, traj.tf, ver.power),
             violations=ver.violations,
             timing_ms=timing,
             method=method,
@@ -261,6 +258,27 @@ class OptimalPlanner:
         """:meth:`verify` and the time it took (ms)."""
         tv = time.perf_counter()
         return self.verify(problem, z), 1e3 * (time.perf_counter() - tv)
+
+    def _infeasible(self, problem: Problem, method: str, reason: str, **fields: Any) -> PlanResult:
+        """An ``INFEASIBLE`` result without a trajectory (``fields``: further :class:`PlanResult` fields)."""
+        return PlanResult(
+            Status.INFEASIBLE, False, problem, method=method, reason=reason, family=self.family.name, **fields
+        )
+
+    def _checked_guess(self, guess: Any) -> np.ndarray:
+        """``guess`` as this family's parameter vector: n_vars finite numbers with tf > 0 (ValueError naming it)."""
+        n = self.family.n_vars
+        try:
+            c = np.asarray(guess, dtype=float)
+        except (TypeError, ValueError):
+            c = np.zeros(0)  # not numbers: refused below
+        if c.shape != (n,) or not np.all(np.isfinite(c)):
+            raise ValueError(
+                f"guess must be {n} finite numbers (the {self.family.name} family's parameters); got {guess!r}"
+            )
+        if not 0 < c[-1]:
+            raise ValueError(f"guess tf = {float(c[-1])!r} s must be in (0, inf)")
+        return c
 
     # -------------------------------------------------------------- solve ---
     def solve(self, problem: Problem, starts: int | None = None) -> PlanResult:
@@ -311,18 +329,10 @@ class OptimalPlanner:
             timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
             if fallback is not None:
                 return self.make_result(problem, *fallback, Status.INFEASIBLE, method, timing, iters)
-            statuses = sorted({r.status for r in runs})
-            return PlanResult(
-                status=Status.INFEASIBLE,
-                feasible=False,
-                problem=problem,
-                method=method,
-                reason=f"the NLP has no feasible point from {n} start(s) (solver: {', '.join(statuses)}); "
-                f"is t_max = {problem.t_max:g} s long enough?",
-                timing_ms=timing,
-                iterations=iters,
-                family=self.family.name,
-            )
+            statuses = ", ".join(sorted({r.status for r in runs}))
+            reason = f"the NLP has no feasible point from {n} start(s) (solver: {statuses}); "
+            reason += f"is t_max = {problem.t_max:g} s long enough?"
+            return self._infeasible(problem, method, reason, timing_ms=timing, iterations=iters)
         raw, ver = best
         if quintic is not None and best is not quintic and self._cost(problem, quintic) < self._cost(problem, best):
             raw, ver = quintic  # never worse than the quintic it contains
@@ -412,15 +422,7 @@ class OptimalPlanner:
         """
         if mode not in REFINE_MODES[1:]:
             raise ValueError(f"mode must be one of {list(REFINE_MODES[1:])}; got {mode!r}")
-        try:
-            guess = np.asarray(guess, dtype=float)
-        except (TypeError, ValueError) as exc:
-            msg = f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}"
-            raise ValueError(msg) from exc
-        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)):
-            raise ValueError(f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}")
-        if not 0 < guess[-1]:
-            raise ValueError(f"guess tf = {float(guess[-1])!r} s must be in (0, inf)")
+        guess = self._checked_guess(guess)
         t0 = time.perf_counter()
         z0 = self.family.from_params(guess)
         objective = mode == "full"
@@ -469,17 +471,9 @@ class OptimalPlanner:
         """
         if not self.family.contains_quintic:
             return self.refine(problem, guess, mode=mode)
-        guess = np.asarray(guess, dtype=float)
-        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)) or not guess[-1] > 0:
-            raise ValueError(f"guess must be {self.family.n_vars} finite numbers with tf > 0; got {guess!r}")
-        failed = PlanResult(
-            status=Status.INFEASIBLE,
-            feasible=False,
-            problem=problem,
-            method="quintic shadow",
-            reason="the quintic's refinement of the guess's quintic shadow is not verified",
-            family=self.family.name,
-        )
+        guess = self._checked_guess(guess)
+        reason = "the quintic's refinement of the guess's quintic shadow is not verified"
+        failed = self._infeasible(problem, "quintic shadow", reason)
         return self._refine_as_quintic(problem, self.family.from_params(guess), mode, failed, time.perf_counter())
 
     def _refine_as_quintic(
