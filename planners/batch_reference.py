@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from planners.reference import ReferencePolicy
+from planners.reference import ReferencePolicy, SB3Predict
 
 
 def _answer(policies: list[ReferencePolicy], observations: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def _worker(connection: Any, make_policy: Callable[[], ReferencePolicy], count: 
     connection.close()
 
 
-class BatchReferencePolicy:
+class BatchReferencePolicy(SB3Predict):
     """N reference policies answering a vector env's observations together.
 
     Parameters
@@ -103,14 +103,8 @@ class BatchReferencePolicy:
         """Forget the plans of sub-envs ``rows`` (default: all): their next observation starts an episode."""
         self._started[slice(None) if rows is None else rows] = True
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """Actions (N, n) for the sub-envs' observations (N, obs); ``state`` is passed through.
+    def _act(self, observation: np.ndarray, episode_start: Any) -> np.ndarray:
+        """:meth:`predict`'s actions (N, n) for the sub-envs' observations (N, obs).
 
         ``episode_start`` (N,) marks first observations of episodes (a policy also resets
         when the observation's elapsed time goes back, as after an autoreset).
@@ -123,7 +117,7 @@ class BatchReferencePolicy:
             starts |= np.asarray(episode_start, dtype=bool)
         self._started[:] = False
         if self.workers == 0:
-            return _answer(self.policies, obs, starts), state
+            return _answer(self.policies, obs, starts)
         for pipe, group in zip(self._pipes, self._groups, strict=True):
             pipe.send((obs[group], starts[group]))
         actions: np.ndarray | None = None
@@ -134,7 +128,7 @@ class BatchReferencePolicy:
             if actions is None:
                 actions = np.empty((self.num, out.shape[1]), dtype=out.dtype)
             actions[group] = out
-        return actions, state
+        return actions
 
     def close(self) -> None:
         """Stop the worker processes."""

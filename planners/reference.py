@@ -189,7 +189,24 @@ class Pending:
     query: dict[str, Any] | None
 
 
-class ReferencePolicy:
+class SB3Predict:
+    """stable-baselines3's ``predict`` over a policy's ``_act(observation, episode_start)``."""
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The action(s) for ``observation``, and ``state`` passed through (the policy is deterministic)."""
+        return self._act(observation, episode_start), state
+
+    def _act(self, observation: np.ndarray, episode_start: Any) -> np.ndarray:
+        raise NotImplementedError
+
+
+class ReferencePolicy(SB3Predict):
     """Optimization + CMR policy for ``hfm_env/HFM-v0``.
 
     Parameters
@@ -291,20 +308,14 @@ class ReferencePolicy:
         """Whether the policy is in :attr:`Phase.SETTLED`."""
         return self._phase is Phase.SETTLED
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """Action for one observation (stable-baselines3 signature); ``state`` is passed through."""
+    def _act(self, observation: np.ndarray, episode_start: Any) -> np.ndarray:
+        """:meth:`predict`'s action for one observation (its planning latency recorded)."""
         t0 = time.perf_counter()
         pending = self.begin(observation, episode_start)
         predicted = None if pending.query is None else self.online.predictor.predict(**pending.query)
         action = self.finish(pending, predicted)
         self.latencies.append(1e3 * (time.perf_counter() - t0))
-        return action, state
+        return action
 
     # ------------------------------------------------------------------ the driver
     def begin(self, observation: np.ndarray, episode_start: Any = None) -> Pending:
