@@ -177,14 +177,14 @@ class _Stored:
         return path
 
 
-def _read_meta(raw: Any, where: str) -> dict[str, Any]:
-    """The JSON object of a file's ``meta`` array (ValueError naming ``where`` otherwise)."""
+def read_meta(raw: Any, where: str, what: str = "metadata") -> dict[str, Any]:
+    """The JSON object of a file's metadata ``raw`` (ValueError naming ``where`` and ``what`` otherwise)."""
     try:
         meta = json.loads(str(raw))
     except (ValueError, RecursionError) as exc:
-        raise ValueError(f"{where}: its metadata is not JSON ({exc})") from None
+        raise ValueError(f"{where}: its {what} is not JSON ({exc})") from None
     if not isinstance(meta, dict):
-        raise ValueError(f"{where}: its metadata must be a JSON object; got a JSON {type(meta).__name__}")
+        raise ValueError(f"{where}: its {what} must be a JSON object; got a JSON {type(meta).__name__}")
     return meta
 
 
@@ -327,7 +327,7 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     if missing:
         raise ValueError(f"database file {str(path)!r} lacks the arrays {missing}")
     where = f"database file {str(path)!r}"
-    meta = _read_meta(data["meta"], where)
+    meta = read_meta(data["meta"], where)
     for key in ("q0", "qc"):
         _configurations(data[key], key, where)
     prm = params or default_params()
@@ -400,7 +400,7 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
     path = pathlib.Path(path)
     arrays = _read_npz(path, "re-planning database")
     where = f"re-planning database {str(path)!r}"
-    meta = _read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
+    meta = read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
     if meta.get("format") != REPLAN_FORMAT:
         raise ValueError(
             f"{str(path)!r} has format {meta.get('format')!r}; a re-planning database has {REPLAN_FORMAT!r}"
@@ -431,12 +431,6 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
 def load_any(path: str | pathlib.Path) -> Database | ReplanDatabase:
     """A paper database or a re-planning database, by its metadata."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"database {str(path)!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            raw = f["meta"] if "meta" in f.files else None
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"database {str(path)!r} is not a readable .npz ({exc})") from exc
-    fmt = None if raw is None else _read_meta(raw, f"database {str(path)!r}").get("format")
+    data = _read_npz(path, "database")
+    fmt = read_meta(data["meta"], f"database {str(path)!r}").get("format") if "meta" in data else None
     return load_replan(path) if fmt == REPLAN_FORMAT else load(path)

@@ -44,7 +44,6 @@ checkpoint without ``meta["stretch"]`` predicts as before.
 from __future__ import annotations
 
 import bisect
-import json
 import math
 import pathlib
 from dataclasses import dataclass, field
@@ -58,7 +57,7 @@ from hfm_env.settings import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
 from hfm_env.trajectory import PAPER_FAMILY, QUINTIC, make_family
-from planners.database import atomic_write
+from planners.database import atomic_write, read_meta
 
 #: feature sets and their sizes
 INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10, "q0,qd0,qc,t_max,beta": 11}
@@ -636,12 +635,7 @@ class NeuralPredictor:
         where = f"checkpoint {str(path)!r}"
         if raw is None:
             raise ValueError(f"{where} lacks the 'hfm' metadata")
-        try:
-            meta = json.loads(raw)
-        except (ValueError, RecursionError) as exc:
-            raise ValueError(f"{where}: its 'hfm' metadata is not JSON ({exc})") from None
-        if not isinstance(meta, dict):
-            raise ValueError(f"{where}: its 'hfm' metadata must be a JSON object; got a JSON {type(meta).__name__}")
+        meta = read_meta(raw, where, "'hfm' metadata")
         if meta.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{where} has format {meta.get('format')!r}; want {CHECKPOINT_FORMAT}")
         want = limits_hash(params or default_params())
