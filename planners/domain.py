@@ -40,6 +40,20 @@ def _same(a: float, b: float) -> bool:
     return math.isclose(float(a), float(b), rel_tol=0.0, abs_tol=_TOL)
 
 
+def _within(x: float, interval: tuple[float, float]) -> bool:
+    """Whether ``x`` lies in the closed ``interval`` (to ``_TOL``); False for NaN."""
+    lo, hi = interval
+    return lo - _TOL <= float(x) <= hi + _TOL
+
+
+def _off(x: float, own: float | None, interval: tuple[float, float] | None) -> bool:
+    """Whether ``x`` differs from the database's one value ``own``, or (``own`` None: an input) lies outside
+    ``interval`` (None: not recorded, any value)."""
+    if own is not None:
+        return not _same(x, own)
+    return interval is not None and not _within(x, interval)
+
+
 @dataclass(frozen=True)
 class Domain:
     """The requests a database-backed predictor was built for.
@@ -145,13 +159,12 @@ class Domain:
     def check_objective(self, beta: float, alpha: float) -> None:
         """:meth:`check` for an objective given by its weights (beta: -, alpha: 1/s)."""
         got_beta = float(beta)
-        if self.beta is None:
+        if self.beta is None and not _within(got_beta, self.betas):  # NaN is refused too
             lo, hi = self.betas
-            if not lo - _TOL <= got_beta <= hi + _TOL:  # NaN is refused too
-                raise ValueError(
-                    f"beta = {got_beta!r} is outside what the predictor was built for: {self.describe()} "
-                    f"(allowed beta: [{lo!r}, {hi!r}])"
-                )
+            raise ValueError(
+                f"beta = {got_beta!r} is outside what the predictor was built for: {self.describe()} "
+                f"(allowed beta: [{lo!r}, {hi!r}])"
+            )
         checks = [("alpha", float(alpha), self.alpha)]
         if self.beta is not None:
             checks.insert(0, ("beta", got_beta, self.beta))
@@ -163,40 +176,21 @@ class Domain:
                     "evaluate it at its own setting"
                 )
 
-    def _outside_beta(self, beta: float) -> bool:
-        lo, hi = self.betas
-        if self.beta is not None:
-            return not _same(beta, self.beta)
-        return not lo - _TOL <= float(beta) <= hi + _TOL
-
     def outside(self, problem: Problem) -> list[str]:
-        """The request inputs the database never held (empty when the request is inside).
+        """The inputs of the request ``problem`` the database never held (empty when it is inside).
 
-        Parameters
-        ----------
-        problem : Problem
-            The request.
-
-        Returns
-        -------
-        list of str
-            Among ``"beta"`` (another beta, or one outside :attr:`beta_range` where beta is an
-            input), ``"alpha"``, ``"t_max"`` (a bound other than the database's own, or one
-            outside :attr:`t_max_range` where t_max is an input) and ``"qd0"`` (a start in
-            motion for a rest-to-rest database).
+        Among ``"beta"`` (another beta, or one outside :attr:`beta_range` where beta is an input),
+        ``"alpha"``, ``"t_max"`` (a bound other than the database's own, or one outside
+        :attr:`t_max_range` where t_max is an input) and ``"qd0"`` (a start in motion for a
+        rest-to-rest database), in that order.
         """
-        out = ["beta"] if self._outside_beta(problem.beta) else []
-        if not _same(problem.alpha, self.alpha):
-            out.append("alpha")
-        if self.t_max is not None and not _same(problem.t_max, self.t_max):
-            out.append("t_max")
-        elif self.t_max is None and self.t_max_range is not None:
-            lo, hi = self.t_max_range
-            if not lo - _TOL <= float(problem.t_max) <= hi + _TOL:
-                out.append("t_max")
-        if not self.moving and np.any(np.asarray(problem.qd0) != 0.0):
-            out.append("qd0")
-        return out
+        off = {
+            "beta": _off(problem.beta, self.beta, self.betas),
+            "alpha": not _same(problem.alpha, self.alpha),
+            "t_max": _off(problem.t_max, self.t_max, self.t_max_range),
+            "qd0": not self.moving and bool(np.any(np.asarray(problem.qd0) != 0.0)),
+        }
+        return [name for name, out in off.items() if out]
 
 
 def domain_of(predictor: Any) -> Domain | None:
