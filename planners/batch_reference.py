@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from planners.problem import stacked
 from planners.reference import ReferencePolicy, SB3Predict
 
 
@@ -31,8 +32,7 @@ def _answer(policies: list[ReferencePolicy], observations: np.ndarray, starts: n
     asked = [k for k, pe in enumerate(pending) if pe.query is not None]
     predicted: list[Any] = [None] * len(pending)
     if asked:
-        queries = [pending[k].query for k in asked]
-        batch = {key: np.array([q[key] for q in queries], dtype=float) for key in queries[0]}
+        batch = stacked([pending[k].query for k in asked])
         rows = np.atleast_2d(policies[asked[0]].online.predictor.predict(**batch))
         for k, row in zip(asked, rows, strict=True):
             predicted[k] = row

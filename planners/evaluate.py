@@ -19,7 +19,7 @@ import numpy as np
 from planners.nlp import RawSolution
 from planners.optimal import OptimalPlanner, PlanResult, Status
 from planners.predictors.base import Predictor
-from planners.problem import REFINE_MODES, Problem
+from planners.problem import REFINE_MODES, Problem, stacked
 
 
 def check_mode(mode: str) -> str:
@@ -100,7 +100,9 @@ def evaluate(
     batch: bool = False,
     raw: bool = False,
 ) -> Scores:
-    """Predict, verify or refine (no fallback) and score every request.
+    """Predict, verify or refine and score every request.
+
+    Nothing falls back to the global solve: a request without a verified result scores a NaN cost.
 
     Parameters
     ----------
@@ -130,18 +132,12 @@ def evaluate(
     guesses: Any = None
     if batch and n:
         t0 = time.perf_counter()
-        guesses = predictor.predict(
-            np.array([p.q0 for p in problems]),
-            np.array([p.qc for p in problems]),
-            qd0=np.array([p.qd0 for p in problems]),
-            t_max=np.array([p.t_max for p in problems]),
-            beta=np.array([p.beta for p in problems]),
-        )
+        guesses = predictor.predict(**stacked([p.query() for p in problems]))
         tr[:] = 1e3 * (time.perf_counter() - t0) / n
     for i, pb in enumerate(problems):
         t0 = time.perf_counter()
         if guesses is None:
-            c = np.asarray(predictor.predict(pb.q0, pb.qc, qd0=pb.qd0, t_max=pb.t_max, beta=pb.beta), dtype=float)
+            c = np.asarray(predictor.predict(**pb.query()), dtype=float)
             tr[i] = 1e3 * (time.perf_counter() - t0)
         else:
             c = np.asarray(guesses[i], dtype=float)

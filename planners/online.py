@@ -138,7 +138,7 @@ class OnlinePlanner:
         if self.strict and self.domain is not None:
             self.domain.check(problem)
         t0 = time.perf_counter()
-        guess = self.predictor.predict(problem.q0, problem.qc, qd0=problem.qd0, t_max=problem.t_max, beta=problem.beta)
+        guess = self.predictor.predict(**problem.query())
         t_pred = time.perf_counter()
         pl = self.planner
         res = refine_prediction(pl, problem, guess, self.refine_mode)

@@ -32,6 +32,7 @@ __all__ = [
     "Problem",
     "check_starts",
     "min_time_bound",
+    "stacked",
 ]
 
 #: the alpha (1/s) a request may have: where the NLP's scaling still finds the optimum. Measured by
@@ -288,6 +289,10 @@ class Problem:
         """A validated copy with some fields changed (same keywords as :meth:`make`)."""
         return Problem.make(**{**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, **changes})
 
+    def query(self) -> dict[str, Any]:
+        """The request as a predictor's keyword arguments: ``predictor.predict(**problem.query())``."""
+        return {"q0": self.q0, "qc": self.qc, "qd0": self.qd0, "t_max": self.t_max, "beta": self.beta}
+
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready request fields."""
         return {
@@ -300,6 +305,11 @@ class Problem:
             "keep_out": self.keep_out,
             **({"overrun": True} if self.overrun else {}),
         }
+
+
+def stacked(queries: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Predictor keyword arguments of many requests (each a :meth:`Problem.query`) as one batch's arrays."""
+    return {key: np.array([q[key] for q in queries], dtype=float) for key in queries[0]}
 
 
 def _one(a: np.ndarray, name: str) -> np.ndarray:

@@ -346,8 +346,7 @@ class ReferencePolicy(SB3Predict):
         inp = self._read(obs, st, elapsed)
         self._phase = self._next_phase(self._phase, inp)
         pb = self._deadline_problem(inp, self._phase)
-        query = None if pb is None else {"q0": pb.q0, "qc": pb.qc, "qd0": pb.qd0, "t_max": pb.t_max, "beta": pb.beta}
-        return Pending(inp, self._phase, pb, query)
+        return Pending(inp, self._phase, pb, None if pb is None else pb.query())
 
     def finish(self, pending: Pending, predicted: Any) -> np.ndarray:
         """The second half of :meth:`predict`: the period's action, given the predictor's answer to
