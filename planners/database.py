@@ -374,18 +374,10 @@ class ReplanDatabase(_Stored):
     def problems(self, params: HFMParams | None = None) -> list[Problem]:
         """The requests as :class:`Problem` objects (the env's beta and alpha)."""
         alpha = float(self.meta["alpha"])
+        rows = zip(self.q0, self.qd0, self.qc, self.t_max, self.beta, self.keep_out, strict=True)
         return [
-            Problem.make(
-                self.q0[i],
-                self.qc[i],
-                qd0=self.qd0[i],
-                beta=float(self.beta[i]),
-                alpha=alpha,
-                t_max=float(self.t_max[i]),
-                params=params,
-                keep_out=bool(self.keep_out[i]),
-            )
-            for i in range(len(self))
+            Problem.make(q0, qc, qd0=qd0, beta=float(b), alpha=alpha, t_max=float(t), params=params, keep_out=bool(k))
+            for q0, qd0, qc, t, b, k in rows
         ]
 
 

@@ -245,12 +245,7 @@ def _interval(meta: dict[str, Any], key: str, source: str) -> tuple[float, float
 
 
 def _from_meta(
-    meta: dict[str, Any],
-    source: str,
-    t_max: Any,
-    moving: bool,
-    family: str = "quintic",
-    beta_input: bool = False,
+    meta: dict[str, Any], source: str, t_max: Any, moving: bool, family: str = "quintic", beta_input: bool = False
 ) -> Domain:
     missing = [k for k in (("alpha",) if beta_input else ("beta", "alpha")) if meta.get(k) is None]
     if missing:

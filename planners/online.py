@@ -152,11 +152,7 @@ class OnlinePlanner:
             elif res is None:
                 res = PlanResult(Status.INFEASIBLE, False, problem, reason="the prediction is not a valid trajectory")
         t1 = time.perf_counter()
-        res.timing_ms = {
-            "predict": 1e3 * (t_pred - t0),
-            "refine": 1e3 * (t_ref - t_pred),
-            "total": 1e3 * (t1 - t0),
-        }
+        res.timing_ms = {"predict": 1e3 * (t_pred - t0), "refine": 1e3 * (t_ref - t_pred), "total": 1e3 * (t1 - t0)}
         res.method = f"{self.predictor.name} ({self.refine_mode}) / {path}"
         res.path = path
         return res

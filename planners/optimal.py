@@ -339,9 +339,9 @@ class OptimalPlanner:
             method += " (the quintic optimum)"
         if problem.beta == 1.0:  # lexicographic: among minimum-time trajectories, least P
             raw2, ver2, dt = self._least_power_at_min_time(problem, raw)
-            t_nlp += raw2.t_ms if raw2 is not None else 0.0
             t_ver += dt
             if raw2 is not None:
+                t_nlp += raw2.t_ms
                 iters += raw2.iterations
                 raw, ver = raw2, ver2
                 method += " + least-P tie-break"
@@ -497,15 +497,8 @@ class OptimalPlanner:
             return failed
         raw, ver = solution
         timing = {"total": 1e3 * (time.perf_counter() - t0), **{k: v for k, v in rq.timing_ms.items() if k != "total"}}
-        return self.make_result(
-            problem,
-            raw,
-            ver,
-            rq.status,
-            f"{failed.method} -> the quintic's {rq.method}",
-            timing,
-            failed.iterations + rq.iterations,
-        )
+        method = f"{failed.method} -> the quintic's {rq.method}"
+        return self.make_result(problem, raw, ver, rq.status, method, timing, failed.iterations + rq.iterations)
 
 
 def violation_summary(violations: dict[str, float]) -> str:

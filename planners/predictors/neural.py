@@ -589,10 +589,7 @@ class NeuralPredictor:
             "inputs": self.inputs,
             "activation": self.activation,
             "layers": len(self.weights),
-            "x_mean": self.x_mean.tolist(),
-            "x_std": self.x_std.tolist(),
-            "y_mean": self.y_mean.tolist(),
-            "y_std": self.y_std.tolist(),
+            **{key: getattr(self, key).tolist() for key in ("x_mean", "x_std", "y_mean", "y_std")},
         }
         blob = save(tensors, metadata={"hfm": strict_json.dumps(header, sort_keys=True)})
         atomic_write(path, lambda fh: fh.write(blob))  # with the usual permissions
@@ -671,12 +668,7 @@ class NeuralPredictor:
                 raise ValueError(f"{where}: its metadata's {key} must be a list of numbers ({exc})") from None
         try:
             return cls(
-                weights=weights,
-                **norms,
-                inputs=meta["inputs"],
-                activation=meta["activation"],
-                meta=meta,
-                stretch=stretch,
+                weights, **norms, inputs=meta["inputs"], activation=meta["activation"], meta=meta, stretch=stretch
             )
         except (ValueError, TypeError, KeyError, IndexError, AttributeError) as exc:
             # the network's own checks, and those of its calibration (meta["stretch"])
