@@ -261,16 +261,14 @@ class TrajectoryNLP:
             self._gbounds[key] = self._constraint_bounds(m, problem.keep_out)
         lbg, ubg = self._gbounds[key]
         nv = self.family.n_vars
-        lbx = np.full(nv, -np.inf)
-        ubx = np.full(nv, np.inf)
+        lbx, ubx = np.full(nv, -np.inf), np.full(nv, np.inf)
         lbx[-1], ubx[-1] = min(cfg.tf_min, problem.t_max), problem.t_max
         return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
 
     def _constraint_bounds(self, m: float, keep_out: bool) -> tuple[np.ndarray, np.ndarray]:
         cfg, prm = self.config, self.params
         ng = cfg.n_grid
-        lbg = np.full((N_CON_ROWS, ng), -np.inf)
-        ubg = np.full((N_CON_ROWS, ng), np.inf)
+        lbg, ubg = np.full((N_CON_ROWS, ng), -np.inf), np.full((N_CON_ROWS, ng), np.inf)
         inner = slice(1, ng - 1)  # q, qd and v are fixed at both ends
         m_q = Q_MARGIN_PER_UNIT * m  # rad: q overshoots between samples by up to qdd h^2 / 8
         lbg[ROWS["q"], inner] = prm.q_min[:, None] + m_q

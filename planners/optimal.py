@@ -428,19 +428,16 @@ class OptimalPlanner:
         objective = mode == "full"
         t_nlp = t_ver = 0.0
         iters = 0
-        last = None
-        for scale in MARGIN_STEPS:
+        for scale in MARGIN_STEPS:  # the last run's raw and ver are the result's
             margin = min(self.config.margin * scale, 0.2)
             raw = self.nlp.solve(problem, z0, objective=objective, lam_g0=lam_g, lam_x0=lam_x, margin=margin)
             t_nlp += raw.t_ms
             iters += raw.iterations
             ver, dt = self._timed_verify(problem, raw.z)
             t_ver += dt
-            last = (raw, ver)
             if ver.feasible or not raw.success:
                 break
             z0, lam_g, lam_x = raw.z, None, None
-        raw, ver = last
         # optimal only when the full objective converged; a verified iterate at the iteration
         # limit is feasible, not optimal (measured: beta-0 settle requests from a min-jerk start)
         status = Status.OPTIMAL if objective and raw.success else Status.FEASIBLE

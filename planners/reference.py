@@ -587,14 +587,10 @@ class ReferencePolicy(SB3Predict):
         pb = self._problem(inp, end, 0.0, TF_RANGE[1])
         if pb is None:
             return None, "continue"
-        fam, shifted = self.planner.family, inp.shifted
-        if (
-            shifted is not None
-            and self._map.carries(shifted)
-            and self.planner.verify(pb, fam.from_params(shifted)).feasible
-        ):
+        shifted = inp.shifted
+        if shifted is not None and self._verifies(pb, shifted):
             return Answer(shifted, plan, None, end.copy()), "continue"
-        guess = shifted if shifted is not None else fam.slow(inp.q, inp.qd, end, SLOW_DURATIONS[0])
+        guess = shifted if shifted is not None else self.planner.family.slow(inp.q, inp.qd, end, SLOW_DURATIONS[0])
         res = self._refine(pb, guess)
         if res is None or not res.feasible:
             res = self._executable(self.rescue.solve(pb, starts=RESCUE_STARTS))
@@ -615,18 +611,17 @@ class ReferencePolicy(SB3Predict):
         (Answer, path)
         """
         path = "invalid-state" if req.problem is None else "fallback"
-        shifted = req.inp.shifted
-        inp, fam = req.inp, self.planner.family
-        slows = [fam.slow(inp.q, inp.qd, inp.qc, tf) for tf in SLOW_DURATIONS]
-        candidates = [c for c in (shifted, *slows) if c is not None]
-        chosen, verified = candidates[0], False
-        if req.late is not None:
-            for c in candidates:
-                if self._map.carries(c) and self.planner.verify(req.late, fam.from_params(c)).feasible:
-                    chosen, verified = c, True
-                    break
-        plan = req.inp.plan if chosen is shifted else None
-        return Answer(chosen, plan), f"{path}-verified" if verified else f"{path}-unverified"
+        inp, late = req.inp, req.late
+        slows = [self.planner.family.slow(inp.q, inp.qd, inp.qc, tf) for tf in SLOW_DURATIONS]
+        candidates = [c for c in (inp.shifted, *slows) if c is not None]
+        verified = None if late is None else next((c for c in candidates if self._verifies(late, c)), None)
+        chosen = candidates[0] if verified is None else verified
+        plan = inp.plan if chosen is inp.shifted else None
+        return Answer(chosen, plan), f"{path}-verified" if verified is not None else f"{path}-unverified"
+
+    def _verifies(self, pb: Problem, c: np.ndarray) -> bool:
+        """Whether the action carries the parameters ``c`` unclipped and they verify for ``pb``."""
+        return self._map.carries(c) and self.planner.verify(pb, self.planner.family.from_params(c)).feasible
 
     def _answer(self, res: Any, req: Request) -> Answer | None:
         """A verified executable result as the answer (stored as the plan from now on), else None."""

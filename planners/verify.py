@@ -365,8 +365,7 @@ class Verifier:
         boundary = float(np.max(np.abs(bc)))
         scale = limit_scales(prm, problem.t_max, max(self.config.a_s, 1.0), q_scale=1.0)
         ok = all(viol[k] <= tol * scale[k] for k in LIMIT_KEYS) and boundary <= 1e-7 and tf > 0
-        if problem.keep_out:
-            ok = ok and viol[SP_KEY] <= 0.0
+        ok = ok and (not problem.keep_out or viol[SP_KEY] <= 0.0)
         keys = (*LIMIT_KEYS, SP_KEY) if problem.keep_out else LIMIT_KEYS
         return Verification(
             feasible=bool(ok),

@@ -263,16 +263,8 @@ class NeuralPredictor:
         if not (self._time_scaled and self.uses_beta):
             raise ValueError("meta['stretch'] needs a time-scaled quintic network with beta among its inputs")
         grid, ks = np.asarray(cal["beta"], dtype=float), np.asarray(cal["k"], dtype=float)
-        if not (
-            grid.ndim == 1
-            and grid.shape == ks.shape
-            and len(grid) >= 1
-            and grid[0] == 0.0
-            and grid[-1] == 1.0
-            and np.all(np.diff(grid) > 0)
-            and np.all(np.isfinite(ks))
-            and np.all(ks >= 1.0)
-        ):
+        ordered = grid.ndim == 1 and len(grid) >= 1 and grid[0] == 0.0 and grid[-1] == 1.0 and np.all(np.diff(grid) > 0)
+        if not (ordered and grid.shape == ks.shape and np.all(np.isfinite(ks)) and np.all(ks >= 1.0)):
             raise ValueError(
                 f"meta['stretch'] must hold 'beta' (increasing from 0 to 1) and 'k' (each >= 1, as many); got {cal!r}"
             )

@@ -117,17 +117,16 @@ class RegressionPredictor(abc.ABC):
             raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {b.shape}")
         if a.ndim == 1:
             return self._predict_one(a, b)
-        a2, b2 = np.atleast_2d(a), np.atleast_2d(b)
-        d1 = ((a2[:, None, :] - self._q0[None]) ** 2).sum(-1)  # (N, Np0): Sim1^-1
-        d2 = ((b2[:, None, :] - self._qc[None]) ** 2).sum(-1)  # (N, Npc): Sim2^-1
+        d1 = ((a[:, None, :] - self._q0[None]) ** 2).sum(-1)  # (N, Np0): Sim1^-1; a batch, as (N, 3)
+        d2 = ((b[:, None, :] - self._qc[None]) ** 2).sum(-1)  # (N, Npc): Sim2^-1
         out = self._predict(d1, d2)
         # an input equal to a database pair returns that entry
         i_hit, j_hit = d1.argmin(axis=1), d2.argmin(axis=1)
-        rows = np.arange(len(a2))
+        rows = np.arange(len(a))
         exact = (d1[rows, i_hit] == 0.0) & (d2[rows, j_hit] == 0.0) & (self._valid[i_hit, j_hit] > 0)
         if np.any(exact):
             out[exact] = self.db.params[i_hit[exact], j_hit[exact]]
-        return out if a.ndim == 2 else out[0]
+        return out
 
     def _combine(self, w1: np.ndarray, w2: np.ndarray, c: np.ndarray, valid: np.ndarray, mode: str) -> np.ndarray:
         """sum_ij w(i, j) C_ij for w = (w1_i + w2_j) ("sum") or w1_i w2_j ("outer"), batched.
