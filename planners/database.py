@@ -322,11 +322,11 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
         metadata that does not match the current model and limits.
     """
     path = pathlib.Path(path)
+    where = f"database file {str(path)!r}"
     data = _read_npz(path, "database file")
     missing = [k for k in (*_ARRAYS, "meta") if k not in data]
     if missing:
-        raise ValueError(f"database file {str(path)!r} lacks the arrays {missing}")
-    where = f"database file {str(path)!r}"
+        raise ValueError(f"{where} lacks the arrays {missing}")
     meta = read_meta(data["meta"], where)
     for key in ("q0", "qc"):
         _configurations(data[key], key, where)
@@ -335,11 +335,11 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     for key, value in want.items():
         if meta.get(key) != value:
             raise ValueError(
-                f"database file {str(path)!r} was built for {key} = {meta.get(key)!r}, but the current one is "
-                f"{value!r} (rebuild it with `hfm build-db`)"
+                f"{where} was built for {key} = {meta.get(key)!r}, but the current one is {value!r} "
+                "(rebuild it with `hfm build-db`)"
             )
     n0, nc = data["q0"].shape[0], data["qc"].shape[0]
-    n = n_params(meta, f"database file {str(path)!r}")
+    n = n_params(meta, where)
     shapes = {"params": (n0, nc, n), **dict.fromkeys(("cost", "tf", "power", "status", "solve_ms"), (n0, nc))}
     for key, shape in shapes.items():
         if data[key].shape != shape:
@@ -390,8 +390,8 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
         As in :func:`load`: the ``.npz`` file and the model it must have been built for.
     """
     path = pathlib.Path(path)
-    arrays = _read_npz(path, "re-planning database")
     where = f"re-planning database {str(path)!r}"
+    arrays = _read_npz(path, "re-planning database")
     meta = read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
     if meta.get("format") != REPLAN_FORMAT:
         raise ValueError(
@@ -399,10 +399,10 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
         )
     missing = [k for k in _REPLAN_ARRAYS if k not in arrays]
     if missing:
-        raise ValueError(f"re-planning database {str(path)!r} lacks the arrays {missing}")
+        raise ValueError(f"{where} lacks the arrays {missing}")
     want = limits_hash(params or default_params())
     if meta.get("model") != want:
-        raise ValueError(f"re-planning database {str(path)!r} was built for model {meta.get('model')!r}, not {want!r}")
+        raise ValueError(f"{where} was built for model {meta.get('model')!r}, not {want!r}")
     for key in ("q0", "qd0", "qc"):
         _configurations(arrays[key], key, where)
     n = arrays["q0"].shape[0]

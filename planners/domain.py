@@ -165,11 +165,8 @@ class Domain:
                 f"beta = {got_beta!r} is outside what the predictor was built for: {self.describe()} "
                 f"(allowed beta: [{lo!r}, {hi!r}])"
             )
-        checks = [("alpha", float(alpha), self.alpha)]
-        if self.beta is not None:
-            checks.insert(0, ("beta", got_beta, self.beta))
-        for name, got, want in checks:
-            if not _same(got, want):
+        for name, got, want in (("beta", got_beta, self.beta), ("alpha", float(alpha), self.alpha)):
+            if want is not None and not _same(got, want):  # beta None: an input, checked above
                 raise ValueError(
                     f"{name} = {got!r} is outside what the predictor was built for: {self.describe()} "
                     f"(allowed {name}: {want!r}); use a predictor built for {name} = {got!r}, or "
@@ -214,8 +211,7 @@ def domain_of(predictor: Any) -> Domain | None:
     if db is not None:  # a classified regression: the grid database's own settings
         return domain_of_database(db)
     if hasattr(predictor, "meta") and hasattr(predictor, "inputs"):  # a neural regressor
-        meta, inputs = predictor.meta, predictor.inputs
-        features = str(inputs).split(",")
+        meta, features = predictor.meta, str(predictor.inputs).split(",")
         return _from_meta(
             meta,
             str(meta.get("database", "checkpoint")),
