@@ -140,14 +140,13 @@ class OnlinePlanner:
         t0 = time.perf_counter()
         guess = self.predictor.predict(**problem.query())
         t_pred = time.perf_counter()
-        pl = self.planner
-        res = refine_prediction(pl, problem, guess, self.refine_mode)
+        res = refine_prediction(self.planner, problem, guess, self.refine_mode)
         t_ref = time.perf_counter()
         path = "predict" if self.refine_mode == "none" else "refine"
         if res is None or not res.feasible:
             path = "none"
             if self.fallback:
-                res = pl.solve(problem)
+                res = self.planner.solve(problem)
                 path = "fallback" if res.feasible else "none"
             elif res is None:
                 res = PlanResult(Status.INFEASIBLE, False, problem, reason="the prediction is not a valid trajectory")

@@ -415,8 +415,7 @@ class ReferencePolicy(SB3Predict):
         PeriodInput
         """
         prm = self.planner.params
-        q = obs[st["q"]].astype(float)
-        qd = obs[st["qd"]].astype(float)
+        q, qd = obs[st["q"]].astype(float), obs[st["qd"]].astype(float)
         ttc = float(obs[st["time_to_contact"]][0])
         return PeriodInput(
             elapsed=elapsed,
@@ -512,12 +511,12 @@ class ReferencePolicy(SB3Predict):
         t_max, beta = (SETTLE_TIME, 0.0) if settled else (inp.t_max, self.task.beta)
         if pb is None:
             return Request(inp, phase, t_max, beta, None, None, None, False)
-        q, qd, qc, shifted = inp.q, inp.qd, inp.qc, inp.shifted
+        shifted = inp.shifted
         guess = self._better_guess(pb, shifted, None if predicted is None else np.asarray(predicted, dtype=float))
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
         # (and a late plan, time-optimal, still running longer than the deadline says the same)
         late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6
-        reachable = not late_running and min_time_bound(q, qc, qd, prm.qd_max, prm.qdd_max) <= t_max
+        reachable = not late_running and min_time_bound(inp.q, inp.qc, inp.qd, prm.qd_max, prm.qdd_max) <= t_max
         late = pb.replace(beta=0.0 if settled else 1.0, t_max=TF_RANGE[1])
         return Request(inp, phase, t_max, beta, pb, late, guess, bool(reachable))
 

@@ -273,8 +273,7 @@ class Verifier:
             raise ValueError(f"n_dense must be an odd integer in [1001, inf); got {n_dense!r}")
         self.params = params or default_params()
         self.config = config or PlannerConfig()
-        self.n_dense = n_dense
-        self.tol = tol
+        self.n_dense, self.tol = n_dense, tol
         self._dense = self._dense_function(compile)
         self._buf, self._buf_eval = self._dense.buffer()
         self._unit_grid = np.linspace(0.0, 1.0, n_dense)

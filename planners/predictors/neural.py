@@ -403,11 +403,10 @@ class NeuralPredictor:
         else:
             x = self.features(q0, qc, qd0, t_max, beta)
         h = x
-        last = len(self._layers) - 1
-        for k, (w, b) in enumerate(self._layers):
-            h = h @ w + b
-            if k < last:
-                h = self._act(h)
+        for w, b in self._layers[:-1]:
+            h = self._act(h @ w + b)
+        w, b = self._layers[-1]  # linear
+        h = h @ w + b
         hi = T_MAX if t_max is None else t_max
         if one:
             h[-1] = min(max(h[-1], TF_MIN), float(hi))

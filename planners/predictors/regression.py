@@ -68,8 +68,7 @@ class RegressionPredictor(abc.ABC):
         """
         check_grid(db, "database" if db.path is None else f"database {str(db.path)!r}")
         self.db = db
-        self._q0 = np.ascontiguousarray(db.q0)
-        self._qc = np.ascontiguousarray(db.qc)
+        self._q0, self._qc = np.ascontiguousarray(db.q0), np.ascontiguousarray(db.qc)
         valid = db.valid
         self._all_valid = bool(valid.all())
         self._bad = [tuple(int(v) for v in ij) for ij in np.argwhere(~valid)]  # usually none or a few
@@ -148,12 +147,16 @@ class RegressionPredictor(abc.ABC):
     def _predict(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
         """Batched prediction from squared distances d1 (N, Np0) and d2 (N, Npc)."""
 
-    def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
-        """One input: the same equations without batch overhead (the hot path)."""
+    def _distances(self, q0: np.ndarray, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Squared distances of one input to the database's q0 (Np0,) and qc (Npc,): Sim1^-1 and Sim2^-1."""
         e1, e2 = self._q0 - q0, self._qc - qc
         e1 *= e1
         e2 *= e2
-        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
+        return e1.sum(axis=1), e2.sum(axis=1)
+
+    def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
+        """One input: the same equations without batch overhead (the hot path)."""
+        d1, d2 = self._distances(q0, qc)
         i, j = int(d1.argmin()), int(d2.argmin())
         if d1[i] == 0.0 and d2[j] == 0.0 and self._valid[i, j] > 0:
             return self.db.params[i, j].copy()
@@ -209,10 +212,7 @@ class K0KcNN(RegressionPredictor):
 
     def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
         """One input, Eq. (44) with the fewest array operations (the hot path)."""
-        e1, e2 = self._q0 - q0, self._qc - qc
-        e1 *= e1
-        e2 *= e2
-        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
+        d1, d2 = self._distances(q0, qc)
         i1 = np.argpartition(d1, self.k0 - 1)[: self.k0] if self.k0 < len(d1) else np.arange(len(d1))
         i2 = np.argpartition(d2, self.kc - 1)[: self.kc] if self.kc < len(d2) else np.arange(len(d2))
         s1, s2 = d1[i1], d2[i2]
