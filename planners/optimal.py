@@ -180,9 +180,8 @@ class OptimalPlanner:
     def time_estimate(self, problem: Problem) -> float:
         """Rough lower bound on tf from the speed and acceleration limits (s)."""
         d = np.abs(problem.qc - problem.q0)
-        prm = self.params
-        t_speed = 1.875 * d / prm.qd_max  # peak speed of the minimum-jerk profile
-        t_acc = np.sqrt(5.7735 * d / prm.qdd_max)  # its peak acceleration
+        t_speed = 1.875 * d / self.params.qd_max  # peak speed of the minimum-jerk profile
+        t_acc = np.sqrt(5.7735 * d / self.params.qdd_max)  # its peak acceleration
         return float(np.clip(np.max(np.maximum(t_speed, t_acc)), self.config.tf_min, problem.t_max))
 
     def start_guesses(self, problem: Problem, n: int) -> np.ndarray:
@@ -298,8 +297,7 @@ class OptimalPlanner:
         """
         t0 = time.perf_counter()
         n = self.n_starts if starts is None else check_starts(starts)
-        t_nlp = t_ver = 0.0
-        iters = 0
+        t_nlp, t_ver, iters = 0.0, 0.0, 0
         best: tuple[RawSolution, Verification] | None = None
         fallback: tuple[RawSolution, Verification] | None = None
         quintic = self._quintic_optimum(problem)
@@ -381,13 +379,12 @@ class OptimalPlanner:
         self, problem: Problem, raw: RawSolution
     ) -> tuple[RawSolution | None, Verification | None, float]:
         """Second stage of the beta = 1 tie-break: minimise P with tf <= tf* (1 + TIE_BREAK_TOL)."""
-        tf_star = float(raw.z[-1])
-        p0 = problem.replace(beta=0.0)
-        raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + TIE_BREAK_TOL)))
+        tf_cap = float(raw.z[-1]) * (1 + TIE_BREAK_TOL)
+        raw2 = self.nlp.solve(problem.replace(beta=0.0), raw.z, t_max=min(problem.t_max, tf_cap))
         if not raw2.success:
             return None, None, 0.0
         ver2, dt = self._timed_verify(problem, raw2.z)
-        if not ver2.feasible or raw2.z[-1] > tf_star * (1 + TIE_BREAK_TOL):
+        if not ver2.feasible or raw2.z[-1] > tf_cap:
             return None, None, dt
         return raw2, ver2, dt
 
@@ -426,8 +423,7 @@ class OptimalPlanner:
         t0 = time.perf_counter()
         z0 = self.family.from_params(guess)
         objective = mode == "full"
-        t_nlp = t_ver = 0.0
-        iters = 0
+        t_nlp, t_ver, iters = 0.0, 0.0, 0
         for scale in MARGIN_STEPS:  # the last run's raw and ver are the result's
             margin = min(self.config.margin * scale, 0.2)
             raw = self.nlp.solve(problem, z0, objective=objective, lam_g0=lam_g, lam_x0=lam_x, margin=margin)

@@ -372,8 +372,7 @@ class ReferencePolicy(SB3Predict):
         self.last_problem = req.problem
         answer, path = self._first_answer(req)
         self.paths[path] = self.paths.get(path, 0) + 1
-        self._plan = answer.plan
-        self._end = answer.end
+        self._plan, self._end = answer.plan, answer.end
         end = pending.inp.qc if self._end is None else self._end  # no end of its own: IK(pc), as observed
         return self._map.to_action(answer.params, end)
 
