@@ -177,14 +177,14 @@ class _Stored:
         return path
 
 
-def _read_meta(raw: Any, where: str) -> dict[str, Any]:
-    """The JSON object of a file's ``meta`` array (ValueError naming ``where`` otherwise)."""
+def read_meta(raw: Any, where: str, what: str = "metadata") -> dict[str, Any]:
+    """The JSON object of a file's metadata ``raw`` (ValueError naming ``where`` and ``what`` otherwise)."""
     try:
         meta = json.loads(str(raw))
     except (ValueError, RecursionError) as exc:
-        raise ValueError(f"{where}: its metadata is not JSON ({exc})") from None
+        raise ValueError(f"{where}: its {what} is not JSON ({exc})") from None
     if not isinstance(meta, dict):
-        raise ValueError(f"{where}: its metadata must be a JSON object; got a JSON {type(meta).__name__}")
+        raise ValueError(f"{where}: its {what} must be a JSON object; got a JSON {type(meta).__name__}")
     return meta
 
 
@@ -322,12 +322,12 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
         metadata that does not match the current model and limits.
     """
     path = pathlib.Path(path)
+    where = f"database file {str(path)!r}"
     data = _read_npz(path, "database file")
     missing = [k for k in (*_ARRAYS, "meta") if k not in data]
     if missing:
-        raise ValueError(f"database file {str(path)!r} lacks the arrays {missing}")
-    where = f"database file {str(path)!r}"
-    meta = _read_meta(data["meta"], where)
+        raise ValueError(f"{where} lacks the arrays {missing}")
+    meta = read_meta(data["meta"], where)
     for key in ("q0", "qc"):
         _configurations(data[key], key, where)
     prm = params or default_params()
@@ -335,11 +335,11 @@ def load(path: str | pathlib.Path, params: HFMParams | None = None, expect: dict
     for key, value in want.items():
         if meta.get(key) != value:
             raise ValueError(
-                f"database file {str(path)!r} was built for {key} = {meta.get(key)!r}, but the current one is "
-                f"{value!r} (rebuild it with `hfm build-db`)"
+                f"{where} was built for {key} = {meta.get(key)!r}, but the current one is {value!r} "
+                "(rebuild it with `hfm build-db`)"
             )
     n0, nc = data["q0"].shape[0], data["qc"].shape[0]
-    n = n_params(meta, f"database file {str(path)!r}")
+    n = n_params(meta, where)
     shapes = {"params": (n0, nc, n), **dict.fromkeys(("cost", "tf", "power", "status", "solve_ms"), (n0, nc))}
     for key, shape in shapes.items():
         if data[key].shape != shape:
@@ -374,18 +374,10 @@ class ReplanDatabase(_Stored):
     def problems(self, params: HFMParams | None = None) -> list[Problem]:
         """The requests as :class:`Problem` objects (the env's beta and alpha)."""
         alpha = float(self.meta["alpha"])
+        rows = zip(self.q0, self.qd0, self.qc, self.t_max, self.beta, self.keep_out, strict=True)
         return [
-            Problem.make(
-                self.q0[i],
-                self.qc[i],
-                qd0=self.qd0[i],
-                beta=float(self.beta[i]),
-                alpha=alpha,
-                t_max=float(self.t_max[i]),
-                params=params,
-                keep_out=bool(self.keep_out[i]),
-            )
-            for i in range(len(self))
+            Problem.make(q0, qc, qd0=qd0, beta=float(b), alpha=alpha, t_max=float(t), params=params, keep_out=bool(k))
+            for q0, qd0, qc, t, b, k in rows
         ]
 
 
@@ -398,19 +390,19 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
         As in :func:`load`: the ``.npz`` file and the model it must have been built for.
     """
     path = pathlib.Path(path)
-    arrays = _read_npz(path, "re-planning database")
     where = f"re-planning database {str(path)!r}"
-    meta = _read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
+    arrays = _read_npz(path, "re-planning database")
+    meta = read_meta(arrays.pop("meta"), where) if "meta" in arrays else {}
     if meta.get("format") != REPLAN_FORMAT:
         raise ValueError(
             f"{str(path)!r} has format {meta.get('format')!r}; a re-planning database has {REPLAN_FORMAT!r}"
         )
     missing = [k for k in _REPLAN_ARRAYS if k not in arrays]
     if missing:
-        raise ValueError(f"re-planning database {str(path)!r} lacks the arrays {missing}")
+        raise ValueError(f"{where} lacks the arrays {missing}")
     want = limits_hash(params or default_params())
     if meta.get("model") != want:
-        raise ValueError(f"re-planning database {str(path)!r} was built for model {meta.get('model')!r}, not {want!r}")
+        raise ValueError(f"{where} was built for model {meta.get('model')!r}, not {want!r}")
     for key in ("q0", "qd0", "qc"):
         _configurations(arrays[key], key, where)
     n = arrays["q0"].shape[0]
@@ -431,12 +423,6 @@ def load_replan(path: str | pathlib.Path, params: HFMParams | None = None) -> Re
 def load_any(path: str | pathlib.Path) -> Database | ReplanDatabase:
     """A paper database or a re-planning database, by its metadata."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"database {str(path)!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            raw = f["meta"] if "meta" in f.files else None
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"database {str(path)!r} is not a readable .npz ({exc})") from exc
-    fmt = None if raw is None else _read_meta(raw, f"database {str(path)!r}").get("format")
+    data = _read_npz(path, "database")
+    fmt = read_meta(data["meta"], f"database {str(path)!r}").get("format") if "meta" in data else None
     return load_replan(path) if fmt == REPLAN_FORMAT else load(path)

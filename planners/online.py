@@ -138,25 +138,20 @@ class OnlinePlanner:
         if self.strict and self.domain is not None:
             self.domain.check(problem)
         t0 = time.perf_counter()
-        guess = self.predictor.predict(problem.q0, problem.qc, qd0=problem.qd0, t_max=problem.t_max, beta=problem.beta)
+        guess = self.predictor.predict(**problem.query())
         t_pred = time.perf_counter()
-        pl = self.planner
-        res = refine_prediction(pl, problem, guess, self.refine_mode)
+        res = refine_prediction(self.planner, problem, guess, self.refine_mode)
         t_ref = time.perf_counter()
         path = "predict" if self.refine_mode == "none" else "refine"
         if res is None or not res.feasible:
             path = "none"
             if self.fallback:
-                res = pl.solve(problem)
+                res = self.planner.solve(problem)
                 path = "fallback" if res.feasible else "none"
             elif res is None:
                 res = PlanResult(Status.INFEASIBLE, False, problem, reason="the prediction is not a valid trajectory")
         t1 = time.perf_counter()
-        res.timing_ms = {
-            "predict": 1e3 * (t_pred - t0),
-            "refine": 1e3 * (t_ref - t_pred),
-            "total": 1e3 * (t1 - t0),
-        }
+        res.timing_ms = {"predict": 1e3 * (t_pred - t0), "refine": 1e3 * (t_ref - t_pred), "total": 1e3 * (t1 - t0)}
         res.method = f"{self.predictor.name} ({self.refine_mode}) / {path}"
         res.path = path
         return res

@@ -180,9 +180,8 @@ class OptimalPlanner:
     def time_estimate(self, problem: Problem) -> float:
         """Rough lower bound on tf from the speed and acceleration limits (s)."""
         d = np.abs(problem.qc - problem.q0)
-        prm = self.params
-        t_speed = 1.875 * d / prm.qd_max  # peak speed of the minimum-jerk profile
-        t_acc = np.sqrt(5.7735 * d / prm.qdd_max)  # its peak acceleration
+        t_speed = 1.875 * d / self.params.qd_max  # peak speed of the minimum-jerk profile
+        t_acc = np.sqrt(5.7735 * d / self.params.qdd_max)  # its peak acceleration
         return float(np.clip(np.max(np.maximum(t_speed, t_acc)), self.config.tf_min, problem.t_max))
 
     def start_guesses(self, problem: Problem, n: int) -> np.ndarray:
@@ -225,23 +224,20 @@ class OptimalPlanner:
     ) -> PlanResult:
         """Verified :class:`PlanResult` of a scaled solution (INFEASIBLE with a reason if ``ver`` failed)."""
         traj = self.family.trajectory(raw.z, problem.q0, problem.qd0, problem.qc)
-        tf = traj.tf
-        cost = trajectory_cost(problem.beta, problem.alpha, tf, ver.power)
-        feasible = ver.feasible
         reason = ""
-        if not feasible:
+        if not ver.feasible:
             status = Status.INFEASIBLE
             broken = ver.failed() or ["boundary conditions"]
             reason = f"no verified trajectory (best candidate violates {', '.join(broken)})"
         return PlanResult(
             status=status,
-            feasible=feasible,
+            feasible=ver.feasible,
             problem=problem,
             trajectory=traj,
             params=self.family.to_params(raw.z),
-            tf=tf,
+            tf=traj.tf,
             power=ver.power,
-            cost=cost,
+            cost=trajectory_cost(problem.beta, problem.alpha, traj.tf, ver.power),
             violations=ver.violations,
             timing_ms=timing,
             method=method,
@@ -262,6 +258,27 @@ class OptimalPlanner:
         tv = time.perf_counter()
         return self.verify(problem, z), 1e3 * (time.perf_counter() - tv)
 
+    def _infeasible(self, problem: Problem, method: str, reason: str, **fields: Any) -> PlanResult:
+        """An ``INFEASIBLE`` result without a trajectory (``fields``: further :class:`PlanResult` fields)."""
+        return PlanResult(
+            Status.INFEASIBLE, False, problem, method=method, reason=reason, family=self.family.name, **fields
+        )
+
+    def _checked_guess(self, guess: Any) -> np.ndarray:
+        """``guess`` as this family's parameter vector: n_vars finite numbers with tf > 0 (ValueError naming it)."""
+        n = self.family.n_vars
+        try:
+            c = np.asarray(guess, dtype=float)
+        except (TypeError, ValueError):
+            c = np.zeros(0)  # not numbers: refused below
+        if c.shape != (n,) or not np.all(np.isfinite(c)):
+            raise ValueError(
+                f"guess must be {n} finite numbers (the {self.family.name} family's parameters); got {guess!r}"
+            )
+        if not 0 < c[-1]:
+            raise ValueError(f"guess tf = {float(c[-1])!r} s must be in (0, inf)")
+        return c
+
     # -------------------------------------------------------------- solve ---
     def solve(self, problem: Problem, starts: int | None = None) -> PlanResult:
         """Global optimum by deterministic multi-start, verified.
@@ -280,8 +297,7 @@ class OptimalPlanner:
         """
         t0 = time.perf_counter()
         n = self.n_starts if starts is None else check_starts(starts)
-        t_nlp = t_ver = 0.0
-        iters = 0
+        t_nlp, t_ver, iters = 0.0, 0.0, 0
         best: tuple[RawSolution, Verification] | None = None
         fallback: tuple[RawSolution, Verification] | None = None
         quintic = self._quintic_optimum(problem)
@@ -311,27 +327,19 @@ class OptimalPlanner:
             timing = {"total": 1e3 * (time.perf_counter() - t0), "nlp": t_nlp, "verify": t_ver}
             if fallback is not None:
                 return self.make_result(problem, *fallback, Status.INFEASIBLE, method, timing, iters)
-            statuses = sorted({r.status for r in runs})
-            return PlanResult(
-                status=Status.INFEASIBLE,
-                feasible=False,
-                problem=problem,
-                method=method,
-                reason=f"the NLP has no feasible point from {n} start(s) (solver: {', '.join(statuses)}); "
-                f"is t_max = {problem.t_max:g} s long enough?",
-                timing_ms=timing,
-                iterations=iters,
-                family=self.family.name,
-            )
+            statuses = ", ".join(sorted({r.status for r in runs}))
+            reason = f"the NLP has no feasible point from {n} start(s) (solver: {statuses}); "
+            reason += f"is t_max = {problem.t_max:g} s long enough?"
+            return self._infeasible(problem, method, reason, timing_ms=timing, iterations=iters)
         raw, ver = best
         if quintic is not None and best is not quintic and self._cost(problem, quintic) < self._cost(problem, best):
             raw, ver = quintic  # never worse than the quintic it contains
             method += " (the quintic optimum)"
         if problem.beta == 1.0:  # lexicographic: among minimum-time trajectories, least P
             raw2, ver2, dt = self._least_power_at_min_time(problem, raw)
-            t_nlp += raw2.t_ms if raw2 is not None else 0.0
             t_ver += dt
             if raw2 is not None:
+                t_nlp += raw2.t_ms
                 iters += raw2.iterations
                 raw, ver = raw2, ver2
                 method += " + least-P tie-break"
@@ -371,13 +379,12 @@ class OptimalPlanner:
         self, problem: Problem, raw: RawSolution
     ) -> tuple[RawSolution | None, Verification | None, float]:
         """Second stage of the beta = 1 tie-break: minimise P with tf <= tf* (1 + TIE_BREAK_TOL)."""
-        tf_star = float(raw.z[-1])
-        p0 = problem.replace(beta=0.0)
-        raw2 = self.nlp.solve(p0, raw.z, t_max=min(problem.t_max, tf_star * (1 + TIE_BREAK_TOL)))
+        tf_cap = float(raw.z[-1]) * (1 + TIE_BREAK_TOL)
+        raw2 = self.nlp.solve(problem.replace(beta=0.0), raw.z, t_max=min(problem.t_max, tf_cap))
         if not raw2.success:
             return None, None, 0.0
         ver2, dt = self._timed_verify(problem, raw2.z)
-        if not ver2.feasible or raw2.z[-1] > tf_star * (1 + TIE_BREAK_TOL):
+        if not ver2.feasible or raw2.z[-1] > tf_cap:
             return None, None, dt
         return raw2, ver2, dt
 
@@ -412,33 +419,21 @@ class OptimalPlanner:
         """
         if mode not in REFINE_MODES[1:]:
             raise ValueError(f"mode must be one of {list(REFINE_MODES[1:])}; got {mode!r}")
-        try:
-            guess = np.asarray(guess, dtype=float)
-        except (TypeError, ValueError) as exc:
-            msg = f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}"
-            raise ValueError(msg) from exc
-        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)):
-            raise ValueError(f"guess must be {self.family.n_vars} finite numbers (the paper's C); got {guess!r}")
-        if not 0 < guess[-1]:
-            raise ValueError(f"guess tf = {float(guess[-1])!r} s must be in (0, inf)")
+        guess = self._checked_guess(guess)
         t0 = time.perf_counter()
         z0 = self.family.from_params(guess)
         objective = mode == "full"
-        t_nlp = t_ver = 0.0
-        iters = 0
-        last = None
-        for scale in MARGIN_STEPS:
+        t_nlp, t_ver, iters = 0.0, 0.0, 0
+        for scale in MARGIN_STEPS:  # the last run's raw and ver are the result's
             margin = min(self.config.margin * scale, 0.2)
             raw = self.nlp.solve(problem, z0, objective=objective, lam_g0=lam_g, lam_x0=lam_x, margin=margin)
             t_nlp += raw.t_ms
             iters += raw.iterations
             ver, dt = self._timed_verify(problem, raw.z)
             t_ver += dt
-            last = (raw, ver)
             if ver.feasible or not raw.success:
                 break
             z0, lam_g, lam_x = raw.z, None, None
-        raw, ver = last
         # optimal only when the full objective converged; a verified iterate at the iteration
         # limit is feasible, not optimal (measured: beta-0 settle requests from a min-jerk start)
         status = Status.OPTIMAL if objective and raw.success else Status.FEASIBLE
@@ -469,17 +464,9 @@ class OptimalPlanner:
         """
         if not self.family.contains_quintic:
             return self.refine(problem, guess, mode=mode)
-        guess = np.asarray(guess, dtype=float)
-        if guess.shape != (self.family.n_vars,) or not np.all(np.isfinite(guess)) or not guess[-1] > 0:
-            raise ValueError(f"guess must be {self.family.n_vars} finite numbers with tf > 0; got {guess!r}")
-        failed = PlanResult(
-            status=Status.INFEASIBLE,
-            feasible=False,
-            problem=problem,
-            method="quintic shadow",
-            reason="the quintic's refinement of the guess's quintic shadow is not verified",
-            family=self.family.name,
-        )
+        guess = self._checked_guess(guess)
+        reason = "the quintic's refinement of the guess's quintic shadow is not verified"
+        failed = self._infeasible(problem, "quintic shadow", reason)
         return self._refine_as_quintic(problem, self.family.from_params(guess), mode, failed, time.perf_counter())
 
     def _refine_as_quintic(
@@ -503,15 +490,8 @@ class OptimalPlanner:
             return failed
         raw, ver = solution
         timing = {"total": 1e3 * (time.perf_counter() - t0), **{k: v for k, v in rq.timing_ms.items() if k != "total"}}
-        return self.make_result(
-            problem,
-            raw,
-            ver,
-            rq.status,
-            f"{failed.method} -> the quintic's {rq.method}",
-            timing,
-            failed.iterations + rq.iterations,
-        )
+        method = f"{failed.method} -> the quintic's {rq.method}"
+        return self.make_result(problem, raw, ver, rq.status, method, timing, failed.iterations + rq.iterations)
 
 
 def violation_summary(violations: dict[str, float]) -> str:

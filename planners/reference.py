@@ -189,7 +189,24 @@ class Pending:
     query: dict[str, Any] | None
 
 
-class ReferencePolicy:
+class SB3Predict:
+    """stable-baselines3's ``predict`` over a policy's ``_act(observation, episode_start)``."""
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The action(s) for ``observation``, and ``state`` passed through (the policy is deterministic)."""
+        return self._act(observation, episode_start), state
+
+    def _act(self, observation: np.ndarray, episode_start: Any) -> np.ndarray:
+        raise NotImplementedError
+
+
+class ReferencePolicy(SB3Predict):
     """Optimization + CMR policy for ``hfm_env/HFM-v0``.
 
     Parameters
@@ -291,20 +308,14 @@ class ReferencePolicy:
         """Whether the policy is in :attr:`Phase.SETTLED`."""
         return self._phase is Phase.SETTLED
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """Action for one observation (stable-baselines3 signature); ``state`` is passed through."""
+    def _act(self, observation: np.ndarray, episode_start: Any) -> np.ndarray:
+        """:meth:`predict`'s action for one observation (its planning latency recorded)."""
         t0 = time.perf_counter()
         pending = self.begin(observation, episode_start)
         predicted = None if pending.query is None else self.online.predictor.predict(**pending.query)
         action = self.finish(pending, predicted)
         self.latencies.append(1e3 * (time.perf_counter() - t0))
-        return action, state
+        return action
 
     # ------------------------------------------------------------------ the driver
     def begin(self, observation: np.ndarray, episode_start: Any = None) -> Pending:
@@ -335,8 +346,7 @@ class ReferencePolicy:
         inp = self._read(obs, st, elapsed)
         self._phase = self._next_phase(self._phase, inp)
         pb = self._deadline_problem(inp, self._phase)
-        query = None if pb is None else {"q0": pb.q0, "qc": pb.qc, "qd0": pb.qd0, "t_max": pb.t_max, "beta": pb.beta}
-        return Pending(inp, self._phase, pb, query)
+        return Pending(inp, self._phase, pb, None if pb is None else pb.query())
 
     def finish(self, pending: Pending, predicted: Any) -> np.ndarray:
         """The second half of :meth:`predict`: the period's action, given the predictor's answer to
@@ -362,8 +372,7 @@ class ReferencePolicy:
         self.last_problem = req.problem
         answer, path = self._first_answer(req)
         self.paths[path] = self.paths.get(path, 0) + 1
-        self._plan = answer.plan
-        self._end = answer.end
+        self._plan, self._end = answer.plan, answer.end
         end = pending.inp.qc if self._end is None else self._end  # no end of its own: IK(pc), as observed
         return self._map.to_action(answer.params, end)
 
@@ -405,8 +414,7 @@ class ReferencePolicy:
         PeriodInput
         """
         prm = self.planner.params
-        q = obs[st["q"]].astype(float)
-        qd = obs[st["qd"]].astype(float)
+        q, qd = obs[st["q"]].astype(float), obs[st["qd"]].astype(float)
         ttc = float(obs[st["time_to_contact"]][0])
         return PeriodInput(
             elapsed=elapsed,
@@ -502,12 +510,12 @@ class ReferencePolicy:
         t_max, beta = (SETTLE_TIME, 0.0) if settled else (inp.t_max, self.task.beta)
         if pb is None:
             return Request(inp, phase, t_max, beta, None, None, None, False)
-        q, qd, qc, shifted = inp.q, inp.qd, inp.qc, inp.shifted
+        shifted = inp.shifted
         guess = self._better_guess(pb, shifted, None if predicted is None else np.asarray(predicted, dtype=float))
         # a deadline below the bang-bang bound is hopeless: do not spend solver iterations on it
         # (and a late plan, time-optimal, still running longer than the deadline says the same)
         late_running = not settled and shifted is not None and shifted[-1] > t_max + 1e-6
-        reachable = not late_running and min_time_bound(q, qc, qd, prm.qd_max, prm.qdd_max) <= t_max
+        reachable = not late_running and min_time_bound(inp.q, inp.qc, inp.qd, prm.qd_max, prm.qdd_max) <= t_max
         late = pb.replace(beta=0.0 if settled else 1.0, t_max=TF_RANGE[1])
         return Request(inp, phase, t_max, beta, pb, late, guess, bool(reachable))
 
@@ -577,14 +585,10 @@ class ReferencePolicy:
         pb = self._problem(inp, end, 0.0, TF_RANGE[1])
         if pb is None:
             return None, "continue"
-        fam, shifted = self.planner.family, inp.shifted
-        if (
-            shifted is not None
-            and self._map.carries(shifted)
-            and self.planner.verify(pb, fam.from_params(shifted)).feasible
-        ):
+        shifted = inp.shifted
+        if shifted is not None and self._verifies(pb, shifted):
             return Answer(shifted, plan, None, end.copy()), "continue"
-        guess = shifted if shifted is not None else fam.slow(inp.q, inp.qd, end, SLOW_DURATIONS[0])
+        guess = shifted if shifted is not None else self.planner.family.slow(inp.q, inp.qd, end, SLOW_DURATIONS[0])
         res = self._refine(pb, guess)
         if res is None or not res.feasible:
             res = self._executable(self.rescue.solve(pb, starts=RESCUE_STARTS))
@@ -605,18 +609,17 @@ class ReferencePolicy:
         (Answer, path)
         """
         path = "invalid-state" if req.problem is None else "fallback"
-        shifted = req.inp.shifted
-        inp, fam = req.inp, self.planner.family
-        slows = [fam.slow(inp.q, inp.qd, inp.qc, tf) for tf in SLOW_DURATIONS]
-        candidates = [c for c in (shifted, *slows) if c is not None]
-        chosen, verified = candidates[0], False
-        if req.late is not None:
-            for c in candidates:
-                if self._map.carries(c) and self.planner.verify(req.late, fam.from_params(c)).feasible:
-                    chosen, verified = c, True
-                    break
-        plan = req.inp.plan if chosen is shifted else None
-        return Answer(chosen, plan), f"{path}-verified" if verified else f"{path}-unverified"
+        inp, late = req.inp, req.late
+        slows = [self.planner.family.slow(inp.q, inp.qd, inp.qc, tf) for tf in SLOW_DURATIONS]
+        candidates = [c for c in (inp.shifted, *slows) if c is not None]
+        verified = None if late is None else next((c for c in candidates if self._verifies(late, c)), None)
+        chosen = candidates[0] if verified is None else verified
+        plan = inp.plan if chosen is inp.shifted else None
+        return Answer(chosen, plan), f"{path}-verified" if verified is not None else f"{path}-unverified"
+
+    def _verifies(self, pb: Problem, c: np.ndarray) -> bool:
+        """Whether the action carries the parameters ``c`` unclipped and they verify for ``pb``."""
+        return self._map.carries(c) and self.planner.verify(pb, self.planner.family.from_params(c)).feasible
 
     def _answer(self, res: Any, req: Request) -> Answer | None:
         """A verified executable result as the answer (stored as the plan from now on), else None."""

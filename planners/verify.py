@@ -273,8 +273,7 @@ class Verifier:
             raise ValueError(f"n_dense must be an odd integer in [1001, inf); got {n_dense!r}")
         self.params = params or default_params()
         self.config = config or PlannerConfig()
-        self.n_dense = n_dense
-        self.tol = tol
+        self.n_dense, self.tol = n_dense, tol
         self._dense = self._dense_function(compile)
         self._buf, self._buf_eval = self._dense.buffer()
         self._unit_grid = np.linspace(0.0, 1.0, n_dense)
@@ -365,8 +364,7 @@ class Verifier:
         boundary = float(np.max(np.abs(bc)))
         scale = limit_scales(prm, problem.t_max, max(self.config.a_s, 1.0), q_scale=1.0)
         ok = all(viol[k] <= tol * scale[k] for k in LIMIT_KEYS) and boundary <= 1e-7 and tf > 0
-        if problem.keep_out:
-            ok = ok and viol[SP_KEY] <= 0.0
+        ok = ok and (not problem.keep_out or viol[SP_KEY] <= 0.0)
         keys = (*LIMIT_KEYS, SP_KEY) if problem.keep_out else LIMIT_KEYS
         return Verification(
             feasible=bool(ok),

@@ -44,7 +44,6 @@ checkpoint without ``meta["stretch"]`` predicts as before.
 from __future__ import annotations
 
 import bisect
-import json
 import math
 import pathlib
 from dataclasses import dataclass, field
@@ -58,7 +57,7 @@ from hfm_env.settings import T_MAX, TF_MIN
 from hfm_env.validate import as_vectors, positive_array
 from hfm_env.model import HFMParams, default_params
 from hfm_env.trajectory import PAPER_FAMILY, QUINTIC, make_family
-from planners.database import atomic_write
+from planners.database import atomic_write, read_meta
 
 #: feature sets and their sizes
 INPUTS = {"q0,qc": 6, "q0,qd0,qc,t_max": 10, "q0,qd0,qc,t_max,beta": 11}
@@ -264,16 +263,8 @@ class NeuralPredictor:
         if not (self._time_scaled and self.uses_beta):
             raise ValueError("meta['stretch'] needs a time-scaled quintic network with beta among its inputs")
         grid, ks = np.asarray(cal["beta"], dtype=float), np.asarray(cal["k"], dtype=float)
-        if not (
-            grid.ndim == 1
-            and grid.shape == ks.shape
-            and len(grid) >= 1
-            and grid[0] == 0.0
-            and grid[-1] == 1.0
-            and np.all(np.diff(grid) > 0)
-            and np.all(np.isfinite(ks))
-            and np.all(ks >= 1.0)
-        ):
+        ordered = grid.ndim == 1 and len(grid) >= 1 and grid[0] == 0.0 and grid[-1] == 1.0 and np.all(np.diff(grid) > 0)
+        if not (ordered and grid.shape == ks.shape and np.all(np.isfinite(ks)) and np.all(ks >= 1.0)):
             raise ValueError(
                 f"meta['stretch'] must hold 'beta' (increasing from 0 to 1) and 'k' (each >= 1, as many); got {cal!r}"
             )
@@ -412,11 +403,10 @@ class NeuralPredictor:
         else:
             x = self.features(q0, qc, qd0, t_max, beta)
         h = x
-        last = len(self._layers) - 1
-        for k, (w, b) in enumerate(self._layers):
-            h = h @ w + b
-            if k < last:
-                h = self._act(h)
+        for w, b in self._layers[:-1]:
+            h = self._act(h @ w + b)
+        w, b = self._layers[-1]  # linear
+        h = h @ w + b
         hi = T_MAX if t_max is None else t_max
         if one:
             h[-1] = min(max(h[-1], TF_MIN), float(hi))
@@ -590,10 +580,7 @@ class NeuralPredictor:
             "inputs": self.inputs,
             "activation": self.activation,
             "layers": len(self.weights),
-            "x_mean": self.x_mean.tolist(),
-            "x_std": self.x_std.tolist(),
-            "y_mean": self.y_mean.tolist(),
-            "y_std": self.y_std.tolist(),
+            **{key: getattr(self, key).tolist() for key in ("x_mean", "x_std", "y_mean", "y_std")},
         }
         blob = save(tensors, metadata={"hfm": strict_json.dumps(header, sort_keys=True)})
         atomic_write(path, lambda fh: fh.write(blob))  # with the usual permissions
@@ -636,12 +623,7 @@ class NeuralPredictor:
         where = f"checkpoint {str(path)!r}"
         if raw is None:
             raise ValueError(f"{where} lacks the 'hfm' metadata")
-        try:
-            meta = json.loads(raw)
-        except (ValueError, RecursionError) as exc:
-            raise ValueError(f"{where}: its 'hfm' metadata is not JSON ({exc})") from None
-        if not isinstance(meta, dict):
-            raise ValueError(f"{where}: its 'hfm' metadata must be a JSON object; got a JSON {type(meta).__name__}")
+        meta = read_meta(raw, where, "'hfm' metadata")
         if meta.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{where} has format {meta.get('format')!r}; want {CHECKPOINT_FORMAT}")
         want = limits_hash(params or default_params())
@@ -677,12 +659,7 @@ class NeuralPredictor:
                 raise ValueError(f"{where}: its metadata's {key} must be a list of numbers ({exc})") from None
         try:
             return cls(
-                weights=weights,
-                **norms,
-                inputs=meta["inputs"],
-                activation=meta["activation"],
-                meta=meta,
-                stretch=stretch,
+                weights, **norms, inputs=meta["inputs"], activation=meta["activation"], meta=meta, stretch=stretch
             )
         except (ValueError, TypeError, KeyError, IndexError, AttributeError) as exc:
             # the network's own checks, and those of its calibration (meta["stretch"])

@@ -68,8 +68,7 @@ class RegressionPredictor(abc.ABC):
         """
         check_grid(db, "database" if db.path is None else f"database {str(db.path)!r}")
         self.db = db
-        self._q0 = np.ascontiguousarray(db.q0)
-        self._qc = np.ascontiguousarray(db.qc)
+        self._q0, self._qc = np.ascontiguousarray(db.q0), np.ascontiguousarray(db.qc)
         valid = db.valid
         self._all_valid = bool(valid.all())
         self._bad = [tuple(int(v) for v in ij) for ij in np.argwhere(~valid)]  # usually none or a few
@@ -117,17 +116,16 @@ class RegressionPredictor(abc.ABC):
             raise ValueError(f"q0 and qc must have the same shape; got {a.shape} and {b.shape}")
         if a.ndim == 1:
             return self._predict_one(a, b)
-        a2, b2 = np.atleast_2d(a), np.atleast_2d(b)
-        d1 = ((a2[:, None, :] - self._q0[None]) ** 2).sum(-1)  # (N, Np0): Sim1^-1
-        d2 = ((b2[:, None, :] - self._qc[None]) ** 2).sum(-1)  # (N, Npc): Sim2^-1
+        d1 = ((a[:, None, :] - self._q0[None]) ** 2).sum(-1)  # (N, Np0): Sim1^-1; a batch, as (N, 3)
+        d2 = ((b[:, None, :] - self._qc[None]) ** 2).sum(-1)  # (N, Npc): Sim2^-1
         out = self._predict(d1, d2)
         # an input equal to a database pair returns that entry
         i_hit, j_hit = d1.argmin(axis=1), d2.argmin(axis=1)
-        rows = np.arange(len(a2))
+        rows = np.arange(len(a))
         exact = (d1[rows, i_hit] == 0.0) & (d2[rows, j_hit] == 0.0) & (self._valid[i_hit, j_hit] > 0)
         if np.any(exact):
             out[exact] = self.db.params[i_hit[exact], j_hit[exact]]
-        return out if a.ndim == 2 else out[0]
+        return out
 
     def _combine(self, w1: np.ndarray, w2: np.ndarray, c: np.ndarray, valid: np.ndarray, mode: str) -> np.ndarray:
         """sum_ij w(i, j) C_ij for w = (w1_i + w2_j) ("sum") or w1_i w2_j ("outer"), batched.
@@ -149,12 +147,16 @@ class RegressionPredictor(abc.ABC):
     def _predict(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
         """Batched prediction from squared distances d1 (N, Np0) and d2 (N, Npc)."""
 
-    def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
-        """One input: the same equations without batch overhead (the hot path)."""
+    def _distances(self, q0: np.ndarray, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Squared distances of one input to the database's q0 (Np0,) and qc (Npc,): Sim1^-1 and Sim2^-1."""
         e1, e2 = self._q0 - q0, self._qc - qc
         e1 *= e1
         e2 *= e2
-        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
+        return e1.sum(axis=1), e2.sum(axis=1)
+
+    def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
+        """One input: the same equations without batch overhead (the hot path)."""
+        d1, d2 = self._distances(q0, qc)
         i, j = int(d1.argmin()), int(d2.argmin())
         if d1[i] == 0.0 and d2[j] == 0.0 and self._valid[i, j] > 0:
             return self.db.params[i, j].copy()
@@ -210,10 +212,7 @@ class K0KcNN(RegressionPredictor):
 
     def _predict_one(self, q0: np.ndarray, qc: np.ndarray) -> np.ndarray:
         """One input, Eq. (44) with the fewest array operations (the hot path)."""
-        e1, e2 = self._q0 - q0, self._qc - qc
-        e1 *= e1
-        e2 *= e2
-        d1, d2 = e1.sum(axis=1), e2.sum(axis=1)
+        d1, d2 = self._distances(q0, qc)
         i1 = np.argpartition(d1, self.k0 - 1)[: self.k0] if self.k0 < len(d1) else np.arange(len(d1))
         i2 = np.argpartition(d2, self.kc - 1)[: self.kc] if self.kc < len(d2) else np.arange(len(d2))
         s1, s2 = d1[i1], d2[i2]
