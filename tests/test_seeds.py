@@ -160,8 +160,6 @@ def test_functions_default_to_the_seeds_constants():
         (hand.HandConfig, "seed", s.HAND_TEST_REACHES.start),
         (nlp.NLPConfig, "seed", s.NLP_SEED),
         (env.EnvConfig, "seed", s.BENCH_ENV_SEED),
-        (soak.soak_planner, "seed", s.SOAK_SEED),
-        (soak.soak_policy, "seed", s.SOAK_SEED),
         (soak.SoakConfig, "seed", s.SOAK_SEED),
         (rollout.RolloutConfig, "seed", s.ENV_DEV_SEED),
         (train_rl.TrainRLConfig, "seed", s.SB3_SEED),

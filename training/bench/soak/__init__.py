@@ -28,71 +28,25 @@ and prints what was finished (see :class:`~.long_run.CtrlC`). Usage::
     hfm bench soak --qpsol qpoases --requests 3000 --block 300   # the old collapse
     hfm bench soak --target policy --episodes 2000 --out soak_policy.json
 
-Modules: :mod:`.planner_soak` (the planner and online targets), :mod:`.policy_soak` (the policy
-target), :mod:`.long_run` (blocks in order, Ctrl-C, the result), :mod:`.fresh` (the fresh-process
-re-runs; the child is :mod:`.__main__`), :mod:`.history` (what counts as the same result),
-:mod:`.measure` (memory, latency, machine) and :mod:`.report` (the printed tables).
+Modules: :mod:`.config` (the settings), :mod:`.planner_soak` (the planner and online targets),
+:mod:`.policy_soak` (the policy target), :mod:`.long_run` (blocks in order, Ctrl-C, the result),
+:mod:`.fresh` (the fresh-process re-runs; the child is :mod:`.__main__`), :mod:`.history` (what
+counts as the same result), :mod:`.measure` (memory, latency, machine) and :mod:`.report` (the
+printed tables).
 """
 
 from __future__ import annotations
 
 import pathlib
-from dataclasses import dataclass
 from typing import Any
 
 from hfm_env.strict_json import dumps as strict_dumps
-from planners.problem import PlannerConfig
 from training.bench.soak import report
+from training.bench.soak.config import DEFAULT_BLOCK, POLICY_SEED_BASE, TARGETS, SoakConfig
 from training.bench.soak.planner_soak import soak_planner
-from training.bench.soak.policy_soak import POLICY_SEED_BASE, soak_policy
-from training.config import check_range, option
-from training.seeds import SOAK_SEED
+from training.bench.soak.policy_soak import soak_policy
 
 __all__ = ["DEFAULT_BLOCK", "POLICY_SEED_BASE", "TARGETS", "SoakConfig", "bench_soak", "soak_planner", "soak_policy"]
-
-TARGETS = ("planner", "online", "policy", "all")
-#: default requests per block (planner, online) and episodes per block (policy)
-DEFAULT_BLOCK = {"planner": 1000, "online": 1000, "policy": 100}
-
-
-@dataclass
-class SoakConfig:
-    """``hfm bench soak``'s settings.
-
-    Attributes
-    ----------
-    block : int, optional
-        None: :data:`DEFAULT_BLOCK` of each target.
-    seed : int
-        The policy's env seeds start at ``POLICY_SEED_BASE + seed``.
-    out : str or pathlib.Path, optional
-        Every number as strict JSON (non-finite numbers as null).
-    progress, quiet : bool
-        Progress bars; no printing.
-    """
-
-    requests: int = option(100_000, "requests, in order (default %(default)s)")
-    block: int | None = option(
-        None, f"requests per block (default {DEFAULT_BLOCK['planner']}; policy: episodes, {DEFAULT_BLOCK['policy']})"
-    )
-    fresh_blocks: int = option(5, "blocks re-run in a fresh process (first, last, evenly between; default %(default)s)")
-    target: str = option(
-        "planner",
-        f"OptimalPlanner, OnlinePlanner, ReferencePolicy on HFM-v0 (env seeds {POLICY_SEED_BASE} + --seed on), or all",
-        choices=TARGETS,
-    )
-    episodes: int = option(2000, "--target policy: episodes (default %(default)s)")
-    seed: int = option(SOAK_SEED, "seed of the request stream (default %(default)s)")
-    out: str | pathlib.Path | None = option(None, "JSON file of the results (optional)")
-    qpsol: str = option(PlannerConfig().qpsol, "QP solver inside the SQP (default %(default)s; e.g. qpoases)")
-    progress: bool = True
-    quiet: bool = False
-
-    def __post_init__(self) -> None:
-        if self.target not in TARGETS:
-            raise ValueError(f"--target must be one of {list(TARGETS)}; got {self.target!r}")
-        check_range(self, "requests", "episodes", "block")
-        check_range(self, "fresh_blocks", "seed", lo=0)
 
 
 def bench_soak(config: SoakConfig) -> dict[str, Any]:
@@ -108,11 +62,7 @@ def bench_soak(config: SoakConfig) -> dict[str, Any]:
     todo = ["planner", "online", "policy"] if c.target == "all" else [c.target]
     res: dict[str, Any] = {"qpsol": c.qpsol, "seed": c.seed, "interrupted": False}
     for t in todo:
-        blk = c.block or DEFAULT_BLOCK[t]
-        if t == "policy":
-            r = soak_policy(c.episodes, blk, c.seed, c.fresh_blocks, c.qpsol, progress=c.progress)
-        else:
-            r = soak_planner(t, c.requests, blk, c.seed, c.fresh_blocks, c.qpsol, progress=c.progress)
+        r = soak_policy(c) if t == "policy" else soak_planner(c, t)
         if not c.quiet:
             (report.print_policy if t == "policy" else report.print_requests)(r)
         res[t] = r

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import collections
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,7 +13,9 @@ from training.bench.soak import fresh, history
 from training.bench.soak.long_run import CtrlC, LongRun
 from training.bench.soak.measure import pct, rss_mib
 from training.requests import soak_requests
-from training.seeds import SOAK_SEED
+
+if TYPE_CHECKING:
+    from training.bench.soak.config import SoakConfig
 
 #: fields of a request's record counted per block (JSON: ``statuses``, ``reasons``, ``paths``)
 COUNTED = ("status", "reason", "path")
@@ -63,34 +65,19 @@ def timed(solve: Any, pb: Problem) -> dict[str, Any]:
     }
 
 
-def soak_planner(
-    target: str = "planner",
-    requests: int = 100_000,
-    block: int = 1000,
-    seed: int = SOAK_SEED,
-    fresh_blocks: int = 5,
-    qpsol: str | None = None,
-    progress: bool = True,
-) -> dict[str, Any]:
+def soak_planner(config: SoakConfig, target: str = "planner") -> dict[str, Any]:
     """Soak of the optimal (``target="planner"``) or online (``"online"``) planner (its tables:
     :func:`training.bench.soak.report.print_requests`).
 
     Parameters
     ----------
+    config : SoakConfig
+        Its ``requests`` (of :func:`soak_requests`, solved in order by one planner), block
+        (:meth:`~.config.SoakConfig.block_of`), ``seed`` (of the requests), ``fresh_blocks``
+        (re-run in a fresh process: first, last, evenly between; 1: the last), ``qpsol`` and
+        ``progress``.
     target : {"planner", "online"}
         Which planner serves the requests.
-    requests : int
-        Number of requests of :func:`soak_requests`, solved in order by one planner.
-    block : int
-        Requests per block of the table.
-    seed : int
-        Seed of the requests.
-    fresh_blocks : int
-        Blocks re-run in a fresh process (first, last, evenly between; 1: the last).
-    qpsol : str, optional
-        QP solver of the SQP (default the :class:`PlannerConfig` default).
-    progress : bool
-        Show a tqdm progress bar.
 
     Returns
     -------
@@ -100,8 +87,8 @@ def soak_planner(
         ``history_failures``), ``memory_growth_mib``, ``history_failures``,
         ``interrupted`` and the settings.
     """
-    qpsol = qpsol or PlannerConfig().qpsol
-    run, solve = LongRun.begin(qpsol, fresh_blocks, requests, block, lambda: make_solver(target, qpsol))
+    requests, block, seed, qpsol = config.requests, config.block_of(target), config.seed, config.qpsol
+    run, solve = LongRun.begin(qpsol, config.fresh_blocks, requests, block, lambda: make_solver(target, qpsol))
     # everything the bench keeps is allocated before the first block, so RSS growth is the planner's
     ms = np.full(requests, np.nan)
     feasible = np.zeros(requests, dtype=bool)
@@ -131,9 +118,9 @@ def soak_planner(
             bar.set_postfix(feasible=f"{row['feasible']}/{end - i0}", rss=f"{row['rss_mib']:.0f}M")
 
     def rerun(stop: CtrlC) -> None:
-        fresh.rerun(run, target, seed, "requests", "feasible", kept, history.compare_requests, stop, progress)
+        fresh.rerun(run, target, seed, "requests", "feasible", kept, history.compare_requests, stop, config.progress)
 
-    run.soak(requests, block, f"soak {target} ({qpsol})", "req", progress, request_block, rerun)
+    run.soak(requests, block, f"soak {target} ({qpsol})", "req", config.progress, request_block, rerun)
     done = sum(bl["requests"] for bl in run.blocks)
     head = {"target": target, "requests": requests, "requests_done": done, "block": block, "seed": seed}
     return run.result(head, {"feasible": int(feasible[:done].sum()) if run.blocks else 0}, ms[:done])

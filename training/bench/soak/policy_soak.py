@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planners.problem import PlannerConfig
 from training.bench.soak import fresh, history
+from training.bench.soak.config import POLICY_SEED_BASE
 from training.bench.soak.long_run import CtrlC, LongRun
 from training.bench.soak.measure import pct, rss_mib
 from training.bench.soak.planner_soak import optimal_planner
 from training.episode import run_episode
-from training.seeds import SOAK_POLICY_SEED_BASE, SOAK_SEED
 
-#: policy episodes use env seeds POLICY_SEED_BASE + seed + i (test episodes: training.seeds.SOAK_POLICY_EPISODES)
-POLICY_SEED_BASE = SOAK_POLICY_SEED_BASE
+if TYPE_CHECKING:
+    from training.bench.soak.config import SoakConfig
 
 
 def make_env_and_policy(qpsol: str) -> tuple[Any, Any]:
@@ -47,14 +47,7 @@ def episode(env: Any, pol: Any, env_seed: int) -> dict[str, Any]:
     }
 
 
-def soak_policy(
-    episodes: int = 2000,
-    block: int = 100,
-    seed: int = SOAK_SEED,
-    fresh_blocks: int = 5,
-    qpsol: str | None = None,
-    progress: bool = True,
-) -> dict[str, Any]:
+def soak_policy(config: SoakConfig) -> dict[str, Any]:
     """Soak of the reference policy: ``episodes`` HFM-v0 episodes in one process (its tables:
     :func:`training.bench.soak.report.print_policy`).
 
@@ -64,19 +57,11 @@ def soak_policy(
 
     Parameters
     ----------
-    episodes : int
-        Number of episodes.
-    block : int
-        Episodes per block of the table.
-    seed : int
-        Offset of the env seeds from :data:`POLICY_SEED_BASE`.
-    fresh_blocks : int
-        Blocks re-run in a fresh process; an episode whose success, violation counts,
-        steps or cost differs from the long run is a history failure.
-    qpsol : str, optional
-        QP solver of the SQP.
-    progress : bool
-        Show a tqdm progress bar.
+    config : SoakConfig
+        Its ``episodes``, block (:meth:`~.config.SoakConfig.block_of`, episodes per block),
+        ``seed`` (the offset of the env seeds from :data:`POLICY_SEED_BASE`), ``fresh_blocks``
+        (re-run in a fresh process; an episode whose success, violation counts, steps or cost
+        differs from the long run is a history failure), ``qpsol`` (of the SQP) and ``progress``.
 
     Returns
     -------
@@ -87,9 +72,9 @@ def soak_policy(
     """
     from hfm_env.hfm_v0 import PENALTY
 
-    qpsol = qpsol or PlannerConfig().qpsol
+    episodes, block, seed, qpsol = config.episodes, config.block_of("policy"), config.seed, config.qpsol
     first_seed = POLICY_SEED_BASE + seed
-    run, (env, pol) = LongRun.begin(qpsol, fresh_blocks, episodes, block, lambda: make_env_and_policy(qpsol))
+    run, (env, pol) = LongRun.begin(qpsol, config.fresh_blocks, episodes, block, lambda: make_env_and_policy(qpsol))
     kept: dict[int, list[dict[str, Any]]] = {b: [] for b in run.fresh_idx}
     # every planning latency (ms), preallocated (and touched) before the first block
     max_steps = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
@@ -127,9 +112,11 @@ def soak_policy(
         bar.set_postfix(success=f"{row['success']}/{row['episodes']}", rss=f"{row['rss_mib']:.0f}M")
 
     def rerun(stop: CtrlC) -> None:
-        fresh.rerun(run, "policy", first_seed, "episodes", "success", kept, history.compare_episodes, stop, progress)
+        fresh.rerun(
+            run, "policy", first_seed, "episodes", "success", kept, history.compare_episodes, stop, config.progress
+        )
 
-    run.soak(episodes, block, f"soak policy ({qpsol})", "ep", progress, episode_block, rerun, close=env.close)
+    run.soak(episodes, block, f"soak policy ({qpsol})", "ep", config.progress, episode_block, rerun, close=env.close)
     done = sum(bl["episodes"] for bl in run.blocks)
     head = {"target": "policy", "episodes": episodes, "episodes_done": done, "block": block}
     head |= {"seed": seed, "first_env_seed": first_seed}
