@@ -6,7 +6,9 @@ option's ``type`` (``tuple[int, ...]`` or ``list[int]``: ``nargs="+"``), its def
 A bool that defaults to False is ``--x`` (store_true), one that defaults to True ``--no-x``
 (store_false). Every other key of ``metadata`` (``choices``, ``metavar``, ``nargs``, ``action``)
 goes to :meth:`argparse.ArgumentParser.add_argument` as it is. Values are checked in the
-config's ``__post_init__`` (a :class:`ValueError` naming the option; the CLI exits with 2).
+config's ``__post_init__`` (a :class:`ValueError` naming the option; the CLI exits with 2): an
+integer option given a range (``option(..., lo=1)``) by :class:`Checked`'s, the others by the
+config's own.
 An option's ``help`` documents its field: a config's Attributes section holds the other fields
 and what a help leaves out.
 
@@ -26,11 +28,15 @@ import typing
 from typing import Any
 
 #: keys of a field's metadata that are not add_argument's
-_OWN = ("flag",)
+_OWN = ("flag", "range")
 
 
-def option(default: Any = dataclasses.MISSING, help: str = "", **argparse_kwargs: Any) -> Any:
+def option(
+    default: Any = dataclasses.MISSING, help: str = "", lo: int | None = None, hi: float = math.inf, **argparse_kw: Any
+) -> Any:
     """A dataclass field that is also a command-line option (``help`` may use ``%(default)s``).
+
+    With ``lo``, the option is an integer in ``[lo, hi]`` (None allowed), checked by :class:`Checked`.
 
     Examples
     --------
@@ -40,7 +46,8 @@ def option(default: Any = dataclasses.MISSING, help: str = "", **argparse_kwargs
     >>> C().n
     3
     """
-    return dataclasses.field(default=default, metadata={"help": help, **argparse_kwargs})
+    bounds = {} if lo is None else {"range": (lo, hi)}
+    return dataclasses.field(default=default, metadata={"help": help, **bounds, **argparse_kw})
 
 
 def _base(hint: Any) -> tuple[Any, bool]:
@@ -100,6 +107,16 @@ def check_range(config: Any, *names: str, lo: int = 1, hi: float = math.inf) -> 
         if value is not None and not lo <= value <= hi:
             top = "inf)" if hi == math.inf else f"{hi}]"
             raise ValueError(f"--{name.replace('_', '-')} must be an integer in [{lo}, {top}; got {value}")
+
+
+class Checked:
+    """Base of a config dataclass: its ``__post_init__`` checks every option given a range by :func:`option`."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            if "range" in f.metadata:
+                lo, hi = f.metadata["range"]
+                check_range(self, f.name, lo=lo, hi=hi)
 
 
 class _Given(argparse.Action):

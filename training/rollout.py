@@ -17,7 +17,7 @@ from hfm_env.hands import FRAMES, HANDS
 from hfm_env.hfm_v0 import PENALTY
 from hfm_env.reach import DIFFICULTIES
 from hfm_env.trajectory import FAMILIES, PAPER_FAMILY
-from training.config import check_range, option
+from training.config import Checked, option
 from training.episode import run_episode
 from training.policies import POLICIES, make_policy
 from training.seeds import ENV_DEV_SEED
@@ -40,7 +40,7 @@ def _make_env(
 
 
 @dataclass(frozen=True)
-class RolloutConfig:
+class RolloutConfig(Checked):
     """``hfm rollout``'s settings.
 
     Attributes
@@ -82,7 +82,7 @@ class RolloutConfig:
         "load --model with stable-baselines3's plain load, which unpickles the file and so RUNS ANY CODE IN IT: "
         "only for a file from a source you trust that the safe loader refuses",
     )
-    episodes: int = option(20, "number of episodes (default %(default)s)")
+    episodes: int = option(20, "number of episodes (default %(default)s)", lo=1)
     seed: int = option(
         ENV_DEV_SEED,
         help="first seed (default %(default)s: development episodes; the published figures use "
@@ -116,7 +116,7 @@ class RolloutConfig:
     quiet: bool = False
 
     def __post_init__(self) -> None:
-        check_range(self, "episodes")
+        super().__post_init__()
         if self.trust_model and not (self.policy == "sb3" and self.model):
             raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
         if (self.trajectory != PAPER_FAMILY or self.end != "target") and self.policy != "reference":

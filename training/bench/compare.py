@@ -58,7 +58,7 @@ from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
-from training.config import check_range, option
+from training.config import Checked, option
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
 from training.bench.paper import EF, database_domain
 from training.requests import SETTLE_SET, random_problems, replanning_requests
@@ -203,7 +203,7 @@ def spline_planner(quintic: OptimalPlanner, compile_spline: bool = True) -> Opti
 
 
 @dataclass(frozen=True)
-class CompareConfig:
+class CompareConfig(Checked):
     """``hfm bench compare``'s settings; every default is the full comparison's.
 
     Attributes
@@ -231,11 +231,11 @@ class CompareConfig:
         already cached (:func:`spline_planner`); the table marks its planning times.
     """
 
-    inputs: int = option(500, "requests of the paper set (default %(default)s)")
+    inputs: int = option(500, "requests of the paper set (default %(default)s)", lo=1)
     seed: int = option(TEST_SEED, "seed of the paper set (default %(default)s)")
-    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)")
+    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)", lo=1)
     replan_episodes: int = option(
-        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)"
+        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)", lo=1
     )
     out: str | pathlib.Path = option("bench_compare", "output folder (default %(default)s)")
     toppra_inputs: int = option(
@@ -248,6 +248,7 @@ class CompareConfig:
         "peers' table on N requests of each set, evenly spaced, the first included (default %(default)s: every "
         "request)",
         metavar="N",
+        lo=1,
     )
     compile_spline: bool = option(
         True,
@@ -258,9 +259,6 @@ class CompareConfig:
     sb3_model: str | pathlib.Path | None = None
     env_seed: int = ENV_TEST_SEED
     replan_seed: int = REPLAN_TEST_SEED
-
-    def __post_init__(self) -> None:
-        check_range(self, "inputs", "episodes", "replan_episodes", "peer_inputs")
 
 
 def _setup(config: CompareConfig) -> dict[str, Any]:

@@ -18,7 +18,7 @@ import mujoco.rollout
 import numpy as np
 
 import hfm_env  # noqa: F401  (registers the env)
-from training.config import check_range, option
+from training.config import Checked, option
 from training.policies import make_policy
 from training.seeds import BENCH_ENV_SEED
 
@@ -125,24 +125,19 @@ def _one_at_a_time(num_envs: int, periods: int, seed: int) -> float:
 
 
 @dataclass(frozen=True)
-class EnvConfig:
+class EnvConfig(Checked):
     """``hfm bench env``'s settings."""
 
-    steps: int = option(3000, "steps with random actions (reference: a fifth)")
+    steps: int = option(3000, "steps with random actions (reference: a fifth)", lo=1)
     seed: int = option(BENCH_ENV_SEED, "env seed (default %(default)s)")
-    num_envs: int = option(64, "arms of the vector env (default %(default)s)")
-    nthread: int = option(0, "threads of the batched rollout (default %(default)s: the caller's)")
-    blocks: int = option(5, "alternating blocks of vector env and bare physics (%(default)s)")
+    num_envs: int = option(64, "arms of the vector env (default %(default)s)", lo=1)
+    nthread: int = option(0, "threads of the batched rollout (default %(default)s: the caller's)", lo=0)
+    blocks: int = option(5, "alternating blocks of vector env and bare physics (%(default)s)", lo=1)
     policy_sizes: tuple[int, ...] = option(
         (8, 64), "arms of the batched reference policy rows (8 64; none: no rows)", nargs="*"
     )
     policy_workers: tuple[int, ...] = option((0, 2), "worker processes of those rows (0 2)")
-    policy_periods: int = option(20, "periods of those rows (%(default)s)")
-
-    def __post_init__(self) -> None:
-        check_range(self, "steps", "num_envs", "blocks")
-        check_range(self, "nthread", lo=0)
-        check_range(self, "policy_periods")
+    policy_periods: int = option(20, "periods of those rows (%(default)s)", lo=1)
 
 
 def bench_env(config: EnvConfig) -> dict[str, float]:

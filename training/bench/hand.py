@@ -30,7 +30,7 @@ from tqdm import tqdm
 from hfm_env.human import HumanHandParams, sample_human_reach
 from hfm_env.reach import sample_reach
 from hfm_env.reach_stats import RECORDED, reach_stats, summarize
-from training.config import check_range, option
+from training.config import Checked, option
 from training.experiments.hand_calibration import DISTANCE, RATE, model_stats
 from training.seeds import HAND_TEST_REACHES
 
@@ -82,14 +82,11 @@ def _sampled_stats(reaches: list[Any]) -> list:
 
 
 @dataclass(frozen=True)
-class HandConfig:
+class HandConfig(Checked):
     """``hfm bench hand``'s settings: ``reaches`` per column, seeds ``seed ..``."""
 
-    reaches: int = option(1000, "reaches per column (default %(default)s)")
+    reaches: int = option(1000, "reaches per column (default %(default)s)", lo=1, hi=len(HAND_TEST_REACHES))
     seed: int = option(HAND_TEST_REACHES.start, "first seed (default %(default)s: test reaches)")
-
-    def __post_init__(self) -> None:
-        check_range(self, "reaches", hi=len(HAND_TEST_REACHES))
 
 
 def bench_hand(config: HandConfig) -> dict[str, Any]:

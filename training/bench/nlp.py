@@ -32,7 +32,7 @@ from planners.nlp import TrajectoryNLP
 from planners.optimal import DEFAULT_STARTS, OptimalPlanner, PlanResult
 from planners.problem import PlannerConfig, Problem
 from planners.verify import Verifier
-from training.config import check_range, option
+from training.config import Checked, option
 from training.requests import random_problems
 from training.seeds import NLP_SEED
 
@@ -239,7 +239,7 @@ def _slsqp_section(planner: OptimalPlanner, problems: list[Problem], single: lis
 
 
 @dataclass(frozen=True)
-class NLPConfig:
+class NLPConfig(Checked):
     """``hfm bench nlp``'s settings.
 
     Attributes
@@ -249,14 +249,11 @@ class NLPConfig:
         its reference "best of all").
     """
 
-    n: int = option(200, "problems drawn, every one kept (default %(default)s)")
+    n: int = option(200, "problems drawn, every one kept (default %(default)s)", lo=1)
     seed: int = option(NLP_SEED, "seed of the problems (default %(default)s)")
     slsqp: bool = option(True, "skip the SLSQP baseline")
     max_starts: int = 14
     qpsol: str = option(PlannerConfig().qpsol, "QP solver inside the SQP (default %(default)s; e.g. qpoases)")
-
-    def __post_init__(self) -> None:
-        check_range(self, "n")
 
 
 def bench_nlp(config: NLPConfig) -> dict[str, Any]:

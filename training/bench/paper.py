@@ -28,7 +28,7 @@ from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 from planners.predictors.regression import CMLWR, CMkNN
-from training.config import check_range, option
+from training.config import Checked, option
 from training.requests import random_problems
 from training.seeds import TEST_SEED, VALIDATION_SEED
 
@@ -119,7 +119,7 @@ def _timings(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
 
 
 @dataclass(frozen=True)
-class PaperConfig:
+class PaperConfig(Checked):
     """``hfm bench paper``'s settings.
 
     Attributes
@@ -142,7 +142,7 @@ class PaperConfig:
         must differ from ``seed``.
     """
 
-    inputs: int = option(500, "fresh test inputs (default %(default)s)")
+    inputs: int = option(500, "fresh test inputs (default %(default)s)", lo=1)
     seed: int = option(TEST_SEED, "seed of the test draw (default %(default)s)")
     k_max: int = option(25, "largest k (default %(default)s)")
     val_inputs: int = option(200, f"inputs of the tuning draw, seed {VALIDATION_SEED} (default %(default)s)")
@@ -152,7 +152,7 @@ class PaperConfig:
     val_seed: int = VALIDATION_SEED
 
     def __post_init__(self) -> None:
-        check_range(self, "inputs")
+        super().__post_init__()
         if self.val_seed == self.seed:
             raise ValueError(f"val_seed must differ from seed (tuning on the test draw); got {self.seed!r} for both")
 

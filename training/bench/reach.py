@@ -60,7 +60,7 @@ from hfm_env.settings import REST_SPEED, TF_RANGE
 from hfm_env.trajectory import FAMILIES
 from planners.optimal import OptimalPlanner
 from planners.problem import PlannerConfig, Problem, min_time_bound
-from training.config import check_range, option
+from training.config import Checked, option
 from training.seeds import REACH_TEST_SEED
 
 #: the time bound of the oracle's requests (s): longer than any motion of the arm
@@ -231,7 +231,7 @@ def episode_bound(env: Any, limit_scale: float = LIMIT_SCALE) -> tuple[float, fl
 
 
 @dataclass(frozen=True)
-class ReachConfig:
+class ReachConfig(Checked):
     """``hfm bench reach``'s settings.
 
     Attributes
@@ -240,12 +240,9 @@ class ReachConfig:
         Episodes per difficulty (seeds ``seed .. seed + episodes - 1``).
     """
 
-    episodes: int = option(200, "episodes per difficulty (default %(default)s)")
+    episodes: int = option(200, "episodes per difficulty (default %(default)s)", lo=1)
     seed: int = option(REACH_TEST_SEED, "first seed (default %(default)s: test episodes)")
     difficulties: tuple[int, ...] = option((2, 3), "difficulties (default 2 3)", choices=list(DIFFICULTIES))
-
-    def __post_init__(self) -> None:
-        check_range(self, "episodes")
 
 
 def bench_reach(config: ReachConfig) -> dict[str, Any]:

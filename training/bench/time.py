@@ -34,7 +34,7 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import PlannerConfig, Problem
 from training.bench import peers
-from training.config import check_range, option
+from training.config import Checked, option
 from training.seeds import TIME_SEED
 
 #: the motion-time bound of the requests (s): long enough for every time-optimal motion
@@ -46,7 +46,7 @@ def _row(name: str) -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
-class TimeConfig:
+class TimeConfig(Checked):
     """``hfm bench time``'s settings.
 
     Attributes
@@ -55,12 +55,9 @@ class TimeConfig:
         Seed of q0 (``seed``) and qc (``seed + 1``).
     """
 
-    inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)")
+    inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)", lo=1)
     seed: int = option(TIME_SEED, "seed of the requests (default %(default)s)")
     toppra_inputs: int = option(100, "TOPP-RA on the first N (default %(default)s)")
-
-    def __post_init__(self) -> None:
-        check_range(self, "inputs")
 
 
 def bench_time(config: TimeConfig) -> dict[str, Any]:

@@ -39,7 +39,7 @@ from hfm_env.model import default_params, limits_hash
 from planners import codegen
 from planners.database import REPLAN_FORMAT, ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
-from training.config import check_range, option
+from training.config import Checked, option
 from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_count, check_ranges
 from training.data.replan import solve_requests
 from training.requests import beta_requests
@@ -81,7 +81,7 @@ def is_beta_database(db: object) -> bool:
 
 
 @dataclasses.dataclass(frozen=True)
-class BetaDBConfig:
+class BetaDBConfig(Checked):
     """``hfm build-beta-db``'s settings.
 
     Attributes
@@ -102,7 +102,7 @@ class BetaDBConfig:
         Planner settings of the global solves (default: the paper's, as the grid databases).
     """
 
-    n: int = option(help="number of requests", required=True)
+    n: int = option(help="number of requests", required=True, lo=1)
     out: str | pathlib.Path = option(help="output .npz", required=True)
     workers: int | None = option(None, "worker processes (default: all cores)")
     seed: int = option(
@@ -115,7 +115,7 @@ class BetaDBConfig:
     planner: PlannerConfig | None = None
 
     def __post_init__(self) -> None:
-        check_range(self, "n")
+        super().__post_init__()
         check_count(self.n)
         check_ranges(self.beta_range, self.t_max_range)
 
