@@ -35,13 +35,11 @@ import pathlib
 
 import numpy as np
 
-from hfm_env.model import default_params, limits_hash
-from planners import codegen
-from planners.database import REPLAN_FORMAT, ReplanDatabase
+from planners.database import ReplanDatabase
 from planners.problem import ALPHA, PlannerConfig
 from training.config import Checked, option
 from training.data.beta_ranges import BETA_RANGE, KIND, T_MAX_RANGE, check_count, check_ranges
-from training.data.replan import solve_requests
+from training.data.replan import solve_meta, solve_requests
 from training.requests import beta_requests
 from training.seeds import BETA_DB_SEED
 
@@ -55,23 +53,17 @@ def make_meta(
     config: PlannerConfig,
 ) -> dict[str, object]:
     """The metadata that identifies a beta database (and must match to resume one)."""
-    from planners.optimal import DEFAULT_STARTS
-
-    return {
-        "format": REPLAN_FORMAT,
-        "kind": KIND,
-        "code": codegen.CODE_VERSION,
-        "model": limits_hash(default_params()),
-        "n": int(n),
-        "seed": int(seed),
-        "beta_range": [float(v) for v in beta_range],
-        "t_max_range": [float(v) for v in t_max_range],
-        "qd0": 0.0,
-        "keep_out": False,
-        "alpha": float(alpha),
-        "starts": int(DEFAULT_STARTS),
-        "planner": dataclasses.asdict(config),
-    }
+    return solve_meta(
+        alpha,
+        config,
+        kind=KIND,
+        n=int(n),
+        seed=int(seed),
+        beta_range=[float(v) for v in beta_range],
+        t_max_range=[float(v) for v in t_max_range],
+        qd0=0.0,
+        keep_out=False,
+    )
 
 
 def is_beta_database(db: object) -> bool:

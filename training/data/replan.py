@@ -125,42 +125,26 @@ class ReplanDBConfig:
 
 def build(config: ReplanDBConfig) -> ReplanDatabase:
     """Sample the requests of ``config``, solve them globally (parallel, resumable) and write ``out``."""
-    from planners.optimal import DEFAULT_STARTS
-
     from hfm_env.settings import TF_RANGE
 
     c = config
-    episodes, seed, stride, difficulty, beta, alpha, beta_seed = (
-        c.episodes, c.seed, c.stride, c.difficulty, c.beta, c.alpha, c.beta_seed
-    )  # fmt: skip
     b_rng = None if c.beta_range is None else check_beta_range(c.beta_range)
     cfg = c.planner or PlannerConfig(tf_min=TF_RANGE[0])
-    meta: dict[str, Any] = {
-        "format": REPLAN_FORMAT,
-        "code": codegen.CODE_VERSION,
-        "model": limits_hash(default_params()),
-        "episodes": int(episodes),
-        "seed": int(seed),
-        "stride": int(stride),
-        "difficulty": int(difficulty),
-        "beta": float(beta),
-        "alpha": float(alpha),
-        "starts": int(DEFAULT_STARTS),
-        "planner": dataclasses.asdict(cfg),
-    }
+    sampling = {k: int(getattr(c, k)) for k in ("episodes", "seed", "stride", "difficulty")}
+    meta = solve_meta(c.alpha, cfg, **sampling, beta=float(c.beta))
     if b_rng is not None:  # beta varies: the requests hold it; the episodes' beta is the env's
         meta["env_beta"] = meta.pop("beta")
         meta.update(
             kind=KIND,
             beta_range=[float(v) for v in b_rng],
-            beta_seed=int(beta_seed),
+            beta_seed=int(c.beta_seed),
             t_max_range=[float(v) for v in TF_RANGE],
         )
     return solve_requests(
         c.out,
         meta,
-        lambda: replan_request_arrays(episodes, seed, stride, difficulty, beta, b_rng, beta_seed),
-        alpha=alpha,
+        lambda: replan_request_arrays(c.episodes, c.seed, c.stride, c.difficulty, c.beta, b_rng, c.beta_seed),
+        alpha=c.alpha,
         config=cfg,
         workers=c.workers,
         progress=c.progress,
@@ -177,6 +161,21 @@ def run(config: ReplanDBConfig) -> None:
         f"wrote {config.out}: {len(rdb)} re-planning requests{over} from {config.episodes} HFM-v0 episodes, "
         f"{int(rdb.valid.sum())} verified optima, median solve {np.median(rdb.solve_ms):.2f} ms"
     )
+
+
+def solve_meta(alpha: float, config: PlannerConfig, **sampling: Any) -> dict[str, Any]:
+    """A :func:`solve_requests` database's metadata: what identifies its code, model and solves, and ``sampling``."""
+    from planners.optimal import DEFAULT_STARTS
+
+    return {
+        "format": REPLAN_FORMAT,
+        "code": codegen.CODE_VERSION,
+        "model": limits_hash(default_params()),
+        **sampling,
+        "alpha": float(alpha),
+        "starts": int(DEFAULT_STARTS),
+        "planner": dataclasses.asdict(config),
+    }
 
 
 def solve_requests(
