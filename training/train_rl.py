@@ -257,18 +257,9 @@ def dagger(
                 agent, episodes=eval_episodes, seed=eval_seeds.start, difficulty=difficulty, quiet=True, shield=True
             )
         )
-        row = {
-            "iteration": it,
-            "samples": len(obs),
-            "bc_loss": loss,
-            "success": ev["success"],
-            "episodes_with_violations": ev["episodes_with_violations"],
-            "unsafe_steps": ev["unsafe_steps"],
-            "cost": ev["cost"],
-            "interventions": ev["interventions"],
-            "seconds": time.perf_counter() - t0,
-            "best": False,
-        }
+        row = {"iteration": it, "samples": len(obs), "bc_loss": loss}
+        row |= {k: ev[k] for k in ("success", "episodes_with_violations", "unsafe_steps", "cost", "interventions")}
+        row |= {"seconds": time.perf_counter() - t0, "best": False}
         history.append(row)
         key = (ev["success"], -ev["episodes_with_violations"], -ev["cost"])
         if best_key is None or key > best_key:
@@ -313,7 +304,7 @@ def _eval_callback(eval_env: Any, at_start: bool, **kwargs: Any) -> Any:
 
 
 def _train_envs(n_envs: int, seed: int, difficulty: int, shield: bool, penalty: float, vec: str) -> Any:
-    """The training VecEnv (see :data:`VEC_MODES`)."""
+    """The training VecEnv (see :data:`VEC_MODES`); with one env, no penalty and ``"sb3"``, the evaluation env."""
     from stable_baselines3.common.env_util import make_vec_env
 
     kwargs = {"difficulty": difficulty}
@@ -500,26 +491,13 @@ def train_rl(config: TrainRLConfig) -> dict[str, Any]:
     """
     import shutil
 
-    from stable_baselines3.common.env_util import make_vec_env
-
     from planners.database import atomic_write
 
     c = config
     out = pathlib.Path(c.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    wrapper: Any = None
-    eval_kwargs: dict[str, Any] = {"difficulty": c.difficulty}
-    if c.shield:
-        from training.shield import SafetyShield
-
-        def wrapper(env: Any) -> Any:
-            return SafetyShield(env, agent_end="target")
-
-        eval_kwargs["end"] = "action"
     env = _train_envs(c.n_envs, c.seed, c.difficulty, c.shield, c.intervention_penalty, c.vec)
-    eval_env = make_vec_env(
-        ENV_ID, n_envs=1, seed=SB3_EVAL_SEED + c.seed, env_kwargs=eval_kwargs, wrapper_class=wrapper
-    )
+    eval_env = _train_envs(1, SB3_EVAL_SEED + c.seed, c.difficulty, c.shield, 0.0, "sb3")  # the env's own rewards
     model = _model(c, env)
     t0 = time.perf_counter()
     bc_loss = None

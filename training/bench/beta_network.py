@@ -55,7 +55,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from planners.database import load
 from planners.domain import Domain, domain_of
@@ -65,7 +64,7 @@ from planners.optimal import OptimalPlanner, default_planner
 from planners.predictors.neural import BETA_MODEL, DEFAULT_MODEL, REPLAN_BETA_MODEL, REPLAN_MODEL, NeuralPredictor
 from planners.predictors.regression import CMkNN
 from planners.problem import PlannerConfig, Problem
-from training.bench.paper import EF
+from training.bench.paper import EF, global_optima
 from training.config import check_range, option
 from training.requests import SETTLE_SET, draw_rest_to_rest, replanning_requests
 from training.seeds import BETA_TEST_SEED, REPLAN_BETA_DB_EPISODES, REPLAN_DB_EPISODES, REPLAN_TEST_SEED
@@ -80,16 +79,6 @@ TARGETS = {"ef_raw": 1.0, "raw": 70.0, "after": 100.0, "ef_after": 1.0, "tr_us":
 #: the predictions scored (``output``): the checkpoint's conservative output, the network's plain
 #: prediction (its conservative output off), or both, on the same requests
 OUTPUTS = ("conservative", "plain", "both")
-
-
-def _fa(planner: OptimalPlanner, problems: list[Problem], desc: str) -> np.ndarray:
-    """The global optimum F of each request (NaN where the global solve finds none verified)."""
-    fa = np.full(len(problems), np.nan)
-    for i, pb in enumerate(tqdm(problems, desc=desc, leave=False)):
-        res = planner.solve(pb)
-        if res.feasible:
-            fa[i] = res.cost
-    return fa
 
 
 #: repeated single-input calls of the warm TR
@@ -142,6 +131,14 @@ def missed(row: dict[str, Any], after_target: float = TARGETS["after"]) -> list[
     if not row["tr_median"] <= TARGETS["tr_us"]:
         out.append(f"TR {row['tr_median']:.1f} us > {TARGETS['tr_us']:g} us")
     return out
+
+
+def _row(
+    set_name: str, method: str, beta: float, scores: dict[str, Any], after_target: float = TARGETS["after"]
+) -> dict[str, Any]:
+    """A row of the table: its requests, method and beta, :func:`score`'s figures and the targets it :func:`missed`."""
+    row = {"set": set_name, "method": method, "beta": float(beta), **scores}
+    return {**row, "missed": missed(row, after_target)}
 
 
 def _inside(pred: Any, problems: list[Problem], name: str) -> Domain:
@@ -260,12 +257,9 @@ def bench_beta(config: BetaConfig) -> dict[str, Any]:
         ]
         for name, pred in nets.items():
             _inside(pred, problems, name)
-        fa = _fa(planner, problems, f"Fa (beta {b:g})")
+        fa = global_optima(planner, problems, f"Fa (beta {b:g})")[0]
         counts[f"{b:g}"] = (inputs, int(np.isfinite(fa).sum()))
-        for name, pred in nets.items():
-            row = {"set": "t_max in range", "method": name, "beta": float(b), **score(planner, pred, problems, fa)}
-            row["missed"] = missed(row)
-            rows.append(row)
+        rows += [_row("t_max in range", name, b, score(planner, pred, problems, fa)) for name, pred in nets.items()]
     grid_t_max = None
     if compare:
         db = load(DEFAULT_DB, params=planner.params)
@@ -273,7 +267,7 @@ def bench_beta(config: BetaConfig) -> dict[str, Any]:
         problems = [
             Problem.make(q0[i], qc[i], beta=COMPARE_BETA, alpha=dom.alpha, t_max=grid_t_max) for i in range(inputs)
         ]
-        fa = _fa(planner, problems, f"Fa (beta {COMPARE_BETA:g}, t_max {grid_t_max:g} s)")
+        fa = global_optima(planner, problems, f"Fa (beta {COMPARE_BETA:g}, t_max {grid_t_max:g} s)")[0]
         counts["compare"] = (inputs, int(np.isfinite(fa).sum()))
         others: dict[str, Any] = {
             **nets,
@@ -282,11 +276,8 @@ def bench_beta(config: BetaConfig) -> dict[str, Any]:
         }
         for method, p in others.items():
             _inside(p, problems, method)
-            row = {"set": f"t_max {grid_t_max:g} s", "method": method, "beta": COMPARE_BETA}
-            row.update(score(planner, p, problems, fa))
-            row["missed"] = missed(row)
-            rows.append(row)
-    head = _header(inputs, seed, dom, path.name, counts, grid_t_max, time.perf_counter() - t0)
+            rows.append(_row(f"t_max {grid_t_max:g} s", method, COMPARE_BETA, score(planner, p, problems, fa)))
+    head = _header(config, dom, path.name, counts, grid_t_max, time.perf_counter() - t0)
     table = _markdown(rows, _with_note(head, note))
     print(table)
     return {"rows": rows, "counts": counts, "table": table}
@@ -403,12 +394,10 @@ def bench_beta_replan(config: BetaConfig) -> dict[str, Any]:
         problems = [pb.replace(beta=float(b)) for pb in sets[set_name]]
         _inside(p, problems, method)
         if (set_name, b) not in fas:
-            fas[set_name, b] = _fa(planner, problems, f"Fa ({set_name}, beta {b:g})")
+            fas[set_name, b] = global_optima(planner, problems, f"Fa ({set_name}, beta {b:g})")[0]
             counts[set_name, b] = (len(problems), int(np.isfinite(fas[set_name, b]).sum()))
         n, with_fa = counts[set_name, b]
-        row = {"set": label, "method": method, "beta": float(b), **score(planner, p, problems, fas[set_name, b])}
-        row["missed"] = missed(row, after_target=100.0 * with_fa / n)
-        return row
+        return _row(label, method, b, score(planner, p, problems, fas[set_name, b]), 100.0 * with_fa / n)
 
     for set_name, problems in sets.items():
         if problems:
@@ -487,14 +476,9 @@ def _replan_header(
 
 
 def _header(
-    inputs: int,
-    seed: int,
-    dom: Domain,
-    model: str,
-    counts: dict[str, tuple[int, int]],
-    grid_t_max: float | None,
-    seconds: float,
+    c: BetaConfig, dom: Domain, model: str, counts: dict[str, tuple[int, int]], grid_t_max: float | None, seconds: float
 ) -> str:
+    inputs, seed = c.inputs, c.draw_seed
     lo, hi = dom.t_max_range or (2.0, 3.0)
     with_fa = ", ".join(f"beta {k}: {v[1]}" for k, v in counts.items() if k != "compare")
     text = (

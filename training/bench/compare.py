@@ -34,6 +34,7 @@ are the full comparison, :data:`~training.bench.compare_presets.FULL_COMMAND`, c
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import pathlib
@@ -60,7 +61,7 @@ from planners.evaluate import evaluate
 from training.bench import peer_rows
 from training.config import Checked, option
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
-from training.bench.paper import EF, database_domain
+from training.bench.paper import EF, database_domain, global_optima
 from training.requests import SETTLE_SET, random_problems, replanning_requests
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
 
@@ -69,18 +70,6 @@ MODES = ("none", "feasibility", "full")
 #: ``hfm bench paper`` (seed training.seeds.VALIDATION_SEED), never on the inputs scored here
 KNN_K, LWR_LAMBDA = 3, 0.2
 SB3_MODEL = checkpoint("ppo_hfm.zip")
-
-
-def _global(planner: OptimalPlanner, problems: list[Problem]) -> tuple[np.ndarray, np.ndarray]:
-    """Fa (NaN where the global solve finds no verified optimum) and the time of every solve (ms)."""
-    fa, tt = np.full(len(problems), np.nan), np.zeros(len(problems))
-    for i, pb in enumerate(tqdm(problems, desc="Fa (global)", leave=False)):
-        t0 = time.perf_counter()
-        res = planner.solve(pb)
-        tt[i] = 1e3 * (time.perf_counter() - t0)
-        if res.feasible:
-            fa[i] = res.cost
-    return fa, tt
 
 
 def global_policy(env: Any) -> Any:
@@ -114,13 +103,7 @@ def _stat(x: np.ndarray) -> str:
 def _outside(pred: Any, problems: list[Problem]) -> dict[str, int] | None:
     """Per input kind, how many requests lie outside the predictor's database (None: it has none)."""
     dom = domain_of(pred)
-    if dom is None:
-        return None
-    kinds: dict[str, int] = {}
-    for pb in problems:
-        for k in dom.outside(pb):
-            kinds[k] = kinds.get(k, 0) + 1
-    return kinds
+    return None if dom is None else dict(collections.Counter(k for pb in problems for k in dom.outside(pb)))
 
 
 def _domain_cell(kinds: dict[str, int] | None) -> str:
@@ -304,7 +287,7 @@ def _score(s: dict[str, Any]) -> dict[str, Any]:
     fas: dict[str, np.ndarray] = {}
     for set_name, problems in s["sets"].items():
         pl = s["planners"][set_name]
-        fa, t_glob = _global(pl, problems)
+        fa, t_glob = global_optima(pl, problems)
         fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
         rows.append(
@@ -376,10 +359,7 @@ def _env_rows(config: CompareConfig, predictors: dict[str, Any]) -> dict[str, di
 def report(config: CompareConfig, res: dict[str, Any], domain: str) -> None:
     """Write ``out``/compare.md (the tables, printed too) and ``out``/ef_vs_tt.png."""
     c = config
-    head = _header(
-        res["counts"], c.seed, c.replan_seed, c.replan_episodes, c.env_seed, c.episodes, domain, res["skipped"]
-    )
-    table = _markdown(res["rows"], res["env"], _run_note(config) + head)
+    table = _markdown(res["rows"], res["env"], _run_note(c) + _header(res["counts"], c, domain, res["skipped"]))
     if res["peers"]:
         table += "\n\n" + peer_rows.markdown(res["peers"], c.toppra_inputs, res["peer_counts"])
     out = pathlib.Path(c.out)
@@ -413,9 +393,7 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
     res["peers"], res["peer_counts"] = [], {}
     if config.toppra_inputs >= 0:
         approach = {k: s["planners"][k] for k in ("paper", "re-planning")}
-        res["peers"], res["peer_counts"] = _peers(
-            s["sets"], res["fas"], approach, config.toppra_inputs, config.peer_inputs, config.compile_spline
-        )
+        res["peers"], res["peer_counts"] = _peers(s["sets"], res["fas"], approach, config)
     lap("peers")
     res["env"] = _env_rows(config, s["predictors"])
     lap("env rollouts")
@@ -433,22 +411,17 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
 
 
 def _peers(
-    sets: dict[str, list[Problem]],
-    fas: dict[str, np.ndarray],
-    planners: dict[str, OptimalPlanner],
-    toppra_inputs: int,
-    peer_inputs: int | None,
-    compile_spline: bool,
+    sets: dict[str, list[Problem]], fas: dict[str, np.ndarray], planners: dict[str, OptimalPlanner], c: CompareConfig
 ) -> tuple[list[dict[str, Any]], dict[str, tuple[int, int]]]:
     """The peers' rows on each set of ``planners`` (its sample, :func:`peer_sample`) and (used, total) per set."""
     table: list[dict[str, Any]] = []
     counts: dict[str, tuple[int, int]] = {}
     for set_name, pl in planners.items():
-        idx = peer_sample(len(sets[set_name]), peer_inputs)
+        idx = peer_sample(len(sets[set_name]), c.peer_inputs)
         counts[set_name] = (len(idx), len(sets[set_name]))
         problems = [sets[set_name][i] for i in idx]
-        spline = spline_planner(pl, compile_spline)
-        table += peer_rows.score(set_name, problems, fas[set_name][idx], pl, spline, toppra_inputs)
+        spline = spline_planner(pl, c.compile_spline)
+        table += peer_rows.score(set_name, problems, fas[set_name][idx], pl, spline, c.toppra_inputs)
     return table, counts
 
 
@@ -463,16 +436,9 @@ def _run_note(config: CompareConfig) -> str:
     )
 
 
-def _header(
-    counts: dict[str, tuple[int, int]],
-    seed: int,
-    replan_seed: int,
-    replan_episodes: int,
-    env_seed: int,
-    episodes: int,
-    domain: str,
-    skipped: list[str],
-) -> str:
+def _header(counts: dict[str, tuple[int, int]], config: CompareConfig, domain: str, skipped: list[str]) -> str:
+    seed, replan_seed, replan_episodes = config.seed, config.replan_seed, config.replan_episodes
+    env_seed, episodes = config.env_seed, config.episodes
     (n_p, fa_p), (n_r, fa_r), (n_s, fa_s) = counts["paper"], counts["re-planning"], counts[SETTLE_SET]
     not_scored = "; ".join(skipped) if skipped else "none"
     return (

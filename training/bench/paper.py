@@ -13,6 +13,7 @@ adjacent columns) and figures like Figs 12-14, and prints the tables.
 from __future__ import annotations
 
 import pathlib
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -88,6 +89,20 @@ def database_domain(dbs: dict[str, Database]) -> Domain:
     return first
 
 
+def global_optima(
+    planner: OptimalPlanner, problems: list[Problem], desc: str = "Fa (global)"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fa (NaN where the global solve finds no verified optimum) and the time of every solve (ms)."""
+    fa, ms = np.full(len(problems), np.nan), np.zeros(len(problems))
+    for i, pb in enumerate(tqdm(problems, desc=desc, leave=False)):
+        t0 = time.perf_counter()
+        res = planner.solve(pb)
+        ms[i] = 1e3 * (time.perf_counter() - t0)
+        if res.feasible:
+            fa[i] = res.cost
+    return fa, ms
+
+
 def draw_with_optimum(
     planner: OptimalPlanner, n: int, seed: int, dom: Domain, desc: str
 ) -> tuple[list[Problem], np.ndarray, int]:
@@ -97,14 +112,10 @@ def draw_with_optimum(
     without one (dropped: eF is undefined there; the count is reported).
     """
     assert dom.t_max is not None
-    problems, fa = [], []
     drawn = random_problems(n, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha)
-    for pb in tqdm(drawn, desc=desc, leave=False):
-        res = planner.solve(pb)
-        if res.feasible:
-            problems.append(pb)
-            fa.append(res.cost)
-    return problems, np.array(fa), n - len(problems)
+    fa = global_optima(planner, drawn, desc)[0]
+    problems = [pb for pb, f in zip(drawn, fa, strict=True) if np.isfinite(f)]
+    return problems, fa[np.isfinite(fa)], n - len(problems)
 
 
 def _ef(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: str, fa: np.ndarray) -> EF:
