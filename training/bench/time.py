@@ -120,7 +120,7 @@ def bench_time(config: TimeConfig) -> dict[str, Any]:
         rows[names[0]]["F"].append(fq.cost if fq.feasible else np.nan)
         rows[names[1]]["F"].append(fs.cost if fs.feasible else np.nan)
         f_pairs.append((fq.cost if fq.feasible else np.nan, fs.cost if fs.feasible else np.nan))
-    _print(rows, names, inputs, seed, toppra_inputs, np.array(lbs), np.array(f_pairs))
+    _print(rows, names, config, np.array(lbs), np.array(f_pairs))
     return {**rows, "spline_vs_quintic_F": f_pairs}
 
 
@@ -129,14 +129,9 @@ def _stat(values: list[float], q: float) -> str:
 
 
 def _print(
-    rows: dict[str, dict[str, Any]],
-    names: list[str],
-    n: int,
-    seed: int,
-    toppra_n: int,
-    lbs: np.ndarray,
-    f_pairs: np.ndarray,
+    rows: dict[str, dict[str, Any]], names: list[str], config: TimeConfig, lbs: np.ndarray, f_pairs: np.ndarray
 ) -> None:
+    n, seed, toppra_n = config.inputs, config.seed, config.toppra_inputs
     print(
         f"Requests: {n} rest-to-rest pairs, q0 from SE (seed {seed}), qc from SC (seed {seed + 1}), beta = 1 "
         f"(time-optimal), t_max {T_MAX:g} s; the TOPP-RA rows on the first {min(toppra_n, n)}. Every motion is "

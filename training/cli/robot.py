@@ -34,13 +34,7 @@ def robot_info(params: HFMParams | None = None) -> dict[str, Any]:
         "scene": str(prm.scene),
         "joints": list(prm.joint_names),
         "dh": prm.dh,
-        "limits": {
-            "q_min": prm.q_min.tolist(),
-            "q_max": prm.q_max.tolist(),
-            "qd_max": prm.qd_max.tolist(),
-            "qdd_max": prm.qdd_max.tolist(),
-            "tau_max": prm.tau_max.tolist(),
-        },
+        "limits": {k: getattr(prm, k).tolist() for k in ("q_min", "q_max", "qd_max", "qdd_max", "tau_max")},
         "v_max_ee": prm.v_max_ee,
         "masses": dict(prm.body_masses),
         "robot_effective_mass": prm.robot_effective_mass,
@@ -73,21 +67,8 @@ def _print_info(info: dict[str, Any], as_json: bool) -> None:
         f"v_max_ee    {info['v_max_ee']:.4f} m/s (ISO/TS 15066, {info['body_region']}, "
         f"m_R = {info['robot_effective_mass']:g} kg, A = {info['contact_area_mm2']:g} mm^2)"
     )
-    for key, value in info.items():
-        if key not in {
-            "mjcf",
-            "scene",
-            "joints",
-            "dh",
-            "limits",
-            "masses",
-            "v_max_ee",
-            "panel",
-            "robot_effective_mass",
-            "contact_area_mm2",
-            "body_region",
-        }:
-            print(f"{key:11s} {value}")
+    for key in planner_info():  # the planner's fields, after the robot's
+        print(f"{key:11s} {info[key]}")
     print("panel SC    " + "; ".join("(" + ", ".join(f"{c:.3f}" for c in p) + ")" for p in info["panel"]))
 
 
