@@ -114,6 +114,11 @@ def _refuse(path: pathlib.Path, why: str) -> UntrustedAgentError:
     )
 
 
+def _damaged(path: pathlib.Path, what: str) -> ValueError:
+    """The error of a file the loader cannot use: ``agent file 'PATH': what``."""
+    return ValueError(f"agent file {str(path)!r}: {what}")
+
+
 def _pop_operands(stack: list[Any], marks: list[int], name: str, before: list[Any]) -> list[Any]:
     """Pop what opcode ``name`` takes off the simulated stack (``before``: pickletools' stack_before)."""
     if pickletools.markobject in before:  # pops to the last mark, and the items below it
@@ -186,7 +191,7 @@ def pickle_globals(blob: bytes) -> list[tuple[str, str]]:
 def _read_member(path: pathlib.Path, archive: zipfile.ZipFile, name: str, limit: int) -> bytes:
     info = archive.getinfo(name)
     if info.file_size > limit:
-        raise ValueError(f"agent file {str(path)!r}: member {name!r} holds {info.file_size} bytes, over {limit}")
+        raise _damaged(path, f"member {name!r} holds {info.file_size} bytes, over {limit}")
     try:
         return archive.read(name)
     except Exception as exc:  # BadZipFile (CRC), zlib.error, EOFError of a truncated archive
@@ -229,9 +234,9 @@ def read_archive(path: str | pathlib.Path) -> tuple[dict[str, Any], dict[str, by
     try:
         data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise ValueError(f"agent file {str(path)!r}: its 'data' member is not JSON ({exc})") from None
+        raise _damaged(path, f"its 'data' member is not JSON ({exc})") from None
     if not isinstance(data, dict):
-        raise ValueError(f"agent file {str(path)!r}: its 'data' member is a JSON {type(data).__name__}, not an object")
+        raise _damaged(path, f"its 'data' member is a JSON {type(data).__name__}, not an object")
     return data, pth
 
 
@@ -271,7 +276,7 @@ def inspect_agent(path: str | pathlib.Path) -> tuple[str, dict[str, Any], dict[s
         if foreign:
             raise _refuse(path, f"data entry {key!r} is a pickle that references {', '.join(foreign)}")
     if "policy_class" not in found:
-        raise ValueError(f"agent file {str(path)!r}: 'data' has no policy class: not a stable-baselines3 agent")
+        raise _damaged(path, "'data' has no policy class: not a stable-baselines3 agent")
     classes = {POLICY_CLASSES[g] for g in found["policy_class"] if g in POLICY_CLASSES}
     if len(classes) != 1 or len(found["policy_class"]) != 1:
         raise _refuse(path, f"its policy class {found['policy_class']} is not stable-baselines3's PPO or SAC policy")
@@ -299,7 +304,7 @@ def _space_check(path: pathlib.Path, key: str, stored: Any, space: Any) -> None:
         try:
             values = np.array([float(v) for v in text.replace("[", " ").replace("]", " ").split()])
         except ValueError:
-            raise ValueError(f"agent file {str(path)!r}: {key}.{bound} {text!r} is not a list of numbers") from None
+            raise _damaged(path, f"{key}.{bound} {text!r} is not a list of numbers") from None
         ref = np.broadcast_to(np.asarray(getattr(space, bound), dtype=float), space.shape).ravel()
         if values.size == 1 and ref.size > 1:
             values = np.full(ref.shape, values[0])
@@ -319,7 +324,7 @@ def _policy_kwargs(path: pathlib.Path, stored: Any) -> dict[str, Any]:
         if types is None:
             raise _refuse(path, f"policy_kwargs {key!r} is not one the safe loader rebuilds ({sorted(POLICY_KWARGS)})")
         if not isinstance(value, types) or (bool not in types and isinstance(value, bool)):
-            raise ValueError(f"agent file {str(path)!r}: policy_kwargs {key!r} = {value!r} has the wrong type")
+            raise _damaged(path, f"policy_kwargs {key!r} = {value!r} has the wrong type")
         out[key] = value
     arch = out.get("net_arch")
     if isinstance(arch, list) and arch and isinstance(arch[0], dict):  # SB3 < 1.8's format, as SB3's load converts it
@@ -330,14 +335,12 @@ def _policy_kwargs(path: pathlib.Path, stored: Any) -> dict[str, Any]:
         isinstance(w, list) and all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 1 << 16 for h in w)
         for w in layers
     ):
-        raise ValueError(
-            f"agent file {str(path)!r}: policy_kwargs net_arch {arch!r} is not hidden widths in [1, 65536]"
-        )
+        raise _damaged(path, f"policy_kwargs net_arch {arch!r} is not hidden widths in [1, 65536]")
     opt = out.get("optimizer_kwargs", {})
     if not all(isinstance(v, (int, float, bool)) for v in opt.values()):
         raise _refuse(path, f"policy_kwargs optimizer_kwargs {opt!r} holds more than numbers")
     if "n_critics" in out and not 1 <= out["n_critics"] <= 16:
-        raise ValueError(f"agent file {str(path)!r}: policy_kwargs n_critics {out['n_critics']} is not in [1, 16]")
+        raise _damaged(path, f"policy_kwargs n_critics {out['n_critics']} is not in [1, 16]")
     return out
 
 
@@ -361,7 +364,7 @@ def _plain_fields(path: pathlib.Path, model: Any, data: dict[str, Any]) -> dict[
         out[key] = value
     for key, limit in _SIZE_LIMITS.items():
         if key in out and not (isinstance(out[key], int) and not isinstance(out[key], bool) and 1 <= out[key] <= limit):
-            raise ValueError(f"agent file {str(path)!r}: {key} = {out[key]!r} is not an integer in [1, {limit}]")
+            raise _damaged(path, f"{key} = {out[key]!r} is not an integer in [1, {limit}]")
     for key in ("clip_range", "clip_range_vf"):  # a constant schedule's value is in its plain text
         text = data.get(key, {}).get("value_schedule") if isinstance(data.get(key), dict) else None
         match = re.fullmatch(r"ConstantSchedule\(val=([-+0-9.eE]+)\)", text) if isinstance(text, str) else None
@@ -378,9 +381,8 @@ def _check_finite(path: pathlib.Path, state: dict[str, Any]) -> None:
         if isinstance(tensor, torch.Tensor) and tensor.is_floating_point():
             bad = int((~torch.isfinite(tensor)).sum())
             if bad:
-                raise ValueError(
-                    f"agent file {str(path)!r}: weight {name!r} holds {bad} non-finite value(s) (NaN or inf) "
-                    f"of {tensor.numel()}"
+                raise _damaged(
+                    path, f"weight {name!r} holds {bad} non-finite value(s) (NaN or inf) of {tensor.numel()}"
                 )
 
 
@@ -391,9 +393,7 @@ def _torch_load(path: pathlib.Path, member: str, blob: bytes) -> Any:
         return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
     except Exception as exc:  # UnpicklingError (a refused global), RuntimeError/EOFError (damaged)
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(
-            f"agent file {str(path)!r}: member {member!r} is not a plain PyTorch weights file ({first})"
-        ) from None
+        raise _damaged(path, f"member {member!r} is not a plain PyTorch weights file ({first})") from None
 
 
 def _load_policy_state(path: pathlib.Path, policy: Any, state: Any, algo: str, arch: Any) -> None:
@@ -402,7 +402,7 @@ def _load_policy_state(path: pathlib.Path, policy: Any, state: Any, algo: str, a
     if not isinstance(state, dict) or not all(
         isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
     ):
-        raise ValueError(f"agent file {str(path)!r}: policy.pth is not a mapping of names to tensors")
+        raise _damaged(path, "policy.pth is not a mapping of names to tensors")
     expected = policy.state_dict()
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
@@ -417,10 +417,8 @@ def _load_policy_state(path: pathlib.Path, policy: Any, state: Any, algo: str, a
             for label, items in (("missing", missing), ("unexpected", unexpected), ("wrong shape", shapes))
             if items
         ]
-        raise ValueError(
-            f"agent file {str(path)!r}: policy.pth does not fit a {algo.upper()} MlpPolicy with net_arch "
-            f"{arch if arch is not None else 'default'} on the env's spaces: {'; '.join(parts)}"
-        )
+        fit = f"a {algo.upper()} MlpPolicy with net_arch {arch if arch is not None else 'default'} on the env's spaces"
+        raise _damaged(path, f"policy.pth does not fit {fit}: {'; '.join(parts)}")
     _check_finite(path, state)
     policy.load_state_dict(state, strict=True)
 
@@ -477,17 +475,12 @@ def safe_load(path: str | pathlib.Path, env: Any = None) -> Any:
     try:
         model._setup_model()
     except Exception as exc:  # the plain fields or policy_kwargs do not make an agent
-        raise ValueError(
-            f"agent file {str(path)!r}: its settings do not make a {algo.upper()} agent ({type(exc).__name__}: {exc})"
-        ) from None
+        raise _damaged(path, f"its settings do not make a {algo.upper()} agent ({type(exc).__name__}: {exc})") from None
     state_names, variable_names = model._get_torch_save_params()
     allowed = {f"{n}.pth" for n in state_names} | {"pytorch_variables.pth"}
     foreign = sorted(set(pth) - allowed)
     if foreign:
-        raise ValueError(
-            f"agent file {str(path)!r}: member(s) {foreign} are not part of a {algo.upper()} agent "
-            f"(expected {sorted(allowed)})"
-        )
+        raise _damaged(path, f"member(s) {foreign} are not part of a {algo.upper()} agent (expected {sorted(allowed)})")
     state = _torch_load(path, "policy.pth", pth["policy.pth"])
     _load_policy_state(path, model.policy, state, algo, kwargs.get("net_arch"))
     _load_optimizers(path, model, pth, [n for n in state_names if n != "policy"])
@@ -511,7 +504,7 @@ def _load_optimizers(path: pathlib.Path, model: Any, pth: dict[str, bytes], name
         try:
             optimizer.load_state_dict(state)
         except (ValueError, KeyError, TypeError, RuntimeError) as exc:
-            raise ValueError(f"agent file {str(path)!r}: {member} does not fit the agent's optimizer ({exc})") from None
+            raise _damaged(path, f"{member} does not fit the agent's optimizer ({exc})") from None
 
 
 def _load_variables(path: pathlib.Path, model: Any, variables: Any, names: list[str]) -> None:
@@ -520,14 +513,14 @@ def _load_variables(path: pathlib.Path, model: Any, variables: Any, names: list[
 
     if not isinstance(variables, dict) or not set(variables) <= set(names):
         held = sorted(map(str, variables)) if isinstance(variables, dict) else type(variables).__name__
-        raise ValueError(f"agent file {str(path)!r}: pytorch_variables.pth holds {held}, expected among {names}")
+        raise _damaged(path, f"pytorch_variables.pth holds {held}, expected among {names}")
     for name, value in variables.items():
         if value is None:
             continue
         target = getattr(model, name, None)
         fits = isinstance(value, torch.Tensor) and isinstance(target, torch.Tensor) and value.shape == target.shape
         if not fits:
-            raise ValueError(f"agent file {str(path)!r}: pytorch variable {name!r} does not fit the agent's")
+            raise _damaged(path, f"pytorch variable {name!r} does not fit the agent's")
         _check_finite(path, {name: value})
         with torch.no_grad():
             target.data.copy_(value.data)

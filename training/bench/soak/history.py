@@ -88,16 +88,9 @@ def compare_episodes(
     kept: list[dict[str, Any]], recs: list[dict[str, Any]], first: int
 ) -> tuple[list[dict[str, Any]], np.ndarray, dict[str, Any]]:
     """One re-run block of episodes; as :func:`compare_requests` (no entries for the fresh table)."""
+    keys = ("success", "cost", "steps")  # each as long_KEY and fresh_KEY
     failures = [
-        {
-            "seed": lr["seed"],
-            "long_success": lr["success"],
-            "fresh_success": fr["success"],
-            "long_cost": lr["cost"],
-            "fresh_cost": fr["cost"],
-            "long_steps": lr["steps"],
-            "fresh_steps": fr["steps"],
-        }
+        {"seed": lr["seed"], **{f"{run}_{k}": r[k] for k in keys for run, r in (("long", lr), ("fresh", fr))}}
         for lr, fr in zip(kept, recs, strict=True)
         if not same_episode(lr, fr)
     ]
