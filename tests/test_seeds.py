@@ -163,7 +163,6 @@ def test_functions_default_to_the_seeds_constants():
         (soak.SoakConfig, "seed", s.SOAK_SEED),
         (rollout.RolloutConfig, "seed", s.ENV_DEV_SEED),
         (train_rl.TrainRLConfig, "seed", s.SB3_SEED),
-        (train_rl.dagger, "seed", s.SB3_SEED),
         (train_rl.behaviour_clone, "seed", s.SB3_SEED),
         (train_regressor.RegressorConfig, "seed", s.REGRESSOR_SEED),
         (grid.build, "seed", s.GRID_DB_SEED),

@@ -192,28 +192,19 @@ def _dagger_collect(model: Any, env: Any, labeller: Any, seeds: range) -> tuple[
     return np.array(agent.obs, dtype=np.float32), np.array(agent.labels, dtype=np.float32)
 
 
-def dagger(
-    model: Any,
-    obs: np.ndarray,
-    actions: np.ndarray,
-    iterations: int,
-    episodes: int,
-    difficulty: int = 1,
-    epochs: int = 50,
-    eval_episodes: int = 20,
-    seed: int = SB3_SEED,
-    progress: bool = True,
-) -> list[dict[str, Any]]:
+def dagger(model: Any, obs: np.ndarray, actions: np.ndarray, config: TrainRLConfig) -> list[dict[str, Any]]:
     """DAgger (Ross, Gordon and Bagnell 2011) for a behaviour-cloned agent, through the safety shield.
 
-    Iteration 0 is ``model`` as it is (the clone of ``obs``, ``actions``). Each iteration then rolls
-    the current agent out through :meth:`training.shield.SafetyShield.make` on ``episodes`` fresh
+    Iteration 0 is ``model`` as it is (the clone of ``obs``, ``actions``). Each of ``config``'s
+    ``dagger_iterations`` iterations then rolls the current agent out through
+    :meth:`training.shield.SafetyShield.make` (at ``config.difficulty``) on ``dagger_episodes`` fresh
     episodes (:data:`training.seeds.SB3_DAGGER_EPISODES`), labels every visited observation with the
     reference policy's action (:func:`_dagger_collect`), aggregates them with all the data so far
-    and fits the actor to the aggregate again (:func:`behaviour_clone`, ``epochs`` epochs, from the
-    current weights). Every iteration is evaluated through the shield on the same ``eval_episodes``
-    episodes (the second range of :data:`training.seeds.SB3_DAGGER_EPISODES`); ``model`` ends with
-    the best iteration's weights (success, then fewer episodes with a violation, then lower cost).
+    and fits the actor to the aggregate again (:func:`behaviour_clone`, ``bc_epochs`` epochs, from the
+    current weights, seed ``seed`` + the iteration). Every iteration is evaluated through the shield on
+    the same ``eval_episodes`` episodes (the second range of :data:`training.seeds.SB3_DAGGER_EPISODES`);
+    ``model`` ends with the best iteration's weights (success, then fewer episodes with a violation,
+    then lower cost).
 
     Returns
     -------
@@ -233,6 +224,9 @@ def dagger(
     from training.seeds import SB3_DAGGER_EPISODES
     from training.shield import SafetyShield
 
+    c = config
+    iterations, episodes, difficulty, epochs = c.dagger_iterations, c.dagger_episodes, c.difficulty, c.bc_epochs
+    eval_episodes, seed, progress = c.eval_episodes, c.seed, c.progress
     train_seeds, eval_seeds = SB3_DAGGER_EPISODES
     if iterations * episodes > len(train_seeds) or eval_episodes > len(eval_seeds):
         raise ValueError(
@@ -508,10 +502,7 @@ def train_rl(config: TrainRLConfig) -> dict[str, Any]:
         bc_loss = behaviour_clone(model, obs, actions, returns, epochs=c.bc_epochs, seed=c.seed)
     dagger_rows: list[dict[str, Any]] = []
     if c.dagger_iterations:
-        dagger_rows = dagger(
-            model, obs, actions, c.dagger_iterations, c.dagger_episodes, c.difficulty, c.bc_epochs, c.eval_episodes,
-            c.seed, c.progress,
-        )  # fmt: skip
+        dagger_rows = dagger(model, obs, actions, c)
     best_dir = out.parent / f".{out.stem}_eval"
     best = out.with_name(f"{out.stem}_best.zip")
     best.unlink(missing_ok=True)  # never report an earlier run's best as this one's

@@ -31,10 +31,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from hfm_env.trajectory import PolynomialTrajectory, cost
+from hfm_env.trajectory import cost
 from planners.optimal import OptimalPlanner
 from planners.problem import Problem
-from planners.verify import Verifier
 from training.bench import peers
 from training.bench.peers import JERK_MAX
 
@@ -50,26 +49,6 @@ def _timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
     t0 = time.perf_counter()
     out = fn(*args)
     return out, 1e3 * (time.perf_counter() - t0)
-
-
-def _record(
-    row: dict[str, Any],
-    verifier: Verifier,
-    traj: PolynomialTrajectory | None,
-    ms: float,
-    one: Problem,
-    pb: Problem,
-    lb: float,
-    fa: float,
-) -> None:
-    """A peer's beta-1 motion of request ``pb``: verified against ``one`` (pb at beta 1), priced at pb's beta."""
-    row["ms"].append(ms)
-    ver = None if traj is None else verifier.check(traj, one)
-    row["verified"].append(bool(ver is not None and ver.feasible))
-    if traj is not None and ver is not None and ver.feasible:
-        row["ratio"].append(traj.tf / lb)
-        if np.isfinite(fa):
-            row["rel_f"].append(100.0 * (cost(pb.beta, pb.alpha, traj.tf, ver.power) / fa - 1.0))
 
 
 def score(
@@ -129,7 +108,9 @@ def score(
         rest += toppra
         optimum = rq1.trajectory if rq1.feasible else None
         for method, traj, ms in peers.run_peers(one, quintic, optimum, toppra=toppra):
-            _record(rows[method], verifier, traj, ms, one, pb, lb, float(fa[i]))
+            ver = peers.record(rows[method], verifier, traj, ms, one, lb)  # the beta-1 motion, priced at pb's beta
+            if ver is not None and np.isfinite(fa[i]):
+                rows[method]["rel_f"].append(100.0 * (cost(pb.beta, pb.alpha, traj.tf, ver.power) / float(fa[i]) - 1.0))
     out = []
     for r in rows.values():
         r["n"] = len(r["verified"])

@@ -39,7 +39,7 @@ from hfm_env.model import HFMParams
 from hfm_env.trajectory import PolynomialTrajectory
 from planners.optimal import OptimalPlanner
 from planners.problem import A_S, Problem, min_time_bound
-from planners.verify import Verification
+from planners.verify import Verification, Verifier
 
 #: Ruckig results that carry a trajectory
 _RUCKIG_OK = (ruckig.Result.Working, ruckig.Result.Finished)
@@ -535,3 +535,18 @@ def run_peers(
         traj = job()
         out.append((name, traj, 1e3 * (time.perf_counter() - t0)))
     return out
+
+
+def record(
+    row: dict[str, Any], verifier: Verifier, traj: PolynomialTrajectory | None, ms: float, pb: Problem, lb: float
+) -> Verification | None:
+    """Add a planned motion to a benchmark row: its planning time ``ms``, whether it verifies on ``pb`` and, when it
+    does, its tf against the bound ``lb`` (s); returns its verification when it passes (else None)."""
+    row["ms"].append(ms)
+    ver = None if traj is None else verifier.check(traj, pb)
+    ok = bool(ver is not None and ver.feasible)
+    row["verified"].append(ok)
+    if not ok:
+        return None
+    row["ratio"].append(traj.tf / lb)
+    return ver

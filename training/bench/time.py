@@ -88,12 +88,7 @@ def bench_time(config: TimeConfig) -> dict[str, Any]:
     f_pairs: list[tuple[float, float]] = []
 
     def record(name: str, traj: PolynomialTrajectory | None, ms: float, pb: Problem, lb: float) -> None:
-        r = rows[name]
-        r["ms"].append(ms)
-        ok = traj is not None and verifier.check(traj, pb).feasible
-        r["verified"].append(ok)
-        if ok:
-            r["ratio"].append(traj.tf / lb)
+        peers.record(rows[name], verifier, traj, ms, pb, lb)
 
     for i, (q0, qc) in enumerate(tqdm(list(zip(q0s, qcs, strict=True)), desc="bench time", leave=False)):
         pb = Problem.make(q0, qc, beta=1.0, t_max=T_MAX)
