@@ -153,8 +153,7 @@ class CalibrateConfig:
     replan: bool = option(False, "fit on the reference policy's re-planning requests (HFM-v0 episodes)")
     n: int | None = option(None, "rest-to-rest inputs (default 200) or --replan episodes (20)")
     seed: int | None = option(
-        None,
-        "sampler seed or first episode (default: training.seeds.BETA_CALIBRATION_SEED / REPLAN_CALIBRATION_SEED)",
+        None, "sampler seed or first episode (default: training.seeds.BETA_CALIBRATION_SEED / REPLAN_CALIBRATION_SEED)"
     )
     level: float = option(LEVEL, "feasible share to reach at each beta (default %(default)s)")
     end: str | None = option(

@@ -314,11 +314,7 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
         lines += ["| mode | eF mean; median; p95 | feasible |", "|---|---|---|"]
         for mode, e in r["neural"].items():
             lines.append(f"| {mode} | {_ef_cell(e)} | {e.feasible:.1f} % |")
-    lines += [
-        "",
-        "### Table 6: stage times on 100 x 25 (ms, median / p99, every input, failures included)",
-        "",
-    ]
+    lines += ["", "### Table 6: stage times on 100 x 25 (ms, median / p99, every input, failures included)", ""]
     lines += [
         "| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |",
         "|---|---|---|---|---|---|---|---|",

@@ -30,8 +30,7 @@ from training.config import ConfigParser
 def build_parser() -> argparse.ArgumentParser:
     """The ``hfm`` argument parser with all sub-commands."""
     parser = argparse.ArgumentParser(
-        prog="hfm",
-        description="Real-time optimal trajectory generation for the haptic feedback manipulator (HFM).",
+        prog="hfm", description="Real-time optimal trajectory generation for the haptic feedback manipulator (HFM)."
     )
     parser.add_argument("--version", action="version", version=f"hfm {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=ConfigParser)

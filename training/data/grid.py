@@ -45,14 +45,7 @@ import numpy as np
 
 from hfm_env import strict_json
 from hfm_env.workspace import sample_initial_configurations, sample_objective_configurations
-from planners.database import (
-    STATUS_INFEASIBLE,
-    STATUS_OPTIMAL,
-    Database,
-    atomic_savez,
-    atomic_write_text,
-    make_meta,
-)
+from planners.database import STATUS_INFEASIBLE, STATUS_OPTIMAL, Database, atomic_savez, atomic_write_text, make_meta
 from planners.problem import ALPHA, BETA, T_MAX, PlannerConfig, Problem
 from training.seeds import GRID_DB_SEED
 

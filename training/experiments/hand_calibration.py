@@ -118,10 +118,7 @@ def _params(x: np.ndarray, base: HumanHandParams, fitted: tuple[str, ...] = FITT
 
 
 def calibrate(
-    reaches: int = 200,
-    iterations: int = 300,
-    base: HumanHandParams | None = None,
-    fitted: tuple[str, ...] = FITTED,
+    reaches: int = 200, iterations: int = 300, base: HumanHandParams | None = None, fitted: tuple[str, ...] = FITTED
 ) -> HumanHandParams:
     """Nelder-Mead over ``fitted`` (of :data:`FITTED`) from ``base`` on the first ``reaches`` development seeds."""
     from scipy.optimize import minimize
