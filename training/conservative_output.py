@@ -22,10 +22,10 @@ The calibration and how it was fitted go into the checkpoint's metadata; the wei
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -56,18 +56,7 @@ def _guarded(
     """``pred`` holding the guards only (k = 1 at every beta), not applied: the base the fit stretches."""
     cal = {"beta": [0.0, 1.0], "k": [1.0, 1.0], "a_s": a_s, "end": end, "direction": list(direction)}
     cal["kinematic"] = kinematic
-    meta = {**pred.meta, STRETCH_KEY: cal}
-    return NeuralPredictor(
-        pred.weights,
-        pred.x_mean,
-        pred.x_std,
-        pred.y_mean,
-        pred.y_std,
-        pred.inputs,
-        pred.activation,
-        meta,
-        stretch=False,
-    )
+    return dataclasses.replace(pred, meta={**pred.meta, STRETCH_KEY: cal}, stretch=False)
 
 
 def least_stretch(
@@ -115,7 +104,7 @@ def fit_k(ks: np.ndarray, level: float) -> float:
     return float(max(1.0, pool[i]))
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class CalibrateConfig:
     """``hfm calibrate-stretch``'s settings.
 
@@ -287,10 +276,7 @@ def calibrate(config: CalibrateConfig) -> dict[str, Any]:
         "fit": fit,
     }
     out = pathlib.Path(config.model if config.out is None else config.out)
-    b = base
-    NeuralPredictor(
-        b.weights, b.x_mean, b.x_std, b.y_mean, b.y_std, b.inputs, b.activation, {**b.meta, STRETCH_KEY: cal}
-    ).save(out)
+    dataclasses.replace(base, meta={**base.meta, STRETCH_KEY: cal}, stretch=True).save(out)
     print(f"wrote {out} (meta['{STRETCH_KEY}'])")
     return cal
 

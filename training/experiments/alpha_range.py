@@ -58,16 +58,8 @@ def _scan(planner: Any, base: list[Problem]) -> list[dict[str, float]]:
             ref = tf if ref is None else ref
             both = np.isfinite(tf) & np.isfinite(ref)
             dtf = float(np.max(np.abs(tf[both] - ref[both]))) if both.any() else float("nan")
-            rows.append(
-                {
-                    "beta": beta,
-                    "alpha": alpha,
-                    "feasible": int(np.isfinite(tf).sum()),
-                    "n": len(base),
-                    "dtf": dtf,
-                    "ms": ms,
-                }
-            )
+            feasible = int(np.isfinite(tf).sum())
+            rows.append({"beta": beta, "alpha": alpha, "feasible": feasible, "n": len(base), "dtf": dtf, "ms": ms})
     return sorted(rows, key=lambda r: (r["beta"], r["alpha"]))
 
 
