@@ -290,20 +290,10 @@ def _score(s: dict[str, Any]) -> dict[str, Any]:
         fa, t_glob = global_optima(pl, problems)
         fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
-        rows.append(
-            {
-                "set": set_name,
-                "method": "global NLP (cold, 4 starts)",
-                "mode": "-",
-                "domain": "no database",
-                "ef": None,  # the reference of eF
-                "raw": np.nan,
-                "after": 100.0 * float(np.isfinite(fa).mean()),
-                "TR": np.zeros(0),
-                "TO": t_glob,
-                "TT": t_glob,
-            }
-        )
+        # a row: what, eF (None: the global NLP, its reference) and the feasible shares, the stage times
+        row = {"set": set_name, "method": "global NLP (cold, 4 starts)", "mode": "-", "domain": "no database"}
+        row |= {"ef": None, "raw": np.nan, "after": 100.0 * float(np.isfinite(fa).mean())}
+        rows.append({**row, "TR": np.zeros(0), "TO": t_glob, "TT": t_glob})
         for name, pred in s["predictors"].items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
@@ -315,20 +305,9 @@ def _score(s: dict[str, Any]) -> dict[str, Any]:
             for mode in MODES:
                 r = evaluate(pl, pred, problems, mode, raw=True)
                 ef = EF.of(r.cost, fa)
-                rows.append(
-                    {
-                        "set": set_name,
-                        "method": name,
-                        "mode": mode,
-                        "domain": where,
-                        "ef": ef,
-                        "raw": 100.0 * r.raw_feasible.mean(),
-                        "after": ef.feasible,
-                        "TR": r.predict_ms,
-                        "TO": r.refine_ms,
-                        "TT": r.total_ms,
-                    }
-                )
+                row = {"set": set_name, "method": name, "mode": mode, "domain": where}
+                row |= {"ef": ef, "raw": 100.0 * r.raw_feasible.mean(), "after": ef.feasible}
+                rows.append({**row, "TR": r.predict_ms, "TO": r.refine_ms, "TT": r.total_ms})
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
     return {"rows": rows, "points": points, "counts": counts, "fas": fas, "skipped": skipped}
