@@ -153,11 +153,8 @@ def bench_env(config: EnvConfig) -> dict[str, float]:
     periods = max(steps // num_envs, 10) * blocks
     env_rates, physics_rates = _vector(num_envs, periods, seed, nthread, blocks)
     ratios = np.array(env_rates) / np.array(physics_rates)
-    out["vector"], out["physics"], out["ratio"] = (
-        float(np.median(env_rates)),
-        float(np.median(physics_rates)),
-        float(np.median(ratios)),
-    )
+    out["vector"], out["physics"] = float(np.median(env_rates)), float(np.median(physics_rates))
+    out["ratio"] = float(np.median(ratios))
     print(
         f"The single env, difficulty 1, env seed {seed} then its continuing stream over the episodes: "
         f"{steps} steps with random actions (uniform in [-1, 1]^7, seed {seed}), {max(steps // 5, 1)} with the "
