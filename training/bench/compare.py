@@ -34,6 +34,7 @@ are the full comparison, :data:`~training.bench.compare_presets.FULL_COMMAND`, c
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import pathlib
@@ -58,9 +59,9 @@ from planners.predictors.regression import CMLWR, CMkNN
 from planners.domain import domain_of
 from planners.evaluate import evaluate
 from training.bench import peer_rows
-from training.config import check_range, option
+from training.config import Checked, option
 from training.bench.compare_presets import FULL_COMMAND, FULL_REPORT
-from training.bench.paper import EF, database_domain
+from training.bench.paper import EF, database_domain, global_optima
 from training.requests import SETTLE_SET, random_problems, replanning_requests
 from training.seeds import ENV_TEST_SEED, REPLAN_TEST_SEED, TEST_SEED, VALIDATION_SEED
 
@@ -69,18 +70,6 @@ MODES = ("none", "feasibility", "full")
 #: ``hfm bench paper`` (seed training.seeds.VALIDATION_SEED), never on the inputs scored here
 KNN_K, LWR_LAMBDA = 3, 0.2
 SB3_MODEL = checkpoint("ppo_hfm.zip")
-
-
-def _global(planner: OptimalPlanner, problems: list[Problem]) -> tuple[np.ndarray, np.ndarray]:
-    """Fa (NaN where the global solve finds no verified optimum) and the time of every solve (ms)."""
-    fa, tt = np.full(len(problems), np.nan), np.zeros(len(problems))
-    for i, pb in enumerate(tqdm(problems, desc="Fa (global)", leave=False)):
-        t0 = time.perf_counter()
-        res = planner.solve(pb)
-        tt[i] = 1e3 * (time.perf_counter() - t0)
-        if res.feasible:
-            fa[i] = res.cost
-    return fa, tt
 
 
 def global_policy(env: Any) -> Any:
@@ -114,13 +103,7 @@ def _stat(x: np.ndarray) -> str:
 def _outside(pred: Any, problems: list[Problem]) -> dict[str, int] | None:
     """Per input kind, how many requests lie outside the predictor's database (None: it has none)."""
     dom = domain_of(pred)
-    if dom is None:
-        return None
-    kinds: dict[str, int] = {}
-    for pb in problems:
-        for k in dom.outside(pb):
-            kinds[k] = kinds.get(k, 0) + 1
-    return kinds
+    return None if dom is None else dict(collections.Counter(k for pb in problems for k in dom.outside(pb)))
 
 
 def _domain_cell(kinds: dict[str, int] | None) -> str:
@@ -203,7 +186,7 @@ def spline_planner(quintic: OptimalPlanner, compile_spline: bool = True) -> Opti
 
 
 @dataclass(frozen=True)
-class CompareConfig:
+class CompareConfig(Checked):
     """``hfm bench compare``'s settings; every default is the full comparison's.
 
     Attributes
@@ -231,11 +214,11 @@ class CompareConfig:
         already cached (:func:`spline_planner`); the table marks its planning times.
     """
 
-    inputs: int = option(500, "requests of the paper set (default %(default)s)")
+    inputs: int = option(500, "requests of the paper set (default %(default)s)", lo=1)
     seed: int = option(TEST_SEED, "seed of the paper set (default %(default)s)")
-    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)")
+    episodes: int = option(20, "HFM-v0 episodes per policy (default %(default)s)", lo=1)
     replan_episodes: int = option(
-        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)"
+        20, "held-out episodes whose re-planning requests are evaluated (default %(default)s)", lo=1
     )
     out: str | pathlib.Path = option("bench_compare", "output folder (default %(default)s)")
     toppra_inputs: int = option(
@@ -248,6 +231,7 @@ class CompareConfig:
         "peers' table on N requests of each set, evenly spaced, the first included (default %(default)s: every "
         "request)",
         metavar="N",
+        lo=1,
     )
     compile_spline: bool = option(
         True,
@@ -258,9 +242,6 @@ class CompareConfig:
     sb3_model: str | pathlib.Path | None = None
     env_seed: int = ENV_TEST_SEED
     replan_seed: int = REPLAN_TEST_SEED
-
-    def __post_init__(self) -> None:
-        check_range(self, "inputs", "episodes", "replan_episodes", "peer_inputs")
 
 
 def _setup(config: CompareConfig) -> dict[str, Any]:
@@ -306,23 +287,13 @@ def _score(s: dict[str, Any]) -> dict[str, Any]:
     fas: dict[str, np.ndarray] = {}
     for set_name, problems in s["sets"].items():
         pl = s["planners"][set_name]
-        fa, t_glob = _global(pl, problems)
+        fa, t_glob = global_optima(pl, problems)
         fas[set_name] = fa
         counts[set_name] = (len(problems), int(np.isfinite(fa).sum()))
-        rows.append(
-            {
-                "set": set_name,
-                "method": "global NLP (cold, 4 starts)",
-                "mode": "-",
-                "domain": "no database",
-                "ef": None,  # the reference of eF
-                "raw": np.nan,
-                "after": 100.0 * float(np.isfinite(fa).mean()),
-                "TR": np.zeros(0),
-                "TO": t_glob,
-                "TT": t_glob,
-            }
-        )
+        # a row: what, eF (None: the global NLP, its reference) and the feasible shares, the stage times
+        row = {"set": set_name, "method": "global NLP (cold, 4 starts)", "mode": "-", "domain": "no database"}
+        row |= {"ef": None, "raw": np.nan, "after": 100.0 * float(np.isfinite(fa).mean())}
+        rows.append({**row, "TR": np.zeros(0), "TO": t_glob, "TT": t_glob})
         for name, pred in s["predictors"].items():
             if set_name == "paper" and "re-planning" in name:
                 continue  # trained for moving starts; on the paper's set neural (100x25) is the one
@@ -334,20 +305,9 @@ def _score(s: dict[str, Any]) -> dict[str, Any]:
             for mode in MODES:
                 r = evaluate(pl, pred, problems, mode, raw=True)
                 ef = EF.of(r.cost, fa)
-                rows.append(
-                    {
-                        "set": set_name,
-                        "method": name,
-                        "mode": mode,
-                        "domain": where,
-                        "ef": ef,
-                        "raw": 100.0 * r.raw_feasible.mean(),
-                        "after": ef.feasible,
-                        "TR": r.predict_ms,
-                        "TO": r.refine_ms,
-                        "TT": r.total_ms,
-                    }
-                )
+                row = {"set": set_name, "method": name, "mode": mode, "domain": where}
+                row |= {"ef": ef, "raw": 100.0 * r.raw_feasible.mean(), "after": ef.feasible}
+                rows.append({**row, "TR": r.predict_ms, "TO": r.refine_ms, "TT": r.total_ms})
                 if mode != "full":
                     points.setdefault(f"{set_name}, {mode}", []).append((float(np.median(r.total_ms)), ef.mean, name))
     return {"rows": rows, "points": points, "counts": counts, "fas": fas, "skipped": skipped}
@@ -378,10 +338,7 @@ def _env_rows(config: CompareConfig, predictors: dict[str, Any]) -> dict[str, di
 def report(config: CompareConfig, res: dict[str, Any], domain: str) -> None:
     """Write ``out``/compare.md (the tables, printed too) and ``out``/ef_vs_tt.png."""
     c = config
-    head = _header(
-        res["counts"], c.seed, c.replan_seed, c.replan_episodes, c.env_seed, c.episodes, domain, res["skipped"]
-    )
-    table = _markdown(res["rows"], res["env"], _run_note(config) + head)
+    table = _markdown(res["rows"], res["env"], _run_note(c) + _header(res["counts"], c, domain, res["skipped"]))
     if res["peers"]:
         table += "\n\n" + peer_rows.markdown(res["peers"], c.toppra_inputs, res["peer_counts"])
     out = pathlib.Path(c.out)
@@ -415,9 +372,7 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
     res["peers"], res["peer_counts"] = [], {}
     if config.toppra_inputs >= 0:
         approach = {k: s["planners"][k] for k in ("paper", "re-planning")}
-        res["peers"], res["peer_counts"] = _peers(
-            s["sets"], res["fas"], approach, config.toppra_inputs, config.peer_inputs, config.compile_spline
-        )
+        res["peers"], res["peer_counts"] = _peers(s["sets"], res["fas"], approach, config)
     lap("peers")
     res["env"] = _env_rows(config, s["predictors"])
     lap("env rollouts")
@@ -435,22 +390,17 @@ def bench_compare(config: CompareConfig) -> dict[str, Any]:
 
 
 def _peers(
-    sets: dict[str, list[Problem]],
-    fas: dict[str, np.ndarray],
-    planners: dict[str, OptimalPlanner],
-    toppra_inputs: int,
-    peer_inputs: int | None,
-    compile_spline: bool,
+    sets: dict[str, list[Problem]], fas: dict[str, np.ndarray], planners: dict[str, OptimalPlanner], c: CompareConfig
 ) -> tuple[list[dict[str, Any]], dict[str, tuple[int, int]]]:
     """The peers' rows on each set of ``planners`` (its sample, :func:`peer_sample`) and (used, total) per set."""
     table: list[dict[str, Any]] = []
     counts: dict[str, tuple[int, int]] = {}
     for set_name, pl in planners.items():
-        idx = peer_sample(len(sets[set_name]), peer_inputs)
+        idx = peer_sample(len(sets[set_name]), c.peer_inputs)
         counts[set_name] = (len(idx), len(sets[set_name]))
         problems = [sets[set_name][i] for i in idx]
-        spline = spline_planner(pl, compile_spline)
-        table += peer_rows.score(set_name, problems, fas[set_name][idx], pl, spline, toppra_inputs)
+        spline = spline_planner(pl, c.compile_spline)
+        table += peer_rows.score(set_name, problems, fas[set_name][idx], pl, spline, c.toppra_inputs)
     return table, counts
 
 
@@ -465,16 +415,9 @@ def _run_note(config: CompareConfig) -> str:
     )
 
 
-def _header(
-    counts: dict[str, tuple[int, int]],
-    seed: int,
-    replan_seed: int,
-    replan_episodes: int,
-    env_seed: int,
-    episodes: int,
-    domain: str,
-    skipped: list[str],
-) -> str:
+def _header(counts: dict[str, tuple[int, int]], config: CompareConfig, domain: str, skipped: list[str]) -> str:
+    seed, replan_seed, replan_episodes = config.seed, config.replan_seed, config.replan_episodes
+    env_seed, episodes = config.env_seed, config.episodes
     (n_p, fa_p), (n_r, fa_r), (n_s, fa_s) = counts["paper"], counts["re-planning"], counts[SETTLE_SET]
     not_scored = "; ".join(skipped) if skipped else "none"
     return (

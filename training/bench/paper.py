@@ -13,6 +13,7 @@ adjacent columns) and figures like Figs 12-14, and prints the tables.
 from __future__ import annotations
 
 import pathlib
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +29,7 @@ from planners.online import DEFAULT_DB
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import Problem
 from planners.predictors.regression import CMLWR, CMkNN
-from training.config import check_range, option
+from training.config import Checked, option
 from training.requests import random_problems
 from training.seeds import TEST_SEED, VALIDATION_SEED
 
@@ -88,6 +89,20 @@ def database_domain(dbs: dict[str, Database]) -> Domain:
     return first
 
 
+def global_optima(
+    planner: OptimalPlanner, problems: list[Problem], desc: str = "Fa (global)"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fa (NaN where the global solve finds no verified optimum) and the time of every solve (ms)."""
+    fa, ms = np.full(len(problems), np.nan), np.zeros(len(problems))
+    for i, pb in enumerate(tqdm(problems, desc=desc, leave=False)):
+        t0 = time.perf_counter()
+        res = planner.solve(pb)
+        ms[i] = 1e3 * (time.perf_counter() - t0)
+        if res.feasible:
+            fa[i] = res.cost
+    return fa, ms
+
+
 def draw_with_optimum(
     planner: OptimalPlanner, n: int, seed: int, dom: Domain, desc: str
 ) -> tuple[list[Problem], np.ndarray, int]:
@@ -97,14 +112,10 @@ def draw_with_optimum(
     without one (dropped: eF is undefined there; the count is reported).
     """
     assert dom.t_max is not None
-    problems, fa = [], []
     drawn = random_problems(n, seed, t_max=dom.t_max, moving=0.0, beta=dom.beta, alpha=dom.alpha)
-    for pb in tqdm(drawn, desc=desc, leave=False):
-        res = planner.solve(pb)
-        if res.feasible:
-            problems.append(pb)
-            fa.append(res.cost)
-    return problems, np.array(fa), n - len(problems)
+    fa = global_optima(planner, drawn, desc)[0]
+    problems = [pb for pb, f in zip(drawn, fa, strict=True) if np.isfinite(f)]
+    return problems, fa[np.isfinite(fa)], n - len(problems)
 
 
 def _ef(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: str, fa: np.ndarray) -> EF:
@@ -119,7 +130,7 @@ def _timings(planner: OptimalPlanner, pred: Any, problems: list[Problem], mode: 
 
 
 @dataclass(frozen=True)
-class PaperConfig:
+class PaperConfig(Checked):
     """``hfm bench paper``'s settings.
 
     Attributes
@@ -142,7 +153,7 @@ class PaperConfig:
         must differ from ``seed``.
     """
 
-    inputs: int = option(500, "fresh test inputs (default %(default)s)")
+    inputs: int = option(500, "fresh test inputs (default %(default)s)", lo=1)
     seed: int = option(TEST_SEED, "seed of the test draw (default %(default)s)")
     k_max: int = option(25, "largest k (default %(default)s)")
     val_inputs: int = option(200, f"inputs of the tuning draw, seed {VALIDATION_SEED} (default %(default)s)")
@@ -152,7 +163,7 @@ class PaperConfig:
     val_seed: int = VALIDATION_SEED
 
     def __post_init__(self) -> None:
-        check_range(self, "inputs")
+        super().__post_init__()
         if self.val_seed == self.seed:
             raise ValueError(f"val_seed must differ from seed (tuning on the test draw); got {self.seed!r} for both")
 
@@ -303,11 +314,7 @@ def _tables(r: dict[str, Any], lambdas: tuple[float, ...]) -> str:
         lines += ["| mode | eF mean; median; p95 | feasible |", "|---|---|---|"]
         for mode, e in r["neural"].items():
             lines.append(f"| {mode} | {_ef_cell(e)} | {e.feasible:.1f} % |")
-    lines += [
-        "",
-        "### Table 6: stage times on 100 x 25 (ms, median / p99, every input, failures included)",
-        "",
-    ]
+    lines += ["", "### Table 6: stage times on 100 x 25 (ms, median / p99, every input, failures included)", ""]
     lines += [
         "| method | refinement | TR | TO | TT | paper TR | paper TO | paper TT |",
         "|---|---|---|---|---|---|---|---|",

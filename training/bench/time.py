@@ -34,7 +34,7 @@ from hfm_env.workspace import sample_initial_configurations, sample_objective_co
 from planners.optimal import OptimalPlanner, default_planner
 from planners.problem import PlannerConfig, Problem
 from training.bench import peers
-from training.config import check_range, option
+from training.config import Checked, option
 from training.seeds import TIME_SEED
 
 #: the motion-time bound of the requests (s): long enough for every time-optimal motion
@@ -46,7 +46,7 @@ def _row(name: str) -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
-class TimeConfig:
+class TimeConfig(Checked):
     """``hfm bench time``'s settings.
 
     Attributes
@@ -55,12 +55,9 @@ class TimeConfig:
         Seed of q0 (``seed``) and qc (``seed + 1``).
     """
 
-    inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)")
+    inputs: int = option(500, "rest-to-rest SE -> SC requests (default %(default)s)", lo=1)
     seed: int = option(TIME_SEED, "seed of the requests (default %(default)s)")
     toppra_inputs: int = option(100, "TOPP-RA on the first N (default %(default)s)")
-
-    def __post_init__(self) -> None:
-        check_range(self, "inputs")
 
 
 def bench_time(config: TimeConfig) -> dict[str, Any]:
@@ -91,12 +88,7 @@ def bench_time(config: TimeConfig) -> dict[str, Any]:
     f_pairs: list[tuple[float, float]] = []
 
     def record(name: str, traj: PolynomialTrajectory | None, ms: float, pb: Problem, lb: float) -> None:
-        r = rows[name]
-        r["ms"].append(ms)
-        ok = traj is not None and verifier.check(traj, pb).feasible
-        r["verified"].append(ok)
-        if ok:
-            r["ratio"].append(traj.tf / lb)
+        peers.record(rows[name], verifier, traj, ms, pb, lb)
 
     for i, (q0, qc) in enumerate(tqdm(list(zip(q0s, qcs, strict=True)), desc="bench time", leave=False)):
         pb = Problem.make(q0, qc, beta=1.0, t_max=T_MAX)
@@ -123,7 +115,7 @@ def bench_time(config: TimeConfig) -> dict[str, Any]:
         rows[names[0]]["F"].append(fq.cost if fq.feasible else np.nan)
         rows[names[1]]["F"].append(fs.cost if fs.feasible else np.nan)
         f_pairs.append((fq.cost if fq.feasible else np.nan, fs.cost if fs.feasible else np.nan))
-    _print(rows, names, inputs, seed, toppra_inputs, np.array(lbs), np.array(f_pairs))
+    _print(rows, names, config, np.array(lbs), np.array(f_pairs))
     return {**rows, "spline_vs_quintic_F": f_pairs}
 
 
@@ -132,14 +124,9 @@ def _stat(values: list[float], q: float) -> str:
 
 
 def _print(
-    rows: dict[str, dict[str, Any]],
-    names: list[str],
-    n: int,
-    seed: int,
-    toppra_n: int,
-    lbs: np.ndarray,
-    f_pairs: np.ndarray,
+    rows: dict[str, dict[str, Any]], names: list[str], config: TimeConfig, lbs: np.ndarray, f_pairs: np.ndarray
 ) -> None:
+    n, seed, toppra_n = config.inputs, config.seed, config.toppra_inputs
     print(
         f"Requests: {n} rest-to-rest pairs, q0 from SE (seed {seed}), qc from SC (seed {seed + 1}), beta = 1 "
         f"(time-optimal), t_max {T_MAX:g} s; the TOPP-RA rows on the first {min(toppra_n, n)}. Every motion is "
