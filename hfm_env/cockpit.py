@@ -17,13 +17,13 @@ from typing import Any
 import numpy as np
 
 from hfm_env.buttons import ButtonLayout, load_layout
-from hfm_env.core import STEP_INFO, HFMCore, is_success
+from hfm_env.core import OBS_LAYOUT, STEP_INFO, HFMCore, is_success
 from hfm_env.goal import GoalInference
 from hfm_env.hands import ReachLike
 from hfm_env.hfm_v0 import HFMEnv
 from hfm_env.human import HumanHandParams
 from hfm_env.kinematics import inverse_kinematics
-from hfm_env.session import SessionReach, SessionSettings, draw_session
+from hfm_env.session import SessionReach, SessionSettings, draw_session, human_reaches, replayed_reaches
 from hfm_env.settings import REST_SPEED
 from hfm_env.vector import HFMVectorEnv
 
@@ -54,6 +54,14 @@ COCKPIT_OBS = ("buttons", "cue_button", "cue_age")
 MAX_EPISODE_STEPS = 3000
 
 
+#: the session's arguments (``session_reaches`` is ``SessionSettings.reaches``)
+SESSION_ARGS = ("reaches", "pause", "switch_share", "cue_lead")
+
+
+def _given(name: str, settings: dict[str, Any]) -> bool:
+    return (f"session_{name}" if name == "reaches" else name) in settings
+
+
 class CockpitCore(HFMCore):
     """The env core with a cockpit session per arm (``HFMCockpitEnv``'s Arguments).
 
@@ -63,42 +71,35 @@ class CockpitCore(HFMCore):
         As :class:`hfm_env.core.HFMCore`'s.
     buttons : None, array_like or path
         The layout (:func:`hfm_env.buttons.load_layout`; None: the default cockpit layout).
-    session_reaches, pause, switch_share, cue_lead
-        The session (:class:`hfm_env.session.SessionSettings`).
     target : {"goal", "tracker"}
         The prediction in the observation (pc, tc - t, IK(pc)).
     **settings
-        HFM-v0's other arguments (the hand defaults to ``"human"``, the difficulty to 3: the
-        tracker's human time scale).
+        The session's ``session_reaches``, ``pause``, ``switch_share`` and ``cue_lead``
+        (:class:`hfm_env.session.SessionSettings`), and HFM-v0's arguments (the hand defaults to
+        ``"human"``, the difficulty to 3: the tracker's human time scale).
     """
 
     info_keys = STEP_INFO + COCKPIT_INFO
 
-    def __init__(
-        self,
-        num: int = 1,
-        nthread: int = 0,
-        *,
-        buttons: Any = None,
-        session_reaches: int = 8,
-        pause: tuple[float, float] = (0.5, 2.0),
-        switch_share: float = 0.0,
-        cue_lead: float | None = None,
-        target: str = "goal",
-        hand: Any = "human",
-        difficulty: int = 3,
-        **settings: Any,
-    ) -> None:
+    def __init__(self, num: int = 1, nthread: int = 0, *, buttons: Any = None, target: str = "goal", **settings: Any):
         if target not in TARGETS:
             raise ValueError(f"target must be one of {list(TARGETS)}; got {target!r}")
-        if hand not in ("human",):
-            raise ValueError(f"hand must be 'human' in HFMCockpit-v0 (so far); got {hand!r}")
-        super().__init__(num, nthread, hand=hand, difficulty=difficulty, **settings)
-        self.session = SessionSettings(
-            reaches=session_reaches, pause=tuple(pause), switch_share=float(switch_share), cue_lead=cue_lead
-        )
+        session = {k: settings.pop(f"session_{k}" if k == "reaches" else k) for k in SESSION_ARGS if _given(k, settings)}
+        self.session = SessionSettings(**session)
+        settings = {"hand": "human", "difficulty": 3, **settings}
+        if settings["hand"] not in ("human", "replay"):
+            raise ValueError(f"hand must be 'human' or 'replay' in HFMCockpit-v0; got {settings['hand']!r}")
+        super().__init__(num, nthread, **settings)
         self.layout: ButtonLayout = load_layout(buttons, self.params.panel)
         self.target = target
+        panel = self.params.panel
+        #: each arm's source of reaches: the human-like model, or its copy of the reach file's sequence
+        self.sources = [
+            human_reaches(HumanHandParams())
+            if h.name == "human"
+            else replayed_reaches(h.recordings, h.frame, panel, str(h.path))
+            for h in self.hands
+        ]
         self.goal = GoalInference(self.layout.positions, num, noise=self.hand_noise)
         self.sessions: list[list[SessionReach]] = [[] for _ in range(num)]
         self.k = np.zeros(num, dtype=int)  # the current reach
@@ -107,6 +108,8 @@ class CockpitCore(HFMCore):
         self.successes, self.unsafe = np.zeros(num, dtype=int), np.zeros(num, dtype=int)
         nb = len(self.layout)
         self.obs_low = np.concatenate([self.obs_low, np.full(3 * nb + 3, -2.0), [-1.0]])
+        # the time since the reach's phase began is negative between reaches (the press and the retract)
+        self.obs_low[OBS_LAYOUT["elapsed"][0]] = -1.0
         self.obs_high = np.concatenate([self.obs_high, np.full(3 * nb + 3, 2.0), [10.0]])
         self._flat_buttons = self.layout.positions.reshape(-1)
 
@@ -114,7 +117,7 @@ class CockpitCore(HFMCore):
     def _draw(self, i: int, rng: np.random.Generator) -> ReachLike:
         """Arm ``i``'s session (from a generator seeded by one draw of ``rng``); its first reach."""
         hand_rng = np.random.default_rng(int(rng.integers(2**63)))
-        self.sessions[i] = draw_session(hand_rng, self.layout, self.params.panel, self.session, HumanHandParams())
+        self.sessions[i] = draw_session(hand_rng, self.layout, self.params.panel, self.session, self.sources[i])
         self.k[i], self.live[i], self.cued[i], self.successes[i], self.unsafe[i] = 0, False, False, 0, 0
         return self.sessions[i][0]
 
@@ -238,8 +241,9 @@ class HFMCockpitEnv(HFMEnv):
     0.5 s; the predictors start afresh when it rests.
 
     ## Observation Space
-    HFM-v0's 23 numbers (index 22: the time since the current reach's phase began, s; 15-21:
-    the prediction), then:
+    HFM-v0's 23 numbers (index 22: the time since the current reach's phase began, s, in
+    [-1, 10]: negative between reaches, while the hand presses and retracts; 15-21: the
+    prediction), then:
 
     | index | observation | unit |
     |---|---|---|

@@ -91,6 +91,11 @@ class SampledReach:
         return self.p[-1].copy()
 
     @property
+    def onset(self) -> float:
+        """The movement's onset (s): the first sample faster than ``ONSET_FRACTION`` of the peak speed."""
+        return float(self.t[onset_index(self.t, self.p)])
+
+    @property
     def contact_time(self) -> float:
         """When it touches (s): the last sample's time."""
         return float(self.t[-1])

@@ -21,13 +21,15 @@ Units: m, s.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from hfm_env.buttons import ButtonLayout
-from hfm_env.human import HumanHandParams, HumanReach, human_reach
+from hfm_env.human import HumanHandParams, human_reach
 from hfm_env.model import PanelArea
 from hfm_env.reach import REST_DISTANCE, REST_SPREAD, min_jerk, min_jerk_rate
+from hfm_env.replay import Recording, fit_reach, world_reach
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ class SessionReach:
 
     Attributes
     ----------
-    reach : HumanReach
+    reach : HumanReach or hfm_env.replay.SampledReach
         The reach on its own clock (t = 0 at ``begin``).
     button : int
         The button it ends on (after a switch: the new one).
@@ -77,7 +79,7 @@ class SessionReach:
         Session time of the application's announcement of ``first_button`` (s); inf: none.
     """
 
-    reach: HumanReach
+    reach: Any
     button: int
     first_button: int
     begin: float
@@ -149,14 +151,50 @@ def _other(rng: np.random.Generator, n: int, not_this: int) -> int:
     return k + (k >= not_this)
 
 
+def human_reaches(hand: HumanHandParams | None = None) -> Any:
+    """The human-like model as a session's reach source (:func:`draw_session`'s ``source``)."""
+
+    def source(rng: np.random.Generator, rest: np.ndarray, first: int, final: int, layout: ButtonLayout, switch: Any):
+        target = layout.positions[first]
+        return human_reach(rng, rest, target, hand, switch), first, final
+
+    return source
+
+
+def replayed_reaches(recordings: list[Recording], frame: str, panel: PanelArea, path: str = "") -> Any:
+    """A reach file's reaches, in file order, as a session's reach source: each reach's ``button`` column
+    names its button; ``frame="fit"`` maps it onto the drawn rest point and that button, ``"world"`` takes it
+    as recorded (its start is then the rest point). The drawn buttons and switches are not used."""
+    state = {"next": 0}
+    missing = [r.reach for r in recordings if r.button is None]
+    if missing:
+        raise ValueError(f"{path}: the cockpit needs a button column naming each reach's button; reach {missing[0]} has none")
+
+    def source(rng: np.random.Generator, rest: np.ndarray, first: int, final: int, layout: ButtonLayout, switch: Any):
+        rec = recordings[state["next"] % len(recordings)]
+        state["next"] += 1
+        if not 0 <= rec.button < len(layout):
+            raise ValueError(
+                f"{path}: reach {rec.reach} (line {rec.line}): button {rec.button} is not one of the layout's "
+                f"[0, {len(layout) - 1}]"
+            )
+        if frame == "fit":
+            return fit_reach(rec, rest, layout.positions[rec.button]), rec.button, rec.button
+        return world_reach(rec, panel, path), rec.button, rec.button
+
+    return source
+
+
 def draw_session(
     rng: np.random.Generator,
     layout: ButtonLayout,
     panel: PanelArea,
     settings: SessionSettings,
-    hand: HumanHandParams | None = None,
+    source: Any = None,
 ) -> list[SessionReach]:
-    """A session's reaches, drawn from ``rng`` (see the module docstring for the timeline)."""
+    """A session's reaches, drawn from ``rng`` (see the module docstring for the timeline); ``source``
+    (default :func:`human_reaches`) makes each reach from its rest point and buttons."""
+    source = source or human_reaches()
     out: list[SessionReach] = []
     button, contact, previous = -1, 0.0, None
     for k in range(settings.reaches):
@@ -168,7 +206,7 @@ def draw_session(
         if rng.uniform() < settings.switch_share:
             final = _other(rng, len(layout), first)
             switch = (float(rng.uniform(0.3, 0.55)), layout.positions[final], float(rng.uniform(0.8, 1.2)))
-        reach = human_reach(rng, rest, layout.positions[first], hand, switch)
+        reach, first, final = source(rng, rest, first, final, layout, switch)
         retract_start = contact + settings.press if k else 0.0
         phase = retract_start + settings.retract if k else 0.0
         begin = phase + pause

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from hfm_env.session import SessionSettings, draw_session
 from training.seeds import COCKPIT_DEV_SESSIONS
 
 PANEL = default_params().panel
+COCKPIT_FILE = Path(hfm_env.__file__).parent / "assets" / "cockpit_reaches.csv"
 LAYOUT = default_layout(PANEL)
 SHORT = {"session_reaches": 2, "pause": (0.3, 0.6)}
 
@@ -145,3 +148,66 @@ def test_the_reference_policy_meets_the_buttons_through_the_goal_inference():
 def test_bad_cockpit_arguments_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("hfm_env/HFMCockpit-v0", **kwargs)
+
+
+def test_a_reach_file_with_buttons_runs_through_hfm_rollout(capsys):
+    import json
+
+    from training.cli import main
+
+    code = main(["rollout", "--env", "HFMCockpit-v0", "--hand", "replay", "--reaches", str(COCKPIT_FILE),
+                 "--episodes", "1", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    per = out["per_reach"]
+    assert per["count"] == 8 and sum(per["breakdown"].values()) == 8
+    assert out["success_rate"] == per["success_rate"] == per["breakdown"]["success"] / 8
+    assert per["unverified_periods"] == 0 and out["env"] == "HFMCockpit-v0" and out["hand"] == "replay"
+
+
+def test_a_reach_file_without_buttons_is_refused_for_the_cockpit(tmp_path):
+    lines = COCKPIT_FILE.read_text().splitlines()
+    header, rows = lines[0].split(","), [r.split(",") for r in lines[1:]]
+    k = header.index("button")
+    bad = tmp_path / "nobutton.csv"
+    bad.write_text("\n".join(",".join(c for j, c in enumerate(r) if j != k) for r in [header, *rows]) + "\n")
+    with pytest.raises(ValueError, match="button column"):
+        gym.make("hfm_env/HFMCockpit-v0", hand="replay", reaches=str(bad))
+    with pytest.raises(ValueError, match="hand must be .human. or .replay."):
+        gym.make("hfm_env/HFMCockpit-v0", hand="min-jerk")
+
+
+def test_pre_positioning_waits_behind_the_panel_and_meets_the_buttons():
+    from planners.cockpit_reference import CockpitReferencePolicy
+
+    env = gym.make("hfm_env/HFMCockpit-v0", end="action", session_reaches=3)
+    policy = CockpitReferencePolicy.for_env(env)
+    uniform = np.full(len(LAYOUT), 1.0 / len(LAYOUT))
+    ready = policy.points[policy.ready_pose(uniform)]
+    assert float(PANEL.signed_distance(ready)) <= 0.0  # on the panel or behind it: never in SP
+    cued = np.full(len(LAYOUT), 0.05 / (len(LAYOUT) - 1))
+    cued[0] = 0.95
+    near = policy.points[policy.ready_pose(cued)]
+    assert np.linalg.norm(near - LAYOUT.positions[0]) < np.linalg.norm(ready - LAYOUT.positions[0])
+    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[4])
+    policy.reset()
+    outcomes, unsafe = [], 0
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        unsafe += info["unsafe_steps"]
+        if info["reach_done"]:
+            outcomes.append(OUTCOMES[info["outcome"]])
+        if terminated or truncated:
+            break
+    assert unsafe == 0 and outcomes.count("success") >= 2, outcomes
+    assert not any(k.endswith("-unverified") for k in policy.paths)
+
+
+def test_bench_cockpit_runs_a_row_and_its_bound_holds(capsys):
+    from training.bench.cockpit import CockpitConfig, bench_cockpit
+
+    out = bench_cockpit(CockpitConfig(sessions=1, reaches=2, seed=COCKPIT_DEV_SESSIONS[5], rows=("goal",), workers=0))
+    s = out["goal"]["summary"]
+    assert s["reaches"] == 2 and s["bound_holds"] and s["bound"] >= s["success"]
+    assert "| goal | 2 |" in capsys.readouterr().out

@@ -55,12 +55,13 @@ def _env_uses() -> dict[str, tuple[str, set[int]]]:
         "hand model calibration": ("development", set(s.HAND_DEV_REACHES)),
         "bench hand": ("test", set(s.HAND_TEST_REACHES)),
         "example reach file": ("build", set(s.HAND_EXAMPLE_REACHES)),
-        "goal inference tuning": ("development", set(s.GOAL_DEV_REACHES)),
-        "goal inference calibration": ("validation", set(s.GOAL_VALIDATION_REACHES)),
-        "bench goal": ("test", set(s.GOAL_TEST_REACHES)),
-        "cockpit tuning": ("development", set(s.COCKPIT_DEV_SESSIONS)),
-        "cockpit selection": ("validation", set(s.COCKPIT_VALIDATION_SESSIONS)),
-        "bench cockpit": ("test", set(s.COCKPIT_TEST_SESSIONS)),
+        # goal inference's reaches (one per seed) and HFMCockpit-v0's sessions (reset seeds)
+        "goal inference and cockpit tuning": ("development", {*s.GOAL_DEV_REACHES, *s.COCKPIT_DEV_SESSIONS}),
+        "goal inference calibration, cockpit selection": (
+            "validation",
+            {*s.GOAL_VALIDATION_REACHES, *s.COCKPIT_VALIDATION_SESSIONS},
+        ),
+        "bench goal and bench cockpit": ("test", {*s.GOAL_TEST_REACHES, *s.COCKPIT_TEST_SESSIONS}),
     }
 
 

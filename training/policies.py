@@ -26,6 +26,11 @@ def make_policy(name: str, env: gym.Env, seed: int, model: str | pathlib.Path | 
     if name == "reference":
         from planners.reference import ReferencePolicy
 
+        u = env.unwrapped
+        if hasattr(u, "buttons") and u.end == "action":  # a cockpit env whose motions end where the policy says
+            from planners.cockpit_reference import CockpitReferencePolicy
+
+            return CockpitReferencePolicy.for_env(env)
         return ReferencePolicy.for_env(env)
     if name == "random":
         return _RandomPolicy(env, seed)

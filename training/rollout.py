@@ -23,12 +23,25 @@ from training.policies import POLICIES, make_policy
 from training.seeds import ENV_DEV_SEED
 
 
+#: the envs ``hfm rollout --env`` runs, and each one's default hand
+ENVS = {"HFM-v0": "min-jerk", "HFMCockpit-v0": "human"}
+
+
 def _make_env(
-    difficulty: int, mode: str | None, trajectory: str, end: str, shield: bool, hand: dict[str, Any] | None = None
+    difficulty: int,
+    mode: str | None,
+    trajectory: str,
+    end: str,
+    shield: bool,
+    hand: dict[str, Any] | None = None,
+    env: str = "HFM-v0",
 ) -> gym.Env:
     """HFM-v0 for a rollout; with ``shield`` through the safety shield, whose way out needs the motion's end
     in the action: an agent of the default env acts through ``SafetyShield.make`` (``end="action"`` below).
-    ``hand``: the env's hand arguments (``hand``, ``reaches``, ``frame``)."""
+    ``hand``: the env's hand arguments (``hand``, ``reaches``, ``frame``). ``env="HFMCockpit-v0"``: a cockpit
+    session per episode (its own difficulty, the human time scale)."""
+    if env == "HFMCockpit-v0":
+        return gym.make("hfm_env/HFMCockpit-v0", end=end, render_mode=mode, trajectory=trajectory, **(hand or {}))
     kwargs = {"difficulty": difficulty, "render_mode": mode, "trajectory": trajectory, **(hand or {})}
     if not shield:
         return gym.make("hfm_env/HFM-v0", end=end, **kwargs)
@@ -98,9 +111,13 @@ class RolloutConfig(Checked):
         "where the env's motions end: IK(pc) (default) or an end the action carries (reference policy)",
         choices=END_MODES,
     )
-    hand: str = option(
-        "min-jerk",
-        "the env's hand (hfm_env.hands): min-jerk reaches (default), the human-like model, or a replayed file",
+    env: str = option(
+        "HFM-v0", "the env: HFM-v0 (default) or HFMCockpit-v0 (sessions of reaches to buttons)", choices=list(ENVS)
+    )
+    hand: str | None = option(
+        None,
+        "the env's hand (hfm_env.hands): min-jerk reaches (HFM-v0's default), the human-like model "
+        "(HFMCockpit-v0's default), or a replayed file",
         choices=list(HANDS),
     )
     reaches: str | pathlib.Path | None = option(
@@ -119,6 +136,10 @@ class RolloutConfig(Checked):
         super().__post_init__()
         if self.trust_model and not (self.policy == "sb3" and self.model):
             raise ValueError("--trust-model applies to --policy sb3 --model FILE only")
+        if self.hand is None:
+            object.__setattr__(self, "hand", ENVS[self.env])
+        if self.env == "HFMCockpit-v0" and (self.shield or self.hand == "min-jerk" or self.video):
+            raise ValueError("--env HFMCockpit-v0 runs --hand human or replay, without --shield or --video")
         if (self.trajectory != PAPER_FAMILY or self.end != "target") and self.policy != "reference":
             raise ValueError(
                 f"policy {self.policy!r} acts with the quintic to IK(pc); with trajectory {self.trajectory!r} and "
@@ -136,14 +157,25 @@ def rollout(config: RolloutConfig) -> dict[str, Any]:
     hand_kw: dict[str, Any] = {"hand": c.hand}
     if c.reaches is not None or c.hand == "replay":
         hand_kw.update(reaches=None if c.reaches is None else str(c.reaches), frame=c.frame)
-    env = _make_env(c.difficulty, mode, c.trajectory, c.end, c.shield, hand_kw)
+    env = _make_env(c.difficulty, mode, c.trajectory, c.end, c.shield, hand_kw, c.env)
     # safe unless trust_model: the agent is rebuilt without unpickling anything from the file
     model = load_agent(c.model, trust_model=True) if c.trust_model else c.model
     pol = make_policy(policy, env, seed, model) if isinstance(policy, str) else policy
     label = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     frames: list[np.ndarray] = []
+    reaches: list[tuple[int, int]] = []  # a cockpit's reaches: (outcome, steps in violation)
+
+    def callback(i: int) -> Any:
+        def on_step(step: int, obs: Any, action: Any, reward: float, info: dict[str, Any]) -> None:
+            if c.video and i == 0:
+                frames.append(env.render())
+            if info.get("reach_done"):
+                reaches.append((int(info["outcome"]), int(info["reach_unsafe_steps"])))
+
+        return on_step
+
     eps = [
-        run_episode(env, pol, seed + i, (lambda *_: frames.append(env.render())) if c.video and i == 0 else None)
+        run_episode(env, pol, seed + i, callback(i))
         for i in tqdm(range(episodes), desc=f"{label} rollouts", leave=False, disable=quiet)
     ]
     env.close()
@@ -166,14 +198,18 @@ def rollout(config: RolloutConfig) -> dict[str, Any]:
     }
     if hasattr(pol, "paths"):
         out["paths"] = dict(sorted(pol.paths.items()))
+    if c.env == "HFMCockpit-v0":  # success: the share of reaches (each session has several)
+        out["per_reach"] = _reach_figures(reaches, out.get("paths") or {})
+        out["success"] = out["per_reach"]["success_rate"]
     if c.shield:
         kinds = [k for k in eps[0].info["shield"] if k != "intervention"]
         out["interventions"] = {k: float(np.mean([e.info["shield"][k] for e in eps])) for k in kinds}
     if not quiet:
         _print_table(
             out,
-            f"policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
-            f"difficulty {c.difficulty}, trajectory {c.trajectory}, end {c.end}, hand {c.hand}"
+            f"{c.env}, policy {label}, {episodes} episodes (seeds {seed}..{seed + episodes - 1}), "
+            + (f"difficulty {c.difficulty}, " if c.env == "HFM-v0" else "")
+            + f"trajectory {c.trajectory}, end {c.end}, hand {c.hand}"
             + (f" ({c.reaches}, frame {c.frame})" if c.hand == "replay" else "")
             + (", through the safety shield" if c.shield else ""),
         )
@@ -188,11 +224,26 @@ def rollout(config: RolloutConfig) -> dict[str, Any]:
     return out
 
 
+def _reach_figures(reaches: list[tuple[int, int]], paths: dict[str, int]) -> dict[str, Any]:
+    """A cockpit rollout's per-reach figures: count, success share, the failure breakdown (``OUTCOMES``),
+    the reaches with a step in violation, and the periods answered by an unverified motion."""
+    from hfm_env.cockpit import OUTCOMES
+
+    outcome = np.array([o for o, _ in reaches], dtype=int)
+    return {
+        "count": len(reaches),
+        "success_rate": float(np.mean(outcome == 0)) if len(outcome) else float("nan"),
+        "breakdown": {name: int(np.sum(outcome == k)) for k, name in enumerate(OUTCOMES)},
+        "with_violations": int(sum(u > 0 for _, u in reaches)),
+        "unverified_periods": int(sum(v for k, v in paths.items() if k.endswith("-unverified"))),
+    }
+
+
 def _print_table(out: dict[str, Any], title: str) -> None:
     """Print :func:`rollout`'s figures as a markdown table under ``title``."""
     print(title)
     print("| figure | value |\n|---|---|")
-    print(f"| success rate | {100 * out['success']:.1f} % |")
+    print(f"| success rate{' (of the reaches)' if 'per_reach' in out else ''} | {100 * out['success']:.1f} % |")
     for k, v in out["violations"].items():
         print(f"| {k} violations per episode (simulation steps) | {v:.2f} |")
     print(f"| steps in violation of any kind per episode (each step once) | {out['unsafe_steps']:.2f} |")
@@ -206,6 +257,11 @@ def _print_table(out: dict[str, Any], title: str) -> None:
         print(f"| shield interventions per episode (periods) | {kinds} |")
     if "paths" in out:
         print(f"| planning paths (periods) | {', '.join(f'{k} {v}' for k, v in out['paths'].items())} |")
+    if "per_reach" in out:
+        r = out["per_reach"]
+        print(f"| reaches, their success rate | {r['count']}, {100 * r['success_rate']:.1f} % |")
+        print(f"| failed reaches by cause | {', '.join(f'{k} {v}' for k, v in r['breakdown'].items() if k != 'success')} |")
+        print(f"| reaches with a violation; unverified periods | {r['with_violations']}; {r['unverified_periods']} |")
     print(f"failed seeds: {out['failed_seeds']}")
 
 
@@ -218,11 +274,14 @@ def summary_json(out: dict[str, Any], config: RolloutConfig) -> dict[str, Any]:
     arrivals, null when none), ``latency_ms`` {``median``, ``p99``}, ``steps_per_s`` (env.step
     only), ``episodes``, ``seeds`` (the list), ``failed_seeds``, ``paths`` (the reference
     policy's periods by planning path, else null), ``interventions`` (with ``shield``: the
-    shield's interventions per episode by kind, else null) and the settings (``policy``, ``difficulty``,
+    shield's interventions per episode by kind, else null), ``per_reach`` (HFMCockpit-v0: the per-reach
+    figures ``count``, ``success_rate``, ``breakdown`` by outcome, ``with_violations``,
+    ``unverified_periods``; else null; ``success_rate`` is then the reaches') and the settings (``env``, ``policy``, ``difficulty``,
     ``trajectory``, ``end``, ``model``, ``shield``, ``hand``; ``reaches`` and ``frame`` for a replayed file).
     """
     c = config
-    names = ("difficulty", "model", "trajectory", "end", "shield", "hand")
+    names = ("env", "difficulty", "model", "trajectory", "end", "shield", "hand")
+    names = tuple(n for n in names if not (n == "difficulty" and c.env != "HFM-v0"))
     names += ("reaches", "frame") if c.hand == "replay" or c.reaches is not None else ()
     return {
         "success_rate": out["success"],
@@ -238,6 +297,7 @@ def summary_json(out: dict[str, Any], config: RolloutConfig) -> dict[str, Any]:
         "failed_seeds": out["failed_seeds"],
         "paths": out.get("paths"),
         "interventions": out.get("interventions"),
+        "per_reach": out.get("per_reach"),
         "policy": c.policy,
         **{k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in ((k, getattr(c, k)) for k in names)},
     }

@@ -50,6 +50,11 @@ BENCHES = {
         "training.bench.goal:GoalConfig",
         "training.bench.goal:bench_goal",
     ),
+    "cockpit": (
+        "HFMCockpit-v0 sessions: the reference policy's ablation (tracker, goal inference, cue) beside an upper bound",
+        "training.bench.cockpit:CockpitConfig",
+        "training.bench.cockpit:bench_cockpit",
+    ),
     "env": (
         "HFM-v0 steps per second, random actions and the reference policy",
         "training.bench.env:EnvConfig",

@@ -1,0 +1,178 @@
+"""The cockpit's reference policy: pre-positioning at a ready pose and planning to the expected-best point.
+
+:class:`CockpitReferencePolicy` wraps :class:`planners.reference.ReferencePolicy` for
+HFMCockpit-v0 (``end="action"``: the policy chooses where each motion ends). It runs its own
+goal inference (:class:`hfm_env.goal.GoalInference`) on what the observation holds: the observed
+hand, the layout and the application's cue. Each period it gives the reference policy a target
+point in place of the observation's prediction:
+
+* while the hand rests (between reaches), a **ready pose**: among candidate points on and behind
+  the panel (never in SP), the one with the least expected *verified* time-optimal arrival time
+  (beta 1, at rest, every limit) over the prior of the next button (uniform, or the cue's);
+  :func:`ready_candidates` gives the candidates, the ``shortlist`` best by the bang-bang bound
+  (:func:`planners.problem.min_time_bound`) are solved exactly;
+* while the hand moves, the **expected-best point**: the candidate (ready points and the buttons
+  themselves) of least expected bang-bang time over the posterior, which is the most probable
+  button as soon as the posterior concentrates on it (committing as it sharpens).
+
+The reference policy then plans a verified motion to that point by the predicted contact time
+(it falls back to a verified safe motion when none reaches it).
+
+Units: m, s, rad.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hfm_env.goal import GoalInference
+from hfm_env.kinematics import inverse_kinematics
+from hfm_env.model import HFMParams, default_params
+from planners.problem import Problem, min_time_bound
+from planners.reference import ReferencePolicy
+
+#: candidate ready points: how far behind the panel plane (m), and the grid over the layout's extent
+READY_DEPTHS = (0.0, 0.03, 0.06)
+READY_GRID = (5, 4)
+#: the cue's prior probability of the announced button (the env's ``CUE_PROBABILITY``)
+CUE_PROBABILITY = 0.95
+
+
+def ready_candidates(buttons: np.ndarray, params: HFMParams) -> np.ndarray:
+    """Candidate ready points (m): a grid over the buttons' extent and their centroid, at each of ``READY_DEPTHS``.
+
+    Points lie on the panel plane or behind it (the arm's side), never in SP.
+    """
+    panel = params.panel
+    rel = buttons - panel.center
+    u, v = rel @ panel.u_axis, rel @ panel.v_axis
+    gu, gv = np.meshgrid(np.linspace(u.min(), u.max(), READY_GRID[0]), np.linspace(v.min(), v.max(), READY_GRID[1]))
+    uv = np.concatenate([np.stack([gu.ravel(), gv.ravel()], axis=1), [[u.mean(), v.mean()]]])
+    on_panel = panel.point(uv[:, 0], uv[:, 1])
+    return np.concatenate([on_panel - depth * panel.normal for depth in READY_DEPTHS])
+
+
+def bang_bang_table(q_from: np.ndarray, q_to: np.ndarray, params: HFMParams) -> np.ndarray:
+    """Rest-to-rest bang-bang times (s) from each configuration of ``q_from`` (C, 3) to each of ``q_to`` (B, 3)."""
+    zero = np.zeros(3)
+    return np.array(
+        [[min_time_bound(a, b, zero, params.qd_max, params.qdd_max) for b in q_to] for a in q_from]
+    )
+
+
+class CockpitReferencePolicy:
+    """The reference policy with pre-positioning and the expected-best point (module docstring).
+
+    Parameters
+    ----------
+    task : hfm_env.core.TaskView
+        The env's task view (``env.unwrapped.task``); its end mode must be ``"action"``.
+    structure : dict of str to slice
+        The env's observation structure (``env.unwrapped.observation_structure``).
+    buttons : numpy.ndarray
+        The layout (m), (B, 3).
+    shortlist : int
+        Ready candidates solved exactly for each prior.
+    noise : float
+        The observed hand's noise (m), for the goal inference.
+    **kwargs
+        :class:`planners.reference.ReferencePolicy`'s.
+    """
+
+    def __init__(
+        self,
+        task: Any,
+        structure: dict[str, slice],
+        buttons: np.ndarray,
+        shortlist: int = 5,
+        noise: float = 0.002,
+        **kwargs: Any,
+    ) -> None:
+        if task.action_map.end != "action":
+            raise ValueError(f"the cockpit reference policy needs an env with end='action'; got {task.action_map.end!r}")
+        self.reference = ReferencePolicy(task, **kwargs)
+        self.params = default_params()
+        self.structure = structure
+        self.buttons = np.asarray(buttons, dtype=float)
+        self.goal = GoalInference(self.buttons, noise=noise)
+        ready = ready_candidates(self.buttons, self.params)
+        self.points = np.concatenate([ready, self.buttons])  # candidates of the expected-best point
+        self.q_points = inverse_kinematics(self.points, self.params)
+        self.n_ready = len(ready)
+        self.q_buttons = self.q_points[self.n_ready :]
+        self.proxy = bang_bang_table(self.q_points, self.q_buttons, self.params)  # (C + B, B)
+        self.shortlist = int(shortlist)
+        self._exact: dict[bytes, int] = {}  # a prior's ready pose, by the prior
+        self.reset()
+
+    @classmethod
+    def for_env(cls, env: Any, **kwargs: Any) -> CockpitReferencePolicy:
+        """The policy for an HFMCockpit-v0 env made with ``end="action"``."""
+        u = env.unwrapped
+        return cls(u.task, u.observation_structure, u.buttons, noise=u.core.hand_noise, **kwargs)
+
+    @property
+    def paths(self) -> dict[str, int]:
+        """The reference policy's planning paths (periods per path)."""
+        return self.reference.paths
+
+    @property
+    def latencies(self) -> list[float]:
+        """The reference policy's planning times (ms per period; the goal inference's not included)."""
+        return self.reference.latencies
+
+    def reset(self) -> None:
+        """Forget the reach (call at each episode's start)."""
+        self.reference.reset()
+        self.goal.reset()
+        self._elapsed, self._cued, self.target = np.inf, False, None
+
+    def ready_pose(self, prior: np.ndarray) -> int:
+        """The index (into the ready candidates) of the ready pose for ``prior`` (B,): least expected verified time."""
+        key = np.round(prior, 6).tobytes()
+        if key not in self._exact:
+            expected = self.proxy[: self.n_ready] @ prior
+            best, best_time = int(np.argmin(expected)), np.inf
+            planner = self.reference.planner
+            for c in np.argsort(expected)[: self.shortlist]:
+                times = np.full(len(self.buttons), np.inf)
+                for b in np.flatnonzero(prior > 1e-9):
+                    pb = Problem.make(self.q_points[c], self.q_buttons[b], beta=1.0, t_max=3.0, keep_out=True,
+                                      params=self.params)
+                    res = planner.solve(pb, starts=1)
+                    times[b] = res.params[-1] if res.feasible else np.inf
+                value = float(prior @ np.where(prior > 1e-9, times, 0.0))
+                if value < best_time:
+                    best, best_time = int(c), value
+            self._exact[key] = best
+        return self._exact[key]
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        """SB3-style ``predict``: the action for ``observation`` and None."""
+        obs = np.asarray(observation, dtype=float)
+        st = self.structure
+        elapsed = float(obs[st["elapsed"]][0])
+        if elapsed < self._elapsed - 1e-9 or (episode_start is not None and np.any(episode_start)):
+            self.goal.reset()
+            self._cued = False
+        self._elapsed = elapsed
+        if not self._cued and obs[st["cue_age"]][0] >= 0.0:
+            k = int(np.argmin(np.linalg.norm(self.buttons - obs[st["cue_button"]], axis=1)))
+            prior = np.full(len(self.buttons), (1.0 - CUE_PROBABILITY) / max(len(self.buttons) - 1, 1))
+            prior[k] = CUE_PROBABILITY
+            self.goal.set_prior(np.array([0]), prior)
+            self._cued = True
+        if elapsed >= 0.0:  # the reach's phase (the hand rests or reaches): the inference follows it
+            self.goal.observe(np.array([elapsed]), obs[st["hand"]][None])
+        post = self.goal.posterior[0]
+        if np.isnan(self.goal.moving_since[0]):
+            c = self.ready_pose(post)
+        else:
+            c = int(np.argmin(self.proxy @ post))
+        self.target = c
+        mod = obs.copy()
+        mod[st["pc"]] = self.points[c]
+        mod[st["q_target"]] = self.q_points[c]
+        return self.reference.predict(mod.astype(np.float32), deterministic=deterministic)
