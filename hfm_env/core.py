@@ -222,6 +222,8 @@ class HFMCore:
         if TF_RANGE[0] / self.family.segments < period:
             raise ValueError(f"period {period} s is longer than the spline's shortest piece")
         self.action_map = ActionMap(self.family, end, prm)  # ValueError naming the end modes
+        #: numbers per action: the action map's (a task's core may add its own)
+        self.n_action = self.action_map.n
         first = make_hand(hand, reaches, frame, prm)
         #: each arm's hand part (a replayed file's position is each arm's own)
         self.hands = [first, *(copy.deepcopy(first) for _ in range(num - 1))]
@@ -435,7 +437,7 @@ class HFMCore:
 
         ``sel`` indexes the arrays' rows ``rows`` (a slice when they are all the arms).
         """
-        true = self.hand_true[sel] = self._batch.position(t, rows)
+        true = self.hand_true[sel] = self._hand_positions(t, rows)
         noise = self._noise[: len(rows)]
         for k, i in enumerate(rows):
             # standard_normal times sigma is bitwise numpy's normal(0, sigma, 3) (it draws loc + scale z)
@@ -444,6 +446,10 @@ class HFMCore:
         self.hand_vel[sel] = 0.0 if first else (obs - self.hand_prev[sel]) / self.period
         self.hand_prev[sel] = self.hand_obs[sel] = obs
         self._predict(rows, sel, t, obs)
+
+    def _hand_positions(self, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The true hand positions (m), (R, 3), of ``rows`` at ``t``: their reaches'."""
+        return self._batch.position(t, rows)
 
     def _predict(self, rows: np.ndarray, sel: Any, t: np.ndarray, obs: np.ndarray) -> None:
         """The predictions from the observed hands ``obs`` (R, 3) at ``t``: the trackers and IK(pc)."""

@@ -167,6 +167,11 @@ class GoalInference:
         self.switched_at = np.full(self.size, np.nan)
         self.reset()
 
+    @property
+    def start(self) -> np.ndarray:
+        """Each row's start (m), (N, 3): the mean of its observations before it moved."""
+        return self._start.copy()
+
     def reset(self, rows: np.ndarray | None = None, prior: np.ndarray | None = None) -> None:
         """Start ``rows`` (default: all) afresh, with ``prior`` (R, B) or (B,) (default uniform)."""
         rows = np.arange(self.size) if rows is None else np.asarray(rows)

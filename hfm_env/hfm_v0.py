@@ -176,7 +176,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
         self.hand_noise, self.tolerance, self.t_s = core.hand_noise, core.tolerance, core.t_s
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.period)}
-        self.action_space = spaces.Box(-1.0, 1.0, (core.action_map.n,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (core.n_action,), np.float32)
         self.observation_space = spaces.Box(
             core.obs_low.astype(np.float32), core.obs_high.astype(np.float32), dtype=np.float32
         )
@@ -286,7 +286,7 @@ class HFMEnv(gym.Env, utils.EzPickle):
 
     def _check_action(self, action: Any) -> np.ndarray:
         """The action as one row (1, n) of floats; ``ValueError`` if it is not n finite numbers."""
-        n = self.action_map.n
+        n = self.core.n_action
         try:
             a = np.asarray(action, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:

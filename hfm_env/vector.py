@@ -96,7 +96,7 @@ class HFMVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**self.metadata, "render_fps": self.single_env.metadata["render_fps"]}
-        self._n_action = self.core.action_map.n
+        self._n_action = self.core.n_action
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._ready = np.zeros(num_envs, dtype=bool)  # reset since the construction
         self._steps = np.zeros(num_envs, dtype=int)

@@ -30,6 +30,7 @@ import numpy as np
 from hfm_env.goal import GoalInference
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import HFMParams, default_params
+from hfm_env.warp import warp_request
 from planners.problem import Problem, min_time_bound
 from planners.reference import ReferencePolicy
 
@@ -88,6 +89,7 @@ class CockpitReferencePolicy:
         buttons: np.ndarray,
         shortlist: int = 5,
         noise: float = 0.002,
+        warp_max: float = 0.0,
         **kwargs: Any,
     ) -> None:
         if task.action_map.end != "action":
@@ -104,6 +106,7 @@ class CockpitReferencePolicy:
         self.q_buttons = self.q_points[self.n_ready :]
         self.proxy = bang_bang_table(self.q_points, self.q_buttons, self.params)  # (C + B, B)
         self.shortlist = int(shortlist)
+        self.warp_max = float(warp_max)
         self._exact: dict[bytes, int] = {}  # a prior's ready pose, by the prior
         self.reset()
 
@@ -111,7 +114,7 @@ class CockpitReferencePolicy:
     def for_env(cls, env: Any, **kwargs: Any) -> CockpitReferencePolicy:
         """The policy for an HFMCockpit-v0 env made with ``end="action"``."""
         u = env.unwrapped
-        return cls(u.task, u.observation_structure, u.buttons, noise=u.core.hand_noise, **kwargs)
+        return cls(u.task, u.observation_structure, u.buttons, noise=u.core.hand_noise, warp_max=u.core.warp_max, **kwargs)
 
     @property
     def paths(self) -> dict[str, int]:
@@ -165,14 +168,34 @@ class CockpitReferencePolicy:
             self.goal.set_prior(np.array([0]), prior)
             self._cued = True
         if elapsed >= 0.0:  # the reach's phase (the hand rests or reaches): the inference follows it
-            self.goal.observe(np.array([elapsed]), obs[st["hand"]][None])
+            virtual = obs[st["hand"]] - obs[st["warp_applied"]]  # the warp the env applies taken off
+            self.goal.observe(np.array([elapsed]), virtual[None])
         post = self.goal.posterior[0]
         if np.isnan(self.goal.moving_since[0]):
             c = self.ready_pose(post)
         else:
             c = int(np.argmin(self.proxy @ post))
         self.target = c
+        warp = obs[st["warp"]]
+        point = self.points[c] + warp  # a set warp moves the physical contact point
         mod = obs.copy()
-        mod[st["pc"]] = self.points[c]
-        mod[st["q_target"]] = self.q_points[c]
-        return self.reference.predict(mod.astype(np.float32), deterministic=deterministic)
+        mod[st["pc"]] = point
+        mod[st["q_target"]] = self.q_points[c] if not warp.any() else inverse_kinematics(point, self.params)
+        action, state = self.reference.predict(mod.astype(np.float32), deterministic=deterministic)
+        if self.warp_max > 0:
+            action = np.concatenate([action, self._warp_request(obs, warp)]).astype(np.float32)
+        return action, state
+
+    def _warp_request(self, obs: np.ndarray, warp: np.ndarray) -> np.ndarray:
+        """The warp to ask for (2,): once the inference has committed to a button and no warp is set, one that
+        brings the physical contact point towards the arm's button (projected onto the panel)."""
+        b = int(self.goal.committed[0])
+        if b < 0 or warp.any():
+            return np.zeros(2)
+        panel = self.params.panel
+        tip = obs[self.structure["tip"]]
+        on_panel = tip - float(panel.signed_distance(tip)) * panel.normal
+        offset = on_panel - self.buttons[b]
+        if np.linalg.norm(offset) <= 0.01:  # the arm is there already: no warp
+            return np.zeros(2)
+        return warp_request(offset, self.goal.start[0], self.buttons[b], panel, self.warp_max)

@@ -55,7 +55,8 @@ def test_the_observation_holds_the_layout_and_the_cue():
     env = gym.make("hfm_env/HFMCockpit-v0", cue_lead=0.3, **SHORT)
     obs, info = env.reset(seed=COCKPIT_DEV_SESSIONS[1])
     st = env.unwrapped.observation_structure
-    assert env.observation_space.shape == obs.shape == (23 + 3 * len(LAYOUT) + 4,)
+    assert env.observation_space.shape == obs.shape == (23 + 3 * len(LAYOUT) + 10,)
+    assert not obs[st["warp"]].any() and not obs[st["warp_applied"]].any()
     np.testing.assert_allclose(obs[st["buttons"]].reshape(-1, 3), env.unwrapped.buttons, atol=1e-7)
     reach = env.unwrapped.core.current(0)
     heard = False
@@ -87,8 +88,9 @@ def test_each_reach_ends_with_an_outcome_and_the_session_after_the_last():
     assert 0 <= info["goal_button"] < len(LAYOUT) and info["posterior"].shape == (len(LAYOUT),)
 
 
-def test_the_vector_env_equals_single_envs_across_autoresets():
-    n, kw = 3, {"session_reaches": 1, "pause": (0.2, 0.4)}
+@pytest.mark.parametrize("extra", [{}, {"warp_max": 4.0, "cue_lead": 0.3, "end": "action"}], ids=["plain", "warp+cue"])
+def test_the_vector_env_equals_single_envs_across_autoresets(extra):
+    n, kw = 3, {"session_reaches": 1, "pause": (0.2, 0.4), **extra}
     vec = gym.make_vec("hfm_env/HFMCockpit-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
     singles = [gym.make("hfm_env/HFMCockpit-v0", **kw) for _ in range(n)]
     seed = COCKPIT_DEV_SESSIONS[10]
@@ -98,7 +100,7 @@ def test_the_vector_env_equals_single_envs_across_autoresets():
     rng = np.random.default_rng(0)
     ends = 0
     for _ in range(220):
-        actions = rng.uniform(-0.3, 0.3, (n, 7)).astype(np.float32)
+        actions = rng.uniform(-0.3, 0.3, (n, singles[0].action_space.shape[0])).astype(np.float32)
         obs, rew, term, trunc, info = vec.step(actions)
         for i, e in enumerate(singles):
             if getattr(e, "_hfm_done", False):
@@ -211,3 +213,46 @@ def test_bench_cockpit_runs_a_row_and_its_bound_holds(capsys):
     s = out["goal"]["summary"]
     assert s["reaches"] == 2 and s["bound_holds"] and s["bound"] >= s["success"]
     assert "| goal | 2 |" in capsys.readouterr().out
+
+
+def test_warp_ratio_offset_and_request_agree():
+    from hfm_env.warp import warp_angle, warp_offset, warp_ratio, warp_request
+
+    start, target = np.array([[0.7, 0.0, 0.9]]), LAYOUT.positions[:1]
+    assert warp_ratio(start, start, target)[0] == 0.0 and warp_ratio(target, start, target)[0] == 1.0
+    mid = 0.5 * (start + target)
+    assert warp_ratio(mid, start, target)[0] == pytest.approx(0.5)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        req = rng.uniform(-1, 1, (1, 2))
+        delta = warp_offset(req, start, target, PANEL, 4.0)
+        assert abs(float(delta[0] @ PANEL.normal)) < 1e-12  # in the panel plane
+        assert warp_angle(delta, start, target)[0] <= 4.0 + 1e-9
+        back = warp_offset(warp_request(delta[0], start[0], target[0], PANEL, 4.0)[None], start, target, PANEL, 4.0)
+        np.testing.assert_allclose(back, delta, atol=1e-12)
+
+
+def test_a_warped_reach_meets_the_physical_button_and_grows_gradually():
+    env = gym.make("hfm_env/HFMCockpit-v0", session_reaches=1, warp_max=4.0, end="action")
+    u = env.unwrapped
+    assert env.action_space.shape == (u.core.action_map.n + 2,)
+    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[6])
+    reach = u.core.current(0)
+    applied, info = [], {}
+    while True:
+        request = np.array([1.0, 0.0]) if u.t > reach.onset + 0.1 else np.zeros(2)
+        action = np.concatenate([np.zeros(u.core.action_map.n, np.float32), request.astype(np.float32)])
+        obs, _, terminated, truncated, info = env.step(action)
+        applied.append(np.linalg.norm(u.core.applied[0]))
+        if terminated or truncated:
+            break
+    delta = obs[u.observation_structure["warp"]]
+    distance = np.linalg.norm(reach.contact_point - reach.start)
+    assert np.linalg.norm(delta) == pytest.approx(np.tan(np.radians(4.0)) * distance, rel=1e-5)
+    np.testing.assert_allclose(u.core.contact_point[0], reach.contact_point + u.core.warp[0], atol=1e-12)
+    # the physical hand ends on the physical button: the virtual one plus the warp
+    np.testing.assert_allclose(u.core.hand_true[0], reach.contact_point + u.core.warp[0], atol=1e-6)
+    grown = np.array(applied)
+    assert grown[0] == 0.0 and np.all(np.diff(grown) >= -1e-9) and info["warp_deg"] == pytest.approx(4.0, rel=1e-5)
+    with pytest.raises(ValueError, match="warp_max"):
+        gym.make("hfm_env/HFMCockpit-v0", warp_max=20.0)

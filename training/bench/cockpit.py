@@ -4,8 +4,14 @@ Each row runs the same sessions (reset seeds ``seed ..``, :data:`training.seeds.
 by default; 8 reaches each by the human-like hand) with one configuration:
 
 * ``tracker``: the reference policy planning to HFM-v0's tracker's prediction (``target="tracker"``);
-* ``goal``: + the layout and the goal inference (``target="goal"``, the env's default);
-* ``cue``: + the application's cue ``cue_lead`` s (default 0.3) before the hand starts.
+* ``goal``: + the layout and the goal inference (``target="goal"``, the env's default): the
+  reference policy plans to the posterior's expected contact point;
+* ``prepos``: + pre-positioning (:class:`planners.cockpit_reference.CockpitReferencePolicy`,
+  ``end="action"``): a ready pose between reaches, the expected-best point while the posterior is
+  spread;
+* ``cue``: + the application's cue ``cue_lead`` s (default 0.3) before the hand starts;
+* ``warp``: + hand redirection, ``warp_max`` deg (default 4): the policy asks for a warp towards
+  its button once the inference commits.
 
 Columns, per reach: success (HFM-v0's test at each contact), the failure breakdown (late, wrong
 place, moving at contact: ``hfm_env.cockpit.OUTCOMES``), the simulation steps in violation of any
@@ -36,11 +42,13 @@ from tqdm import tqdm
 from training.config import check_range, option
 from training.seeds import COCKPIT_TEST_SESSIONS
 
-#: the ablation's rows: name -> the env's settings (the cue row adds ``cue_lead``)
+#: the ablation's rows, each adding to the one before: name -> (the env's settings, the policy)
 ROWS = {
-    "tracker": {"target": "tracker"},
-    "goal": {"target": "goal"},
-    "cue": {"target": "goal", "cue": True},
+    "tracker": ({"target": "tracker"}, "reference"),
+    "goal": ({"target": "goal"}, "reference"),
+    "prepos": ({"end": "action"}, "cockpit"),
+    "cue": ({"end": "action", "cue": True}, "cockpit"),
+    "warp": ({"end": "action", "cue": True, "warp": True}, "cockpit"),
 }
 
 
@@ -80,7 +88,8 @@ class CockpitConfig:
     seed: int = option(COCKPIT_TEST_SESSIONS.start, "first reset seed (default %(default)s: test sessions)")
     reaches: int = option(8, "reaches per session (default %(default)s)")
     rows: tuple[str, ...] = option(tuple(ROWS), "rows to run (default: all)", choices=tuple(ROWS))
-    cue_lead: float = option(0.3, "the cue row's announcement lead (s, default %(default)s)")
+    cue_lead: float = option(0.3, "the cue rows' announcement lead (s, default %(default)s)")
+    warp_max: float = option(4.0, "the warp row's largest warp (deg, default %(default)s)")
     workers: int = option(2, "worker processes (default %(default)s; 0: this one)")
 
     def __post_init__(self) -> None:
@@ -89,24 +98,28 @@ class CockpitConfig:
         check_range(self, "workers", lo=0, hi=64)
         if not 0.0 <= self.cue_lead <= 10.0:
             raise ValueError(f"cue_lead must be in [0, 10] s; got {self.cue_lead!r}")
+        if not 0.0 < self.warp_max <= 10.0:
+            raise ValueError(f"warp_max must be in (0, 10] deg; got {self.warp_max!r}")
 
 
 def _unverified(paths: dict[str, int]) -> int:
     return sum(v for k, v in paths.items() if k.endswith("-unverified"))
 
 
-def run_session(seed: int, env_kwargs: dict[str, Any]) -> list[dict[str, Any]]:
-    """One session by the reference policy: a record per reach (outcome, safety, latency, the bound)."""
+def run_session(seed: int, env_kwargs: dict[str, Any], policy_kind: str = "reference") -> list[dict[str, Any]]:
+    """One session by the reference policy (``"cockpit"``: with pre-positioning): a record per reach
+    (outcome, safety, latency, warp, the bound)."""
     import time
 
     import gymnasium as gym
 
     import hfm_env  # noqa: F401
+    from planners.cockpit_reference import CockpitReferencePolicy
     from planners.reference import ReferencePolicy
 
     env = gym.make("hfm_env/HFMCockpit-v0", **env_kwargs)
     core = env.unwrapped.core
-    policy = ReferencePolicy.for_env(env)
+    policy = (CockpitReferencePolicy if policy_kind == "cockpit" else ReferencePolicy).for_env(env)
     obs, _ = env.reset(seed=seed)
     policy.reset()
     records: list[dict[str, Any]] = []
@@ -125,6 +138,8 @@ def run_session(seed: int, env_kwargs: dict[str, Any]) -> list[dict[str, Any]]:
             t_prev, q, qd = start
             window = reach.contact_time - core.t_s - t_prev
             now_unverified = _unverified(policy.paths)
+            radius = core.tolerance + (float(np.tan(np.radians(core.warp_max))) * float(
+                np.linalg.norm(reach.contact_point - reach.start)) if core.warp_max > 0 else 0.0)
             records.append(
                 {
                     "seed": seed,
@@ -135,7 +150,9 @@ def run_session(seed: int, env_kwargs: dict[str, Any]) -> list[dict[str, Any]]:
                     "unverified": now_unverified - unverified,
                     "latency_ms": latency,
                     "duration": float(reach.contact_time - reach.onset),
-                    "bound": reach_bound(q, qd, reach.contact_point, window, core.tolerance, core.params),
+                    "warp_deg": float(info["warp_deg"]),
+                    # with warps the contact point may lie anywhere within the warp's disc around the button
+                    "bound": reach_bound(q, qd, reach.contact_point, window, radius, core.params),
                 }
             )
             start = (float(core.t[0]), core.state[0, 1:4].copy(), core.state[0, 4:7].copy())
@@ -147,21 +164,26 @@ def run_session(seed: int, env_kwargs: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _env_kwargs(config: CockpitConfig, row: str) -> dict[str, Any]:
-    spec = dict(ROWS[row])
-    cue = spec.pop("cue", False)
-    return {**spec, "session_reaches": config.reaches, "cue_lead": config.cue_lead if cue else None}
+    spec = dict(ROWS[row][0])
+    cue, warp = spec.pop("cue", False), spec.pop("warp", False)
+    return {
+        **spec,
+        "session_reaches": config.reaches,
+        "cue_lead": config.cue_lead if cue else None,
+        "warp_max": config.warp_max if warp else 0.0,
+    }
 
 
 def run_row(config: CockpitConfig, row: str) -> list[dict[str, Any]]:
     """Every session of ``row``, in parallel over ``config.workers`` processes; the reach records in seed order."""
     seeds = range(config.seed, config.seed + config.sessions)
-    kwargs = _env_kwargs(config, row)
+    kwargs, kind = _env_kwargs(config, row), ROWS[row][1]
     if config.workers == 0:
-        sessions = [run_session(s, kwargs) for s in tqdm(seeds, desc=row, leave=False)]
+        sessions = [run_session(s, kwargs, kind) for s in tqdm(seeds, desc=row, leave=False)]
     else:
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
-            futures = [pool.submit(run_session, s, kwargs) for s in seeds]
+            futures = [pool.submit(run_session, s, kwargs, kind) for s in seeds]
             for _ in tqdm(cf.as_completed(futures), total=len(futures), desc=row, leave=False):
                 pass
             sessions = [f.result() for f in futures]
@@ -188,6 +210,7 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
         "violations": kinds,
         "unverified_periods": int(sum(r["unverified"] for r in records)),
         "latency_ms": {"median": float(np.median(latency)), "p99": float(np.percentile(latency, 99))},
+        "mean_warp_deg": float(np.mean([r["warp_deg"] for r in records])) if records else 0.0,
         "bound": float(np.mean(bound)),
         "bound_holds": bool(np.all(bound[outcome == 0])),
     }
@@ -203,21 +226,22 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
     print(
         f"HFMCockpit-v0, the reference policy, {config.sessions} sessions of {config.reaches} reaches (human-like hand, "
         f"default layout of 39 buttons), reset seeds {seeds.start}-{seeds.stop - 1} (training.seeds.COCKPIT_TEST_SESSIONS"
-        f" unless --seed says otherwise); per reach; cue row: cue_lead {config.cue_lead:g} s. Bound: the share of "
-        "reaches any policy could still meet from the arm's state at the previous contact (a relaxation of the "
-        "success test).\n"
+        f" unless --seed says otherwise); per reach; each row adds to the one before: cue_lead {config.cue_lead:g} s, "
+        f"warp_max {config.warp_max:g} deg. Bound: the share of reaches any policy could still meet from the arm's "
+        "state at the previous contact (a relaxation of the success test; with warps, anywhere within the warp's "
+        "disc).\n"
     )
     print(
         "| row | reaches | success | late | wrong place | moving | steps in violation (reaches) | unverified "
-        "periods | latency median / p99 (ms) | bound | bound >= policy |"
+        "periods | mean warp (deg) | latency median / p99 (ms) | bound | bound >= policy |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in config.rows:
         s = out[row]["summary"]
         b = s["breakdown"]
         print(
             f"| {row} | {s['reaches']} | {100 * s['success']:.1f} % | {b['late']} | {b['wrong_place']} | {b['moving']} "
-            f"| {s['unsafe_steps']} ({s['reaches_with_violation']}) | {s['unverified_periods']} "
+            f"| {s['unsafe_steps']} ({s['reaches_with_violation']}) | {s['unverified_periods']} | {s['mean_warp_deg']:.2f} "
             f"| {s['latency_ms']['median']:.2f} / {s['latency_ms']['p99']:.2f} | {100 * s['bound']:.1f} % "
             f"| {'yes' if s['bound_holds'] else 'NO'} |"
         )
