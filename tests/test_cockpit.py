@@ -256,3 +256,13 @@ def test_a_warped_reach_meets_the_physical_button_and_grows_gradually():
     assert grown[0] == 0.0 and np.all(np.diff(grown) >= -1e-9) and info["warp_deg"] == pytest.approx(4.0, rel=1e-5)
     with pytest.raises(ValueError, match="warp_max"):
         gym.make("hfm_env/HFMCockpit-v0", warp_max=20.0)
+
+
+def test_the_cockpit_figures_are_written(tmp_path):
+    from training.figures.cockpit import plot_posterior, plot_success_by_duration
+
+    records = [{"duration": 0.8 + 0.05 * k, "outcome": k % 3 == 0} for k in range(30)]
+    a = plot_success_by_duration({"goal": records}, tmp_path / "s.png")
+    b = plot_posterior(COCKPIT_DEV_SESSIONS[7], tmp_path / "p.png")
+    for f in (a, b):
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 5_000

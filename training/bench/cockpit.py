@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import pathlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,6 +92,7 @@ class CockpitConfig:
     cue_lead: float = option(0.3, "the cue rows' announcement lead (s, default %(default)s)")
     warp_max: float = option(4.0, "the warp row's largest warp (deg, default %(default)s)")
     workers: int = option(2, "worker processes (default %(default)s; 0: this one)")
+    plots: str | None = option(None, "write the figures (success by reach duration; a reach's posterior) into this folder")
 
     def __post_init__(self) -> None:
         check_range(self, "sessions", hi=len(COCKPIT_TEST_SESSIONS))
@@ -245,4 +247,11 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
             f"| {s['latency_ms']['median']:.2f} / {s['latency_ms']['p99']:.2f} | {100 * s['bound']:.1f} % "
             f"| {'yes' if s['bound_holds'] else 'NO'} |"
         )
+    if config.plots:
+        from training.figures.cockpit import plot_posterior, plot_success_by_duration
+
+        folder = pathlib.Path(config.plots)
+        a = plot_success_by_duration({row: out[row]["records"] for row in config.rows}, folder / "cockpit_success.png")
+        b = plot_posterior(config.seed, folder / "cockpit_posterior.png")
+        print(f"\nwrote {a} and {b} (the posterior of session {config.seed}'s first reach)")
     return out
