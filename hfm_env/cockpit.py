@@ -92,7 +92,9 @@ class CockpitCore(HFMCore):
         warp_max = settings.pop("warp_max", 0.0)
         if not (isinstance(warp_max, (int, float, np.floating)) and 0.0 <= warp_max <= WARP_LIMIT):
             raise ValueError(f"warp_max must be in [0, {WARP_LIMIT}] deg; got {warp_max!r}")
-        session = {k: settings.pop(f"session_{k}" if k == "reaches" else k) for k in SESSION_ARGS if _given(k, settings)}
+        session = {
+            k: settings.pop(f"session_{k}" if k == "reaches" else k) for k in SESSION_ARGS if _given(k, settings)
+        }
         self.session = SessionSettings(**session)
         settings = {"hand": "human", "difficulty": 3, **settings}
         if settings["hand"] not in ("human", "replay"):
@@ -236,7 +238,9 @@ class CockpitCore(HFMCore):
             i = int(rows[j])
             reach = self.current(i)
             button = reach.contact_point
-            delta = warp_offset(request[j : j + 1], reach.start[None], button[None], self.params.panel, self.warp_max)[0]
+            delta = warp_offset(request[j : j + 1], reach.start[None], button[None], self.params.panel, self.warp_max)[
+                0
+            ]
             self.warp[i], self.warp_from[i], self.warped[i] = delta, self.hand_true[i] - self.applied[i], True
             self.contact_point[i] = button + delta  # the physical hand meets the physical button
 
@@ -245,8 +249,10 @@ class CockpitCore(HFMCore):
         if success:
             return 0
         inside = np.linalg.norm(self.tip[i] - reach.contact_point) <= self.tolerance
-        on_time = inside and not np.isnan(self.arrived_at[i]) and bool(
-            is_success(self.arrived_at[i : i + 1], self.contact_time[i : i + 1], np.zeros(1), self.t_s)[0]
+        on_time = (
+            inside
+            and not np.isnan(self.arrived_at[i])
+            and bool(is_success(self.arrived_at[i : i + 1], self.contact_time[i : i + 1], np.zeros(1), self.t_s)[0])
         )
         if on_time and np.linalg.norm(self.tip_v[i]) > REST_SPEED:
             return OUTCOMES.index("moving")
@@ -331,13 +337,13 @@ class HFMCockpitEnv(HFMEnv):
 
     | argument | default | meaning |
     |---|---|---|
-    | ``buttons`` | None | the layout: None (the default), an (n, 3) array (m) or a file (``hfm_env.buttons.load_layout``) |
+    | ``buttons`` | None | the layout: None (the default), an (n, 3) array (m) or a file (``load_layout``) |
     | ``session_reaches`` | 8 | reaches per session |
     | ``pause`` | (0.5, 2.0) | the idle pause before each reach, uniform (s) |
     | ``switch_share`` | 0.0 | the share of reaches that switch to another button |
     | ``cue_lead`` | None | the application announces the button this long (s) before the hand starts |
     | ``target`` | ``"goal"`` | the prediction: ``"goal"`` (goal inference) or ``"tracker"`` |
-    | ``warp_max`` | 0 | hand redirection (deg, in [0, 10]; 4: unnoticed): the action's last two numbers request a warp |
+    | ``warp_max`` | 0 | hand redirection (deg, in [0, 10]; 4: unnoticed): two more action numbers |
 
     ## Hand redirection
     With ``warp_max > 0`` the action has two more numbers, in [-1, 1]: a warp of the current

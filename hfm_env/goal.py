@@ -24,7 +24,8 @@ the log prior (uniform, or an application's cue). While no observation has left 
 of those before it by ``rest`` the posterior is the prior.
 
 The predicted contact point is the posterior's mean button position (the button once the
-posterior is sure); the contact time follows from the progress towards the most probable button through a template of a reach's progress over its normalised time (the
+posterior is sure); the contact time follows from the progress towards the most probable button
+through a template of a reach's progress over its normalised time (the
 human-like model's mean reach, :func:`progress_template`), fitted for the reach's duration
 under a Fitts-law prior.
 

@@ -118,7 +118,7 @@ class SessionReach:
             u = np.clip((tt - self.retract_start) / span, 0.0, 1.0)
             back = self.previous + (self.reach.start - self.previous) * min_jerk(u)[:, None]
             p = np.where((tt < self.phase_start)[:, None], back, p)
-        return p[0] if scalar else p.reshape(np.shape(t) + (3,))
+        return p[0] if scalar else p.reshape((*np.shape(t), 3))
 
     def velocity(self, t: float | np.ndarray) -> np.ndarray:
         """Hand velocity (m/s) at session time(s) t (s)."""
@@ -131,7 +131,7 @@ class SessionReach:
             inside = (u > 0.0) & (u < 1.0)
             back = (self.reach.start - self.previous) * (min_jerk_rate(np.clip(u, 0.0, 1.0)) / span)[:, None]
             v = np.where(inside[:, None], back, np.where((tt < self.phase_start)[:, None], 0.0, v))
-        return v[0] if scalar else v.reshape(np.shape(t) + (3,))
+        return v[0] if scalar else v.reshape((*np.shape(t), 3))
 
 
 def _rest_point(rng: np.random.Generator, panel: PanelArea) -> np.ndarray:
@@ -168,7 +168,9 @@ def replayed_reaches(recordings: list[Recording], frame: str, panel: PanelArea, 
     state = {"next": 0}
     missing = [r.reach for r in recordings if r.button is None]
     if missing:
-        raise ValueError(f"{path}: the cockpit needs a button column naming each reach's button; reach {missing[0]} has none")
+        raise ValueError(
+            f"{path}: the cockpit needs a button column naming each reach's button; reach {missing[0]} has none"
+        )
 
     def source(rng: np.random.Generator, rest: np.ndarray, first: int, final: int, layout: ButtonLayout, switch: Any):
         rec = recordings[state["next"] % len(recordings)]

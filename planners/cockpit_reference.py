@@ -58,9 +58,7 @@ def ready_candidates(buttons: np.ndarray, params: HFMParams) -> np.ndarray:
 def bang_bang_table(q_from: np.ndarray, q_to: np.ndarray, params: HFMParams) -> np.ndarray:
     """Rest-to-rest bang-bang times (s) from each configuration of ``q_from`` (C, 3) to each of ``q_to`` (B, 3)."""
     zero = np.zeros(3)
-    return np.array(
-        [[min_time_bound(a, b, zero, params.qd_max, params.qdd_max) for b in q_to] for a in q_from]
-    )
+    return np.array([[min_time_bound(a, b, zero, params.qd_max, params.qdd_max) for b in q_to] for a in q_from])
 
 
 class CockpitReferencePolicy:
@@ -93,7 +91,9 @@ class CockpitReferencePolicy:
         **kwargs: Any,
     ) -> None:
         if task.action_map.end != "action":
-            raise ValueError(f"the cockpit reference policy needs an env with end='action'; got {task.action_map.end!r}")
+            raise ValueError(
+                f"the cockpit reference policy needs an env with end='action'; got {task.action_map.end!r}"
+            )
         self.reference = ReferencePolicy(task, **kwargs)
         self.params = default_params()
         self.structure = structure
@@ -114,7 +114,9 @@ class CockpitReferencePolicy:
     def for_env(cls, env: Any, **kwargs: Any) -> CockpitReferencePolicy:
         """The policy for an HFMCockpit-v0 env made with ``end="action"``."""
         u = env.unwrapped
-        return cls(u.task, u.observation_structure, u.buttons, noise=u.core.hand_noise, warp_max=u.core.warp_max, **kwargs)
+        return cls(
+            u.task, u.observation_structure, u.buttons, noise=u.core.hand_noise, warp_max=u.core.warp_max, **kwargs
+        )
 
     @property
     def paths(self) -> dict[str, int]:
@@ -142,8 +144,9 @@ class CockpitReferencePolicy:
             for c in np.argsort(expected)[: self.shortlist]:
                 times = np.full(len(self.buttons), np.inf)
                 for b in np.flatnonzero(prior > 1e-9):
-                    pb = Problem.make(self.q_points[c], self.q_buttons[b], beta=1.0, t_max=3.0, keep_out=True,
-                                      params=self.params)
+                    pb = Problem.make(
+                        self.q_points[c], self.q_buttons[b], beta=1.0, t_max=3.0, keep_out=True, params=self.params
+                    )
                     res = planner.solve(pb, starts=1)
                     times[b] = res.params[-1] if res.feasible else np.inf
                 value = float(prior @ np.where(prior > 1e-9, times, 0.0))

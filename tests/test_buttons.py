@@ -30,7 +30,13 @@ def test_the_default_layout_is_groups_of_small_buttons_on_the_panel():
 def test_a_layout_round_trips_through_csv_and_npy(tmp_path):
     layout = default_layout(PANEL)
     csv = tmp_path / "b.csv"
-    csv.write_text("x,y,z,group\n" + "".join(f"{float(x)!r},{float(y)!r},{float(z)!r},{g}\n" for (x, y, z), g in zip(layout.positions, layout.groups, strict=True)))
+    csv.write_text(
+        "x,y,z,group\n"
+        + "".join(
+            f"{float(x)!r},{float(y)!r},{float(z)!r},{g}\n"
+            for (x, y, z), g in zip(layout.positions, layout.groups, strict=True)
+        )
+    )
     again = load_layout(csv, PANEL)
     np.testing.assert_allclose(again.positions, layout.positions, atol=1e-15)
     assert again.groups == layout.groups

@@ -107,7 +107,19 @@ def test_each_bench_is_a_subcommand_with_its_own_options(capsys):
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     bench = sub.choices["bench"]
     benches = next(a for a in bench._actions if isinstance(a, argparse._SubParsersAction)).choices
-    assert set(benches) == {"nlp", "paper", "compare", "time", "reach", "hand", "goal", "cockpit", "env", "soak", "beta"}
+    assert set(benches) == {
+        "nlp",
+        "paper",
+        "compare",
+        "time",
+        "reach",
+        "hand",
+        "goal",
+        "cockpit",
+        "env",
+        "soak",
+        "beta",
+    }
     for p in benches.values():
         p.add_config_options()  # added when the sub-command is parsed (the bench's module imported then)
     options = {name: {o for a in p._actions for o in a.option_strings} for name, p in benches.items()}

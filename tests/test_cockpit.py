@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import hfm_env  # noqa: F401
+import hfm_env
 from hfm_env.buttons import default_layout
 from hfm_env.cockpit import OUTCOMES, HFMCockpitEnv
 from hfm_env.model import default_params
@@ -53,7 +53,7 @@ def test_the_cockpit_env_passes_gymnasiums_and_sb3s_checkers():
 
 def test_the_observation_holds_the_layout_and_the_cue():
     env = gym.make("hfm_env/HFMCockpit-v0", cue_lead=0.3, **SHORT)
-    obs, info = env.reset(seed=COCKPIT_DEV_SESSIONS[1])
+    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[1])
     st = env.unwrapped.observation_structure
     assert env.observation_space.shape == obs.shape == (23 + 3 * len(LAYOUT) + 10,)
     assert not obs[st["warp"]].any() and not obs[st["warp_applied"]].any()
@@ -101,7 +101,7 @@ def test_the_vector_env_equals_single_envs_across_autoresets(extra):
     ends = 0
     for _ in range(220):
         actions = rng.uniform(-0.3, 0.3, (n, singles[0].action_space.shape[0])).astype(np.float32)
-        obs, rew, term, trunc, info = vec.step(actions)
+        obs, rew, term, _, info = vec.step(actions)
         for i, e in enumerate(singles):
             if getattr(e, "_hfm_done", False):
                 o = e.reset()[0]
@@ -157,8 +157,20 @@ def test_a_reach_file_with_buttons_runs_through_hfm_rollout(capsys):
 
     from training.cli import main
 
-    code = main(["rollout", "--env", "HFMCockpit-v0", "--hand", "replay", "--reaches", str(COCKPIT_FILE),
-                 "--episodes", "1", "--json"])
+    code = main(
+        [
+            "rollout",
+            "--env",
+            "HFMCockpit-v0",
+            "--hand",
+            "replay",
+            "--reaches",
+            str(COCKPIT_FILE),
+            "--episodes",
+            "1",
+            "--json",
+        ]
+    )
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     per = out["per_reach"]
@@ -175,7 +187,7 @@ def test_a_reach_file_without_buttons_is_refused_for_the_cockpit(tmp_path):
     bad.write_text("\n".join(",".join(c for j, c in enumerate(r) if j != k) for r in [header, *rows]) + "\n")
     with pytest.raises(ValueError, match="button column"):
         gym.make("hfm_env/HFMCockpit-v0", hand="replay", reaches=str(bad))
-    with pytest.raises(ValueError, match="hand must be .human. or .replay."):
+    with pytest.raises(ValueError, match=r"hand must be .human. or .replay."):
         gym.make("hfm_env/HFMCockpit-v0", hand="min-jerk")
 
 

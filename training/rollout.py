@@ -260,7 +260,8 @@ def _print_table(out: dict[str, Any], title: str) -> None:
     if "per_reach" in out:
         r = out["per_reach"]
         print(f"| reaches, their success rate | {r['count']}, {100 * r['success_rate']:.1f} % |")
-        print(f"| failed reaches by cause | {', '.join(f'{k} {v}' for k, v in r['breakdown'].items() if k != 'success')} |")
+        causes = ", ".join(f"{k} {v}" for k, v in r["breakdown"].items() if k != "success")
+        print(f"| failed reaches by cause | {causes} |")
         print(f"| reaches with a violation; unverified periods | {r['with_violations']}; {r['unverified_periods']} |")
     print(f"failed seeds: {out['failed_seeds']}")
 
@@ -276,7 +277,8 @@ def summary_json(out: dict[str, Any], config: RolloutConfig) -> dict[str, Any]:
     policy's periods by planning path, else null), ``interventions`` (with ``shield``: the
     shield's interventions per episode by kind, else null), ``per_reach`` (HFMCockpit-v0: the per-reach
     figures ``count``, ``success_rate``, ``breakdown`` by outcome, ``with_violations``,
-    ``unverified_periods``; else null; ``success_rate`` is then the reaches') and the settings (``env``, ``policy``, ``difficulty``,
+    ``unverified_periods``; else null; ``success_rate`` is then the reaches') and the settings (``env``,
+    ``policy``, ``difficulty``,
     ``trajectory``, ``end``, ``model``, ``shield``, ``hand``; ``reaches`` and ``frame`` for a replayed file).
     """
     c = config

@@ -10,8 +10,9 @@ by default; 8 reaches each by the human-like hand) with one configuration:
   ``end="action"``): a ready pose between reaches, the expected-best point while the posterior is
   spread;
 * ``cue``: + the application's cue ``cue_lead`` s (default 0.3) before the hand starts;
-* ``warp``: + hand redirection, ``warp_max`` deg (default 4): the policy asks for a warp towards
-  its button once the inference commits.
+* ``warp``: ``prepos`` + hand redirection, ``warp_max`` deg (default 4), without the cue: the
+  policy asks for a warp towards its button once the inference commits;
+* ``cue+warp``: both.
 
 Columns, per reach: success (HFM-v0's test at each contact), the failure breakdown (late, wrong
 place, moving at contact: ``hfm_env.cockpit.OUTCOMES``), the simulation steps in violation of any
@@ -43,13 +44,14 @@ from tqdm import tqdm
 from training.config import check_range, option
 from training.seeds import COCKPIT_TEST_SESSIONS
 
-#: the ablation's rows, each adding to the one before: name -> (the env's settings, the policy)
+#: the ablation's rows (each adds to ``prepos``; ``cue+warp`` both): name -> (the env's settings, the policy)
 ROWS = {
     "tracker": ({"target": "tracker"}, "reference"),
     "goal": ({"target": "goal"}, "reference"),
     "prepos": ({"end": "action"}, "cockpit"),
     "cue": ({"end": "action", "cue": True}, "cockpit"),
-    "warp": ({"end": "action", "cue": True, "warp": True}, "cockpit"),
+    "warp": ({"end": "action", "warp": True}, "cockpit"),
+    "cue+warp": ({"end": "action", "cue": True, "warp": True}, "cockpit"),
 }
 
 
@@ -92,7 +94,9 @@ class CockpitConfig:
     cue_lead: float = option(0.3, "the cue rows' announcement lead (s, default %(default)s)")
     warp_max: float = option(4.0, "the warp row's largest warp (deg, default %(default)s)")
     workers: int = option(2, "worker processes (default %(default)s; 0: this one)")
-    plots: str | None = option(None, "write the figures (success by reach duration; a reach's posterior) into this folder")
+    plots: str | None = option(
+        None, "write the figures (success by reach duration; a reach's posterior) into this folder"
+    )
 
     def __post_init__(self) -> None:
         check_range(self, "sessions", hi=len(COCKPIT_TEST_SESSIONS))
@@ -140,8 +144,11 @@ def run_session(seed: int, env_kwargs: dict[str, Any], policy_kind: str = "refer
             t_prev, q, qd = start
             window = reach.contact_time - core.t_s - t_prev
             now_unverified = _unverified(policy.paths)
-            radius = core.tolerance + (float(np.tan(np.radians(core.warp_max))) * float(
-                np.linalg.norm(reach.contact_point - reach.start)) if core.warp_max > 0 else 0.0)
+            radius = core.tolerance + (
+                float(np.tan(np.radians(core.warp_max))) * float(np.linalg.norm(reach.contact_point - reach.start))
+                if core.warp_max > 0
+                else 0.0
+            )
             records.append(
                 {
                     "seed": seed,
@@ -226,12 +233,13 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
         out[row] = {"summary": summarize(records), "records": records}
     seeds = range(config.seed, config.seed + config.sessions)
     print(
-        f"HFMCockpit-v0, the reference policy, {config.sessions} sessions of {config.reaches} reaches (human-like hand, "
-        f"default layout of 39 buttons), reset seeds {seeds.start}-{seeds.stop - 1} (training.seeds.COCKPIT_TEST_SESSIONS"
-        f" unless --seed says otherwise); per reach; each row adds to the one before: cue_lead {config.cue_lead:g} s, "
-        f"warp_max {config.warp_max:g} deg. Bound: the share of reaches any policy could still meet from the arm's "
-        "state at the previous contact (a relaxation of the success test; with warps, anywhere within the warp's "
-        "disc).\n"
+        f"HFMCockpit-v0, the reference policy, {config.sessions} sessions of {config.reaches} reaches (human-like "
+        f"hand, default layout of 39 buttons), reset seeds {seeds.start}-{seeds.stop - 1} (training.seeds."
+        "COCKPIT_TEST_SESSIONS unless --seed says otherwise); per reach; goal adds the goal inference to tracker, "
+        f"prepos pre-positioning to goal, cue and warp each add to prepos (cue_lead {config.cue_lead:g} s, "
+        f"warp_max {config.warp_max:g} deg), cue+warp both. Bound: the share of reaches any policy could still meet "
+        "from the arm's state at the previous contact (a relaxation of the success test; with warps, anywhere within "
+        "the warp's disc).\n"
     )
     print(
         "| row | reaches | success | late | wrong place | moving | steps in violation (reaches) | unverified "
@@ -243,7 +251,8 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
         b = s["breakdown"]
         print(
             f"| {row} | {s['reaches']} | {100 * s['success']:.1f} % | {b['late']} | {b['wrong_place']} | {b['moving']} "
-            f"| {s['unsafe_steps']} ({s['reaches_with_violation']}) | {s['unverified_periods']} | {s['mean_warp_deg']:.2f} "
+            f"| {s['unsafe_steps']} ({s['reaches_with_violation']}) | {s['unverified_periods']} "
+            f"| {s['mean_warp_deg']:.2f} "
             f"| {s['latency_ms']['median']:.2f} / {s['latency_ms']['p99']:.2f} | {100 * s['bound']:.1f} % "
             f"| {'yes' if s['bound_holds'] else 'NO'} |"
         )
