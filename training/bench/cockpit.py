@@ -42,7 +42,7 @@ import numpy as np
 from tqdm import tqdm
 
 from training.config import check_range, option
-from training.seeds import COCKPIT_TEST_SESSIONS
+from training.seeds import COCKPIT_TEST_SESSIONS, ROLLOUT_TEST_EPISODES
 
 #: the ablation's rows (each adds to ``prepos``; ``cue+warp`` both): name -> (the env's settings, the policy)
 ROWS = {
@@ -97,11 +97,15 @@ class CockpitConfig:
     plots: str | None = option(
         None, "write the figures (success by reach duration; a reach's posterior) into this folder"
     )
+    hfm_v0_episodes: int = option(
+        0, "HFM-v0 difficulty-3 test episodes of the second table (default %(default)s: none)"
+    )
 
     def __post_init__(self) -> None:
         check_range(self, "sessions", hi=len(COCKPIT_TEST_SESSIONS))
         check_range(self, "reaches", hi=50)
         check_range(self, "workers", lo=0, hi=64)
+        check_range(self, "hfm_v0_episodes", lo=0, hi=len(ROLLOUT_TEST_EPISODES))
         if not 0.0 <= self.cue_lead <= 10.0:
             raise ValueError(f"cue_lead must be in [0, 10] s; got {self.cue_lead!r}")
         if not 0.0 < self.warp_max <= 10.0:
@@ -172,6 +176,49 @@ def run_session(seed: int, env_kwargs: dict[str, Any], policy_kind: str = "refer
     return records
 
 
+def run_hfm_v0_episode(seed: int, hand: str) -> dict[str, Any]:
+    """One HFM-v0 difficulty-3 episode by the reference policy: success, safety, unverified periods and the
+    reach bound (:func:`training.bench.reach.episode_bound`). The policy pre-positions where it can: during
+    the human-like hand's reaction time it plans to the tracker's prior, the panel's centre."""
+    import gymnasium as gym
+
+    import hfm_env  # noqa: F401
+    from planners.reference import ReferencePolicy
+    from training.bench.reach import episode_bound
+
+    env = gym.make("hfm_env/HFM-v0", difficulty=3, hand=hand)
+    policy = ReferencePolicy.for_env(env)
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    bound, deadline = episode_bound(env.unwrapped)
+    unsafe = 0
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        unsafe += info["unsafe_steps"]
+        if terminated or truncated:
+            break
+    env.close()
+    return {
+        "success": bool(info["is_success"]),
+        "unsafe_steps": int(unsafe),
+        "unverified": _unverified(policy.paths),
+        "bound": bool(bound <= deadline),
+    }
+
+
+def _pool_map(fn: Any, args: list[tuple[Any, ...]], workers: int, desc: str) -> list[Any]:
+    """``fn(*a)`` for each of ``args``, in order, over ``workers`` spawned processes (0: here)."""
+    if workers == 0:
+        return [fn(*a) for a in tqdm(args, desc=desc, leave=False)]
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        futures = [pool.submit(fn, *a) for a in args]
+        for _ in tqdm(cf.as_completed(futures), total=len(futures), desc=desc, leave=False):
+            pass
+        return [f.result() for f in futures]
+
+
 def _env_kwargs(config: CockpitConfig, row: str) -> dict[str, Any]:
     spec = dict(ROWS[row][0])
     cue, warp = spec.pop("cue", False), spec.pop("warp", False)
@@ -187,15 +234,7 @@ def run_row(config: CockpitConfig, row: str) -> list[dict[str, Any]]:
     """Every session of ``row``, in parallel over ``config.workers`` processes; the reach records in seed order."""
     seeds = range(config.seed, config.seed + config.sessions)
     kwargs, kind = _env_kwargs(config, row), ROWS[row][1]
-    if config.workers == 0:
-        sessions = [run_session(s, kwargs, kind) for s in tqdm(seeds, desc=row, leave=False)]
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
-            futures = [pool.submit(run_session, s, kwargs, kind) for s in seeds]
-            for _ in tqdm(cf.as_completed(futures), total=len(futures), desc=row, leave=False):
-                pass
-            sessions = [f.result() for f in futures]
+    sessions = _pool_map(run_session, [(s, kwargs, kind) for s in seeds], config.workers, row)
     return [r for s in sessions for r in s]
 
 
@@ -256,6 +295,8 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
             f"| {s['latency_ms']['median']:.2f} / {s['latency_ms']['p99']:.2f} | {100 * s['bound']:.1f} % "
             f"| {'yes' if s['bound_holds'] else 'NO'} |"
         )
+    if config.hfm_v0_episodes:
+        out["hfm_v0"] = _hfm_v0_table(config)
     if config.plots:
         from training.figures.cockpit import plot_posterior, plot_success_by_duration
 
@@ -263,4 +304,35 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
         a = plot_success_by_duration({row: out[row]["records"] for row in config.rows}, folder / "cockpit_success.png")
         b = plot_posterior(config.seed, folder / "cockpit_posterior.png")
         print(f"\nwrote {a} and {b} (the posterior of session {config.seed}'s first reach)")
+    return out
+
+
+def _hfm_v0_table(config: CockpitConfig) -> dict[str, Any]:
+    """The second table: HFM-v0 difficulty 3 by the reference policy, min-jerk and human-like hands."""
+    seeds = range(ROLLOUT_TEST_EPISODES.start, ROLLOUT_TEST_EPISODES.start + config.hfm_v0_episodes)
+    out: dict[str, Any] = {}
+    for hand in ("min-jerk", "human"):
+        eps = _pool_map(run_hfm_v0_episode, [(s, hand) for s in seeds], config.workers, f"HFM-v0 {hand}")
+        out[hand] = {
+            "episodes": len(eps),
+            "success": float(np.mean([e["success"] for e in eps])),
+            "unsafe_steps": int(sum(e["unsafe_steps"] for e in eps)),
+            "unverified_periods": int(sum(e["unverified"] for e in eps)),
+            "bound": float(np.mean([e["bound"] for e in eps])),
+            "bound_holds": all(e["bound"] for e in eps if e["success"]),
+        }
+    print(
+        "\nHFM-v0 difficulty 3 (no layout: any point of the panel; one reach per episode from a random start in SE), "
+        f"the reference policy, test episodes {seeds.start}-{seeds.stop - 1} (training.seeds.ROLLOUT_TEST_EPISODES). "
+        "Pre-positioning applies only as far as the policy plans to the tracker's prior (the panel's centre) while "
+        "the human-like hand waits out its reaction time. Bound: hfm bench reach's (the 1-cm ball by tc - t_s from "
+        "the start at rest, any chain of motions within 1.05 x the joint speed and acceleration limits).\n"
+    )
+    print("| hand | episodes | success | steps in violation | unverified periods | bound | bound >= policy |")
+    print("|---|---|---|---|---|---|---|")
+    for hand, r in out.items():
+        print(
+            f"| {hand} | {r['episodes']} | {100 * r['success']:.1f} % | {r['unsafe_steps']} | "
+            f"{r['unverified_periods']} | {100 * r['bound']:.1f} % | {'yes' if r['bound_holds'] else 'NO'} |"
+        )
     return out
