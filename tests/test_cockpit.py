@@ -117,12 +117,9 @@ def test_the_vector_env_equals_single_envs_across_autoresets(extra):
     assert ends >= n  # every sub-env finished a session and went on with the next
 
 
-def test_the_reference_policy_meets_the_buttons_through_the_goal_inference():
-    from planners.reference import ReferencePolicy
-
-    env = gym.make("hfm_env/HFMCockpit-v0", session_reaches=3)
-    policy = ReferencePolicy.for_env(env)
-    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[3])
+def _session(env, policy, seed: int) -> tuple[list[str], int]:
+    """One session by ``policy``: each reach's outcome, and the steps in violation."""
+    obs, _ = env.reset(seed=seed)
     policy.reset()
     outcomes, unsafe = [], 0
     while True:
@@ -132,7 +129,15 @@ def test_the_reference_policy_meets_the_buttons_through_the_goal_inference():
         if info["reach_done"]:
             outcomes.append(OUTCOMES[info["outcome"]])
         if terminated or truncated:
-            break
+            return outcomes, unsafe
+
+
+def test_the_reference_policy_meets_the_buttons_through_the_goal_inference():
+    from planners.reference import ReferencePolicy
+
+    env = gym.make("hfm_env/HFMCockpit-v0", session_reaches=3)
+    policy = ReferencePolicy.for_env(env)
+    outcomes, unsafe = _session(env, policy, COCKPIT_DEV_SESSIONS[3])
     assert unsafe == 0 and outcomes.count("success") >= 2, outcomes
 
 
@@ -203,17 +208,7 @@ def test_pre_positioning_waits_behind_the_panel_and_meets_the_buttons():
     cued[0] = 0.95
     near = policy.points[policy.ready_pose(cued)]
     assert np.linalg.norm(near - LAYOUT.positions[0]) < np.linalg.norm(ready - LAYOUT.positions[0])
-    obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[4])
-    policy.reset()
-    outcomes, unsafe = [], 0
-    while True:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        unsafe += info["unsafe_steps"]
-        if info["reach_done"]:
-            outcomes.append(OUTCOMES[info["outcome"]])
-        if terminated or truncated:
-            break
+    outcomes, unsafe = _session(env, policy, COCKPIT_DEV_SESSIONS[4])
     assert unsafe == 0 and outcomes.count("success") >= 2, outcomes
     assert not any(k.endswith("-unverified") for k in policy.paths)
 
