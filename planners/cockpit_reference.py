@@ -10,7 +10,8 @@ point in place of the observation's prediction:
   the panel (never in SP), the one with the least expected *verified* time-optimal arrival time
   (beta 1, at rest, every limit) over the prior of the next button (uniform, or the cue's);
   :func:`ready_candidates` gives the candidates, the ``shortlist`` best by the bang-bang bound
-  (:func:`planners.problem.min_time_bound`) are solved exactly;
+  (:func:`planners.problem.min_time_bound`) are solved exactly to each button of at least
+  ``EXACT_SHARE`` of the prior (the bound counts for the others);
 * while the hand moves, the **expected-best point**: the candidate (ready points and the buttons
   themselves) of least expected bang-bang time over the posterior, which is the most probable
   button as soon as the posterior concentrates on it (committing as it sharpens).
@@ -37,6 +38,9 @@ from planners.reference import ReferencePolicy
 #: candidate ready points: how far behind the panel plane (m), and the grid over the layout's extent
 READY_DEPTHS = (0.0, 0.03, 0.06)
 READY_GRID = (5, 4)
+#: a ready pose's expected time counts the verified time-optimal motion to each button of at least this prior
+#: probability, and the bang-bang bound to the others (a cue's prior: one solve per candidate, not one per button)
+EXACT_SHARE = 0.01
 #: the cue's prior probability of the announced button (the env's ``CUE_PROBABILITY``)
 CUE_PROBABILITY = 0.95
 
@@ -141,15 +145,16 @@ class CockpitReferencePolicy:
             expected = self.proxy[: self.n_ready] @ prior
             best, best_time = int(np.argmin(expected)), np.inf
             planner = self.reference.planner
+            heavy = np.flatnonzero(prior >= EXACT_SHARE)
             for c in np.argsort(expected)[: self.shortlist]:
-                times = np.full(len(self.buttons), np.inf)
-                for b in np.flatnonzero(prior > 1e-9):
+                times = self.proxy[c].copy()  # the light buttons' times: the bang-bang bound
+                for b in heavy:
                     pb = Problem.make(
                         self.q_points[c], self.q_buttons[b], beta=1.0, t_max=3.0, keep_out=True, params=self.params
                     )
                     res = planner.solve(pb, starts=1)
                     times[b] = res.params[-1] if res.feasible else np.inf
-                value = float(prior @ np.where(prior > 1e-9, times, 0.0))
+                value = float(prior @ times)
                 if value < best_time:
                     best, best_time = int(c), value
             self._exact[key] = best
