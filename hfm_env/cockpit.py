@@ -208,8 +208,7 @@ class CockpitCore(HFMCore):
         reach_unsafe = self.unsafe[rows].copy()
         for j in np.flatnonzero(done):
             i = int(rows[j])
-            reach = self.current(i)
-            outcome[j] = self._outcome(i, bool(values["is_success"][j]), pc_before[j], reach)
+            outcome[j] = self._outcome(i, bool(values["is_success"][j]), pc_before[j])
             self.successes[i] += outcome[j] == 0
             if self.k[i] + 1 < len(self.sessions[i]):
                 self.k[i] += 1
@@ -244,11 +243,12 @@ class CockpitCore(HFMCore):
             self.warp[i], self.warp_from[i], self.warped[i] = delta, self.hand_true[i] - self.applied[i], True
             self.contact_point[i] = button + delta  # the physical hand meets the physical button
 
-    def _outcome(self, i: int, success: bool, pc: np.ndarray, reach: SessionReach) -> int:
+    def _outcome(self, i: int, success: bool, pc: np.ndarray) -> int:
         """Reach ``i``'s outcome code (``OUTCOMES``) at its contact; ``pc``: the prediction it was planned to."""
         if success:
             return 0
-        inside = np.linalg.norm(self.tip[i] - reach.contact_point) <= self.tolerance
+        contact = self.contact_point[i]  # the physical contact point (the button plus a warp)
+        inside = np.linalg.norm(self.tip[i] - contact) <= self.tolerance
         on_time = (
             inside
             and not np.isnan(self.arrived_at[i])
@@ -256,7 +256,7 @@ class CockpitCore(HFMCore):
         )
         if on_time and np.linalg.norm(self.tip_v[i]) > REST_SPEED:
             return OUTCOMES.index("moving")
-        going = np.linalg.norm(pc - reach.contact_point) <= self.tolerance
+        going = np.linalg.norm(pc - contact) <= self.tolerance
         return OUTCOMES.index("late" if (inside or going) else "wrong_place")
 
     def _values(self, rows: Any, counts: np.ndarray, unsafe: np.ndarray, success: np.ndarray) -> dict[str, Any]:

@@ -295,6 +295,12 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
             f"| {s['latency_ms']['median']:.2f} / {s['latency_ms']['p99']:.2f} | {100 * s['bound']:.1f} % "
             f"| {'yes' if s['bound_holds'] else 'NO'} |"
         )
+    kinds = [
+        f"{row}: " + ", ".join(f"{k} {v}" for k, v in out[row]["summary"]["violations"].items() if v)
+        for row in config.rows
+        if out[row]["summary"]["unsafe_steps"]
+    ]
+    print(f"\nSteps in violation by kind: {'; '.join(kinds) if kinds else 'none'}.")
     if config.hfm_v0_episodes:
         out["hfm_v0"] = _hfm_v0_table(config)
     if config.plots:
