@@ -18,7 +18,7 @@ import numpy as np
 
 from hfm_env.human import HumanHandParams, HumanReach, human_reach
 from hfm_env.model import PanelArea
-from hfm_env.reach import BUTTON_WIDTH, REST_DISTANCE, REST_SPREAD
+from hfm_env.reach import BUTTON_WIDTH, rest_point
 
 #: a button centre must lie this close to the panel plane (m)
 PLANE_TOLERANCE = 1e-3
@@ -188,11 +188,6 @@ def sample_button_reach(
     of the panel, within 0.1 m of its centre across), then the button (uniform), then the reach
     (:func:`hfm_env.human.human_reach`). Returns the button's index and the reach.
     """
-    start = (
-        panel.center
-        + panel.normal * rng.uniform(*REST_DISTANCE)
-        + panel.u_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-        + panel.v_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-    )
+    start = rest_point(rng, panel)
     button = int(rng.integers(len(layout)))
     return button, human_reach(rng, start, layout.positions[button], hand)

@@ -23,7 +23,7 @@ from hfm_env.hands import ReachLike
 from hfm_env.hfm_v0 import HFMEnv
 from hfm_env.human import HumanHandParams
 from hfm_env.kinematics import inverse_kinematics
-from hfm_env.session import SessionReach, SessionSettings, draw_session, human_reaches, replayed_reaches
+from hfm_env.session import SessionReach, SessionSettings, cue_prior, draw_session, human_reaches, replayed_reaches
 from hfm_env.settings import REST_SPEED
 from hfm_env.reach import min_jerk
 from hfm_env.vector import HFMVectorEnv
@@ -35,8 +35,6 @@ from hfm_env.warp import PENALTY_PER_DEGREE, warp_angle, warp_offset, warp_ratio
 OUTCOMES = ("success", "late", "wrong_place", "moving")
 #: where the prediction comes from: the goal inference over the layout, or HFM-v0's tracker
 TARGETS = ("goal", "tracker")
-#: the announced button's prior probability (the rest shared by the others: an announcement may be wrong)
-CUE_PROBABILITY = 0.95
 #: the info keys a cockpit step adds to HFM-v0's
 COCKPIT_INFO = (
     "reach_index",
@@ -172,8 +170,7 @@ class CockpitCore(HFMCore):
         cue = np.array([self.current(i).announced for i in rows])
         due = rows[(t >= cue - 1e-9) & ~self.cued[rows]]
         if len(due):
-            prior = np.full((len(due), len(self.layout)), (1.0 - CUE_PROBABILITY) / max(len(self.layout) - 1, 1))
-            prior[np.arange(len(due)), [self.current(i).first_button for i in due]] = CUE_PROBABILITY
+            prior = np.array([cue_prior(len(self.layout), self.current(i).first_button) for i in due])
             self.goal.set_prior(due, prior)
             self.cued[due] = True
         if on.any():

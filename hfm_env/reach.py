@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hfm_env.model import HFMParams, default_params
+from hfm_env.model import HFMParams, PanelArea, default_params
 
 
 def min_jerk(u: float | np.ndarray) -> float | np.ndarray:
@@ -167,6 +167,17 @@ def sample_reach(rng: np.random.Generator, difficulty: int = 1, params: HFMParam
     return Reach(start, target, duration, t_switch, new_target, float(factor * (duration - t_switch)))
 
 
+def rest_point(rng: np.random.Generator, panel: PanelArea) -> np.ndarray:
+    """A rest point of the hand (m): ``REST_DISTANCE`` in front of the panel, within ``REST_SPREAD`` of its
+    centre along each of its axes (three draws of ``rng``: distance, u, v)."""
+    return (
+        panel.center
+        + panel.normal * rng.uniform(*REST_DISTANCE)
+        + panel.u_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
+        + panel.v_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
+    )
+
+
 def draw_geometry(
     rng: np.random.Generator, difficulty: int = 1, params: HFMParams | None = None
 ) -> tuple[np.ndarray, np.ndarray, float, tuple[float, np.ndarray, float] | None]:
@@ -203,12 +214,7 @@ def draw_geometry(
         return panel.point(u, v)
 
     target = on_panel()
-    start = (
-        panel.center
-        + panel.normal * rng.uniform(*REST_DISTANCE)
-        + panel.u_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-        + panel.v_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-    )
+    start = rest_point(rng, panel)
     duration = float(rng.uniform(*DURATION_RANGE))
     if difficulty < 2:
         return start, target, duration, None

@@ -28,7 +28,7 @@ import numpy as np
 from hfm_env.buttons import ButtonLayout
 from hfm_env.human import HumanHandParams, human_reach
 from hfm_env.model import PanelArea
-from hfm_env.reach import REST_DISTANCE, REST_SPREAD, min_jerk, min_jerk_rate
+from hfm_env.reach import min_jerk, min_jerk_rate, rest_point
 from hfm_env.replay import Recording, fit_reach, world_reach
 
 
@@ -134,13 +134,15 @@ class SessionReach:
         return v[0] if scalar else v.reshape((*np.shape(t), 3))
 
 
-def _rest_point(rng: np.random.Generator, panel: PanelArea) -> np.ndarray:
-    return (
-        panel.center
-        + panel.normal * rng.uniform(*REST_DISTANCE)
-        + panel.u_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-        + panel.v_axis * rng.uniform(-REST_SPREAD, REST_SPREAD)
-    )
+#: the announced button's prior probability (the rest shared by the others: an announcement may be wrong)
+CUE_PROBABILITY = 0.95
+
+
+def cue_prior(n: int, button: int) -> np.ndarray:
+    """The prior (n,) over ``n`` buttons after the application announces ``button``."""
+    prior = np.full(n, (1.0 - CUE_PROBABILITY) / max(n - 1, 1))
+    prior[button] = CUE_PROBABILITY if n > 1 else 1.0
+    return prior
 
 
 def _other(rng: np.random.Generator, n: int, not_this: int) -> int:
@@ -201,7 +203,7 @@ def draw_session(
     button, contact, previous = -1, 0.0, None
     for k in range(settings.reaches):
         first = int(rng.integers(len(layout))) if k == 0 else _other(rng, len(layout), button)
-        rest = _rest_point(rng, panel)
+        rest = rest_point(rng, panel)
         pause = float(rng.uniform(*settings.pause))
         switch = None
         final = first

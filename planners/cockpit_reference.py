@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from hfm_env.goal import GoalInference
+from hfm_env.session import cue_prior
 from hfm_env.kinematics import inverse_kinematics
 from hfm_env.model import HFMParams, default_params
 from hfm_env.warp import warp_request
@@ -42,8 +43,6 @@ READY_GRID = (5, 4)
 #: a ready pose's expected time counts the verified time-optimal motion to each button of at least this prior
 #: probability, and the bang-bang bound to the others (a cue's prior: one solve per candidate, not one per button)
 EXACT_SHARE = 0.01
-#: the cue's prior probability of the announced button (the env's ``CUE_PROBABILITY``)
-CUE_PROBABILITY = 0.95
 
 
 def ready_candidates(buttons: np.ndarray, params: HFMParams) -> np.ndarray:
@@ -172,9 +171,7 @@ class CockpitReferencePolicy:
         self._elapsed = elapsed
         if not self._cued and obs[st["cue_age"]][0] >= 0.0:
             k = int(np.argmin(np.linalg.norm(self.buttons - obs[st["cue_button"]], axis=1)))
-            prior = np.full(len(self.buttons), (1.0 - CUE_PROBABILITY) / max(len(self.buttons) - 1, 1))
-            prior[k] = CUE_PROBABILITY
-            self.goal.set_prior(np.array([0]), prior)
+            self.goal.set_prior(np.array([0]), cue_prior(len(self.buttons), k))
             self._cued = True
         if elapsed >= 0.0:  # the reach's phase (the hand rests or reaches): the inference follows it
             virtual = obs[st["hand"]] - obs[st["warp_applied"]]  # the warp the env applies taken off
