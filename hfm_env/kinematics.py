@@ -140,6 +140,11 @@ def jacobian_casadi(q: ca.SX | ca.MX, params: HFMParams | None = None) -> ca.SX 
     return ca.vertcat(*[ca.horzcat(*row) for row in _jac(q[0], q[1], q[2], p.l2, p.l3, _CA)])
 
 
+#: up to this many points, :func:`inverse_kinematics` solves each in scalar math (numpy's per-call cost
+#: dominates small batches); the batched arithmetic agrees with it to round-off (``tests/test_kinematics.py``)
+SCALAR_ROWS = 4
+
+
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -179,10 +184,11 @@ def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 
     """
     prm = params or default_params()
     pts = as_vectors(p, "p")
-    if pts.ndim == 1 and margin == 0.0 and q_ref is None:
-        q = _ik_point(float(pts[0]), float(pts[1]), float(pts[2]), prm)
-        if q is not None:
-            return q
+    if margin == 0.0 and q_ref is None and (pts.ndim == 1 or len(pts) <= SCALAR_ROWS):
+        # a few points (the single env's one): scalar math per point, as the batched path's arithmetic
+        rows = [_ik_point(x, y, z, prm) for x, y, z in np.atleast_2d(pts).tolist()]
+        if all(q is not None for q in rows):
+            return np.array(rows[0] if pts.ndim == 1 else rows, dtype=float).reshape(pts.shape)
         # unreachable or outside the limits: the batched path below explains why
     if margin != 0.0:
         margin = positive_scalar(margin, "margin", "rad")
@@ -227,7 +233,7 @@ def inverse_kinematics(p: Any, params: HFMParams | None = None, margin: float = 
     return best if pts.ndim == 2 else best[0]
 
 
-def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> np.ndarray | None:
+def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> list[float] | None:
     """The batched solution of :func:`inverse_kinematics` for one point, in scalar math (the hot path).
 
     Returns None when no solution lies inside the limits (the caller then raises).
@@ -250,7 +256,7 @@ def _ik_point(x: float, y: float, z: float, prm: HFMParams) -> np.ndarray | None
             best, best_slack = q, slack
     if best is None:
         return None
-    return np.array([min(max(qi, lo), hi) for qi, (lo, hi) in zip(best, limits, strict=True)])
+    return [min(max(qi, lo), hi) for qi, (lo, hi) in zip(best, limits, strict=True)]
 
 
 _LIMITS: dict[int, tuple[HFMParams, tuple[tuple[float, float], ...]]] = {}

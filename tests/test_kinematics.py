@@ -11,6 +11,7 @@ from hfm_env.kinematics import (
     check_configuration,
     forward_kinematics,
     forward_kinematics_casadi,
+    SCALAR_ROWS,
     inverse_kinematics,
     jacobian,
     jacobian_casadi,
@@ -77,6 +78,22 @@ def test_ik_inverts_fk_inside_limits(params, random_states):
         assert np.all((q >= params.q_min) & (q <= params.q_max))
         np.testing.assert_allclose(forward_kinematics(q), p, atol=1e-12)
         np.testing.assert_allclose(inverse_kinematics(p, q_ref=corner), corner, atol=1e-7)
+
+
+def test_ik_of_a_few_points_equals_the_batched_solution(params, random_states):
+    # up to SCALAR_ROWS points are solved in scalar math: the same solutions as the batched path, to round-off,
+    # the waist limits' two-solution plane and the limits themselves included
+    q = np.concatenate([random_states[0][:200], [params.q_min, params.q_max, [np.pi / 2, -0.3, -0.5]]])
+    p = forward_kinematics(q)
+    batched = inverse_kinematics(p)
+    assert len(p) > SCALAR_ROWS
+    one_by_one = np.array([inverse_kinematics(pi) for pi in p])
+    few = np.concatenate([inverse_kinematics(p[i : i + SCALAR_ROWS]) for i in range(0, len(p), SCALAR_ROWS)])
+    np.testing.assert_allclose(one_by_one, batched, atol=1e-12)
+    np.testing.assert_allclose(few, batched, atol=1e-12)
+    assert inverse_kinematics(p[:0]).shape == (0, 3)
+    with pytest.raises(ValueError, match=r"p\[1\]"):  # a bad point among a few: the batched path's message
+        inverse_kinematics([[0.5, 0.0, 0.6], [0.0, 0.0, 2.0]])
 
 
 def test_ik_closed_form_cases(params):
