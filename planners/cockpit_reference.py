@@ -43,6 +43,10 @@ READY_GRID = (5, 4)
 #: a ready pose's expected time counts the verified time-optimal motion to each button of at least this prior
 #: probability, and the bang-bang bound to the others (a cue's prior: one solve per candidate, not one per button)
 EXACT_SHARE = 0.01
+#: the policy's room under qdd_max for the servo (:attr:`planners.problem.PlannerConfig.servo_margin`): a warp
+#: moves the contact point at once and the re-plan to it rides the acceleration limit, which the tracking
+#: overshot by up to 0.5 % for one 2 ms step without it (7 of 480 development reaches, sessions 1700060-1700119)
+SERVO_MARGIN = 0.02
 
 
 def ready_candidates(buttons: np.ndarray, params: HFMParams) -> np.ndarray:
@@ -80,6 +84,10 @@ class CockpitReferencePolicy:
         Ready candidates solved exactly for each prior.
     noise : float
         The observed hand's noise (m), for the goal inference.
+    warp_max : float
+        The env's largest warp (deg); 0: the policy asks for none.
+    servo_margin : float
+        The planner's room under qdd_max for the servo (default :data:`SERVO_MARGIN`).
     **kwargs
         :class:`planners.reference.ReferencePolicy`'s.
     """
@@ -92,13 +100,14 @@ class CockpitReferencePolicy:
         shortlist: int = 5,
         noise: float = 0.002,
         warp_max: float = 0.0,
+        servo_margin: float = SERVO_MARGIN,
         **kwargs: Any,
     ) -> None:
         if task.action_map.end != "action":
             raise ValueError(
                 f"the cockpit reference policy needs an env with end='action'; got {task.action_map.end!r}"
             )
-        self.reference = ReferencePolicy(task, **kwargs)
+        self.reference = ReferencePolicy(task, servo_margin=servo_margin, **kwargs)
         self.params = default_params()
         self.structure = structure
         self.buttons = np.asarray(buttons, dtype=float)

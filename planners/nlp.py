@@ -243,7 +243,7 @@ class TrajectoryNLP:
             "beta": problem.beta,
             "w": 1.0 if objective else 0.0,
             "qd_max": prm.qd_max,
-            "qdd_max": prm.qdd_max,
+            "qdd_max": self.config.qdd_limit(prm),
             "tau_max": prm.tau_max,
             "v_max": prm.v_max_ee,
             "normal": prm.panel.normal,
@@ -278,7 +278,7 @@ class TrajectoryNLP:
         ubg[ROWS["v2"], inner] = (1 - m) ** 2
         if keep_out:
             ubg[ROWS["sp"], inner] = 0.5 * SP_TOLERANCE - SP_MARGIN_PER_UNIT * m
-        a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / prm.qdd_max)
+        a_end = np.minimum(1 - m, cfg.a_s * (1 - m) / cfg.qdd_limit(prm))
         lbg[ROWS["qdd"], -1], ubg[ROWS["qdd"], -1] = -a_end, a_end
         lbg, ubg = lbg.ravel(order="F"), ubg.ravel(order="F")
         lbg.setflags(write=False)

@@ -99,6 +99,13 @@ class PlannerConfig:
         Relative tightening of the sampled speed, acceleration, torque and tip
         speed bounds, so that the continuous-time maxima between grid points still
         satisfy the true limits (checked by :mod:`planners.verify`).
+    servo_margin : float
+        Relative room left under the joint acceleration limit for the servo: plans keep
+        ``|qdd(t)| <= (1 - servo_margin) qdd_max`` (:meth:`qdd_limit`), in the NLP and in the
+        verifier. The PD + feed-forward tracking of a plan that rides the limit overshoots it by
+        up to about 1 % for a 2 ms step when the target jumps (a warp, a re-plan to a new button);
+        0 (default) plans to the model's limit. The start's acceleration is free in every family,
+        so no start state is made infeasible by it.
     tf_min : float
         Lower bound of tf in the NLP (s).
     qpsol : str
@@ -126,6 +133,7 @@ class PlannerConfig:
     n_grid: int = 21
     n_quad: int = 10
     margin: float = 0.01
+    servo_margin: float = 0.0
     tf_min: float = TF_MIN
     qpsol: str = "daqp"
     max_iter: int = 60
@@ -140,10 +148,16 @@ class PlannerConfig:
                 raise ValueError(f"{name} must be in [{lo}, inf); got {v!r}")
         if not (0.0 <= self.margin < 0.5):
             raise ValueError(f"margin must be in [0, 0.5); got {self.margin!r}")
+        if not (0.0 <= self.servo_margin < 0.2):
+            raise ValueError(f"servo_margin must be in [0, 0.2); got {self.servo_margin!r}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ValueError(f"max_iter must be an integer in [1, inf); got {self.max_iter!r}")
         if self.n_grid < 3 or self.n_quad < 2:
             raise ValueError(f"n_grid must be >= 3 and n_quad >= 2; got {self.n_grid}, {self.n_quad}")
+
+    def qdd_limit(self, params: HFMParams) -> np.ndarray:
+        """The joint acceleration limits (rad/s^2), (3,), that plans keep: ``(1 - servo_margin) qdd_max``."""
+        return params.qdd_max * (1.0 - self.servo_margin)
 
     def replace(self, **changes: Any) -> PlannerConfig:
         """A copy with some fields changed."""

@@ -227,6 +227,9 @@ class ReferencePolicy(SB3Predict):
         Planner (default: the shipped model with ``max_iter = ONLINE_MAX_ITER`` and
         ``tf_min`` the action's shortest duration). Plans the action cannot carry
         unclipped are not used.
+    servo_margin : float
+        The default planner's :attr:`planners.problem.PlannerConfig.servo_margin` (room under qdd_max
+        for the servo's overshoot; default 0, the model's limit).
     **kwargs
         ``k``, ``k0``, ``kc``, ``lam`` of the regression.
 
@@ -244,6 +247,7 @@ class ReferencePolicy(SB3Predict):
         refine: str = "full",
         planner: OptimalPlanner | None = None,
         predictor: Any = None,
+        servo_margin: float = 0.0,
         **kwargs: Any,
     ) -> None:
         if refine not in ("feasibility", "full"):
@@ -253,7 +257,9 @@ class ReferencePolicy(SB3Predict):
         self.task = task
         self._map, self._layout = task.action_map, task.layout
         # plans must fit the action: tf in TF_RANGE (the NLP's own lower bound is 0.05 s), in the env's family
-        config = PlannerConfig(max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=task.trajectory)
+        config = PlannerConfig(
+            max_iter=ONLINE_MAX_ITER, tf_min=TF_RANGE[0], family=task.trajectory, servo_margin=servo_margin
+        )
         self.planner = planner or OptimalPlanner(config=config)
         #: the same planner with the full SQP iteration limit, for the global fallback
         full = self.planner.config.replace(max_iter=PlannerConfig().max_iter)

@@ -252,7 +252,7 @@ class Verifier:
     params : HFMParams, optional
         Robot model (limits, dynamics).
     config : PlannerConfig, optional
-        Supplies a_s.
+        Supplies a_s and the planned joint acceleration limit (``servo_margin``).
     n_dense : int
         Dense samples for torque, tip speed and P (odd, >= 1001).
     tol : float
@@ -322,7 +322,7 @@ class Verifier:
         # exact polynomial extrema: q, qd, qdd
         vmax, vmin, t_at, ends = _kinematic_extrema(traj.coeffs, traj.breaks)
         viol["q"] = float(np.max(np.maximum(vmax[0] - prm.q_max, prm.q_min - vmin[0])))
-        for row, key, lim in ((1, "qd", prm.qd_max), (2, "qdd", prm.qdd_max)):
+        for row, key, lim in ((1, "qd", prm.qd_max), (2, "qdd", self.config.qdd_limit(prm))):
             over = np.maximum(vmax[row], -vmin[row]) - lim
             at = t_at[row].copy()
             if row == 1:  # joints that start above their speed limit: the overrun rule

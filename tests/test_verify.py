@@ -653,3 +653,28 @@ def test_dense_code_is_cached_under_what_shapes_it(monkeypatch, params, tmp_path
     assert a.feasible and b.feasible
     for k in a.violations:
         assert a.violations[k] == pytest.approx(b.violations[k], rel=1e-9, abs=1e-12), k
+
+
+def test_servo_margin_keeps_room_under_the_acceleration_limit(planner, params):
+    """With ``servo_margin`` the time-optimal plan keeps |qdd| <= (1 - m) qdd_max in continuous time (the NLP and
+    the verifier); the model-limit plan rides qdd_max, and the stricter verifier rejects it."""
+    from planners.problem import PlannerConfig
+
+    pb = Problem.make([0.0, -0.3, -1.2], [0.3, -0.3, -1.2], beta=1.0)  # a short move: acceleration-bound
+    m = 0.05
+    tight = OptimalPlanner(params, planner.config.replace(servo_margin=m))
+    assert np.allclose(tight.config.qdd_limit(params), (1 - m) * params.qdd_max)
+    loose, strict = planner.solve(pb), tight.solve(pb)
+    assert loose.feasible and strict.feasible
+    for res, limit in ((loose, params.qdd_max), (strict, (1 - m) * params.qdd_max)):
+        t = np.linspace(0.0, res.trajectory.tf, 100_001)
+        _, _, qdd = res.trajectory.state(t)
+        ratio = np.abs(qdd).max(axis=0) / limit
+        assert ratio.max() <= 1.0 + 1e-9
+        assert ratio.max() >= 0.97  # time-optimal: some joint near its (planned) limit
+    assert strict.trajectory.tf > loose.trajectory.tf  # less acceleration takes longer
+    check = tight.verifier.check(loose.trajectory, pb)
+    assert not check.feasible and check.violations["qdd"] > 0.0
+    assert tight.verifier.check(strict.trajectory, pb).feasible
+    with pytest.raises(ValueError, match=r"servo_margin must be in \[0, 0.2\); got 0.3"):
+        PlannerConfig(servo_margin=0.3)
