@@ -51,7 +51,8 @@ BENCHES = {
         "training.bench.goal:bench_goal",
     ),
     "cockpit": (
-        "HFMCockpit-v0 sessions: the reference policy's ablation (tracker, goal inference, cue) beside an upper bound",
+        "HFMCockpit-v0 sessions: the reference policy's ablation (tracker, goal inference, pre-positioning, cue, "
+        "warp) beside an upper bound",
         "training.bench.cockpit:CockpitConfig",
         "training.bench.cockpit:bench_cockpit",
     ),
