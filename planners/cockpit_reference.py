@@ -12,13 +12,15 @@ point in place of the observation's prediction:
   :func:`ready_candidates` gives the candidates, the ``shortlist`` best by the bang-bang bound
   (:func:`planners.problem.min_time_bound`) are solved exactly to each button of at least
   ``EXACT_SHARE`` of the prior (the bound counts for the others);
-* with ``warp_max``, once its inference commits, a **warp** towards the arm's button;
+* with ``warp_max``, once its inference commits, a **warp** towards where the arm's button can come to
+  rest soonest;
 * while the hand moves, the **expected-best point**: the candidate (ready points and the buttons
   themselves) of least expected bang-bang time over the posterior, which is the most probable
   button as soon as the posterior concentrates on it (committing as it sharpens).
 
-The reference policy then plans a verified motion to that point by the predicted contact time
-(it falls back to a verified safe motion when none reaches it).
+The reference policy then plans a verified motion to that point, to arrive ``contact_lead`` (s) before
+the predicted contact time (it falls back to a verified safe motion when none reaches it), with
+``servo_margin`` of room under the joint acceleration limit.
 
 Units: m, s, rad.
 """
@@ -31,7 +33,7 @@ import numpy as np
 
 from hfm_env.goal import GoalInference
 from hfm_env.session import cue_prior
-from hfm_env.kinematics import inverse_kinematics
+from hfm_env.kinematics import forward_kinematics, inverse_kinematics
 from hfm_env.model import HFMParams, default_params
 from hfm_env.warp import warp_request
 from planners.problem import Problem, min_time_bound
@@ -47,6 +49,12 @@ EXACT_SHARE = 0.01
 #: moves the contact point at once and the re-plan to it rides the acceleration limit, which the tracking
 #: overshot by up to 0.5 % for one 2 ms step without it (7 of 480 development reaches, sessions 1700060-1700119)
 SERVO_MARGIN = 0.02
+#: the plans arrive this much earlier (s) than the goal inference's predicted contact: its contact time is
+#: late by up to about 0.1 s through the homing tail, and with the true contact time every reach of the 10
+#: development sessions that had a late one was met (sessions 1700120-1700189, warp 4 deg: 11 of 560 reaches
+#: late with 0, 4 with 0.05 s, 2 with 0.1 s); selected on validation sessions 1710000-1710069 (560 reaches:
+#: 4 late with 0.1 s, 2 with 0.15 s)
+CONTACT_LEAD = 0.15
 
 
 def ready_candidates(buttons: np.ndarray, params: HFMParams) -> np.ndarray:
@@ -69,6 +77,13 @@ def bang_bang_table(q_from: np.ndarray, q_to: np.ndarray, params: HFMParams) -> 
     return np.array([[min_time_bound(a, b, zero, params.qd_max, params.qdd_max) for b in q_to] for a in q_from])
 
 
+def stopping_configuration(q: np.ndarray, qd: np.ndarray, qdd_max: np.ndarray) -> np.ndarray:
+    """Where each joint comes to rest soonest from speed ``qd`` (rad/s) braking at ``qdd_max`` (rad/s^2):
+    ``q + qd |qd| / (2 qdd_max)`` (rad), (3,)."""
+    q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+    return q + qd * np.abs(qd) / (2.0 * qdd_max)
+
+
 class CockpitReferencePolicy:
     """The reference policy with pre-positioning and the expected-best point (module docstring).
 
@@ -88,6 +103,8 @@ class CockpitReferencePolicy:
         The env's largest warp (deg); 0: the policy asks for none.
     servo_margin : float
         The planner's room under qdd_max for the servo (default :data:`SERVO_MARGIN`).
+    contact_lead : float
+        How much earlier than the predicted contact (s) the plans are to arrive (default :data:`CONTACT_LEAD`).
     **kwargs
         :class:`planners.reference.ReferencePolicy`'s.
     """
@@ -101,8 +118,11 @@ class CockpitReferencePolicy:
         noise: float = 0.002,
         warp_max: float = 0.0,
         servo_margin: float = SERVO_MARGIN,
+        contact_lead: float = CONTACT_LEAD,
         **kwargs: Any,
     ) -> None:
+        if not 0.0 <= contact_lead <= 0.5:
+            raise ValueError(f"contact_lead must be in [0, 0.5] s; got {contact_lead!r}")
         if task.action_map.end != "action":
             raise ValueError(
                 f"the cockpit reference policy needs an env with end='action'; got {task.action_map.end!r}"
@@ -120,6 +140,8 @@ class CockpitReferencePolicy:
         self.proxy = bang_bang_table(self.q_points, self.q_buttons, self.params)  # (C + B, B)
         self.shortlist = int(shortlist)
         self.warp_max = float(warp_max)
+        self.contact_lead = float(contact_lead)
+        self._qdd = self.reference.planner.config.qdd_limit(self.params)  # the planned acceleration limits
         self._exact: dict[bytes, int] = {}  # a prior's ready pose, by the prior
         self.reset()
 
@@ -195,6 +217,7 @@ class CockpitReferencePolicy:
         point = self.points[c] + warp  # a set warp moves the physical contact point
         mod = obs.copy()
         mod[st["pc"]] = point
+        mod[st["time_to_contact"]] -= self.contact_lead  # plan to be there earlier than the predicted contact
         mod[st["q_target"]] = self.q_points[c] if not warp.any() else inverse_kinematics(point, self.params)
         action, state = self.reference.predict(mod.astype(np.float32), deterministic=deterministic)
         if self.warp_max > 0:
@@ -203,15 +226,19 @@ class CockpitReferencePolicy:
 
     def _warp_request(self, obs: np.ndarray, warp: np.ndarray) -> np.ndarray:
         """The warp to ask for (2,): once the inference has committed to a button and no warp is set, one that
-        brings the physical contact point towards the arm's button (projected onto the panel). (Asking only
+        brings the physical contact point towards where the arm's button can come to rest soonest (its
+        :func:`stopping_configuration`, projected onto the panel; towards its present place instead: 11 late
+        reaches of 560 against 10 on development sessions 1700120-1700189). (Asking only
         when the bang-bang bound says the arm cannot be there in time gave no gain on development sessions
         1700000-1700019: the bound is optimistic, 151 of 160 reaches met against 157 of 160 asking always.)"""
         b = int(self.goal.committed[0])
         if b < 0 or warp.any():
             return np.zeros(2)
         panel = self.params.panel
-        tip = obs[self.structure["tip"]]
-        on_panel = tip - float(panel.signed_distance(tip)) * panel.normal
+        stop = forward_kinematics(
+            stopping_configuration(obs[self.structure["q"]], obs[self.structure["qd"]], self._qdd)
+        )
+        on_panel = stop - float(panel.signed_distance(stop)) * panel.normal
         offset = on_panel - self.buttons[b]
         if np.linalg.norm(offset) <= 0.01:  # the arm is there already: no warp
             return np.zeros(2)

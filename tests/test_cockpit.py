@@ -273,3 +273,41 @@ def test_the_cockpit_figures_are_written(tmp_path):
     b = plot_posterior(COCKPIT_DEV_SESSIONS[7], tmp_path / "p.png")
     for f in (a, b):
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 5_000
+
+
+def test_the_stopping_configuration_is_the_braking_distance():
+    from planners.cockpit_reference import stopping_configuration
+
+    q, qd, qdd = np.array([0.1, -0.2, -1.0]), np.array([1.5, -0.6, 0.0]), np.array([15.0, 12.0, 10.0])
+    stop = stopping_configuration(q, qd, qdd)
+    # closed form: v^2 / (2 a) in the direction of motion; a joint at rest stays
+    np.testing.assert_allclose(stop, q + np.array([1.5**2 / 30.0, -(0.6**2) / 24.0, 0.0]), atol=1e-15)
+    # against a simulated stop at full braking (0.1 ms steps, semi-implicit Euler's O(dt) error)
+    dt, pos, vel = 1e-4, q.copy(), qd.copy()
+    while np.any(np.abs(vel) > 0):
+        vel = np.where(np.abs(vel) <= qdd * dt, 0.0, vel - np.sign(vel) * qdd * dt)
+        pos += vel * dt
+    np.testing.assert_allclose(pos, stop, atol=2e-4)
+
+
+def test_the_cockpit_policy_plans_to_arrive_contact_lead_early():
+    from planners.cockpit_reference import CONTACT_LEAD, CockpitReferencePolicy
+
+    env = gym.make("hfm_env/HFMCockpit-v0", end="action", session_reaches=1)
+    seen = {}
+    for lead in (0.0, CONTACT_LEAD):
+        policy = CockpitReferencePolicy.for_env(env, contact_lead=lead)
+        inner = policy.reference.predict
+
+        def spy(obs, deterministic=True, inner=inner, lead=lead):
+            seen[lead] = float(obs[env.unwrapped.observation_structure["time_to_contact"]][0])
+            return inner(obs, deterministic=deterministic)
+
+        policy.reference.predict = spy
+        obs, _ = env.reset(seed=COCKPIT_DEV_SESSIONS[7])
+        policy.predict(obs)
+        want = float(obs[env.unwrapped.observation_structure["time_to_contact"]][0]) - lead
+        assert seen[lead] == pytest.approx(want, abs=1e-6)
+    assert CONTACT_LEAD > 0 and seen[0.0] - seen[CONTACT_LEAD] == pytest.approx(CONTACT_LEAD, abs=1e-6)
+    with pytest.raises(ValueError, match=r"contact_lead must be in \[0, 0.5\] s; got -0.1"):
+        CockpitReferencePolicy.for_env(env, contact_lead=-0.1)
