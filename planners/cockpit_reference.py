@@ -53,7 +53,7 @@ SERVO_MARGIN = 0.02
 #: late by up to about 0.1 s through the homing tail, and with the true contact time every reach of the 10
 #: development sessions that had a late one was met (sessions 1700120-1700189, warp 4 deg: 11 of 560 reaches
 #: late with 0, 4 with 0.05 s, 2 with 0.1 s); selected on validation sessions 1710000-1710069 (560 reaches:
-#: 4 late with 0.1 s, 2 with 0.15 s)
+#: 4 late with none, 4 with 0.1 s, 2 with 0.15 s)
 CONTACT_LEAD = 0.15
 
 
