@@ -46,8 +46,9 @@ READY_GRID = (5, 4)
 #: probability, and the bang-bang bound to the others (a cue's prior: one solve per candidate, not one per button)
 EXACT_SHARE = 0.01
 #: the policy's room under qdd_max for the servo (:attr:`planners.problem.PlannerConfig.servo_margin`): a warp
-#: moves the contact point at once and the re-plan to it rides the acceleration limit, which the tracking
-#: overshot by up to 0.5 % for one 2 ms step without it (7 of 480 development reaches, sessions 1700060-1700119)
+#: moves the contact point at once and the re-plan to it rides the acceleration limit (the period's reference
+#: peaked at 0.990-0.996 x qdd_max), which the tracking went over for one 2 ms step without it (7 of 480
+#: development reaches, sessions 1700060-1700119)
 SERVO_MARGIN = 0.02
 #: the plans arrive this much earlier (s) than the goal inference's predicted contact: its contact time is
 #: late by up to about 0.1 s through the homing tail, and with the true contact time every reach of the 10

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from planners.cockpit_reference import CONTACT_LEAD, SERVO_MARGIN
 from training.config import check_range, option
 from training.seeds import COCKPIT_TEST_SESSIONS, ROLLOUT_TEST_EPISODES
 
@@ -276,7 +277,9 @@ def bench_cockpit(config: CockpitConfig) -> dict[str, Any]:
         f"hand, default layout of 39 buttons), reset seeds {seeds.start}-{seeds.stop - 1} (training.seeds."
         "COCKPIT_TEST_SESSIONS unless --seed says otherwise); per reach; goal adds the goal inference to tracker, "
         f"prepos pre-positioning to goal, cue and warp each add to prepos (cue_lead {config.cue_lead:g} s, "
-        f"warp_max {config.warp_max:g} deg), cue+warp both. Bound: the share of reaches any policy could still meet "
+        f"warp_max {config.warp_max:g} deg), cue+warp both; the pre-positioning rows' policy plans with servo_margin "
+        f"{SERVO_MARGIN:g} and contact_lead {CONTACT_LEAD:g} s (tracker and goal: the model's limits, the predicted "
+        "contact). Bound: the share of reaches any policy could still meet "
         "from the arm's state at the previous contact (a relaxation of the success test; with warps, anywhere within "
         "the warp's disc).\n"
     )
